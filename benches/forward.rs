@@ -1,0 +1,56 @@
+//! Forward-pass benchmarks at 224²: ResNet-18 (b1, b8) and PonNet eval (b1, b8) on the
+//! default CPU device (Flex) and on NdArray.
+//!
+//! `cargo bench --bench forward` (set `PONNET_BENCH_NDARRAY=0` to skip the slow NdArray rows).
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use ponnet::{Device, PonNetConfig, PonNetInput, ResNetConfig, Tensor};
+
+fn devices() -> Vec<(&'static str, Device)> {
+    let mut d = vec![("flex", Device::flex())];
+    if std::env::var("PONNET_BENCH_NDARRAY").as_deref() != Ok("0") {
+        d.push(("ndarray", Device::ndarray()));
+    }
+    d
+}
+
+fn sync(t: Tensor<2>) {
+    let _ = t.into_data();
+}
+
+fn resnet18(c: &mut Criterion) {
+    let mut group = c.benchmark_group("resnet18_forward_224");
+    group.sample_size(10);
+    for (name, device) in devices().into_iter().take(1) {
+        let model = ResNetConfig::resnet18().init(&device);
+        for b in [1, 8] {
+            let x: Tensor<4> = Tensor::zeros([b, 3, 224, 224], &device);
+            group.bench_with_input(BenchmarkId::new(name, format!("b{b}")), &x, |bench, x| {
+                bench.iter(|| sync(model.forward(x.clone())))
+            });
+        }
+    }
+    group.finish();
+}
+
+fn ponnet(c: &mut Criterion) {
+    let mut group = c.benchmark_group("ponnet_forward_224");
+    group.sample_size(10);
+    for (name, device) in devices() {
+        let model = PonNetConfig::new().init(&device);
+        for b in [1, 8] {
+            let input = PonNetInput {
+                x_r: Tensor::zeros([b, 3, 224, 224], &device),
+                x_d: Tensor::zeros([b, 3, 224, 224], &device),
+                x_h: Tensor::zeros([b, 4], &device),
+            };
+            group.bench_with_input(BenchmarkId::new(name, format!("b{b}")), &input, |bench, x| {
+                bench.iter(|| sync(model.forward(x.clone()).logits_p))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, resnet18, ponnet);
+criterion_main!(benches);

@@ -1,0 +1,127 @@
+//! The attention branch of ABN (Fukui et al. 2019) as PonNet uses it, one per modality.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::{Device, Tensor};
+use ponnet_resnet::{BatchNorm, BatchNormConfig, global_avg_pool};
+
+fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
+    let p = kernel / 2;
+    Conv2dConfig::new(channels, [kernel, kernel])
+        .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+        .with_bias(false)
+        .init(device)
+}
+
+/// A full pre-activation residual block (He et al. 2016), stride 1, width preserved:
+/// `y = x + conv2(relu(bn2(conv1(relu(bn1(x))))))`.
+#[derive(Module, Debug)]
+pub struct PreActBlock {
+    /// BN before `conv1`.
+    pub bn1: BatchNorm,
+    /// First 3×3 convolution.
+    pub conv1: Conv2d,
+    /// BN before `conv2`.
+    pub bn2: BatchNorm,
+    /// Second 3×3 convolution.
+    pub conv2: Conv2d,
+}
+
+impl PreActBlock {
+    /// A block of `channels` → `channels`.
+    pub fn new(channels: usize, device: &Device) -> Self {
+        Self {
+            bn1: BatchNormConfig::new(channels).init(device),
+            conv1: conv([channels, channels], 3, device),
+            bn2: BatchNormConfig::new(channels).init(device),
+            conv2: conv([channels, channels], 3, device),
+        }
+    }
+
+    /// `[B, C, H, W]` → `[B, C, H, W]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let h = self.conv1.forward(relu(self.bn1.forward(x.clone())));
+        let h = self.conv2.forward(relu(self.bn2.forward(h)));
+        x + h
+    }
+}
+
+/// Configuration of an [`AttentionBranch`].
+#[derive(Config, Debug)]
+pub struct AttentionBranchConfig {
+    /// Channels of the feature map `f` (256 after ResNet-18's layer3, 1024 for ResNet-50).
+    #[config(default = 256)]
+    pub channels: usize,
+    /// Classes of the branch output (2: NDC / DC).
+    #[config(default = 2)]
+    pub num_classes: usize,
+    /// Pre-activation residual blocks before the attention head.
+    #[config(default = 3)]
+    pub blocks: usize,
+}
+
+/// What an attention branch gives: its own logits, the attention map and the re-weighted
+/// features passed on to the perception branch.
+#[derive(Debug, Clone)]
+pub struct AttentionOutput {
+    /// Branch logits `GAP(att_conv2(h))`, trained with the branch loss `J_k`. `[B, 2]`
+    pub logits: Tensor<2>,
+    /// Attention map `a_k = sigmoid(bn_att3(att_conv3(h)))`. `[B, 1, H, W]`
+    pub map: Tensor<4>,
+    /// Weighted features `w_k = (1 + a_k) ⊙ f_k` (paper's attention mechanism). `[B, C, H, W]`
+    pub weighted: Tensor<4>,
+}
+
+/// ABN's attention branch: three pre-activation blocks, then
+/// `h = relu(bn_att2(att_conv(bn_att(·))))` feeding both the branch logits and the map.
+#[derive(Module, Debug)]
+pub struct AttentionBranch {
+    /// The three pre-activation residual blocks.
+    pub blocks: Vec<PreActBlock>,
+    /// BN before `att_conv`.
+    pub bn_att: BatchNorm,
+    /// 1×1 conv C → classes.
+    pub att_conv: Conv2d,
+    /// BN after `att_conv`.
+    pub bn_att2: BatchNorm,
+    /// 1×1 conv classes → classes, then GAP: the branch logits.
+    pub att_conv2: Conv2d,
+    /// 3×3 conv classes → 1: the attention map before BN and sigmoid.
+    pub att_conv3: Conv2d,
+    /// BN of the map.
+    pub bn_att3: BatchNorm,
+}
+
+impl AttentionBranchConfig {
+    /// Builds the branch with PyTorch's default initialisation of conv weights.
+    pub fn init(&self, device: &Device) -> AttentionBranch {
+        let (c, k) = (self.channels, self.num_classes);
+        AttentionBranch {
+            blocks: (0..self.blocks).map(|_| PreActBlock::new(c, device)).collect(),
+            bn_att: BatchNormConfig::new(c).init(device),
+            att_conv: conv([c, k], 1, device),
+            bn_att2: BatchNormConfig::new(k).init(device),
+            att_conv2: conv([k, k], 1, device),
+            att_conv3: conv([k, 1], 3, device),
+            bn_att3: BatchNormConfig::new(1).init(device),
+        }
+    }
+}
+
+impl AttentionBranch {
+    /// `f` `[B, C, 14, 14]` → logits `[B, 2]`, map `[B, 1, 14, 14]`, weighted features.
+    pub fn forward(&self, f: Tensor<4>) -> AttentionOutput {
+        let mut x = f.clone();
+        for block in &self.blocks {
+            x = block.forward(x);
+        }
+        let h = relu(self.bn_att2.forward(self.att_conv.forward(self.bn_att.forward(x)))); // [B, 2, H, W]
+        let logits = global_avg_pool(self.att_conv2.forward(h.clone())); // [B, 2]
+        let map = sigmoid(self.bn_att3.forward(self.att_conv3.forward(h))); // [B, 1, H, W]
+        let weighted = f * (map.clone() + 1.0); // broadcast over channels
+        AttentionOutput { logits, map, weighted }
+    }
+}

@@ -1,0 +1,261 @@
+//! `ponnet`: the command line of the PonNet library.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod commands;
+
+/// PonNet: predict damaging collisions of robotic placing from RGB-D.
+#[derive(Parser, Debug)]
+#[command(name = "ponnet", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train a model (paper recipe by default) into a run folder.
+    Train {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// Run folder (config, metrics.jsonl, checkpoint.ponnet, best.safetensors, plots, report.md).
+        #[arg(long)]
+        out: PathBuf,
+        /// Model preset: ponnet, type1-rgb … type4, ponnet-types, small, tiny.
+        #[arg(long, default_value = "small")]
+        preset: String,
+        /// Epochs (paper: 150).
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Batch size (paper: 48).
+        #[arg(long)]
+        batch: Option<usize>,
+        /// Input side (overrides the preset's).
+        #[arg(long)]
+        size: Option<usize>,
+        /// Learning rate (paper: 5e-4).
+        #[arg(long)]
+        lr: Option<f64>,
+        /// Device: flex (default CPU), ndarray, wgpu.
+        #[arg(long, default_value = "flex")]
+        device: String,
+        /// Seed of initialisation, data order and augmentation.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// torchvision ResNet weights (.pth or .safetensors) for the backbone.
+        #[arg(long)]
+        backbone_weights: Option<PathBuf>,
+        /// Continue from OUT/checkpoint.ponnet.
+        #[arg(long)]
+        resume: bool,
+        /// Random horizontal flips (normals mirrored with them).
+        #[arg(long)]
+        flip: bool,
+    },
+    /// Evaluate a checkpoint on a split: accuracy, confusion matrices, per-type accuracy.
+    Evaluate {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// A PonNet checkpoint (e.g. RUN/best.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Split: train, valid, test.
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Device: flex, ndarray, wgpu.
+        #[arg(long, default_value = "flex")]
+        device: String,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Predict p(DC) for one RGB-D frame, with attention overlays.
+    Predict {
+        /// A PonNet checkpoint.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// RGB image (PNG/JPEG).
+        #[arg(long)]
+        rgb: PathBuf,
+        /// Depth: 16-bit PNG in millimetres.
+        #[arg(long)]
+        depth: PathBuf,
+        /// fx,fy,cx,cy in pixels.
+        #[arg(long)]
+        intrinsics: String,
+        /// Placing area x,y,w,h in pixels.
+        #[arg(long)]
+        roi: String,
+        /// Target w,h,l in metres.
+        #[arg(long)]
+        target: String,
+        /// Camera height in metres.
+        #[arg(long)]
+        camera_height: f32,
+        /// Folder for the overlay PNGs.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Attention overlays for true/false positives/negatives of the test split.
+    Visualize {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// A PonNet checkpoint.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Examples per case.
+        #[arg(long, default_value_t = 3)]
+        per_case: usize,
+    },
+    /// Generate a BILA-12K-like dataset with the physics simulator.
+    Simulate {
+        /// Output dataset folder (created; shards append to its manifest).
+        #[arg(long)]
+        out: PathBuf,
+        /// Total samples of the dataset (all shards together).
+        #[arg(long, default_value_t = 12_000)]
+        samples: u64,
+        /// Seed: the same seed gives the same bytes.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Make only part i of n (0-based), e.g. `--shard 0/4`; parts concatenate.
+        #[arg(long, default_value = "0/1")]
+        shard: String,
+        /// Frame width.
+        #[arg(long, default_value_t = 640)]
+        width: u32,
+        /// Frame height.
+        #[arg(long, default_value_t = 480)]
+        height: u32,
+        /// Damaging-collision speed threshold, m/s.
+        #[arg(long, default_value_t = 0.1)]
+        v_dc: f32,
+        /// Add Kinect-like depth noise.
+        #[arg(long)]
+        depth_noise: bool,
+    },
+    /// Decode every sample of a dataset and report the invalid ones (exit 1 if any).
+    Validate {
+        /// Dataset folder (with dataset.json and manifest.jsonl).
+        #[arg(long)]
+        data: PathBuf,
+        /// Input side the samples are preprocessed to while checking.
+        #[arg(long, default_value_t = 64)]
+        size: usize,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Validate { data, size, json } => validate(&data, size, json),
+        Command::Train { data, out, preset, epochs, batch, size, lr, device, seed, backbone_weights, resume, flip } => {
+            commands::train(&data, &out, &preset, epochs, batch, size, lr, &device, seed, backbone_weights, resume, flip)
+        }
+        Command::Evaluate { data, checkpoint, split, device, json } => commands::evaluate(&data, &checkpoint, &split, &device, json),
+        Command::Predict { checkpoint, rgb, depth, intrinsics, roi, target, camera_height, out } => {
+            commands::predict(&checkpoint, &rgb, &depth, &intrinsics, &roi, &target, camera_height, out.as_deref())
+        }
+        Command::Visualize { data, checkpoint, out, per_case } => commands::visualize(&data, &checkpoint, &out, per_case),
+        Command::Simulate { out, samples, seed, threads, shard, width, height, v_dc, depth_noise } => {
+            simulate(&out, samples, seed, threads, &shard, width, height, v_dc, depth_noise)
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn simulate(
+    out: &std::path::Path,
+    samples: u64,
+    seed: u64,
+    threads: Option<usize>,
+    shard: &str,
+    width: u32,
+    height: u32,
+    v_dc: f32,
+    depth_noise: bool,
+) -> ExitCode {
+    let shard = match ponnet_sim::parse_shard(shard) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut cfg = ponnet_sim::SimConfig { width, height, depth_noise, ..Default::default() };
+    cfg.physics.v_dc = v_dc;
+    let (i, n) = shard;
+    let count = (i + 1) * samples / n - i * samples / n;
+    let bar = indicatif::ProgressBar::new(count);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} simulate [{bar:40}] {pos}/{len} {per_sec} ETA {eta} {msg}")
+            .expect("valid template"),
+    );
+    let run = || {
+        let mut dc = 0u64;
+        ponnet_sim::generate(out, samples, seed, shard, &cfg, |s| {
+            dc += s.record.labels.any as u64;
+            bar.inc(1);
+            bar.set_message(format!("DC {:.0} %", 100.0 * dc as f64 / bar.position() as f64));
+        })
+    };
+    let result = match threads {
+        Some(t) => match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
+            Ok(pool) => pool.install(run),
+            Err(e) => {
+                eprintln!("error: cannot start {t} threads: {e}");
+                return ExitCode::from(2);
+            }
+        },
+        None => run(),
+    };
+    bar.finish_and_clear();
+    match result {
+        Ok(summary) => {
+            println!("{}", summary.report());
+            println!("dataset: {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn validate(data: &std::path::Path, size: usize, json: bool) -> ExitCode {
+    let report = match ponnet_data::validate(data, size) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+    } else {
+        for s in &report.invalid {
+            println!("invalid: {}", s.message);
+        }
+        println!("{} samples: {} valid, {} invalid", report.total, report.valid, report.invalid.len());
+        for (kind, n) in &report.counts {
+            println!("  {kind}: {n}");
+        }
+    }
+    if report.invalid.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+}

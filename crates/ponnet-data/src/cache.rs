@@ -1,0 +1,143 @@
+//! A preprocessed cache: one contiguous, memory-mapped file per split, so later epochs do
+//! not decode PNGs again.
+//!
+//! Layout: a 64-byte header (`PONNETC1`, size, count, record bytes) then fixed-size
+//! records: RGB `[3, S, S]` u8, normals `[3, S, S]` u8 (both = round(255·value), error
+//! ≤ 0.5/255), `x_h` 4 × f32, labels 5 × u8 (any, AO, TO, OO, OD; 255 = unknown), id 32
+//! bytes (UTF-8, zero-padded).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use burn::data::dataset::Dataset;
+use memmap2::Mmap;
+use rayon::prelude::*;
+
+use crate::dataset::PonNetSample;
+use crate::error::{DataError, InvalidReason};
+use crate::format::Labels;
+use crate::preprocess::PreparedFrame;
+
+const MAGIC: &[u8; 8] = b"PONNETC1";
+const HEADER: usize = 64;
+const ID_BYTES: usize = 32;
+
+fn record_bytes(size: usize) -> usize {
+    2 * 3 * size * size + 16 + 5 + ID_BYTES
+}
+
+fn quantize(v: f32) -> u8 {
+    (v * 255.0).round().clamp(0.0, 255.0) as u8
+}
+
+/// Writes the cache of `dataset` to `path` (atomically), decoding in parallel chunks of
+/// `chunk` samples so memory stays bounded. Stops at the first invalid sample.
+pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
+    dataset: &D,
+    size: usize,
+    path: &Path,
+    chunk: usize,
+    mut progress: impl FnMut(usize),
+) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::Missing { path: path.to_path_buf(), message: e.to_string() };
+    let tmp = path.with_extension("tmp");
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io)?);
+    let mut header = [0u8; HEADER];
+    header[..8].copy_from_slice(MAGIC);
+    header[8..16].copy_from_slice(&(size as u64).to_le_bytes());
+    header[16..24].copy_from_slice(&(dataset.len() as u64).to_le_bytes());
+    header[24..32].copy_from_slice(&(record_bytes(size) as u64).to_le_bytes());
+    out.write_all(&header).map_err(io)?;
+    let indices: Vec<usize> = (0..dataset.len()).collect();
+    for block in indices.chunks(chunk.max(1)) {
+        let samples: Vec<Result<PonNetSample, DataError>> = block.par_iter().map(|&i| dataset.get(i)).collect();
+        for s in samples {
+            let s = s?;
+            if s.frame.size != size {
+                return Err(DataError::Invalid {
+                    path: path.to_path_buf(),
+                    reason: InvalidReason::Value(format!("sample of size {} in a cache of size {size}", s.frame.size)),
+                });
+            }
+            let mut rec = Vec::with_capacity(record_bytes(size));
+            rec.extend(s.frame.rgb.iter().map(|v| quantize(*v)));
+            rec.extend(s.frame.normals.iter().map(|v| quantize(*v)));
+            rec.extend(s.frame.x_h.iter().flat_map(|v| v.to_le_bytes()));
+            let l = s.labels;
+            rec.push(l.any);
+            rec.extend([l.ao, l.to, l.oo, l.od].map(|v| v.unwrap_or(255)));
+            let mut id = [0u8; ID_BYTES];
+            let bytes = s.id.as_bytes();
+            let n = bytes.len().min(ID_BYTES);
+            id[..n].copy_from_slice(&bytes[..n]);
+            rec.extend(id);
+            out.write_all(&rec).map_err(io)?;
+        }
+        progress(block.len());
+    }
+    out.into_inner().map_err(|e| io(e.into_error()))?.sync_all().map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// A memory-mapped cache written by [`build_cache`].
+#[derive(Debug)]
+pub struct CachedDataset {
+    path: PathBuf,
+    map: Mmap,
+    size: usize,
+    len: usize,
+}
+
+impl CachedDataset {
+    /// Opens and checks a cache file.
+    pub fn open(path: &Path) -> Result<Self, DataError> {
+        let bad = |m: String| DataError::Invalid { path: path.to_path_buf(), reason: InvalidReason::Value(m) };
+        let file = std::fs::File::open(path).map_err(|e| DataError::Missing { path: path.to_path_buf(), message: e.to_string() })?;
+        // SAFETY: the cache is written once (atomically) and only read afterwards.
+        let map = unsafe { Mmap::map(&file) }.map_err(|e| bad(format!("cannot map: {e}")))?;
+        if map.len() < HEADER || &map[..8] != MAGIC {
+            return Err(bad("not a ponnet cache file".into()));
+        }
+        let word = |i: usize| u64::from_le_bytes(map[i..i + 8].try_into().expect("8 bytes")) as usize;
+        let (size, len, rec) = (word(8), word(16), word(24));
+        if rec != record_bytes(size) || map.len() != HEADER + len * rec {
+            return Err(bad(format!("truncated or inconsistent cache ({} bytes for {len} records of {rec})", map.len())));
+        }
+        Ok(Self { path: path.to_path_buf(), map, size, len })
+    }
+
+    /// Input side of the cached images.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// The cache file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Dataset<PonNetSample, DataError> for CachedDataset {
+    fn get(&self, index: usize) -> Result<PonNetSample, DataError> {
+        assert!(index < self.len, "index {index} out of {} cached samples", self.len);
+        let s = self.size;
+        let n = 3 * s * s;
+        let rec = record_bytes(s);
+        let r = &self.map[HEADER + index * rec..HEADER + (index + 1) * rec];
+        let unq = |b: &[u8]| b.iter().map(|v| *v as f32 / 255.0).collect::<Vec<f32>>();
+        let f = |i: usize| f32::from_le_bytes(r[2 * n + 4 * i..2 * n + 4 * i + 4].try_into().expect("4 bytes"));
+        let lab = &r[2 * n + 16..2 * n + 21];
+        let opt = |v: u8| (v != 255).then_some(v);
+        let id_bytes = &r[2 * n + 21..];
+        let id_len = id_bytes.iter().position(|b| *b == 0).unwrap_or(ID_BYTES);
+        Ok(PonNetSample {
+            id: String::from_utf8_lossy(&id_bytes[..id_len]).into_owned(),
+            frame: PreparedFrame { size: s, rgb: unq(&r[..n]), normals: unq(&r[n..2 * n]), x_h: [f(0), f(1), f(2), f(3)] },
+            labels: Labels { any: lab[0], ao: opt(lab[1]), to: opt(lab[2]), oo: opt(lab[3]), od: opt(lab[4]) },
+        })
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+}

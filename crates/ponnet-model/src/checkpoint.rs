@@ -1,0 +1,108 @@
+//! PonNet checkpoints in the spec's "Reference checkpoint layout" (safetensors, PyTorch
+//! names, Linear `[out, in]`), with the configuration stored in the file's metadata so that
+//! one file is a complete, loadable model.
+
+use std::collections::HashMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use burn::tensor::Device;
+use ponnet_resnet::torch_io::{self, KeyMap, LoadOptions, WeightsError};
+use ponnet_resnet::torchvision_key_map;
+
+use crate::config::PonNetConfig;
+use crate::ponnet::PonNet;
+
+/// Metadata key holding the JSON of the [`PonNetConfig`].
+pub const CONFIG_METADATA_KEY: &str = "ponnet_config";
+
+/// An error loading or saving a PonNet checkpoint; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// Tensor-level problem (unreadable file, missing / unexpected / mis-shaped keys).
+    #[error(transparent)]
+    Weights(#[from] WeightsError),
+    /// The file carries no configuration, or an unreadable one.
+    #[error("checkpoint {path} has no usable PonNet configuration: {message}")]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Reference-layout names ↔ Burn paths for a model of this configuration.
+pub fn reference_key_map(config: &PonNetConfig) -> KeyMap {
+    let mut map = KeyMap::default();
+    if config.two_stream() && !config.shared_backbone {
+        map = map.rename_regex(r"^backbone_rgb\.", "backbone.", r"^backbone\.", "backbone_rgb.");
+    }
+    // head is nn.Sequential(Linear, ReLU, Linear, ReLU, Linear): indices 0, 2, 4.
+    map = map
+        .rename_regex(r"^head\.2\.", "head.1.", r"^head\.1\.", "head.2.")
+        .rename_regex(r"^head\.4\.", "head.2.", r"^head\.2\.", "head.4.");
+    let downsample = torchvision_key_map();
+    map.extend(downsample)
+}
+
+impl PonNet {
+    /// Loads weights in the reference layout into this model (strict unless `options`
+    /// ignores keys).
+    pub fn load_reference(self, path: &Path, options: &LoadOptions) -> Result<Self, WeightsError> {
+        let map = reference_key_map(self.config());
+        torch_io::load_file(self, path, &map, options)
+    }
+
+    /// Saves the weights in the reference layout, with the configuration in the metadata.
+    /// Atomic: a crash leaves the previous file intact.
+    pub fn save_reference(&self, path: &Path) -> Result<(), WeightsError> {
+        let map = reference_key_map(self.config());
+        let meta = HashMap::from([(CONFIG_METADATA_KEY.to_string(), self.config().to_json())]);
+        torch_io::save_file_with_metadata(self, path, &map, meta)
+    }
+
+    /// Builds a model from a checkpoint written by [`PonNet::save_reference`]: the
+    /// configuration comes from the file, or from `config` when given (needed for files
+    /// made elsewhere, like the PyTorch reference's).
+    pub fn from_checkpoint(
+        path: &Path,
+        config: Option<&PonNetConfig>,
+        device: &Device,
+    ) -> Result<Self, CheckpointError> {
+        let config = match config {
+            Some(c) => c.clone(),
+            None => read_config(path)?,
+        };
+        Ok(config.init(device).load_reference(path, &LoadOptions::strict())?)
+    }
+}
+
+impl PonNetConfig {
+    /// The configuration as pretty JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a config always serialises")
+    }
+}
+
+/// Reads the [`PonNetConfig`] stored in a checkpoint's safetensors metadata (header only).
+pub fn read_config(path: &Path) -> Result<PonNetConfig, CheckpointError> {
+    let err = |message: String| CheckpointError::Config { path: path.to_path_buf(), message };
+    let mut file = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len).map_err(|e| err(format!("not a safetensors file ({e})")))?;
+    let len = u64::from_le_bytes(len);
+    if len > 100 << 20 {
+        return Err(err(format!("header of {len} bytes: not a safetensors file")));
+    }
+    let mut header = vec![0u8; len as usize];
+    file.read_exact(&mut header).map_err(|e| err(format!("truncated header ({e})")))?;
+    let header: serde_json::Value =
+        serde_json::from_slice(&header).map_err(|e| err(format!("header is not JSON ({e})")))?;
+    let json = header
+        .get("__metadata__")
+        .and_then(|m| m.get(CONFIG_METADATA_KEY))
+        .and_then(|v| v.as_str())
+        .ok_or_else(|| err(format!("no '{CONFIG_METADATA_KEY}' in the metadata; pass the configuration explicitly")))?;
+    serde_json::from_str(json).map_err(|e| err(format!("invalid configuration JSON ({e})")))
+}

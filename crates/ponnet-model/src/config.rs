@@ -1,0 +1,149 @@
+//! One serialisable configuration for PonNet and every ablation row of the paper's
+//! Table "results", plus named presets.
+
+use burn::config::Config;
+use ponnet_resnet::ResNetDepth;
+
+/// How many attention branches.
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum AttentionKind {
+    /// No attention branch: backbone → perception (type1, type2).
+    None,
+    /// One ABN branch on a single stream (type3).
+    Single,
+    /// One branch per modality (type4, PonNet).
+    Multi,
+}
+
+/// How the two modality features are combined before the head (two-stream models only).
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum FusionKind {
+    /// Self-attention fusion `m = α_r o_r + α_d o_d` (PonNet).
+    SelfAttention,
+    /// Concatenation `[o_r, o_d]` (type4).
+    Concat,
+}
+
+/// Which images a single-stream model sees.
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum Modality {
+    /// RGB only.
+    Rgb,
+    /// Colourised depth only.
+    Depth,
+    /// RGB and depth concatenated channel-wise (early fusion, 6 input channels); the
+    /// two-stream models always use both images.
+    Rgbd,
+}
+
+/// Which collision outputs the head has.
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum CollisionHeads {
+    /// One output: any damaging collision (the paper's main model).
+    Any,
+    /// The main `Any` output plus one 2-class output each for AO, TO, OO, OD
+    /// (paper, Table "collisions").
+    PerType,
+}
+
+/// The collision types of the per-type heads, in output order (after `Any`).
+pub const COLLISION_TYPES: [&str; 4] = ["AO", "TO", "OO", "OD"];
+
+/// PonNet configuration; saved beside every checkpoint.
+#[derive(Config, Debug)]
+pub struct PonNetConfig {
+    /// ResNet depth of the backbone.
+    #[config(default = "ResNetDepth::ResNet18")]
+    pub backbone: ResNetDepth,
+    /// Attention branches: none, single, multi.
+    #[config(default = "AttentionKind::Multi")]
+    pub attention: AttentionKind,
+    /// Fusion of the two streams (ignored by single-stream models).
+    #[config(default = "FusionKind::SelfAttention")]
+    pub fusion: FusionKind,
+    /// Input of single-stream models (attention `None`/`Single`).
+    #[config(default = "Modality::Rgbd")]
+    pub modality: Modality,
+    /// Share the backbone between the RGB and depth streams (the paper's ~18 M parameters).
+    #[config(default = true)]
+    pub shared_backbone: bool,
+    /// `Any` only, or per-type heads too.
+    #[config(default = "CollisionHeads::Any")]
+    pub heads: CollisionHeads,
+    /// Side of the square input images.
+    #[config(default = 224)]
+    pub input_size: usize,
+    /// Width of the perception feature `o_k` (`fc_k`: backbone features → this).
+    #[config(default = 256)]
+    pub feature_dim: usize,
+    /// Length of the heuristic vector `x_h` (target w, h, l, camera height).
+    #[config(default = 4)]
+    pub heuristic_dim: usize,
+    /// Loss weight λ_r of the RGB attention branch.
+    #[config(default = 1.0)]
+    pub lambda_r: f64,
+    /// Loss weight λ_d of the depth attention branch.
+    #[config(default = 1.0)]
+    pub lambda_d: f64,
+    /// Loss weight λ_p of the perception branch.
+    #[config(default = 0.3)]
+    pub lambda_p: f64,
+    /// Loss weight of each per-type head (used only with `CollisionHeads::PerType`).
+    #[config(default = 0.3)]
+    pub lambda_type: f64,
+    /// Decision threshold on p(DC).
+    #[config(default = 0.5)]
+    pub threshold: f64,
+}
+
+impl PonNetConfig {
+    /// Whether the model has two streams (RGB and depth, each with its own branch).
+    pub fn two_stream(&self) -> bool {
+        self.attention == AttentionKind::Multi
+    }
+
+    /// Input channels of the backbone's `conv1`.
+    pub fn in_channels(&self) -> usize {
+        if !self.two_stream() && self.modality == Modality::Rgbd { 6 } else { 3 }
+    }
+
+    /// Every named preset, in the order of the paper's Table "results".
+    pub fn preset_names() -> &'static [&'static str] {
+        &[
+            "type1-rgb", "type1-depth", "type1-rgbd", "type2-rgb", "type2-depth", "type2-rgbd",
+            "type3-rgb", "type3-depth", "type3-rgbd", "type4", "ponnet", "ponnet-types",
+            "small", "tiny",
+        ]
+    }
+
+    /// A named preset: the paper's rows (`type1-rgb` … `type4`, `ponnet`), `ponnet-types`
+    /// (with AO/TO/OO/OD heads), `small` (PonNet at 64², for CPU training in minutes) and
+    /// `tiny` (PonNet at 32², for tests). `None` for an unknown name.
+    pub fn preset(name: &str) -> Option<Self> {
+        let single = |depth: ResNetDepth, attention: AttentionKind, modality: Modality| {
+            Self::new().with_backbone(depth).with_attention(attention).with_modality(modality)
+        };
+        let (type_, modality) = match name.split_once('-') {
+            Some((t, m)) if t.starts_with("type") && t != "type4" => (t, m),
+            _ => (name, ""),
+        };
+        let modality = match modality {
+            "" => Modality::Rgbd,
+            "rgb" => Modality::Rgb,
+            "depth" => Modality::Depth,
+            "rgbd" => Modality::Rgbd,
+            _ => return None,
+        };
+        Some(match type_ {
+            "type1" => single(ResNetDepth::ResNet50, AttentionKind::None, modality),
+            "type2" => single(ResNetDepth::ResNet18, AttentionKind::None, modality),
+            "type3" => single(ResNetDepth::ResNet18, AttentionKind::Single, modality),
+            "type4" => Self::new().with_fusion(FusionKind::Concat),
+            "ponnet" => Self::new(),
+            "ponnet-types" => Self::new().with_heads(CollisionHeads::PerType),
+            "small" => Self::new().with_input_size(64),
+            "tiny" => Self::new().with_input_size(32),
+            _ => return None,
+        })
+    }
+}

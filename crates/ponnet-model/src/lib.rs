@@ -1,0 +1,41 @@
+//! PonNet (Magassouba et al.): predicting whether a robot's placing motion causes a
+//! damaging collision, from RGB, colourised depth and four heuristic numbers.
+//!
+//! - [`PonNetConfig`]: every option of the paper's ablations, with [presets](PonNetConfig::preset).
+//! - [`PonNet`]: the network; [`PonNet::forward`] gives a [`PonNetOutput`],
+//!   [`PonNet::predict`] p(DC) and overlay-ready attention maps, [`PonNet::loss`] the
+//!   weighted loss.
+//! - Checkpoints in the reference layout: [`PonNet::save_reference`],
+//!   [`PonNet::from_checkpoint`].
+//!
+//! ```
+//! use burn::tensor::{Device, Tensor};
+//! use ponnet_model::{PonNetConfig, PonNetInput};
+//!
+//! let device = Device::flex();
+//! let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+//! let input = PonNetInput {
+//!     x_r: Tensor::zeros([1, 3, 32, 32], &device),
+//!     x_d: Tensor::zeros([1, 3, 32, 32], &device),
+//!     x_h: Tensor::from_floats([[0.1, 0.05, 0.2, 1.0]], &device),
+//! };
+//! let prediction = model.predict(input);
+//! let p: f32 = prediction.p_dc.into_scalar();
+//! assert!((0.0..=1.0).contains(&p));
+//! ```
+
+mod checkpoint;
+mod config;
+mod input;
+mod loss;
+mod ponnet;
+mod predict;
+
+pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};
+pub use config::{
+    AttentionKind, COLLISION_TYPES, CollisionHeads, FusionKind, Modality, PonNetConfig,
+};
+pub use input::{PonNetInput, PonNetTargets};
+pub use loss::{PonNetLoss, cross_entropy};
+pub use ponnet::{PonNet, PonNetOutput};
+pub use predict::Prediction;

@@ -1,0 +1,197 @@
+//! The PonNet network (spec "PonNet: the model, exactly") and the ablation variants that
+//! are configurations of the same code.
+
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+use ponnet_attention::{
+    AttentionBranch, AttentionBranchConfig, SelfAttentionFusion, SelfAttentionFusionConfig,
+};
+use ponnet_resnet::{ResNet, ResNetConfig, global_avg_pool};
+
+use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig, COLLISION_TYPES};
+use crate::input::PonNetInput;
+
+/// Everything a forward pass gives. Branch fields of a single-stream model are filled
+/// under the modality it reads (RGBD early fusion counts as `_r`).
+#[derive(Debug, Clone)]
+pub struct PonNetOutput {
+    /// Perception logits (class 1 = DC). `[B, 2]`
+    pub logits_p: Tensor<2>,
+    /// RGB attention-branch logits. `[B, 2]`
+    pub logits_r: Option<Tensor<2>>,
+    /// Depth attention-branch logits. `[B, 2]`
+    pub logits_d: Option<Tensor<2>>,
+    /// RGB attention map. `[B, 1, S/16, S/16]`
+    pub att_r: Option<Tensor<4>>,
+    /// Depth attention map. `[B, 1, S/16, S/16]`
+    pub att_d: Option<Tensor<4>>,
+    /// Fusion weights (column 0 = α_r, 1 = α_d). `[B, 2]`
+    pub alpha: Option<Tensor<2>>,
+    /// Per-type logits in [`COLLISION_TYPES`] order. `[B, 4, 2]`
+    pub logits_types: Option<Tensor<3>>,
+}
+
+/// PonNet: shared (or separate) ResNet backbone split after layer3, one attention branch per
+/// modality, perception FCs, self-attention fusion and the heuristic head.
+#[derive(Module, Debug)]
+pub struct PonNet {
+    /// Backbone of both streams when shared; of the RGB (or only) stream otherwise.
+    pub backbone: ResNet,
+    /// Depth-stream backbone when backbones are separate.
+    pub backbone_depth: Option<ResNet>,
+    /// Attention branch of the RGB (or only) stream.
+    pub att_rgb: Option<AttentionBranch>,
+    /// Attention branch of the depth stream.
+    pub att_depth: Option<AttentionBranch>,
+    /// `fc_r`: pooled layer4 features → `o_r` (or `o` of a single-stream model).
+    pub fc_rgb: Linear,
+    /// `fc_d`: pooled layer4 features → `o_d`.
+    pub fc_depth: Option<Linear>,
+    /// Self-attention fusion (absent for concatenation and single-stream models).
+    pub fusion: Option<SelfAttentionFusion>,
+    /// Heuristic head: `[m, x_h]` → 256 → ReLU → 16 → ReLU → 2.
+    pub head: Vec<Linear>,
+    /// Per-type outputs from the head's 16-d hidden layer: 16 → 4 × 2.
+    pub type_heads: Option<Linear>,
+    /// The configuration this model was built from.
+    #[module(skip)]
+    pub config: PonNetConfig,
+}
+
+impl PonNetConfig {
+    /// Builds the model with default (random) initialisation on `device`.
+    pub fn init(&self, device: &Device) -> PonNet {
+        let resnet = || {
+            ResNetConfig::new(self.backbone)
+                .with_in_channels(self.in_channels())
+                .with_num_classes(None)
+                .init(device)
+        };
+        let branch = || {
+            AttentionBranchConfig::new()
+                .with_channels(self.backbone.pre_channels())
+                .init(device)
+        };
+        let two = self.two_stream();
+        let features = self.backbone.features();
+        let fc = || LinearConfig::new(features, self.feature_dim).init(device);
+        let fused = match (two, self.fusion) {
+            (true, FusionKind::Concat) => 2 * self.feature_dim,
+            _ => self.feature_dim,
+        };
+        let head_in = fused + self.heuristic_dim;
+        PonNet {
+            backbone: resnet(),
+            backbone_depth: (two && !self.shared_backbone).then(resnet),
+            att_rgb: (self.attention != AttentionKind::None).then(branch),
+            att_depth: two.then(branch),
+            fc_rgb: fc(),
+            fc_depth: two.then(fc),
+            fusion: (two && self.fusion == FusionKind::SelfAttention).then(|| {
+                SelfAttentionFusionConfig::new().with_features(self.feature_dim).init(device)
+            }),
+            head: vec![
+                LinearConfig::new(head_in, 256).init(device),
+                LinearConfig::new(256, 16).init(device),
+                LinearConfig::new(16, 2).init(device),
+            ],
+            type_heads: (self.heads == CollisionHeads::PerType)
+                .then(|| LinearConfig::new(16, 2 * COLLISION_TYPES.len()).init(device)),
+            config: self.clone(),
+        }
+    }
+}
+
+impl PonNet {
+    /// The forward pass: logits, branch logits, attention maps and fusion weights.
+    pub fn forward(&self, input: PonNetInput) -> PonNetOutput {
+        let PonNetInput { x_r, x_d, x_h } = input;
+        if self.config.two_stream() {
+            self.forward_two_stream(x_r, x_d, x_h)
+        } else {
+            self.forward_single_stream(x_r, x_d, x_h)
+        }
+    }
+
+    fn forward_two_stream(&self, x_r: Tensor<4>, x_d: Tensor<4>, x_h: Tensor<2>) -> PonNetOutput {
+        let backbone_d = self.backbone_depth.as_ref().unwrap_or(&self.backbone);
+        let (att_rgb, att_depth) = match (&self.att_rgb, &self.att_depth) {
+            (Some(r), Some(d)) => (r, d),
+            _ => unreachable!("a two-stream PonNet is built with both attention branches"),
+        };
+        let fc_depth = self.fc_depth.as_ref().expect("two-stream PonNet has fc_depth");
+        // Two separate backbone calls: in training each stream's BN uses its own batch.
+        let f_r = self.backbone.forward_pre(x_r); // [B, 256, 14, 14]
+        let f_d = backbone_d.forward_pre(x_d); // [B, 256, 14, 14]
+        let a_r = att_rgb.forward(f_r);
+        let a_d = att_depth.forward(f_d);
+        let o_r = self.fc_rgb.forward(global_avg_pool(self.backbone.forward_post(a_r.weighted))); // [B, 256]
+        let o_d = fc_depth.forward(global_avg_pool(backbone_d.forward_post(a_d.weighted))); // [B, 256]
+        let (m, alpha) = match &self.fusion {
+            Some(fusion) => {
+                let out = fusion.forward(o_r, o_d);
+                (out.fused, Some(out.alpha))
+            }
+            None => (Tensor::cat(vec![o_r, o_d], 1), None), // [B, 512]
+        };
+        let (logits_p, logits_types) = self.head_forward(m, x_h);
+        PonNetOutput {
+            logits_p,
+            logits_r: Some(a_r.logits),
+            logits_d: Some(a_d.logits),
+            att_r: Some(a_r.map),
+            att_d: Some(a_d.map),
+            alpha,
+            logits_types,
+        }
+    }
+
+    fn forward_single_stream(&self, x_r: Tensor<4>, x_d: Tensor<4>, x_h: Tensor<2>) -> PonNetOutput {
+        let modality = self.config.modality;
+        let x = match modality {
+            Modality::Rgb => x_r,
+            Modality::Depth => x_d,
+            Modality::Rgbd => Tensor::cat(vec![x_r, x_d], 1), // [B, 6, S, S]
+        };
+        let f = self.backbone.forward_pre(x);
+        let (w, branch) = match &self.att_rgb {
+            Some(att) => {
+                let out = att.forward(f);
+                (out.weighted, Some((out.logits, out.map)))
+            }
+            None => (f, None),
+        };
+        let o = self.fc_rgb.forward(global_avg_pool(self.backbone.forward_post(w)));
+        let (logits_p, logits_types) = self.head_forward(o, x_h);
+        let (logits, map) = branch.unzip();
+        let depth = modality == Modality::Depth;
+        PonNetOutput {
+            logits_p,
+            logits_r: if depth { None } else { logits.clone() },
+            logits_d: if depth { logits } else { None },
+            att_r: if depth { None } else { map.clone() },
+            att_d: if depth { map } else { None },
+            alpha: None,
+            logits_types,
+        }
+    }
+
+    /// `concat(m, x_h)` → 256 → ReLU → 16 → ReLU → 2 (plus the per-type outputs).
+    fn head_forward(&self, m: Tensor<2>, x_h: Tensor<2>) -> (Tensor<2>, Option<Tensor<3>>) {
+        let z = Tensor::cat(vec![m, x_h], 1); // [B, 260]
+        let z = relu(self.head[0].forward(z)); // [B, 256]
+        let hidden = relu(self.head[1].forward(z)); // [B, 16]
+        let types = self.type_heads.as_ref().map(|h| {
+            let [b, _] = hidden.dims();
+            h.forward(hidden.clone()).reshape([b, COLLISION_TYPES.len(), 2]) // [B, 4, 2]
+        });
+        (self.head[2].forward(hidden), types)
+    }
+
+    /// The configuration of this model.
+    pub fn config(&self) -> &PonNetConfig {
+        &self.config
+    }
+}

@@ -1,0 +1,117 @@
+//! Batch normalisation with PyTorch's running-statistics convention.
+//!
+//! Burn's stock `BatchNorm` updates `running_var` with the biased batch variance; PyTorch
+//! uses the unbiased one (× n/(n−1)). With few values per channel (layer3 at 64² input) the
+//! two drift apart, so a model trained here would behave differently in PyTorch. This layer
+//! normalises exactly like both (biased variance in the forward) and updates its running
+//! variance like PyTorch. The struct is named `BatchNorm` with Burn's field names so that
+//! burn-store's PyTorch adapter maps `weight`/`bias` onto `gamma`/`beta`.
+
+use burn::config::Config;
+use burn::module::{Flag, Module, Param, RunningState};
+use burn::nn::Initializer;
+use burn::tensor::{Device, Tensor};
+
+/// Configuration of a [`BatchNorm`] layer (PyTorch defaults: eps 1e-5, momentum 0.1).
+#[derive(Config, Debug)]
+pub struct BatchNormConfig {
+    /// Number of channels (dimension 1 of the input).
+    pub num_features: usize,
+    /// Added to the variance for numerical stability.
+    #[config(default = 1e-5)]
+    pub epsilon: f64,
+    /// Weight of the new batch statistic in the running average.
+    #[config(default = 0.1)]
+    pub momentum: f64,
+}
+
+/// Batch normalisation over `[B, C, ...]` whose running variance is updated with the
+/// unbiased batch variance, as in `torch.nn.BatchNorm2d`.
+#[derive(Module, Debug)]
+pub struct BatchNorm {
+    /// Learnable scale γ (PyTorch `weight`).
+    pub gamma: Param<Tensor<1>>,
+    /// Learnable shift β (PyTorch `bias`).
+    pub beta: Param<Tensor<1>>,
+    /// Whether batch statistics are used on an autodiff device (off after `valid()`).
+    pub training: Param<Flag>,
+    /// Running mean used in evaluation.
+    pub running_mean: RunningState<Tensor<1>>,
+    /// Running (unbiased) variance used in evaluation.
+    pub running_var: RunningState<Tensor<1>>,
+    /// Weight of the new batch statistic in the running average.
+    pub momentum: f64,
+    /// Added to the variance for numerical stability.
+    pub epsilon: f64,
+}
+
+impl BatchNormConfig {
+    /// Creates the layer with γ = 1, β = 0, running mean 0 and running variance 1.
+    pub fn init(&self, device: &Device) -> BatchNorm {
+        let n = self.num_features;
+        BatchNorm {
+            gamma: Initializer::Ones.init([n], device),
+            beta: Initializer::Zeros.init([n], device),
+            training: Param::from_bool(true),
+            running_mean: RunningState::new(Tensor::zeros([n], device)),
+            running_var: RunningState::new(Tensor::ones([n], device)),
+            momentum: self.momentum,
+            epsilon: self.epsilon,
+        }
+    }
+}
+
+impl BatchNorm {
+    /// Normalises `input` `[B, C, ...]`: with batch statistics (and a running-statistics
+    /// update) on an autodiff device in training mode, with the running statistics otherwise.
+    pub fn forward<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
+        if input.device().is_autodiff() && self.training.is_enabled() {
+            self.forward_train(input)
+        } else {
+            let device = input.device();
+            burn::tensor::module::batch_norm(
+                input,
+                self.gamma.val(),
+                self.beta.val(),
+                self.running_mean.value().to_device(&device),
+                self.running_var.value().to_device(&device),
+                self.epsilon,
+            )
+        }
+    }
+
+    fn forward_train<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
+        let dims = input.dims();
+        let count: usize = dims.iter().enumerate().filter(|(i, _)| *i != 1).map(|(_, d)| *d).product();
+        let device = input.device();
+        let result = burn::tensor::module::batch_norm_train(
+            input,
+            self.gamma.val(),
+            self.beta.val(),
+            self.epsilon,
+        );
+        // PyTorch: running_var uses the unbiased variance σ²·n/(n−1).
+        let unbiased = if count > 1 { count as f64 / (count as f64 - 1.0) } else { 1.0 };
+        let m = self.momentum;
+        let mean = self
+            .running_mean
+            .value_sync()
+            .to_device(&device)
+            .mul_scalar(1.0 - m)
+            .add(result.mean.detach().mul_scalar(m));
+        let var = self
+            .running_var
+            .value_sync()
+            .to_device(&device)
+            .mul_scalar(1.0 - m)
+            .add(result.variance.detach().mul_scalar(m * unbiased));
+        self.running_mean.update(mean.detach());
+        self.running_var.update(var.detach());
+        result.output
+    }
+
+    /// Number of channels this layer normalises.
+    pub fn num_features(&self) -> usize {
+        self.gamma.dims()[0]
+    }
+}

@@ -1,0 +1,31 @@
+//! ResNet-18 and ResNet-50 in torchvision's layout, the backbone of PonNet.
+//!
+//! The network is callable whole ([`ResNet::forward`]) or in the two halves PonNet uses:
+//! [`ResNet::forward_pre`] (conv1 … layer3, the feature map the attention branches read)
+//! and [`ResNet::forward_post`] (layer4). Weights load from and save to torchvision
+//! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]).
+//!
+//! ```no_run
+//! use burn::tensor::{Device, Tensor};
+//! use ponnet_resnet::{ResNetConfig, TorchvisionLoad};
+//!
+//! let device = Device::flex();
+//! let model = ResNetConfig::resnet18()
+//!     .init(&device)
+//!     .load_torchvision("resnet18.safetensors".as_ref(), &TorchvisionLoad::strict())
+//!     .expect("checkpoint fits");
+//! let logits = model.forward(Tensor::zeros([1, 3, 224, 224], &device)); // [1, 1000]
+//! # let _ = logits;
+//! ```
+
+mod batch_norm;
+mod block;
+mod resnet;
+pub mod torch_io;
+mod weights;
+
+pub use batch_norm::{BatchNorm, BatchNormConfig};
+pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
+pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
+pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};
+pub use weights::{TorchvisionLoad, torchvision_key_map};

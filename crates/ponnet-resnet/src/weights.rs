@@ -1,0 +1,74 @@
+//! torchvision checkpoints for [`ResNet`]: load (safetensors or `.pth`) and save, in
+//! torchvision's key names.
+
+use std::path::Path;
+
+use burn::tensor::{Tensor, TensorData};
+use burn::store::{bridge, burn_pack::Tensor as PackTensor};
+
+use crate::resnet::ResNet;
+use crate::torch_io::{self, KeyMap, LoadOptions, WeightsError};
+
+/// torchvision key ↔ Burn path: `downsample` is an `nn.Sequential(conv, bn)` there.
+pub fn torchvision_key_map() -> KeyMap {
+    KeyMap::default()
+        .rename("downsample.0.", "downsample.conv.")
+        .rename("downsample.1.", "downsample.bn.")
+}
+
+/// What to accept when a torchvision checkpoint does not fit the model exactly.
+#[derive(Debug, Clone, Default)]
+pub struct TorchvisionLoad {
+    /// Key-level strictness; use `ignoring(r"^fc\.")` for a different class count or a
+    /// backbone without classifier.
+    pub options: LoadOptions,
+    /// For a model with 6 input channels (RGBD early fusion) and a 3-channel checkpoint:
+    /// initialise `conv1` as `[W, W] / 2`, so an input whose depth half equals its RGB half
+    /// gives the pretrained activations.
+    pub conv1_from_rgb: bool,
+}
+
+impl TorchvisionLoad {
+    /// Every key must match.
+    pub fn strict() -> Self {
+        Self::default()
+    }
+
+    /// For a backbone: the `fc.*` keys are neither required nor loaded.
+    pub fn backbone() -> Self {
+        Self { options: LoadOptions::strict().ignoring(r"^fc\."), conv1_from_rgb: false }
+    }
+
+    /// Also build a 6-channel `conv1` from a 3-channel checkpoint.
+    pub fn with_conv1_from_rgb(mut self) -> Self {
+        self.conv1_from_rgb = true;
+        self
+    }
+}
+
+impl ResNet {
+    /// Loads torchvision weights from `path` (`.safetensors`, `.pth`, `.pt`).
+    pub fn load_torchvision(self, path: &Path, how: &TorchvisionLoad) -> Result<Self, WeightsError> {
+        let mut tensors = torch_io::read_tensors(path)?;
+        if how.conv1_from_rgb && self.in_channels() == 6 {
+            if let Some(w) = tensors.get("conv1.weight").filter(|t| t.shape.as_slice()[1] == 3) {
+                let expanded = repeat_rgb_filters(w, &self.conv1.weight.device())
+                    .map_err(|message| WeightsError::Read { path: path.into(), message })?;
+                tensors.insert("conv1.weight".into(), expanded);
+            }
+        }
+        torch_io::apply_tensors(self, tensors, &torchvision_key_map(), &how.options, path)
+    }
+
+    /// Saves in torchvision's names (`fc.*` only if the model has a classifier).
+    pub fn save_torchvision(&self, path: &Path) -> Result<(), WeightsError> {
+        torch_io::save_file(self, path, &torchvision_key_map())
+    }
+}
+
+fn repeat_rgb_filters(w: &PackTensor, device: &burn::tensor::Device) -> Result<PackTensor, String> {
+    let data: TensorData = bridge::to_data(w).map_err(|e| e.to_string())?;
+    let t: Tensor<4> = Tensor::from_data(data.convert::<f32>(), device);
+    let six = Tensor::cat(vec![t.clone(), t], 1).mul_scalar(0.5);
+    Ok(bridge::from_data(six.into_data(), "conv1.weight".into(), None))
+}

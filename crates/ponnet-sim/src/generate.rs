@@ -1,0 +1,254 @@
+//! Making a dataset: one independent world per sample (seeded by the sample index, so the
+//! bytes do not depend on threads or shards), written in the native dataset format.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use ponnet_data::{
+    DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi, SampleRecord, SplitMix64, TargetSize,
+};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::physics::{CollisionType, Outcome, PhysicsConfig, simulate};
+use crate::render::{Rendered, primitives, render};
+use crate::scene::{Draw, Scene};
+
+/// Generator settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Image width (640 like the paper's frames).
+    pub width: u32,
+    /// Image height (480).
+    pub height: u32,
+    /// Physics settings (v_dc, speeds).
+    pub physics: PhysicsConfig,
+    /// Add Kinect-like depth noise σ = 1.2 mm · z².
+    pub depth_noise: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self { width: 640, height: 480, physics: PhysicsConfig::default(), depth_noise: false }
+    }
+}
+
+/// One generated sample, in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSample {
+    /// Global index.
+    pub index: u64,
+    /// The scene.
+    pub scene: Scene,
+    /// What happened.
+    pub outcome: Outcome,
+    /// The frame.
+    pub frame: Rendered,
+    /// The manifest record (paths relative to the dataset folder).
+    pub record: SampleRecord,
+}
+
+/// Seed of sample `index` of a dataset seeded `seed`.
+pub fn sample_seed(seed: u64, index: u64) -> u64 {
+    SplitMix64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03)).next_u64()
+}
+
+/// Simulates and renders sample `index`.
+pub fn make_sample(seed: u64, index: u64, cfg: &SimConfig) -> SimSample {
+    let mut rng = SplitMix64(sample_seed(seed, index));
+    let mut scene = Scene::random(&mut rng, cfg.width, cfg.height);
+    for _ in 0..20 {
+        if scene.roi().is_some() {
+            break;
+        }
+        scene = Scene::random(&mut rng, cfg.width, cfg.height);
+    }
+    let outcome = simulate(&scene, &cfg.physics);
+    let prims = primitives(&scene, &outcome.settled);
+    let mut frame = render(&scene, &prims, &scene.camera);
+    if cfg.depth_noise {
+        for z in frame.depth.iter_mut().filter(|z| **z > 0.0) {
+            let g: f32 = (0..4).map(|_| rng.uniform(-1.0, 1.0)).sum::<f32>() * 0.866; // ≈ N(0, 1)
+            *z = (*z + 0.0012 * *z * *z * g).max(0.0);
+        }
+    }
+    let record = record_of(index, &scene, &outcome, cfg);
+    SimSample { index, scene, outcome, frame, record }
+}
+
+fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> SampleRecord {
+    let v = cfg.physics.v_dc;
+    let bit = |t| outcome.label(t, v) as u8;
+    let (x, y, w, h) = scene.roi().unwrap_or((0, 0, cfg.width, cfg.height));
+    let f = scene.camera.focal();
+    let (tw, tl) = scene.target.shape.footprint();
+    let mut extras = BTreeMap::new();
+    extras.insert("location".into(), serde_json::json!(scene.location.name));
+    extras.insert("destination".into(), serde_json::json!(scene.destination.name));
+    extras.insert("target_kind".into(), serde_json::json!(scene.target.name));
+    extras.insert("obstacles".into(), serde_json::json!(scene.obstacles.iter().map(|o| o.kind.name).collect::<Vec<_>>()));
+    extras.insert("placing_mode".into(), serde_json::json!(scene.mode.name()));
+    extras.insert("arm_result".into(), serde_json::json!(outcome.result));
+    let speeds: BTreeMap<String, f32> =
+        CollisionType::ALL.iter().map(|t| (format!("{t:?}"), outcome.max_speed.get(t).copied().unwrap_or(0.0))).collect();
+    extras.insert("max_speed".into(), serde_json::json!(speeds));
+    extras.insert("v_dc".into(), serde_json::json!(v));
+    let id = format!("{index:06}");
+    SampleRecord {
+        rgb: PathBuf::from(format!("rgb/{id}.png")),
+        depth: PathBuf::from(format!("depth/{id}.png")),
+        id,
+        depth_encoding: DepthEncoding::Png16,
+        depth_scale: 0.001,
+        intrinsics: Intrinsics { fx: f, fy: f, cx: cfg.width as f32 / 2.0, cy: cfg.height as f32 / 2.0 },
+        camera_height: scene.camera.eye.y,
+        target: TargetSize { w: tw, h: scene.target.shape.height(), l: tl },
+        roi: Roi { x, y, w, h },
+        labels: Labels {
+            any: outcome.any(v) as u8,
+            ao: Some(bit(CollisionType::AO)),
+            to: Some(bit(CollisionType::TO)),
+            oo: Some(bit(CollisionType::OO)),
+            od: Some(bit(CollisionType::OD)),
+        },
+        split: None,
+        extras,
+    }
+}
+
+/// Writes a sample's PNGs under `root`.
+pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result<(), SimError> {
+    let err = |p: &Path, e: String| SimError::Io { path: p.to_path_buf(), message: e };
+    let rgb_path = root.join(&s.record.rgb);
+    let depth_path = root.join(&s.record.depth);
+    for p in [&rgb_path, &depth_path] {
+        if let Some(dir) = p.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
+        }
+    }
+    image::RgbImage::from_raw(cfg.width, cfg.height, s.frame.rgb.clone())
+        .expect("frame size")
+        .save(&rgb_path)
+        .map_err(|e| err(&rgb_path, e.to_string()))?;
+    let depth = DepthFrame { width: cfg.width, height: cfg.height, data: s.frame.depth.clone() };
+    ponnet_data::decode::save_depth_png16(&depth_path, &depth, 0.001).map_err(|e| err(&depth_path, e.to_string()))
+}
+
+/// A generator failure (always an I/O problem naming the file).
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// Writing failed.
+    #[error("{path}: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+    /// Bad shard specification.
+    #[error("shard {0}: expected i/n with 0 ≤ i < n")]
+    Shard(String),
+}
+
+/// Counts and rates of a generated set.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Summary {
+    /// Samples written.
+    pub samples: usize,
+    /// DC samples.
+    pub dc: usize,
+    /// DC count per collision type.
+    pub per_type: BTreeMap<String, usize>,
+    /// (samples, DC) per destination kind.
+    pub per_destination: BTreeMap<String, (usize, usize)>,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+impl Summary {
+    /// Adds one sample.
+    pub fn add(&mut self, s: &SimSample) {
+        self.samples += 1;
+        let l = s.record.labels;
+        self.dc += l.any as usize;
+        for (name, v) in [("AO", l.ao), ("TO", l.to), ("OO", l.oo), ("OD", l.od)] {
+            *self.per_type.entry(name.into()).or_insert(0) += v.unwrap_or(0) as usize;
+        }
+        let e = self.per_destination.entry(s.scene.destination.name.into()).or_insert((0, 0));
+        e.0 += 1;
+        e.1 += l.any as usize;
+    }
+
+    /// A few human-readable lines.
+    pub fn report(&self) -> String {
+        let pct = |a: usize, b: usize| if b == 0 { 0.0 } else { 100.0 * a as f64 / b as f64 };
+        let mut s = format!(
+            "{} samples in {:.1} s ({:.1} samples/s); DC {} ({:.1} %)\n",
+            self.samples,
+            self.seconds,
+            self.samples as f64 / self.seconds.max(1e-9),
+            self.dc,
+            pct(self.dc, self.samples)
+        );
+        s += "per type:";
+        for (t, n) in &self.per_type {
+            s += &format!(" {t} {:.1} %", pct(*n, self.samples));
+        }
+        s += "\nper destination:";
+        for (d, (n, dc)) in &self.per_destination {
+            s += &format!(" {d} {:.0} % of {n};", pct(*dc, *n));
+        }
+        s
+    }
+}
+
+/// Parses `i/n`.
+pub fn parse_shard(s: &str) -> Result<(u64, u64), SimError> {
+    let (i, n) = s.split_once('/').ok_or_else(|| SimError::Shard(s.into()))?;
+    let (i, n): (u64, u64) = (i.trim().parse().map_err(|_| SimError::Shard(s.into()))?, n.trim().parse().map_err(|_| SimError::Shard(s.into()))?);
+    if n == 0 || i >= n {
+        return Err(SimError::Shard(s.into()));
+    }
+    Ok((i, n))
+}
+
+/// Generates samples `[i·N/n, (i+1)·N/n)` of an `N`-sample dataset into `out` (appending
+/// to its manifest), in parallel chunks; `progress` is called after each sample.
+pub fn generate(
+    out: &Path,
+    total: u64,
+    seed: u64,
+    shard: (u64, u64),
+    cfg: &SimConfig,
+    mut progress: impl FnMut(&SimSample),
+) -> Result<Summary, SimError> {
+    let start = Instant::now();
+    let info = DatasetInfo {
+        description: format!("ponnet-sim: {total} samples, seed {seed}, {}x{}, v_dc {} m/s", cfg.width, cfg.height, cfg.physics.v_dc),
+        ..DatasetInfo::default()
+    };
+    let mut writer = DatasetWriter::create(out, &info).map_err(|e| SimError::Io { path: out.into(), message: e.to_string() })?;
+    let (i, n) = shard;
+    let (lo, hi) = (i * total / n, (i + 1) * total / n);
+    let mut summary = Summary::default();
+    let indices: Vec<u64> = (lo..hi).collect();
+    let chunk = (rayon::current_num_threads() * 4).max(4);
+    for block in indices.chunks(chunk) {
+        let samples: Vec<SimSample> = block
+            .par_iter()
+            .map(|&idx| {
+                let s = make_sample(seed, idx, cfg);
+                write_sample_files(out, &s, cfg).map(|()| s)
+            })
+            .collect::<Result<_, _>>()?;
+        for s in &samples {
+            writer.push(&s.record).map_err(|e| SimError::Io { path: out.join("manifest.jsonl"), message: e.to_string() })?;
+            summary.add(s);
+            progress(s);
+        }
+    }
+    writer.finish().map_err(|e| SimError::Io { path: out.join("manifest.jsonl"), message: e.to_string() })?;
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}

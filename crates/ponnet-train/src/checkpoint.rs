@@ -1,0 +1,81 @@
+//! Training checkpoints: model + optimiser state + progress (epoch, best, history) +
+//! configuration in one file, written atomically (temporary file + rename).
+//!
+//! Layout: `PONNETCK` magic, then three length-prefixed (u64 LE) blocks: the JSON
+//! [`TrainState`], the model's Burn record, the optimiser's Burn record.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+use crate::metrics::EpochRecord;
+
+const MAGIC: &[u8; 8] = b"PONNETCK";
+
+/// Progress saved with a checkpoint. The data order of epoch `e` is a function of the seed
+/// and `e` only, so resuming after `epochs_done` replays exactly the same order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Checkpoint format version.
+    pub version: u32,
+    /// Completed epochs.
+    pub epochs_done: usize,
+    /// Best validation accuracy so far.
+    pub best_valid_accuracy: f64,
+    /// Epoch (1-based) of that accuracy.
+    pub best_epoch: usize,
+    /// Metrics of every completed epoch.
+    pub history: Vec<EpochRecord>,
+    /// The configuration of the run.
+    pub config: TrainConfig,
+}
+
+/// A checkpoint that cannot be read: the message says which file and what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("checkpoint {path}: {message}")]
+pub struct CheckpointFileError {
+    /// The file.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Writes a checkpoint atomically.
+pub fn write_checkpoint(path: &Path, state: &TrainState, model: &[u8], optim: &[u8]) -> Result<(), CheckpointFileError> {
+    let json = serde_json::to_vec(state).expect("state serialises");
+    let mut bytes = Vec::with_capacity(8 + 24 + json.len() + model.len() + optim.len());
+    bytes.extend_from_slice(MAGIC);
+    for block in [&json[..], model, optim] {
+        bytes.extend_from_slice(&(block.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(block);
+    }
+    ponnet_resnet::torch_io::write_atomic(path, |tmp| std::fs::write(tmp, &bytes).map_err(|e| e.to_string()))
+        .map_err(|message| CheckpointFileError { path: path.into(), message })
+}
+
+/// Reads a checkpoint: state, model record bytes, optimiser record bytes.
+pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), CheckpointFileError> {
+    let err = |message: String| CheckpointFileError { path: path.into(), message };
+    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    if bytes.len() < 8 || &bytes[..8] != MAGIC {
+        return Err(err("not a ponnet training checkpoint (bad magic)".into()));
+    }
+    let mut at = 8;
+    let mut blocks = Vec::new();
+    for name in ["state", "model", "optimiser"] {
+        let len = bytes.get(at..at + 8).ok_or_else(|| err(format!("truncated before the {name} block")))?;
+        let len = u64::from_le_bytes(len.try_into().expect("8 bytes")) as usize;
+        at += 8;
+        let block = bytes.get(at..at.saturating_add(len)).ok_or_else(|| err(format!("truncated {name} block ({len} bytes announced)")))?;
+        blocks.push(block.to_vec());
+        at += len;
+    }
+    if at != bytes.len() {
+        return Err(err(format!("{} trailing bytes", bytes.len() - at)));
+    }
+    let optim = blocks.pop().expect("3 blocks");
+    let model = blocks.pop().expect("3 blocks");
+    let state: TrainState = serde_json::from_slice(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
+    Ok((state, model, optim))
+}

@@ -1,0 +1,106 @@
+//! Evaluation of a model on a dataset: loss, accuracies, confusion matrices, and the
+//! per-sample predictions (for overlays and reports).
+
+use burn::data::dataset::Dataset;
+use burn::tensor::{Device, Int, Tensor};
+use ponnet_data::{DataError, PonNetBatch, PonNetSample};
+use ponnet_model::{COLLISION_TYPES, PonNet, PonNetOutput};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::metrics::{Confusion, SplitMetrics};
+
+/// One sample's prediction.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SamplePrediction {
+    /// Index in the dataset.
+    pub index: usize,
+    /// Sample id.
+    pub id: String,
+    /// True label (1 = DC).
+    pub truth: u8,
+    /// p(DC).
+    pub p_dc: f32,
+}
+
+fn host_i64(t: Tensor<1, Int>) -> Vec<i64> {
+    t.into_data().convert::<i64>().to_vec().expect("int data")
+}
+
+fn argmax(logits: &Tensor<2>) -> Vec<usize> {
+    host_i64(logits.clone().argmax(1).flatten(0, 1)).into_iter().map(|v| v as usize).collect()
+}
+
+/// Adds one batch's outputs to `m` (`loss` = the batch's mean `J_total`).
+pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch, loss: f64) {
+    let truth = host_i64(batch.targets.any.clone());
+    let b = truth.len();
+    m.loss = (m.loss * m.samples as f64 + loss * b as f64) / (m.samples + b as u64) as f64;
+    m.samples += b as u64;
+    let add = |c: &mut Confusion, pred: Vec<usize>| {
+        for (t, p) in truth.iter().zip(pred) {
+            c.add(*t as usize, p);
+        }
+    };
+    add(&mut m.perception, argmax(&out.logits_p));
+    if let Some(l) = &out.logits_r {
+        add(m.rgb.get_or_insert_with(Confusion::default), argmax(l));
+    }
+    if let Some(l) = &out.logits_d {
+        add(m.depth.get_or_insert_with(Confusion::default), argmax(l));
+    }
+    if let (Some(logits), Some(types)) = (&out.logits_types, &batch.targets.types) {
+        let [bb, t, k] = logits.dims();
+        let pred = argmax(&logits.clone().reshape([bb * t, k]));
+        let truth_t = host_i64(types.clone().reshape([bb * t]));
+        for (i, name) in COLLISION_TYPES.iter().enumerate() {
+            let c = m.types.entry((*name).to_string()).or_default();
+            for s in 0..bb {
+                c.add(truth_t[s * t + i] as usize, pred[s * t + i]);
+            }
+        }
+    }
+}
+
+/// Loads the samples `indices` in parallel and batches them on `device`.
+pub fn load_batch<D: Dataset<PonNetSample, DataError>>(
+    dataset: &D,
+    indices: &[usize],
+    device: &Device,
+) -> Result<PonNetBatch, DataError> {
+    use burn::data::dataloader::batcher::Batcher;
+    let samples: Vec<PonNetSample> = indices.par_iter().map(|&i| dataset.get(i)).collect::<Result<_, _>>()?;
+    Ok(ponnet_data::PonNetBatcher.batch(samples, device))
+}
+
+/// Evaluates `model` (in eval mode: call it with `model.valid()` or on a plain device) on
+/// every sample of `dataset`.
+pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
+    model: &PonNet,
+    dataset: &D,
+    batch_size: usize,
+    device: &Device,
+    mut on_batch: impl FnMut(usize),
+) -> Result<(SplitMetrics, Vec<SamplePrediction>), DataError> {
+    let mut m = SplitMetrics::default();
+    let mut preds = Vec::with_capacity(dataset.len());
+    let indices: Vec<usize> = (0..dataset.len()).collect();
+    for chunk in indices.chunks(batch_size.max(1)) {
+        let batch = load_batch(dataset, chunk, device)?;
+        let out = model.forward(batch.input.clone());
+        let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
+        accumulate(&mut m, &out, &batch, loss as f64);
+        let p: Vec<f32> = burn::tensor::activation::softmax(out.logits_p.clone(), 1)
+            .narrow(1, 1, 1)
+            .into_data()
+            .convert::<f32>()
+            .to_vec()
+            .expect("f32");
+        let truth = host_i64(batch.targets.any.clone());
+        for (k, &i) in chunk.iter().enumerate() {
+            preds.push(SamplePrediction { index: i, id: batch.ids[k].clone(), truth: truth[k] as u8, p_dc: p[k] });
+        }
+        on_batch(chunk.len());
+    }
+    Ok((m, preds))
+}

@@ -1,0 +1,20 @@
+//! Training and evaluation of PonNet.
+//!
+//! - [`TrainConfig`]: the paper's recipe by default.
+//! - [`train`]: the training loop with atomic checkpoints, `--resume` and the best-validation
+//!   model; [`evaluate()`]: metrics and confusion matrices.
+//! - [`report`]: curves, overlays, the test figure at the best epoch, a Markdown report.
+
+pub mod checkpoint;
+mod config;
+pub mod evaluate;
+pub mod metrics;
+pub mod plots;
+pub mod report;
+mod trainer;
+
+pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
+pub use config::TrainConfig;
+pub use evaluate::{SamplePrediction, evaluate};
+pub use metrics::{Confusion, EpochRecord, SplitMetrics};
+pub use trainer::{RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, bar, epoch_order, init_model, open_split, train};

@@ -1,0 +1,128 @@
+//! Loss and accuracy curves as PNG (drawn directly, with a built-in digit font for the
+//! tick labels, so no system font is needed), and attention overlays.
+
+use std::path::Path;
+
+use image::{Rgb, RgbImage};
+
+/// 3×5 glyphs for the tick labels.
+fn glyph(c: char) -> [u8; 5] {
+    match c {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        '.' => [0, 0, 0, 0, 2],
+        '-' => [0, 0, 7, 0, 0],
+        _ => [0; 5],
+    }
+}
+
+fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, color: Rgb<u8>) {
+    let scale = 2;
+    for (k, c) in s.chars().enumerate() {
+        let g = glyph(c);
+        for (row, bits) in g.iter().enumerate() {
+            for col in 0..3 {
+                if bits & (4 >> col) != 0 {
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            put(img, x + (k as i64 * 4 + col) * scale + dx, y + row as i64 * scale + dy, color);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+fn line(img: &mut RgbImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: Rgb<u8>, width: i64) {
+    let n = ((x1 - x0).abs().max((y1 - y0).abs()) as usize).max(1);
+    for i in 0..=n {
+        let t = i as f64 / n as f64;
+        let (x, y) = (x0 + (x1 - x0) * t, y0 + (y1 - y0) * t);
+        for d in -(width / 2)..=(width / 2) {
+            put(img, x as i64 + d, y as i64, c);
+            put(img, x as i64, y as i64 + d, c);
+        }
+    }
+}
+
+/// Series colours, in order: blue, orange, green, red, purple.
+pub const COLORS: [[u8; 3]; 5] = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189]];
+
+/// Draws `series` (y values per epoch 1..) into a PNG with axes, grid and numeric ticks.
+pub fn line_plot(path: &Path, series: &[&[f64]], y_range: Option<(f64, f64)>) -> Result<(), String> {
+    let (w, h) = (640u32, 400u32);
+    let (l, r, t, b) = (60.0, 20.0, 20.0, 40.0);
+    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
+    let n = series.iter().map(|s| s.len()).max().unwrap_or(0).max(2);
+    let all = series.iter().flat_map(|s| s.iter().copied()).filter(|v| v.is_finite());
+    let (mut lo, mut hi) = y_range.unwrap_or_else(|| all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v))));
+    if !(lo < hi) {
+        lo -= 0.5;
+        hi += 0.5;
+    }
+    let px = |i: f64| l + (w as f64 - l - r) * (i - 1.0) / (n as f64 - 1.0);
+    let py = |v: f64| t + (h as f64 - t - b) * (1.0 - (v - lo) / (hi - lo));
+    let grey = Rgb([220, 220, 220]);
+    let black = Rgb([0, 0, 0]);
+    for k in 0..=5 {
+        let v = lo + (hi - lo) * k as f64 / 5.0;
+        line(&mut img, (l, py(v)), (w as f64 - r, py(v)), grey, 1);
+        text(&mut img, 4, py(v) as i64 - 5, &format!("{v:.3}"), black);
+    }
+    let ticks = (n - 1).min(10);
+    for k in 0..=ticks {
+        let e = 1.0 + (n as f64 - 1.0) * k as f64 / ticks as f64;
+        line(&mut img, (px(e), t), (px(e), h as f64 - b), grey, 1);
+        text(&mut img, px(e) as i64 - 4, h as i64 - b as i64 + 8, &format!("{}", e.round() as i64), black);
+    }
+    line(&mut img, (l, t), (l, h as f64 - b), black, 1);
+    line(&mut img, (l, h as f64 - b), (w as f64 - r, h as f64 - b), black, 1);
+    for (s, c) in series.iter().zip(COLORS.iter().cycle()) {
+        let c = Rgb(*c);
+        for (i, pair) in s.windows(2).enumerate() {
+            line(&mut img, (px(i as f64 + 1.0), py(pair[0])), (px(i as f64 + 2.0), py(pair[1])), c, 3);
+        }
+        if s.len() == 1 {
+            line(&mut img, (px(1.0) - 3.0, py(s[0])), (px(1.0) + 3.0, py(s[0])), c, 5);
+        }
+    }
+    img.save(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Jet-like colour map of `v` in [0, 1].
+pub fn heat(v: f32) -> [f32; 3] {
+    let v = v.clamp(0.0, 1.0);
+    [(1.5 - (4.0 * v - 3.0).abs()).clamp(0.0, 1.0), (1.5 - (4.0 * v - 2.0).abs()).clamp(0.0, 1.0), (1.5 - (4.0 * v - 1.0).abs()).clamp(0.0, 1.0)]
+}
+
+/// An image `[3, S, S]` in [0, 1] as a PNG-ready RGB image, optionally blended 50 % with
+/// the heat map of `map` `[S, S]` in [0, 1] (the paper's attention overlays).
+pub fn overlay(image: &[f32], map: Option<&[f32]>, size: usize) -> RgbImage {
+    let plane = size * size;
+    RgbImage::from_fn(size as u32, size as u32, |x, y| {
+        let i = y as usize * size + x as usize;
+        let mut c = [image[i], image[plane + i], image[2 * plane + i]];
+        if let Some(m) = map {
+            let hcol = heat(m[i]);
+            for k in 0..3 {
+                c[k] = 0.5 * c[k] + 0.5 * hcol[k];
+            }
+        }
+        Rgb(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+    })
+}

@@ -1,0 +1,172 @@
+//! The run's artefacts after training: curves, test evaluation at the best-validation
+//! epoch (paper protocol), attention overlays and a Markdown report.
+
+use std::path::{Path, PathBuf};
+
+use burn::data::dataset::Dataset;
+use burn::tensor::Device;
+use ponnet_data::{DataError, PonNetSample};
+use ponnet_model::PonNet;
+use serde::Serialize;
+
+use crate::checkpoint::TrainState;
+use crate::evaluate::{SamplePrediction, evaluate, load_batch};
+use crate::metrics::SplitMetrics;
+use crate::plots::{line_plot, overlay};
+use crate::trainer::TrainError;
+
+/// Test figures of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct TestReport {
+    /// Epoch of the best validation accuracy (whose model is evaluated).
+    pub best_epoch: usize,
+    /// Validation accuracy at that epoch.
+    pub best_valid_accuracy: f64,
+    /// Test metrics.
+    pub test: SplitMetrics,
+    /// Accuracy of always answering the test set's majority class.
+    pub majority_rate: f64,
+}
+
+/// `RUN/plots/loss.png` (train blue, valid orange) and `accuracy.png` (train perception
+/// blue, valid perception orange, valid RGB branch green, valid depth branch red).
+pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, String> {
+    let dir = run.join("plots");
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let h = &state.history;
+    let get = |f: &dyn Fn(&crate::metrics::EpochRecord) -> f64| h.iter().map(f).collect::<Vec<f64>>();
+    let (tl, vl) = (get(&|r| r.train.loss), get(&|r| r.valid.loss));
+    let (ta, va) = (get(&|r| r.train.accuracy()), get(&|r| r.valid.accuracy()));
+    let vr = get(&|r| r.valid.rgb.map_or(f64::NAN, |c| c.accuracy()));
+    let vd = get(&|r| r.valid.depth.map_or(f64::NAN, |c| c.accuracy()));
+    let loss = dir.join("loss.png");
+    let acc = dir.join("accuracy.png");
+    line_plot(&loss, &[&tl, &vl], None)?;
+    line_plot(&acc, &[&ta, &va, &vr, &vd], Some((0.0, 1.0)))?;
+    Ok(vec![loss, acc])
+}
+
+/// Saves input, RGB-attention and depth-attention overlays for up to `per_case` true
+/// positives, false positives, true negatives and false negatives (the paper's Fig.
+/// "qualitative") under `out`. Returns `(case, id, files)`.
+pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
+    model: &PonNet,
+    dataset: &D,
+    preds: &[SamplePrediction],
+    threshold: f32,
+    per_case: usize,
+    out: &Path,
+    device: &Device,
+) -> Result<Vec<(String, String, Vec<PathBuf>)>, TrainError> {
+    std::fs::create_dir_all(out).map_err(|e| TrainError::Other(format!("{}: {e}", out.display())))?;
+    let case = |p: &SamplePrediction| match (p.truth == 1, p.p_dc >= threshold) {
+        (true, true) => "TP",
+        (false, true) => "FP",
+        (false, false) => "TN",
+        (true, false) => "FN",
+    };
+    let mut written = Vec::new();
+    for name in ["TP", "FP", "TN", "FN"] {
+        for p in preds.iter().filter(|p| case(p) == name).take(per_case) {
+            let sample = dataset.get(p.index)?;
+            let batch = load_batch(dataset, &[p.index], device)?;
+            let pred = model.predict(batch.input);
+            let size = sample.frame.size;
+            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().to_vec::<f32>().expect("f32"));
+            let (ar, ad) = (map(pred.att_r), map(pred.att_d));
+            let stem = format!("{name}-{}", p.id);
+            let mut files = Vec::new();
+            for (suffix, img, m) in [
+                ("rgb", &sample.frame.rgb, None),
+                ("depth", &sample.frame.normals, None),
+                ("rgb-attention", &sample.frame.rgb, ar.as_deref()),
+                ("depth-attention", &sample.frame.normals, ad.as_deref()),
+            ] {
+                if suffix.ends_with("attention") && m.is_none() {
+                    continue;
+                }
+                let path = out.join(format!("{stem}-{suffix}.png"));
+                overlay(img, m, size).save(&path).map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
+                files.push(path);
+            }
+            written.push((name.to_string(), p.id.clone(), files));
+        }
+    }
+    Ok(written)
+}
+
+/// Evaluates the best-validation model of a run on `test` (paper protocol).
+pub fn test_best<D: Dataset<PonNetSample, DataError>>(
+    run: &Path,
+    state: &TrainState,
+    test: &D,
+    device: &Device,
+) -> Result<(TestReport, PonNet, Vec<SamplePrediction>), TrainError> {
+    let best = PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)
+        .map_err(|e| TrainError::Other(e.to_string()))?;
+    let (m, preds) = evaluate(&best, test, state.config.batch_size, device, |_| {})?;
+    let report = TestReport { best_epoch: state.best_epoch, best_valid_accuracy: state.best_valid_accuracy, majority_rate: m.majority_rate(), test: m };
+    Ok((report, best, preds))
+}
+
+/// The Markdown report of a run.
+pub fn markdown(state: &TrainState, test: &TestReport, extra: &str) -> String {
+    let c = &state.config;
+    let t = &test.test;
+    let mut s = format!(
+        "# PonNet run report\n\nModel: backbone {:?}, attention {:?}, fusion {:?}, input {}², heads {:?}. \
+         Adam lr {} β=({}, {}), batch {}, {} epochs, seed {}.\n\n",
+        c.model.backbone, c.model.attention, c.model.fusion, c.model.input_size, c.model.heads, c.learning_rate, c.beta_1, c.beta_2,
+        c.batch_size, c.epochs, c.seed
+    );
+    s += &format!(
+        "## Test (model of the best validation epoch: {} of {}, valid accuracy {:.3})\n\n\
+         | | value |\n|---|---:|\n| test samples | {} |\n| test accuracy (perception) | **{:.3}** |\n| majority-class rate | {:.3} |\n| test loss | {:.4} |\n",
+        test.best_epoch, state.epochs_done, test.best_valid_accuracy, t.samples, t.accuracy(), test.majority_rate, t.loss
+    );
+    if let Some(r) = t.rgb {
+        s += &format!("| RGB branch accuracy | {:.3} |\n", r.accuracy());
+    }
+    if let Some(d) = t.depth {
+        s += &format!("| depth branch accuracy | {:.3} |\n", d.accuracy());
+    }
+    for (name, cm) in &t.types {
+        s += &format!("| {name} head accuracy | {:.3} |\n", cm.accuracy());
+    }
+    s += "\n### Confusion matrices (test)\n\n";
+    s += &t.perception.markdown("perception");
+    if let Some(r) = t.rgb {
+        s += "\n";
+        s += &r.markdown("RGB branch");
+    }
+    if let Some(d) = t.depth {
+        s += "\n";
+        s += &d.markdown("depth branch");
+    }
+    s += "\n## Curves\n\n![loss](plots/loss.png)\n\nLoss per epoch: train (blue), valid (orange).\n\n\
+          ![accuracy](plots/accuracy.png)\n\nAccuracy per epoch: train perception (blue), valid perception (orange), \
+          valid RGB branch (green), valid depth branch (red).\n\n## Epochs\n\n| epoch | train loss | train acc | valid loss | valid acc | s |\n|---:|---:|---:|---:|---:|---:|\n";
+    for r in &state.history {
+        s += &format!("| {} | {:.4} | {:.3} | {:.4} | {:.3} | {:.1} |\n", r.epoch, r.train.loss, r.train.accuracy(), r.valid.loss, r.valid.accuracy(), r.seconds);
+    }
+    s += extra;
+    s
+}
+
+/// Curves, test evaluation at the best epoch, overlays and `report.md` of a finished run.
+pub fn finish(data: &Path, out: &Path, state: &TrainState, device: &Device) -> Result<TestReport, String> {
+    write_curves(out, state)?;
+    let test = crate::open_split(data, ponnet_data::Split::Test, state.config.model.input_size, None, false).map_err(|e| e.to_string())?;
+    let (rep, best, preds) = test_best(out, state, &test, device).map_err(|e| e.to_string())?;
+    let overlays = write_overlays(&best, &test, &preds, state.config.model.threshold as f32, 2, &out.join("overlays"), device)
+        .map_err(|e| e.to_string())?;
+    let mut extra = String::from("\n## Attention overlays (test)\n\n");
+    for (case, id, files) in &overlays {
+        let imgs: Vec<String> = files.iter().filter_map(|f| f.file_name()).map(|f| format!("![](overlays/{})", f.to_string_lossy())).collect();
+        extra += &format!("{case} {id}: {}\n\n", imgs.join(" "));
+    }
+    std::fs::write(out.join("report.md"), markdown(state, &rep, &extra)).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(out.join("test.json"), serde_json::to_string_pretty(&rep).expect("serialises")).map_err(|e| e.to_string())?;
+    Ok(rep)
+}
+

@@ -1,0 +1,297 @@
+//! The training loop: a custom loop rather than burn-train's `Learner`, because resuming
+//! must replay the exact data order and restore the optimiser, BatchNorm running statistics
+//! and best-model bookkeeping from one atomic file, and because the paper's protocol (test
+//! figure at the epoch of best validation accuracy) is a few lines here.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::sync_channel;
+use std::time::Instant;
+
+use burn::data::dataloader::batcher::Batcher;
+use burn::data::dataset::Dataset;
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device};
+use ponnet_data::{CachedDataset, DataError, PonNetBatcher, PonNetDataset, PonNetSample, Split, SplitMix64, build_cache, shuffle};
+use ponnet_model::PonNet;
+use ponnet_resnet::TorchvisionLoad;
+
+use crate::checkpoint::{CheckpointFileError, TrainState, read_checkpoint, write_checkpoint};
+use crate::config::TrainConfig;
+use crate::evaluate::{accumulate, evaluate};
+use rayon::prelude::*;
+use crate::metrics::{EpochRecord, SplitMetrics};
+
+/// Seed of the train/valid/test split of a manifest without one; fixed, so that trials
+/// with different training seeds share one test set.
+pub const SPLIT_SEED: u64 = 0;
+
+/// A training failure; each names the file or the step.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// Bad data.
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// Unreadable checkpoint.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointFileError),
+    /// Weights that do not fit.
+    #[error(transparent)]
+    Weights(#[from] ponnet_resnet::WeightsError),
+    /// Anything else, with context.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Files of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunPaths {
+    /// The run folder.
+    pub root: PathBuf,
+}
+
+impl RunPaths {
+    /// `RUN/config.json`.
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.json")
+    }
+    /// `RUN/metrics.jsonl`, one [`EpochRecord`] per line.
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+    /// `RUN/checkpoint.ponnet`, the last epoch (model + optimiser + progress).
+    pub fn checkpoint(&self) -> PathBuf {
+        self.root.join("checkpoint.ponnet")
+    }
+    /// `RUN/best.safetensors`, the best-validation model in the reference layout.
+    pub fn best(&self) -> PathBuf {
+        self.root.join("best.safetensors")
+    }
+    /// `RUN/cache/`.
+    pub fn cache(&self) -> PathBuf {
+        self.root.join("cache")
+    }
+}
+
+/// Run-time options that are not part of the configuration.
+#[derive(Debug, Clone, Default)]
+pub struct TrainOptions {
+    /// Continue from `RUN/checkpoint.ponnet` if it exists.
+    pub resume: bool,
+    /// Stop after this many optimiser steps (simulates a kill; nothing of the unfinished
+    /// epoch is saved).
+    pub max_steps: Option<usize>,
+    /// A torchvision ResNet checkpoint for the backbone (ImageNet initialisation).
+    pub backbone_weights: Option<PathBuf>,
+    /// Show progress bars.
+    pub progress: bool,
+}
+
+/// How a [`train`] call ended.
+#[derive(Debug, Clone)]
+pub struct TrainOutcome {
+    /// The progress at the end.
+    pub state: TrainState,
+    /// Whether every epoch ran (false after `max_steps`).
+    pub finished: bool,
+}
+
+/// A dataset from the cache when enabled, else decoded from files.
+pub enum SplitData {
+    /// Decoded on demand.
+    Files(PonNetDataset),
+    /// Memory-mapped cache.
+    Cached(CachedDataset),
+}
+
+impl Dataset<PonNetSample, DataError> for SplitData {
+    fn get(&self, index: usize) -> Result<PonNetSample, DataError> {
+        match self {
+            Self::Files(d) => d.get(index),
+            Self::Cached(d) => d.get(index),
+        }
+    }
+    fn len(&self) -> usize {
+        match self {
+            Self::Files(d) => d.len(),
+            Self::Cached(d) => d.len(),
+        }
+    }
+}
+
+/// Opens split `split` of `data` at `size`, building (or reusing) the cache under
+/// `cache_dir` when given.
+pub fn open_split(data: &Path, split: Split, size: usize, cache_dir: Option<&Path>, progress: bool) -> Result<SplitData, TrainError> {
+    let files = PonNetDataset::open(data, split, size, SPLIT_SEED)?;
+    let Some(dir) = cache_dir else { return Ok(SplitData::Files(files)) };
+    std::fs::create_dir_all(dir).map_err(|e| TrainError::Other(format!("cannot create {}: {e}", dir.display())))?;
+    let path = dir.join(format!("{split}-{size}.cache"));
+    if let Ok(c) = CachedDataset::open(&path) {
+        if c.len() == files.len() && c.size() == size {
+            return Ok(SplitData::Cached(c));
+        }
+    }
+    let bar = bar(progress, files.len() as u64, &format!("cache {split}"));
+    build_cache(&files, size, &path, 64, |n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    Ok(SplitData::Cached(CachedDataset::open(&path)?))
+}
+
+/// A progress bar with ETA (hidden when `show` is false).
+pub fn bar(show: bool, len: u64, what: &str) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = indicatif::ProgressBar::new(len);
+    b.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>14} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}").expect("valid template"),
+    );
+    b.set_prefix(what.to_string());
+    b
+}
+
+/// The sample order of epoch `epoch` (1-based): a function of the seed and the epoch only.
+pub fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..n).collect();
+    shuffle(&mut order, seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    order
+}
+
+fn flip_coin(seed: u64, epoch: usize, index: usize) -> bool {
+    SplitMix64(seed ^ 0xF11F ^ ((epoch as u64) << 32) ^ index as u64).next_u64() & 1 == 1
+}
+
+/// Builds the model of `cfg` on `device`: seeded random initialisation, plus the backbone
+/// from a torchvision checkpoint when given.
+pub fn init_model(cfg: &TrainConfig, device: &Device, backbone: Option<&Path>) -> Result<PonNet, TrainError> {
+    device.seed(cfg.seed);
+    let mut model = cfg.model.init(device);
+    if let Some(path) = backbone {
+        let how = TorchvisionLoad::backbone().with_conv1_from_rgb();
+        model.backbone = model.backbone.load_torchvision(path, &how)?;
+        if let Some(b) = model.backbone_depth.take() {
+            model.backbone_depth = Some(b.load_torchvision(path, &how)?);
+        }
+    }
+    Ok(model)
+}
+
+fn record_bytes(model: &PonNet) -> Result<Vec<u8>, TrainError> {
+    Ok(model.clone().into_record().into_bytes().map_err(|e| TrainError::Other(format!("cannot serialise the model: {e:?}")))?.to_vec())
+}
+
+/// Trains on `data` into the run folder `run` (see [`RunPaths`]) on `device` (a CPU or GPU
+/// device; autodiff is added here).
+pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: &TrainOptions) -> Result<TrainOutcome, TrainError> {
+    let paths = RunPaths { root: run.to_path_buf() };
+    std::fs::create_dir_all(run).map_err(|e| TrainError::Other(format!("cannot create run folder {}: {e}", run.display())))?;
+    let ad = device.clone().autodiff();
+    let size = cfg.model.input_size;
+    let cache = cfg.cache.then(|| paths.cache());
+    let train_set = open_split(data, Split::Train, size, cache.as_deref(), opts.progress)?;
+    let valid_set = open_split(data, Split::Valid, size, cache.as_deref(), opts.progress)?;
+    if train_set.len() == 0 || valid_set.len() == 0 {
+        return Err(TrainError::Other(format!("{}: the train and valid splits must not be empty", data.display())));
+    }
+
+    let adam = AdamConfig::new().with_beta_1(cfg.beta_1).with_beta_2(cfg.beta_2);
+    let (mut model, mut optim, mut state) = if opts.resume && paths.checkpoint().is_file() {
+        let (mut state, model_bytes, optim_bytes) = read_checkpoint(&paths.checkpoint())?;
+        if TrainConfig { epochs: cfg.epochs, ..state.config.clone() } != *cfg {
+            return Err(TrainError::Other(format!(
+                "{}: the checkpoint was made with another configuration; resume with the same options",
+                paths.checkpoint().display()
+            )));
+        }
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes))
+            .map_err(|e| TrainError::Checkpoint(CheckpointFileError { path: paths.checkpoint(), message: format!("model record: {e:?}") }))?;
+        let model = state.config.model.init(&ad).try_load_record(record)
+            .map_err(|e| TrainError::Checkpoint(CheckpointFileError { path: paths.checkpoint(), message: format!("model record: {e:?}") }))?;
+        let optim = adam.init().from_bytes(Bytes::from_bytes_vec(optim_bytes))
+            .map_err(|e| TrainError::Checkpoint(CheckpointFileError { path: paths.checkpoint(), message: format!("optimiser record: {e:?}") }))?;
+        state.config.epochs = cfg.epochs; // a resumed run may be extended
+        (model, optim, state)
+    } else {
+        let model = init_model(cfg, &ad, opts.backbone_weights.as_deref())?;
+        let state = TrainState { version: 1, epochs_done: 0, best_valid_accuracy: -1.0, best_epoch: 0, history: vec![], config: cfg.clone() };
+        (model, adam.init(), state)
+    };
+    std::fs::write(paths.config(), serde_json::to_string_pretty(cfg).expect("config serialises"))
+        .map_err(|e| TrainError::Other(format!("cannot write {}: {e}", paths.config().display())))?;
+
+    let mut steps = 0usize;
+    let n = train_set.len();
+    let batches_per_epoch = n.div_ceil(cfg.batch_size);
+    for epoch in state.epochs_done + 1..=cfg.epochs {
+        let start = Instant::now();
+        let order = epoch_order(n, cfg.seed, epoch);
+        let bar = bar(opts.progress, batches_per_epoch as u64, &format!("epoch {epoch}/{}", cfg.epochs));
+        let mut train_m = SplitMetrics::default();
+        let interrupted = std::thread::scope(|scope| -> Result<bool, TrainError> {
+            // A loader thread decodes the next batches while this one trains.
+            let (tx, rx) = sync_channel(2);
+            let (train_set, order, ad) = (&train_set, &order, &ad);
+            scope.spawn(move || {
+                for chunk in order.chunks(cfg.batch_size) {
+                    let batch = chunk
+                        .par_iter()
+                        .map(|&i| {
+                            let s = train_set.get(i)?;
+                            Ok(if cfg.flip && flip_coin(cfg.seed, epoch, i) { PonNetSample { frame: s.frame.flipped(), ..s } } else { s })
+                        })
+                        .collect::<Result<Vec<PonNetSample>, DataError>>()
+                        .map(|samples| PonNetBatcher.batch(samples, ad));
+                    if tx.send(batch).is_err() {
+                        return;
+                    }
+                }
+            });
+            for batch in rx {
+                let batch = batch?;
+                let out = model.forward(batch.input.clone());
+                let loss = model.loss(&out, &batch.targets);
+                let value: f32 = loss.total.clone().into_scalar();
+                if !value.is_finite() {
+                    return Err(TrainError::Other(format!("epoch {epoch}: the loss became {value}")));
+                }
+                accumulate(&mut train_m, &out, &batch, value as f64);
+                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                model = optim.step(cfg.learning_rate, model, grads);
+                steps += 1;
+                bar.inc(1);
+                bar.set_message(format!("loss {:.3} acc {:.3}", train_m.loss, train_m.accuracy()));
+                if opts.max_steps.is_some_and(|m| steps >= m) {
+                    return Ok(true);
+                }
+            }
+            Ok(false)
+        })?;
+        bar.finish_and_clear();
+        if interrupted {
+            return Ok(TrainOutcome { state, finished: false });
+        }
+        let eval_model = model.valid();
+        let (valid_m, _) = evaluate(&eval_model, &valid_set, cfg.batch_size, device, |_| {})?;
+        let record = EpochRecord { epoch, train: train_m, valid: valid_m, seconds: start.elapsed().as_secs_f64() };
+        if opts.progress {
+            eprintln!(
+                "epoch {epoch}: train loss {:.4} acc {:.3} | valid loss {:.4} acc {:.3} | {:.1} s",
+                record.train.loss, record.train.accuracy(), record.valid.loss, record.valid.accuracy(), record.seconds
+            );
+        }
+        if record.valid.accuracy() > state.best_valid_accuracy {
+            state.best_valid_accuracy = record.valid.accuracy();
+            state.best_epoch = epoch;
+            eval_model.save_reference(&paths.best())?;
+        }
+        state.history.push(record);
+        state.epochs_done = epoch;
+        let optim_bytes = optim.into_bytes().map_err(|e| TrainError::Other(format!("cannot serialise the optimiser: {e:?}")))?.to_vec();
+        write_checkpoint(&paths.checkpoint(), &state, &record_bytes(&model)?, &optim_bytes)?;
+        let lines: String = state.history.iter().map(|r| serde_json::to_string(r).expect("serialises") + "\n").collect();
+        ponnet_resnet::torch_io::write_atomic(&paths.metrics(), |tmp| std::fs::write(tmp, &lines).map_err(|e| e.to_string()))
+            .map_err(|e| TrainError::Other(format!("{}: {e}", paths.metrics().display())))?;
+    }
+    Ok(TrainOutcome { state, finished: true })
+}

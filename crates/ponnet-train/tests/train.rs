@@ -1,0 +1,92 @@
+//! Training end to end on a tiny simulated dataset: artefacts, kill-and-resume with the
+//! same data order, determinism, and clear checkpoint errors.
+
+use std::path::Path;
+
+use burn::tensor::Device;
+use ponnet_model::PonNetConfig;
+use ponnet_train::*;
+
+fn tiny_dataset(dir: &Path) {
+    let cfg = ponnet_sim::SimConfig { width: 96, height: 72, ..Default::default() };
+    ponnet_sim::generate(dir, 48, 21, (0, 1), &cfg, |_| {}).unwrap();
+}
+
+fn tiny_config() -> TrainConfig {
+    TrainConfig {
+        model: PonNetConfig::preset("tiny").unwrap(),
+        epochs: 2,
+        batch_size: 8,
+        learning_rate: 1e-3,
+        beta_1: 0.9,
+        beta_2: 0.999,
+        seed: 3,
+        flip: true,
+        cache: true,
+    }
+}
+
+#[test]
+fn training_resume_and_determinism() {
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let device = Device::flex();
+    let cfg = tiny_config();
+    let opts = TrainOptions::default();
+
+    // An uninterrupted run: every artefact, loss going down.
+    let a = tempfile::tempdir().unwrap();
+    let full = train(data.path(), a.path(), &cfg, &device, &opts).unwrap();
+    assert!(full.finished);
+    let h = &full.state.history;
+    assert_eq!(h.len(), 2);
+    assert_eq!(h[0].train.samples, 40);
+    assert!(h[1].train.loss < h[0].train.loss, "train loss {} → {}", h[0].train.loss, h[1].train.loss);
+    let paths = RunPaths { root: a.path().to_path_buf() };
+    for f in [paths.config(), paths.metrics(), paths.checkpoint(), paths.best()] {
+        assert!(f.is_file(), "{} missing", f.display());
+    }
+    let lines = std::fs::read_to_string(paths.metrics()).unwrap();
+    assert_eq!(lines.lines().count(), 2);
+    let curves = report::write_curves(a.path(), &full.state).unwrap();
+    assert!(curves.iter().all(|p| p.is_file()));
+
+    // Same seed, second run: identical metrics.
+    let b = tempfile::tempdir().unwrap();
+    let again = train(data.path(), b.path(), &cfg, &device, &opts).unwrap();
+    assert_eq!(again.state.history.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
+               h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(), "same seed, different metrics");
+
+    // Killed in epoch 2 (after 5 + 2 steps), then resumed: the same history.
+    let c = tempfile::tempdir().unwrap();
+    let killed = train(data.path(), c.path(), &cfg, &device, &TrainOptions { max_steps: Some(7), ..Default::default() }).unwrap();
+    assert!(!killed.finished);
+    assert_eq!(read_checkpoint(&RunPaths { root: c.path().to_path_buf() }.checkpoint()).unwrap().0.epochs_done, 1);
+    let resumed = train(data.path(), c.path(), &cfg, &device, &TrainOptions { resume: true, ..Default::default() }).unwrap();
+    assert!(resumed.finished);
+    assert_eq!(resumed.state.history.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
+               h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(), "resume changed the run");
+
+    // Test evaluation at the best epoch; the confusion matrix counts every test sample.
+    let test = open_split(data.path(), ponnet_data::Split::Test, 32, None, false).unwrap();
+    let (rep, _, preds) = report::test_best(a.path(), &full.state, &test, &device).unwrap();
+    assert_eq!(rep.test.perception.total(), 4);
+    assert_eq!(preds.len(), 4);
+    assert!(report::markdown(&full.state, &rep, "").contains("Confusion matrices"));
+
+    // A corrupt checkpoint is a clear error naming the file.
+    let ck = paths.checkpoint();
+    let bytes = std::fs::read(&ck).unwrap();
+    std::fs::write(&ck, &bytes[..bytes.len() / 2]).unwrap();
+    let err = train(data.path(), a.path(), &TrainConfig { epochs: 3, ..cfg.clone() }, &device, &TrainOptions { resume: true, ..Default::default() }).unwrap_err();
+    assert!(err.to_string().contains("checkpoint.ponnet") && err.to_string().contains("truncated"), "{err}");
+}
+
+#[test]
+fn the_epoch_order_depends_only_on_seed_and_epoch() {
+    assert_eq!(epoch_order(50, 1, 3), epoch_order(50, 1, 3));
+    assert_ne!(epoch_order(50, 1, 3), epoch_order(50, 1, 4));
+    let mut o = epoch_order(50, 1, 3);
+    o.sort();
+    assert_eq!(o, (0..50).collect::<Vec<_>>());
+}

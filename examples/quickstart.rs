@@ -1,0 +1,66 @@
+//! The main job, the README's first command: `cargo run --release --example quickstart`.
+//!
+//! 1. Simulates a small BILA-12K-like dataset (the embedded default: no download).
+//! 2. Trains the `small` PonNet preset (64² input) on the CPU for a few minutes.
+//! 3. Evaluates the best-validation model on the test split (paper protocol), writes
+//!    curves, attention overlays and a Markdown report.
+//!
+//! Environment knobs: `PONNET_QUICKSTART_OUT` (default `quickstart-out`),
+//! `PONNET_QUICKSTART_SAMPLES` (default 960), `PONNET_QUICKSTART_EPOCHS` (default 6).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use ponnet::Device;
+use ponnet::PonNetConfig;
+use ponnet::sim::{SimConfig, generate};
+use ponnet::train::{TrainConfig, TrainOptions, report, train};
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let t0 = Instant::now();
+    let out = PathBuf::from(std::env::var("PONNET_QUICKSTART_OUT").unwrap_or_else(|_| "quickstart-out".into()));
+    let samples: u64 = env_or("PONNET_QUICKSTART_SAMPLES", 960);
+    let epochs: usize = env_or("PONNET_QUICKSTART_EPOCHS", 6);
+    let data = out.join("data");
+    let run = out.join("run");
+
+    if data.join("manifest.jsonl").is_file() {
+        println!("[1/3] reusing the simulated dataset in {}", data.display());
+    } else {
+        println!("[1/3] simulating {samples} placing scenes at 640x480 into {} …", data.display());
+        let bar = ponnet::train::bar(true, samples, "simulate");
+        let summary = generate(&data, samples, 2026, (0, 1), &SimConfig::default(), |_| bar.inc(1))?;
+        bar.finish_and_clear();
+        println!("{}", summary.report());
+    }
+
+    println!("[2/3] training the `small` preset (64x64) for {epochs} epochs on Flex …");
+    let mut cfg = TrainConfig::paper(PonNetConfig::preset("small").expect("preset"));
+    cfg.epochs = epochs;
+    cfg.batch_size = 16;
+    // The paper's β1 = 0.99, β2 = 0.9 suit 150 epochs from ImageNet weights; a few epochs
+    // from random weights need Adam's usual betas.
+    cfg.beta_1 = 0.9;
+    cfg.beta_2 = 0.999;
+    cfg.learning_rate = 1e-3;
+    let device = Device::flex();
+    let outcome = train(&data, &run, &cfg, &device, &TrainOptions { progress: true, resume: true, ..Default::default() })?;
+
+    println!("[3/3] evaluating the best-validation model on the test split …");
+    let rep = report::finish(&data, &run, &outcome.state, &device)?;
+    println!();
+    println!(
+        "test accuracy {:.3} on {} samples (majority class {:.3}); best epoch {} (valid {:.3})",
+        rep.test.accuracy(), rep.test.samples, rep.majority_rate, rep.best_epoch, rep.best_valid_accuracy
+    );
+    println!("report:      {}", run.join("report.md").display());
+    println!("curves:      {}", run.join("plots").display());
+    println!("overlays:    {}", run.join("overlays").display());
+    println!("checkpoint:  {}", run.join("best.safetensors").display());
+    println!("wall time:   {:.1} min", t0.elapsed().as_secs_f64() / 60.0);
+    Ok(())
+}

@@ -1,0 +1,43 @@
+//! # ponnet
+//!
+//! PonNet in pure Rust on [Burn](https://burn.dev): before a domestic service robot places an
+//! object, predict how likely the placing motion is to cause a damaging collision, and show
+//! where the risk is (attention maps over the RGB and depth images).
+//!
+//! This facade re-exports the member crates:
+//! - [`resnet`]: ResNet-18/50 in torchvision's layout, with torchvision weight I/O;
+//! - [`attention`]: the ABN attention branch and self-attention fusion;
+//! - [`model`]: PonNet, its configuration and presets, loss, prediction and checkpoints;
+//! - [`data`]: dataset format, RGB-D preprocessing, batching, cache and validation;
+//! - `sim` (feature `sim`): the physics simulator that makes BILA-12K-like datasets;
+//! - `train` (feature `train`): training, evaluation, checkpoints, reports.
+//!
+//! The most used types are at the top level:
+//!
+//! ```
+//! use ponnet::{Device, PonNetConfig, PonNetInput, Tensor};
+//!
+//! let device = Device::flex();
+//! let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+//! let out = model.predict(PonNetInput {
+//!     x_r: Tensor::zeros([2, 3, 32, 32], &device),
+//!     x_d: Tensor::zeros([2, 3, 32, 32], &device),
+//!     x_h: Tensor::zeros([2, 4], &device),
+//! });
+//! assert_eq!(out.p_dc.dims(), [2]);
+//! ```
+
+pub use ponnet_attention as attention;
+pub use ponnet_data as data;
+pub use ponnet_model as model;
+pub use ponnet_resnet as resnet;
+#[cfg(feature = "sim")]
+pub use ponnet_sim as sim;
+#[cfg(feature = "train")]
+pub use ponnet_train as train;
+
+pub use burn::tensor::{Device, Tensor};
+pub use ponnet_model::{
+    PonNet, PonNetConfig, PonNetInput, PonNetLoss, PonNetOutput, PonNetTargets, Prediction,
+};
+pub use ponnet_resnet::{ResNet, ResNetConfig, WeightsError};

@@ -1,0 +1,144 @@
+//! PonNet against the independent PyTorch reference: eval outputs (`ponnet_io`) and one
+//! train-mode forward + backward (`ponnet_train_io`: loss, gradients, running statistics).
+
+mod common;
+
+use burn::tensor::{Device, Tensor};
+use common::{Fixture, assert_close, cpu_devices, fixture_path, grads_by_torch_name, values};
+use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, reference_key_map};
+use ponnet_resnet::LoadOptions;
+
+fn reference_model(device: &Device) -> PonNet {
+    PonNet::from_checkpoint(&fixture_path("ponnet.safetensors"), Some(&PonNetConfig::new()), device)
+        .expect("reference checkpoint loads strictly")
+}
+
+fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
+    (
+        PonNetInput { x_r: io.tensor("x_r", device), x_d: io.tensor("x_d", device), x_h: io.tensor("x_h", device) },
+        PonNetTargets { any: io.int("y", device), types: None },
+    )
+}
+
+#[test]
+fn eval_outputs_match_the_reference_on_every_cpu_device() {
+    let io = Fixture::open("ponnet_io.safetensors");
+    for (name, device) in cpu_devices() {
+        let model = reference_model(&device);
+        let (x, y) = input(&io, &device);
+        let out = model.forward(x);
+        let loss = model.loss(&out, &y);
+        let check = |label: &str, got: Option<Vec<f32>>| {
+            let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
+            assert_close(&format!("{name} {label}"), &got, &io.f32(label).1, 1e-3, 1e-3);
+        };
+        check("logits_p", Some(values(out.logits_p.clone())));
+        check("logits_r", out.logits_r.clone().map(values));
+        check("logits_d", out.logits_d.clone().map(values));
+        check("att_r", out.att_r.clone().map(values));
+        check("att_d", out.att_d.clone().map(values));
+        check("alpha", out.alpha.clone().map(values));
+        check("loss_total", Some(values(loss.total)));
+    }
+}
+
+#[test]
+fn train_step_matches_the_reference_loss_gradients_and_running_stats() {
+    let io = Fixture::open("ponnet_train_io.safetensors");
+    for (name, device) in cpu_devices() {
+        let device = device.autodiff();
+        let model = reference_model(&device);
+        let (x, y) = input(&io, &device);
+        let out = model.forward(x);
+        let loss = model.loss(&out, &y);
+        assert_close(&format!("{name} train loss_total"), &values(loss.total.clone()), &io.f32("loss_total").1, 1e-3, 1e-3);
+        let grads = loss.total.backward();
+        let map = reference_key_map(model.config());
+        let got = grads_by_torch_name(&model, &grads, &map);
+        let mut checked = 0;
+        for key in io.keys() {
+            if let Some(param) = key.strip_prefix("grad.") {
+                let (shape, g) = got.get(param).unwrap_or_else(|| panic!("no gradient for {param}"));
+                assert_eq!(shape, &io.f32(&key).0, "{param} shape");
+                // Fixture README: rtol 1e-2 is acceptable for gradients through batch-stat BN.
+                assert_close(&format!("{name} {key}"), g, &io.f32(&key).1, 1e-2, 1e-3);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 10, "every stored gradient compared");
+        // Running statistics after the forward, read back through the checkpoint writer.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("after.safetensors");
+        model.valid().save_reference(&path).unwrap(); // valid() syncs the running states
+        let after = Fixture::open_path(&path);
+        let mut checked = 0;
+        for key in io.keys() {
+            if let Some(buffer) = key.strip_prefix("after.") {
+                assert_close(&format!("{name} {key}"), &after.f32(buffer).1, &io.f32(&key).1, 1e-3, 1e-3);
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 5, "every stored buffer compared");
+    }
+}
+
+#[test]
+fn parity_fails_when_a_layer_is_wrong() {
+    // Break one BatchNorm (its running mean) and the eval output must leave the tolerance.
+    let io = Fixture::open("ponnet_io.safetensors");
+    let device = Device::flex();
+    let mut model = reference_model(&device);
+    let bn = &mut model.att_rgb.as_mut().unwrap().bn_att;
+    let shifted = bn.running_mean.value().add_scalar(0.5);
+    bn.running_mean = burn::module::RunningState::new(shifted);
+    let (x, _) = input(&io, &device);
+    let got = values(model.forward(x).logits_r.unwrap());
+    let want = io.f32("logits_r").1;
+    let max_diff = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(0f32, f32::max);
+    assert!(max_diff > 1e-2, "a broken BN went unnoticed (max diff {max_diff})");
+}
+
+#[test]
+fn reference_checkpoint_round_trip_and_key_errors() {
+    let device = Device::flex();
+    let model = reference_model(&device);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ponnet.safetensors");
+    model.save_reference(&path).unwrap();
+    // Same key set as the reference file, config read back from the metadata.
+    assert_eq!(Fixture::open_path(&path).keys(), Fixture::open("ponnet.safetensors").keys());
+    let back = PonNet::from_checkpoint(&path, None, &device).unwrap();
+    let io = Fixture::open("ponnet_io.safetensors");
+    let (x, _) = input(&io, &device);
+    let (a, b) = (model.forward(x.clone()), back.forward(x));
+    assert_eq!(values(a.logits_p), values(b.logits_p));
+    assert_eq!(values(a.att_d.unwrap()), values(b.att_d.unwrap()));
+
+    // One key removed, one tensor mis-shaped: each error names its key.
+    let bytes = std::fs::read(&path).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let write = |skip: &str, reshape: &str| {
+        let tensors: Vec<_> = st
+            .tensors()
+            .into_iter()
+            .filter(|(k, _)| k != skip)
+            .map(|(k, v)| {
+                let mut shape = v.shape().to_vec();
+                if k == reshape {
+                    shape = vec![shape.iter().product()];
+                }
+                (k, safetensors::tensor::TensorView::new(v.dtype(), shape, v.data()).unwrap())
+            })
+            .collect();
+        let p = dir.path().join("broken.safetensors");
+        safetensors::serialize_to_file(tensors, None, &p).unwrap();
+        p
+    };
+    let p = write("fusion.v.weight", "");
+    let err = PonNetConfig::new().init(&device).load_reference(&p, &LoadOptions::strict()).unwrap_err().to_string();
+    assert!(err.contains("missing keys (1): fusion.v.weight") && err.contains("broken.safetensors"), "{err}");
+    let p = write("", "head.2.weight");
+    let err = PonNetConfig::new().init(&device).load_reference(&p, &LoadOptions::strict()).unwrap_err().to_string();
+    assert!(err.contains("mis-shaped keys (1): head.2.weight: expected [16, 256], found [4096]"), "{err}");
+    let _ = Tensor::<1>::zeros([1], &device);
+}
