@@ -2,8 +2,8 @@
 //!
 //! 1. Simulates a small BILA-12K-like dataset (the embedded default: no download).
 //! 2. Trains the `small` PonNet preset (64² input) on the CPU for a few minutes.
-//! 3. Evaluates the best-validation model on the test split (paper protocol), writes
-//!    curves, attention overlays and a Markdown report.
+//! 3. Evaluates the best-validation model on the test split (paper protocol) and the
+//!    plane-detection baseline, writes curves, attention overlays and a Markdown report.
 //!
 //! Environment knobs: `PONNET_QUICKSTART_OUT` (default `quickstart-out`),
 //! `PONNET_QUICKSTART_SAMPLES` (default 960), `PONNET_QUICKSTART_EPOCHS` (default 6).
@@ -50,13 +50,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let device = Device::flex();
     let outcome = train(&data, &run, &cfg, &device, &TrainOptions { progress: true, resume: true, ..Default::default() })?;
 
-    println!("[3/3] evaluating the best-validation model on the test split …");
+    println!("[3/3] evaluating the best-validation model and the plane-detection baseline on the test split …");
     let rep = report::finish(&data, &run, &outcome.state, &device)?;
+    let base = ponnet::baseline::run_baseline(&data, ponnet::data::Split::Test, |_| {})?;
+    let mut md = std::fs::read_to_string(run.join("report.md"))?;
+    md += &format!(
+        "\n## Plane-detection baseline (test)\n\naccuracy {:.3} on {} samples (rule tuned on valid: {:?}; {:.1} ms per frame)\n",
+        base.accuracy, base.samples, base.rule, base.ms_per_frame
+    );
+    std::fs::write(run.join("report.md"), md)?;
     println!();
     println!(
         "test accuracy {:.3} on {} samples (majority class {:.3}); best epoch {} (valid {:.3})",
         rep.test.accuracy(), rep.test.samples, rep.majority_rate, rep.best_epoch, rep.best_valid_accuracy
     );
+    println!("plane-detection baseline: test accuracy {:.3}", base.accuracy);
     println!("report:      {}", run.join("report.md").display());
     println!("curves:      {}", run.join("plots").display());
     println!("overlays:    {}", run.join("overlays").display());

@@ -9,6 +9,7 @@
 //! - [`attention`]: the ABN attention branch and self-attention fusion;
 //! - [`model`]: PonNet, its configuration and presets, loss, prediction and checkpoints;
 //! - [`data`]: dataset format, RGB-D preprocessing, batching, cache and validation;
+//! - [`baseline`]: the paper's plane-detection baseline;
 //! - `sim` (feature `sim`): the physics simulator that makes BILA-12K-like datasets;
 //! - `train` (feature `train`): training, evaluation, checkpoints, reports.
 //!
@@ -28,6 +29,7 @@
 //! ```
 
 pub use ponnet_attention as attention;
+pub use ponnet_baseline as baseline;
 pub use ponnet_data as data;
 pub use ponnet_model as model;
 pub use ponnet_resnet as resnet;

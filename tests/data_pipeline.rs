@@ -109,7 +109,7 @@ fn dataset_round_trip_split_batch_and_cache() {
     assert_eq!(batch.input.x_d.dims(), [4, 3, 16, 16]);
     assert_eq!(values(batch.input.x_h.clone()), [0.1, 0.2, 0.05, 1.0].repeat(4));
     let want_any: Vec<i64> = samples.iter().map(|s| s.labels.any as i64).collect();
-    assert_eq!(batch.targets.any.clone().into_data().to_vec::<i64>().unwrap(), want_any);
+    assert_eq!(batch.targets.any.clone().into_data().try_into_vec::<i64>().unwrap(), want_any);
     assert_eq!(batch.targets.types.as_ref().unwrap().dims(), [4, 4]);
     // ImageNet normalisation of the RGB channel 0 value of sample 0, pixel 0.
     let r0 = samples[0].frame.rgb[0];

@@ -4,8 +4,8 @@
 mod common;
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamConfig, GradientsParams, Optimizer};
-use burn::tensor::backend::Gradients;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use common::values;
 use ponnet_model::{PonNetConfig, PonNetInput, PonNetTargets};
@@ -50,7 +50,7 @@ impl ModuleVisitor for ZeroGradFinder<'_> {
             return;
         }
         self.checked += 1;
-        let nonzero = param.val().grad(self.grads).map(|g| g.abs().max().into_scalar() > 0.0f32);
+        let nonzero = param.val().grad(self.grads).map(|g| g.abs().max().into_scalar::<f32>() > 0.0);
         if nonzero != Some(true) {
             self.without.push(format!("{} ({})", self.path.join("."), param.id));
         }
@@ -126,7 +126,7 @@ fn predict_gives_probabilities_and_input_sized_maps() {
     let probs = values(p.p_dc.clone());
     assert_eq!(probs.len(), 3);
     assert!(probs.iter().all(|v| (0.0..=1.0).contains(v)));
-    let decisions: Vec<bool> = p.is_dc.into_data().to_vec().unwrap();
+    let decisions: Vec<bool> = p.is_dc.into_data().try_into_vec().unwrap();
     assert_eq!(decisions, probs.iter().map(|v| *v >= 0.5).collect::<Vec<_>>());
     for map in [p.att_r.unwrap(), p.att_d.unwrap()] {
         assert_eq!(map.dims(), [3, 1, 32, 32]);

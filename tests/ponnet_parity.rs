@@ -3,6 +3,7 @@
 
 mod common;
 
+use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use common::{Fixture, assert_close, cpu_devices, fixture_path, grads_by_torch_name, values};
 use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, reference_key_map};

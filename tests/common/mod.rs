@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot};
-use burn::tensor::backend::Gradients;
+use burn::tensor::Gradients;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use ponnet_resnet::KeyMap;
 
@@ -25,7 +25,9 @@ pub fn fixture_path(name: &str) -> PathBuf {
 
 /// The CPU devices every parity test runs on.
 pub fn cpu_devices() -> Vec<(&'static str, Device)> {
-    vec![("flex", Device::flex()), ("ndarray", Device::ndarray())]
+    #[allow(deprecated)] // NdArray is deprecated in Burn 0.22, but the design card asks for it.
+    let ndarray = Device::ndarray();
+    vec![("flex", Device::flex()), ("ndarray", ndarray)]
 }
 
 /// The tensors of one fixture file, as f32 / i64 host data.
@@ -100,7 +102,7 @@ pub fn assert_close(label: &str, got: &[f32], want: &[f32], rtol: f32, atol_frac
 }
 
 pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().to_vec::<f32>().expect("f32 data")
+    t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 data")
 }
 
 struct GradCollector<'a> {

@@ -154,7 +154,7 @@ pub fn predict(
         let mut files = vec![];
         if let Some(dir) = out {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().to_vec::<f32>().expect("f32"));
+            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32"));
             for (name, img, m) in [("rgb-attention", &prepared.rgb, map(pred.att_r)), ("depth-attention", &prepared.normals, map(pred.att_d))] {
                 let path = dir.join(format!("{name}.png"));
                 ponnet_train::plots::overlay(img, m.as_deref(), size).save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -190,6 +190,106 @@ pub fn visualize(data: &Path, checkpoint: &Path, out: &Path, per_case: usize) ->
             println!("{n} examples written to {}", out.display());
             ExitCode::SUCCESS
         }
+        Err(e) => fail(e),
+    }
+}
+
+pub fn baseline(data: &Path, split: &str, json: bool, debug: Option<&Path>) -> ExitCode {
+    let run = || -> Result<(), String> {
+        let split: Split = split.parse()?;
+        let rep = ponnet_baseline::run_baseline(data, split, |_| {}).map_err(|e| e.to_string())?;
+        if let Some(dir) = debug {
+            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let manifest = ponnet_data::Manifest::read_strict(data).map_err(|e| e.to_string())?;
+            let recs = ponnet_data::split_records(&manifest.records, ponnet_train::SPLIT_SEED);
+            for (_, r) in recs.get(&split).into_iter().flatten().take(8) {
+                let (_, seg, _) = ponnet_baseline::frame_scores(data, r).map_err(|e| e.to_string())?;
+                let place = ponnet_baseline::Placement { roi: r.roi, intrinsics: r.intrinsics, footprint: (r.target.w, r.target.l) };
+                let path = dir.join(format!("{}-baseline.png", r.id));
+                ponnet_baseline::debug_image(&seg, &place, rep.rule.margin).save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+        }
+        if json {
+            println!("{}", serde_json::to_string(&rep).expect("serialises"));
+        } else {
+            println!(
+                "plane-detection baseline on {}: {} samples, accuracy {:.4} (majority class {:.4}); rule {:?}; {:.1} ms per frame",
+                rep.split, rep.samples, rep.accuracy, rep.majority_rate, rep.rule, rep.ms_per_frame
+            );
+            println!("| baseline | pred. NDC | pred. DC |\n|---|---:|---:|\n| true NDC | {} | {} |\n| true DC | {} | {} |", rep.confusion[0][0], rep.confusion[0][1], rep.confusion[1][0], rep.confusion[1][1]);
+        }
+        Ok(())
+    };
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+/// Rows of the paper's Table "results" (after the plane-detection baseline).
+pub const ABLATION_ROWS: [&str; 11] = [
+    "type1-rgb", "type1-depth", "type1-rgbd", "type2-rgb", "type2-depth", "type2-rgbd",
+    "type3-rgb", "type3-depth", "type3-rgbd", "type4", "ponnet",
+];
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    (m, var.sqrt())
+}
+
+pub fn ablate(data: &Path, out: &Path, trials: usize, scale: &str, epochs: Option<usize>, rows: Option<&str>, device_name: &str) -> ExitCode {
+    let run = || -> Result<(), String> {
+        let device = device(device_name)?;
+        let (size, default_epochs, batch) = match scale {
+            "small" => (64, 4, 16),
+            "paper" => (224, 150, 48),
+            other => return Err(format!("--preset-scale '{other}': small or paper")),
+        };
+        let rows: Vec<String> = match rows {
+            Some(r) => r.split(',').map(|s| s.trim().to_string()).collect(),
+            None => ABLATION_ROWS.iter().map(|s| s.to_string()).collect(),
+        };
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let base = ponnet_baseline::run_baseline(data, Split::Test, |_| {}).map_err(|e| e.to_string())?;
+        let mut table = vec![serde_json::json!({"row": "Plane detect.", "accuracies": [base.accuracy], "mean": base.accuracy, "std": null})];
+        let mut md = format!(
+            "| method | trials | test accuracy |\n|---|---:|---:|\n| Plane detect. | – | {:.2} % |\n",
+            100.0 * base.accuracy
+        );
+        for row in &rows {
+            let mut model = PonNetConfig::preset(row).ok_or_else(|| format!("unknown row '{row}'"))?;
+            model.input_size = size;
+            let mut accs = Vec::new();
+            for trial in 0..trials {
+                let mut cfg = TrainConfig::paper(model.clone());
+                cfg.epochs = epochs.unwrap_or(default_epochs);
+                cfg.batch_size = batch;
+                cfg.seed = trial as u64;
+                if scale == "small" {
+                    cfg.beta_1 = 0.9;
+                    cfg.beta_2 = 0.999;
+                    cfg.learning_rate = 1e-3;
+                }
+                let run_dir = out.join(format!("{row}-trial{trial}"));
+                eprintln!("{row}, trial {}/{trials}", trial + 1);
+                let opts = TrainOptions { resume: true, progress: true, ..Default::default() };
+                let outcome = ponnet_train::train(data, &run_dir, &cfg, &device, &opts).map_err(|e| e.to_string())?;
+                let rep = report::finish(data, &run_dir, &outcome.state, &device)?;
+                accs.push(rep.test.accuracy());
+            }
+            let (m, sd) = mean_std(&accs);
+            md += &format!("| PonNet-{row} | {} | {:.2} ± {:.2} % |\n", accs.len(), 100.0 * m, 100.0 * sd);
+            table.push(serde_json::json!({"row": row, "accuracies": accs, "mean": m, "std": sd}));
+        }
+        std::fs::write(out.join("table.md"), &md).map_err(|e| e.to_string())?;
+        std::fs::write(out.join("table.json"), serde_json::to_string_pretty(&table).expect("serialises")).map_err(|e| e.to_string())?;
+        print!("{md}");
+        Ok(())
+    };
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
         Err(e) => fail(e),
     }
 }

@@ -101,6 +101,45 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The paper's plane-detection baseline: tuned on valid, evaluated on a split.
+    Baseline {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// Split: valid or test.
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Print one JSON object (same shape as `evaluate --json`).
+        #[arg(long)]
+        json: bool,
+        /// Write debug images (planes coloured, footprint drawn) of the first frames here.
+        #[arg(long)]
+        debug: Option<PathBuf>,
+    },
+    /// The paper's Table "results": plane baseline, type1–type4 and PonNet, mean ± std over trials.
+    Ablate {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// Output folder (one run per row and trial, table.md, table.json).
+        #[arg(long)]
+        out: PathBuf,
+        /// Trials per row (seeds 0..trials).
+        #[arg(long, default_value_t = 5)]
+        trials: usize,
+        /// `small`: 64² input, few epochs, CPU-sized; `paper`: 224², the paper's recipe.
+        #[arg(long, default_value = "small")]
+        preset_scale: String,
+        /// Epochs per run (default: 4 for small, 150 for paper).
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Rows to run (comma-separated presets); default: every row of the paper's table.
+        #[arg(long)]
+        rows: Option<String>,
+        /// Device: flex, ndarray, wgpu.
+        #[arg(long, default_value = "flex")]
+        device: String,
+    },
     /// Attention overlays for true/false positives/negatives of the test split.
     Visualize {
         /// Dataset folder.
@@ -171,6 +210,10 @@ fn main() -> ExitCode {
         Command::Predict { checkpoint, rgb, depth, intrinsics, roi, target, camera_height, out } => {
             commands::predict(&checkpoint, &rgb, &depth, &intrinsics, &roi, &target, camera_height, out.as_deref())
         }
+        Command::Ablate { data, out, trials, preset_scale, epochs, rows, device } => {
+            commands::ablate(&data, &out, trials, &preset_scale, epochs, rows.as_deref(), &device)
+        }
+        Command::Baseline { data, split, json, debug } => commands::baseline(&data, &split, json, debug.as_deref()),
         Command::Visualize { data, checkpoint, out, per_case } => commands::visualize(&data, &checkpoint, &out, per_case),
         Command::Simulate { out, samples, seed, threads, shard, width, height, v_dc, depth_noise } => {
             simulate(&out, samples, seed, threads, &shard, width, height, v_dc, depth_noise)

@@ -50,6 +50,10 @@ pub fn load_record(root: &Path, record: &SampleRecord, size: usize) -> Result<Po
     Ok(PonNetSample { id: record.id.clone(), frame: prepared, labels: record.labels })
 }
 
+/// Seed of the split of a manifest without one, used by training, evaluation and the
+/// baseline alike (fixed, so trials with different training seeds share one test set).
+pub const DEFAULT_SPLIT_SEED: u64 = 0;
+
 /// Splits records: by their `split` field when every record has one, else a seeded shuffle
 /// into train / valid / test in the paper's 10,000 : 1,000 : 1,000 proportions.
 pub fn split_records(records: &[(usize, SampleRecord)], seed: u64) -> BTreeMap<Split, Vec<(usize, SampleRecord)>> {

@@ -271,8 +271,8 @@ pub fn save_file_with_metadata<M: Module>(
     let mut named: Vec<(String, Vec<usize>, safetensors::Dtype, Vec<u8>)> = Vec::new();
     for (key, t) in collect_torch(module, map) {
         let data: TensorData = bridge::into_data(t).map_err(|e| write_err(e.to_string()))?;
-        let shape = data.shape.to_vec();
-        let values: Vec<f32> = data.convert::<f32>().to_vec().map_err(|e| write_err(format!("{e:?}")))?;
+        let shape = data.shape().to_vec();
+        let values: Vec<f32> = data.convert::<f32>().try_into_vec().map_err(|e| write_err(format!("{e:?}")))?;
         if let Some(prefix) = key.strip_suffix("running_mean") {
             named.push((format!("{prefix}num_batches_tracked"), vec![], safetensors::Dtype::I64, 0i64.to_le_bytes().to_vec()));
         }

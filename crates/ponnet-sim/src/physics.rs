@@ -313,7 +313,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     let mut pos = start;
     let mut holding = true;
     let mut result = "placed";
-    let mut move_robot = |world: &mut World, vel: Vector, holding: bool, pos: &mut Vector, max: &mut HashMap<CollisionType, f32>| {
+    let move_robot = |world: &mut World, vel: Vector, holding: bool, pos: &mut Vector, max: &mut HashMap<CollisionType, f32>| {
         *pos += vel * dt;
         let mut kin = HashMap::from([(arm_h, vel)]);
         world.w.bodies[arm_h].set_next_kinematic_translation(*pos + arm_offset);

@@ -167,12 +167,17 @@ impl Scene {
         Vector::new(self.place.0, self.destination.height, self.place.1)
     }
 
-    /// The placing area's bounding square in the image (x, y, w, h), or `None` if it is not
-    /// entirely inside the frame.
+    /// The placing area in the image (x, y, w, h): a square centred on the projection of the
+    /// placing point (so the ROI centre *is* the placing point), just large enough to hold
+    /// the projected placing-area box; `None` if it is not entirely inside the frame.
     pub fn roi(&self) -> Option<(u32, u32, u32, u32)> {
         let half = self.target.shape.radius() + AREA_MARGIN;
         let c = self.place_point();
-        let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
+        let (cu, cv, cz) = self.camera.project(c);
+        if cz <= 0.05 {
+            return None;
+        }
+        let mut r = 0f32;
         for dx in [-half, half] {
             for dz in [-half, half] {
                 for dy in [0.0, AREA_HEIGHT] {
@@ -180,16 +185,12 @@ impl Scene {
                     if z <= 0.05 {
                         return None;
                     }
-                    x0 = x0.min(u);
-                    x1 = x1.max(u);
-                    y0 = y0.min(v);
-                    y1 = y1.max(v);
+                    r = r.max((u - cu).abs()).max((v - cv).abs());
                 }
             }
         }
-        let side = (x1 - x0).max(y1 - y0).ceil();
-        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
-        let (left, top) = ((cx - side / 2.0).floor(), (cy - side / 2.0).floor());
+        let side = (2.0 * r).ceil();
+        let (left, top) = ((cu - side / 2.0).round(), (cv - side / 2.0).round());
         let (w, h) = (self.camera.width as f32, self.camera.height as f32);
         (left >= 0.0 && top >= 0.0 && left + side <= w && top + side <= h && side >= 4.0)
             .then(|| (left as u32, top as u32, side as u32, side as u32))

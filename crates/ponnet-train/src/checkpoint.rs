@@ -15,7 +15,7 @@ const MAGIC: &[u8; 8] = b"PONNETCK";
 
 /// Progress saved with a checkpoint. The data order of epoch `e` is a function of the seed
 /// and `e` only, so resuming after `epochs_done` replays exactly the same order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainState {
     /// Checkpoint format version.
     pub version: u32,

@@ -6,7 +6,7 @@ use ponnet_model::PonNetConfig;
 
 /// How to train; defaults are the paper's recipe (Adam, lr 5e-4, β1 0.99, β2 0.9 as printed,
 /// batch 48, 150 epochs).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainConfig {
     /// The model.
     pub model: PonNetConfig,
@@ -32,5 +32,13 @@ impl TrainConfig {
     /// The paper's recipe for `model`.
     pub fn paper(model: PonNetConfig) -> Self {
         Self { model, epochs: 150, batch_size: 48, learning_rate: 5e-4, beta_1: 0.99, beta_2: 0.9, seed: 0, flip: false, cache: true }
+    }
+}
+
+impl TrainConfig {
+    /// Whether two configurations describe the same run (compared through their JSON, as
+    /// Burn configs do not implement `PartialEq`).
+    pub fn same_as(&self, other: &TrainConfig) -> bool {
+        serde_json::to_value(self).ok() == serde_json::to_value(other).ok()
     }
 }

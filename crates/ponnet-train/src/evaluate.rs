@@ -24,7 +24,7 @@ pub struct SamplePrediction {
 }
 
 fn host_i64(t: Tensor<1, Int>) -> Vec<i64> {
-    t.into_data().convert::<i64>().to_vec().expect("int data")
+    t.into_data().convert::<i64>().try_into_vec().expect("int data")
 }
 
 fn argmax(logits: &Tensor<2>) -> Vec<usize> {
@@ -94,7 +94,7 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
             .narrow(1, 1, 1)
             .into_data()
             .convert::<f32>()
-            .to_vec()
+            .try_into_vec()
             .expect("f32");
         let truth = host_i64(batch.targets.any.clone());
         for (k, &i) in chunk.iter().enumerate() {

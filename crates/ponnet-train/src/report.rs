@@ -72,7 +72,7 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
             let batch = load_batch(dataset, &[p.index], device)?;
             let pred = model.predict(batch.input);
             let size = sample.frame.size;
-            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().to_vec::<f32>().expect("f32"));
+            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32"));
             let (ar, ad) = (map(pred.att_r), map(pred.att_d));
             let stem = format!("{name}-{}", p.id);
             let mut files = Vec::new();

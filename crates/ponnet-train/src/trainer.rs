@@ -23,9 +23,9 @@ use crate::evaluate::{accumulate, evaluate};
 use rayon::prelude::*;
 use crate::metrics::{EpochRecord, SplitMetrics};
 
-/// Seed of the train/valid/test split of a manifest without one; fixed, so that trials
-/// with different training seeds share one test set.
-pub const SPLIT_SEED: u64 = 0;
+/// Seed of the train/valid/test split of a manifest without one (see
+/// [`ponnet_data::DEFAULT_SPLIT_SEED`]).
+pub const SPLIT_SEED: u64 = ponnet_data::DEFAULT_SPLIT_SEED;
 
 /// A training failure; each names the file or the step.
 #[derive(Debug, thiserror::Error)]
@@ -198,7 +198,7 @@ pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: 
     let adam = AdamConfig::new().with_beta_1(cfg.beta_1).with_beta_2(cfg.beta_2);
     let (mut model, mut optim, mut state) = if opts.resume && paths.checkpoint().is_file() {
         let (mut state, model_bytes, optim_bytes) = read_checkpoint(&paths.checkpoint())?;
-        if TrainConfig { epochs: cfg.epochs, ..state.config.clone() } != *cfg {
+        if !(TrainConfig { epochs: cfg.epochs, ..state.config.clone() }).same_as(cfg) {
             return Err(TrainError::Other(format!(
                 "{}: the checkpoint was made with another configuration; resume with the same options",
                 paths.checkpoint().display()
@@ -228,7 +228,8 @@ pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: 
         let order = epoch_order(n, cfg.seed, epoch);
         let bar = bar(opts.progress, batches_per_epoch as u64, &format!("epoch {epoch}/{}", cfg.epochs));
         let mut train_m = SplitMetrics::default();
-        let interrupted = std::thread::scope(|scope| -> Result<bool, TrainError> {
+        let (interrupted, trained) = std::thread::scope(|scope| -> Result<(bool, PonNet), TrainError> {
+            let mut model = model;
             // A loader thread decodes the next batches while this one trains.
             let (tx, rx) = sync_channel(2);
             let (train_set, order, ad) = (&train_set, &order, &ad);
@@ -262,11 +263,12 @@ pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: 
                 bar.inc(1);
                 bar.set_message(format!("loss {:.3} acc {:.3}", train_m.loss, train_m.accuracy()));
                 if opts.max_steps.is_some_and(|m| steps >= m) {
-                    return Ok(true);
+                    return Ok((true, model));
                 }
             }
-            Ok(false)
+            Ok((false, model))
         })?;
+        model = trained;
         bar.finish_and_clear();
         if interrupted {
             return Ok(TrainOutcome { state, finished: false });

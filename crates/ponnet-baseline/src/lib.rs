@@ -1,0 +1,13 @@
+//! The paper's baseline: RGB-D plane detection for free-area placing (Wang & Guo 2018's
+//! tool, running PEAC). Planes are extracted from the organized point cloud ([`planes`]),
+//! the supporting plane under the placing point is found and the target's footprint laid on
+//! it ([`free_area`]); the threshold and margin are tuned on the validation split and frozen
+//! for the test split ([`run`]).
+
+pub mod free_area;
+pub mod planes;
+pub mod run;
+
+pub use free_area::{FootprintScore, FreeAreaRule, MARGINS, Placement, score_footprint, support_plane};
+pub use planes::{Plane, PlaneParams, Segmentation, extract_planes, organized_cloud};
+pub use run::{BaselineReport, debug_image, frame_scores, run_baseline};
