@@ -23,14 +23,29 @@ fn data_path(c: &mut Criterion) {
     g.sample_size(10);
     g.throughput(Throughput::Elements(idx.len() as u64));
     g.bench_function("decode_preprocess_parallel", |b| {
-        b.iter(|| files.get_parallel(&idx).into_iter().map(|s| s.expect("valid").frame.size).sum::<usize>())
+        b.iter(|| {
+            files
+                .get_parallel(&idx)
+                .into_iter()
+                .map(|s| s.expect("valid").frame.size)
+                .sum::<usize>()
+        })
     });
-    g.bench_function("cache_read", |b| b.iter(|| idx.iter().map(|&i| cached.get(i).expect("valid").frame.size).sum::<usize>()));
+    g.bench_function("cache_read", |b| {
+        b.iter(|| {
+            idx.iter()
+                .map(|&i| cached.get(i).expect("valid").frame.size)
+                .sum::<usize>()
+        })
+    });
     g.bench_function("cache_read_and_batch", |b| {
         use burn::data::dataloader::batcher::Batcher;
         b.iter(|| {
             for chunk in idx.chunks(16) {
-                let items = chunk.iter().map(|&i| cached.get(i).expect("valid")).collect();
+                let items = chunk
+                    .iter()
+                    .map(|&i| cached.get(i).expect("valid"))
+                    .collect();
                 let _ = PonNetBatcher.batch(items, &device);
             }
         })
@@ -43,7 +58,11 @@ fn simulator(c: &mut Criterion) {
     g.sample_size(10);
     g.throughput(Throughput::Elements(1));
     for (w, h) in [(224u32, 224u32), (640, 480)] {
-        let cfg = SimConfig { width: w, height: h, ..SimConfig::default() };
+        let cfg = SimConfig {
+            width: w,
+            height: h,
+            ..SimConfig::default()
+        };
         let mut i = 0u64;
         g.bench_function(format!("{w}x{h}"), |b| {
             b.iter(|| {

@@ -9,6 +9,7 @@ use ponnet::{Device, PonNetConfig, PonNetInput, ResNetConfig, Tensor};
 fn devices() -> Vec<(&'static str, Device)> {
     let mut d = vec![("flex", Device::flex())];
     if std::env::var("PONNET_BENCH_NDARRAY").as_deref() != Ok("0") {
+        #[allow(deprecated)] // NdArray is deprecated in Burn 0.22; kept for comparison.
         d.push(("ndarray", Device::ndarray()));
     }
     d
@@ -44,9 +45,11 @@ fn ponnet(c: &mut Criterion) {
                 x_d: Tensor::zeros([b, 3, 224, 224], &device),
                 x_h: Tensor::zeros([b, 4], &device),
             };
-            group.bench_with_input(BenchmarkId::new(name, format!("b{b}")), &input, |bench, x| {
-                bench.iter(|| sync(model.forward(x.clone()).logits_p))
-            });
+            group.bench_with_input(
+                BenchmarkId::new(name, format!("b{b}")),
+                &input,
+                |bench, x| bench.iter(|| sync(model.forward(x.clone()).logits_p)),
+            );
         }
     }
     group.finish();

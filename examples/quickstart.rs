@@ -17,12 +17,17 @@ use ponnet::sim::{SimConfig, generate};
 use ponnet::train::{TrainConfig, TrainOptions, report, train};
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t0 = Instant::now();
-    let out = PathBuf::from(std::env::var("PONNET_QUICKSTART_OUT").unwrap_or_else(|_| "quickstart-out".into()));
+    let out = PathBuf::from(
+        std::env::var("PONNET_QUICKSTART_OUT").unwrap_or_else(|_| "quickstart-out".into()),
+    );
     let samples: u64 = env_or("PONNET_QUICKSTART_SAMPLES", 960);
     let epochs: usize = env_or("PONNET_QUICKSTART_EPOCHS", 6);
     let data = out.join("data");
@@ -31,9 +36,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if data.join("manifest.jsonl").is_file() {
         println!("[1/3] reusing the simulated dataset in {}", data.display());
     } else {
-        println!("[1/3] simulating {samples} placing scenes at 640x480 into {} …", data.display());
+        println!(
+            "[1/3] simulating {samples} placing scenes at 640x480 into {} …",
+            data.display()
+        );
         let bar = ponnet::train::bar(true, samples, "simulate");
-        let summary = generate(&data, samples, 2026, (0, 1), &SimConfig::default(), |_| bar.inc(1))?;
+        let summary = generate(&data, samples, 2026, (0, 1), &SimConfig::default(), |_| {
+            bar.inc(1)
+        })?;
         bar.finish_and_clear();
         println!("{}", summary.report());
     }
@@ -48,9 +58,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     cfg.beta_2 = 0.999;
     cfg.learning_rate = 1e-3;
     let device = Device::flex();
-    let outcome = train(&data, &run, &cfg, &device, &TrainOptions { progress: true, resume: true, ..Default::default() })?;
+    let outcome = train(
+        &data,
+        &run,
+        &cfg,
+        &device,
+        &TrainOptions {
+            progress: true,
+            resume: true,
+            ..Default::default()
+        },
+    )?;
 
-    println!("[3/3] evaluating the best-validation model and the plane-detection baseline on the test split …");
+    println!(
+        "[3/3] evaluating the best-validation model and the plane-detection baseline on the test split …"
+    );
     let rep = report::finish(&data, &run, &outcome.state, &device)?;
     let base = ponnet::baseline::run_baseline(&data, ponnet::data::Split::Test, |_| {})?;
     let mut md = std::fs::read_to_string(run.join("report.md"))?;
@@ -62,9 +84,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!();
     println!(
         "test accuracy {:.3} on {} samples (majority class {:.3}); best epoch {} (valid {:.3})",
-        rep.test.accuracy(), rep.test.samples, rep.majority_rate, rep.best_epoch, rep.best_valid_accuracy
+        rep.test.accuracy(),
+        rep.test.samples,
+        rep.majority_rate,
+        rep.best_epoch,
+        rep.best_valid_accuracy
     );
-    println!("plane-detection baseline: test accuracy {:.3}", base.accuracy);
+    println!(
+        "plane-detection baseline: test accuracy {:.3}",
+        base.accuracy
+    );
     println!("report:      {}", run.join("report.md").display());
     println!("curves:      {}", run.join("plots").display());
     println!("overlays:    {}", run.join("overlays").display());

@@ -10,14 +10,25 @@ use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, reference_k
 use ponnet_resnet::LoadOptions;
 
 fn reference_model(device: &Device) -> PonNet {
-    PonNet::from_checkpoint(&fixture_path("ponnet.safetensors"), Some(&PonNetConfig::new()), device)
-        .expect("reference checkpoint loads strictly")
+    PonNet::from_checkpoint(
+        &fixture_path("ponnet.safetensors"),
+        Some(&PonNetConfig::new()),
+        device,
+    )
+    .expect("reference checkpoint loads strictly")
 }
 
 fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
     (
-        PonNetInput { x_r: io.tensor("x_r", device), x_d: io.tensor("x_d", device), x_h: io.tensor("x_h", device) },
-        PonNetTargets { any: io.int("y", device), types: None },
+        PonNetInput {
+            x_r: io.tensor("x_r", device),
+            x_d: io.tensor("x_d", device),
+            x_h: io.tensor("x_h", device),
+        },
+        PonNetTargets {
+            any: io.int("y", device),
+            types: None,
+        },
     )
 }
 
@@ -31,7 +42,13 @@ fn eval_outputs_match_the_reference_on_every_cpu_device() {
         let loss = model.loss(&out, &y);
         let check = |label: &str, got: Option<Vec<f32>>| {
             let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
-            assert_close(&format!("{name} {label}"), &got, &io.f32(label).1, 1e-3, 1e-3);
+            assert_close(
+                &format!("{name} {label}"),
+                &got,
+                &io.f32(label).1,
+                1e-3,
+                1e-3,
+            );
         };
         check("logits_p", Some(values(out.logits_p.clone())));
         check("logits_r", out.logits_r.clone().map(values));
@@ -52,14 +69,22 @@ fn train_step_matches_the_reference_loss_gradients_and_running_stats() {
         let (x, y) = input(&io, &device);
         let out = model.forward(x);
         let loss = model.loss(&out, &y);
-        assert_close(&format!("{name} train loss_total"), &values(loss.total.clone()), &io.f32("loss_total").1, 1e-3, 1e-3);
+        assert_close(
+            &format!("{name} train loss_total"),
+            &values(loss.total.clone()),
+            &io.f32("loss_total").1,
+            1e-3,
+            1e-3,
+        );
         let grads = loss.total.backward();
         let map = reference_key_map(model.config());
         let got = grads_by_torch_name(&model, &grads, &map);
         let mut checked = 0;
         for key in io.keys() {
             if let Some(param) = key.strip_prefix("grad.") {
-                let (shape, g) = got.get(param).unwrap_or_else(|| panic!("no gradient for {param}"));
+                let (shape, g) = got
+                    .get(param)
+                    .unwrap_or_else(|| panic!("no gradient for {param}"));
                 assert_eq!(shape, &io.f32(&key).0, "{param} shape");
                 // Fixture README: rtol 1e-2 is acceptable for gradients through batch-stat BN.
                 assert_close(&format!("{name} {key}"), g, &io.f32(&key).1, 1e-2, 1e-3);
@@ -75,7 +100,13 @@ fn train_step_matches_the_reference_loss_gradients_and_running_stats() {
         let mut checked = 0;
         for key in io.keys() {
             if let Some(buffer) = key.strip_prefix("after.") {
-                assert_close(&format!("{name} {key}"), &after.f32(buffer).1, &io.f32(&key).1, 1e-3, 1e-3);
+                assert_close(
+                    &format!("{name} {key}"),
+                    &after.f32(buffer).1,
+                    &io.f32(&key).1,
+                    1e-3,
+                    1e-3,
+                );
                 checked += 1;
             }
         }
@@ -95,8 +126,15 @@ fn parity_fails_when_a_layer_is_wrong() {
     let (x, _) = input(&io, &device);
     let got = values(model.forward(x).logits_r.unwrap());
     let want = io.f32("logits_r").1;
-    let max_diff = got.iter().zip(&want).map(|(g, w)| (g - w).abs()).fold(0f32, f32::max);
-    assert!(max_diff > 1e-2, "a broken BN went unnoticed (max diff {max_diff})");
+    let max_diff = got
+        .iter()
+        .zip(&want)
+        .map(|(g, w)| (g - w).abs())
+        .fold(0f32, f32::max);
+    assert!(
+        max_diff > 1e-2,
+        "a broken BN went unnoticed (max diff {max_diff})"
+    );
 }
 
 #[test]
@@ -107,7 +145,10 @@ fn reference_checkpoint_round_trip_and_key_errors() {
     let path = dir.path().join("ponnet.safetensors");
     model.save_reference(&path).unwrap();
     // Same key set as the reference file, config read back from the metadata.
-    assert_eq!(Fixture::open_path(&path).keys(), Fixture::open("ponnet.safetensors").keys());
+    assert_eq!(
+        Fixture::open_path(&path).keys(),
+        Fixture::open("ponnet.safetensors").keys()
+    );
     let back = PonNet::from_checkpoint(&path, None, &device).unwrap();
     let io = Fixture::open("ponnet_io.safetensors");
     let (x, _) = input(&io, &device);
@@ -128,7 +169,10 @@ fn reference_checkpoint_round_trip_and_key_errors() {
                 if k == reshape {
                     shape = vec![shape.iter().product()];
                 }
-                (k, safetensors::tensor::TensorView::new(v.dtype(), shape, v.data()).unwrap())
+                (
+                    k,
+                    safetensors::tensor::TensorView::new(v.dtype(), shape, v.data()).unwrap(),
+                )
             })
             .collect();
         let p = dir.path().join("broken.safetensors");
@@ -136,10 +180,24 @@ fn reference_checkpoint_round_trip_and_key_errors() {
         p
     };
     let p = write("fusion.v.weight", "");
-    let err = PonNetConfig::new().init(&device).load_reference(&p, &LoadOptions::strict()).unwrap_err().to_string();
-    assert!(err.contains("missing keys (1): fusion.v.weight") && err.contains("broken.safetensors"), "{err}");
+    let err = PonNetConfig::new()
+        .init(&device)
+        .load_reference(&p, &LoadOptions::strict())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("missing keys (1): fusion.v.weight") && err.contains("broken.safetensors"),
+        "{err}"
+    );
     let p = write("", "head.2.weight");
-    let err = PonNetConfig::new().init(&device).load_reference(&p, &LoadOptions::strict()).unwrap_err().to_string();
-    assert!(err.contains("mis-shaped keys (1): head.2.weight: expected [16, 256], found [4096]"), "{err}");
+    let err = PonNetConfig::new()
+        .init(&device)
+        .load_reference(&p, &LoadOptions::strict())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("mis-shaped keys (1): head.2.weight: expected [16, 256], found [4096]"),
+        "{err}"
+    );
     let _ = Tensor::<1>::zeros([1], &device);
 }

@@ -13,15 +13,30 @@ fn resnet18_eval_matches_torchvision_on_every_cpu_device() {
     for (name, device) in cpu_devices() {
         let model = ResNetConfig::resnet18()
             .init(&device)
-            .load_torchvision(&fixture_path("resnet18.safetensors"), &TorchvisionLoad::strict())
+            .load_torchvision(
+                &fixture_path("resnet18.safetensors"),
+                &TorchvisionLoad::strict(),
+            )
             .expect("torchvision checkpoint loads strictly");
         let input: Tensor<4> = io.tensor("input", &device);
         let layer3 = model.forward_pre(input.clone());
         let logits = model.forward(input);
         assert_eq!(layer3.dims(), [2, 256, 14, 14]);
         assert_eq!(logits.dims(), [2, 1000]);
-        assert_close(&format!("{name} layer3"), &values(layer3), &io.f32("layer3").1, 1e-3, 1e-3);
-        assert_close(&format!("{name} logits"), &values(logits), &io.f32("logits").1, 1e-3, 1e-3);
+        assert_close(
+            &format!("{name} layer3"),
+            &values(layer3),
+            &io.f32("layer3").1,
+            1e-3,
+            1e-3,
+        );
+        assert_close(
+            &format!("{name} logits"),
+            &values(logits),
+            &io.f32("logits").1,
+            1e-3,
+            1e-3,
+        );
     }
 }
 
@@ -29,12 +44,21 @@ fn resnet18_eval_matches_torchvision_on_every_cpu_device() {
 fn torchvision_round_trip_keeps_names_and_outputs() {
     let device = burn::tensor::Device::flex();
     let src = fixture_path("resnet18.safetensors");
-    let model = ResNetConfig::resnet18().init(&device).load_torchvision(&src, &TorchvisionLoad::strict()).unwrap();
+    let model = ResNetConfig::resnet18()
+        .init(&device)
+        .load_torchvision(&src, &TorchvisionLoad::strict())
+        .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rt.safetensors");
     model.save_torchvision(&out).unwrap();
-    assert_eq!(Fixture::open_path(&out).keys(), Fixture::open("resnet18.safetensors").keys());
-    let back = ResNetConfig::resnet18().init(&device).load_torchvision(&out, &TorchvisionLoad::strict()).unwrap();
+    assert_eq!(
+        Fixture::open_path(&out).keys(),
+        Fixture::open("resnet18.safetensors").keys()
+    );
+    let back = ResNetConfig::resnet18()
+        .init(&device)
+        .load_torchvision(&out, &TorchvisionLoad::strict())
+        .unwrap();
     let x: Tensor<4> = Tensor::random([1, 3, 64, 64], burn::tensor::Distribution::Default, &device);
     assert_eq!(values(model.forward(x.clone())), values(back.forward(x)));
 }
@@ -54,7 +78,12 @@ fn edited_checkpoint(
     edit(&mut tensors);
     let views: Vec<_> = tensors
         .iter()
-        .map(|(k, s, d, t)| (k.clone(), safetensors::tensor::TensorView::new(*t, s.clone(), d).unwrap()))
+        .map(|(k, s, d, t)| {
+            (
+                k.clone(),
+                safetensors::tensor::TensorView::new(*t, s.clone(), d).unwrap(),
+            )
+        })
         .collect();
     let path = dir.join("edited.safetensors");
     safetensors::serialize_to_file(views, None, &path).unwrap();
@@ -64,7 +93,12 @@ fn edited_checkpoint(
 fn mismatch(err: WeightsError) -> (Vec<String>, Vec<String>, Vec<String>, String) {
     let text = err.to_string();
     match err {
-        WeightsError::Mismatch { missing, unexpected, mis_shaped, .. } => (missing, unexpected, mis_shaped, text),
+        WeightsError::Mismatch {
+            missing,
+            unexpected,
+            mis_shaped,
+            ..
+        } => (missing, unexpected, mis_shaped, text),
         other => panic!("expected a key mismatch, got {other}"),
     }
 }
@@ -75,18 +109,34 @@ fn loader_names_missing_unexpected_and_mis_shaped_keys() {
     let dir = tempfile::tempdir().unwrap();
     let init = || ResNetConfig::resnet18().init(&device);
 
-    let p = edited_checkpoint(dir.path(), |t| t.retain(|(k, ..)| k != "layer2.0.downsample.1.running_var"));
-    let (missing, unexpected, shaped, text) = mismatch(init().load_torchvision(&p, &TorchvisionLoad::strict()).unwrap_err());
+    let p = edited_checkpoint(dir.path(), |t| {
+        t.retain(|(k, ..)| k != "layer2.0.downsample.1.running_var")
+    });
+    let (missing, unexpected, shaped, text) = mismatch(
+        init()
+            .load_torchvision(&p, &TorchvisionLoad::strict())
+            .unwrap_err(),
+    );
     assert_eq!(missing, vec!["layer2.0.downsample.1.running_var"]);
     assert!(unexpected.is_empty() && shaped.is_empty());
-    assert!(text.contains("edited.safetensors") && text.contains("layer2.0.downsample.1.running_var"), "{text}");
+    assert!(
+        text.contains("edited.safetensors") && text.contains("layer2.0.downsample.1.running_var"),
+        "{text}"
+    );
 
     let p = edited_checkpoint(dir.path(), |t| {
-        let (_, shape, data, _) = t.iter_mut().find(|(k, ..)| k == "layer1.0.conv1.weight").unwrap();
+        let (_, shape, data, _) = t
+            .iter_mut()
+            .find(|(k, ..)| k == "layer1.0.conv1.weight")
+            .unwrap();
         *shape = vec![64, 64, 9];
         let _ = data;
     });
-    let (_, _, shaped, _) = mismatch(init().load_torchvision(&p, &TorchvisionLoad::strict()).unwrap_err());
+    let (_, _, shaped, _) = mismatch(
+        init()
+            .load_torchvision(&p, &TorchvisionLoad::strict())
+            .unwrap_err(),
+    );
     assert_eq!(shaped.len(), 1);
     assert!(shaped[0].starts_with("layer1.0.conv1.weight"), "{shaped:?}");
 
@@ -94,7 +144,11 @@ fn loader_names_missing_unexpected_and_mis_shaped_keys() {
         let extra = t.iter().find(|(k, ..)| k == "fc.bias").unwrap().clone();
         t.push(("fc2.bias".into(), extra.1, extra.2, extra.3));
     });
-    let (_, unexpected, _, _) = mismatch(init().load_torchvision(&p, &TorchvisionLoad::strict()).unwrap_err());
+    let (_, unexpected, _, _) = mismatch(
+        init()
+            .load_torchvision(&p, &TorchvisionLoad::strict())
+            .unwrap_err(),
+    );
     assert_eq!(unexpected, vec!["fc2.bias"]);
 }
 
@@ -103,13 +157,29 @@ fn partial_loading_is_an_explicit_opt_in() {
     let device = burn::tensor::Device::flex();
     let src = fixture_path("resnet18.safetensors");
     // A 10-class model: strict fails on fc, ignoring fc loads the rest.
-    let ten = || ResNetConfig::resnet18().with_num_classes(Some(10)).init(&device);
-    let (_, _, shaped, _) = mismatch(ten().load_torchvision(&src, &TorchvisionLoad::strict()).unwrap_err());
+    let ten = || {
+        ResNetConfig::resnet18()
+            .with_num_classes(Some(10))
+            .init(&device)
+    };
+    let (_, _, shaped, _) = mismatch(
+        ten()
+            .load_torchvision(&src, &TorchvisionLoad::strict())
+            .unwrap_err(),
+    );
     assert_eq!(shaped.len(), 2, "{shaped:?}");
-    let model = ten().load_torchvision(&src, &TorchvisionLoad::backbone()).unwrap();
-    let full = ResNetConfig::resnet18().init(&device).load_torchvision(&src, &TorchvisionLoad::strict()).unwrap();
+    let model = ten()
+        .load_torchvision(&src, &TorchvisionLoad::backbone())
+        .unwrap();
+    let full = ResNetConfig::resnet18()
+        .init(&device)
+        .load_torchvision(&src, &TorchvisionLoad::strict())
+        .unwrap();
     let x: Tensor<4> = Tensor::random([1, 3, 32, 32], burn::tensor::Distribution::Default, &device);
-    assert_eq!(values(model.forward_pre(x.clone())), values(full.forward_pre(x.clone())));
+    assert_eq!(
+        values(model.forward_pre(x.clone())),
+        values(full.forward_pre(x.clone()))
+    );
 
     // A 6-channel conv1 from RGB filters: the same image twice gives the RGB activations.
     let six = ResNetConfig::resnet18()
@@ -118,7 +188,13 @@ fn partial_loading_is_an_explicit_opt_in() {
         .load_torchvision(&src, &TorchvisionLoad::strict().with_conv1_from_rgb())
         .unwrap();
     let x6 = Tensor::cat(vec![x.clone(), x.clone()], 1);
-    assert_close("6-channel conv1", &values(six.forward(x6)), &values(full.forward(x)), 1e-4, 1e-5);
+    assert_close(
+        "6-channel conv1",
+        &values(six.forward(x6)),
+        &values(full.forward(x)),
+        1e-4,
+        1e-5,
+    );
 }
 
 #[test]
@@ -127,11 +203,22 @@ fn unreadable_files_are_errors_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("garbage.safetensors");
     std::fs::write(&bad, b"not a safetensors file at all").unwrap();
-    for path in [bad, dir.path().join("absent.pth"), dir.path().join("weights.onnx")] {
+    for path in [
+        bad,
+        dir.path().join("absent.pth"),
+        dir.path().join("weights.onnx"),
+    ] {
         std::fs::write(dir.path().join("weights.onnx"), b"x").unwrap();
-        let err = ResNetConfig::resnet18().init(&device).load_torchvision(&path, &TorchvisionLoad::strict()).unwrap_err();
+        let err = ResNetConfig::resnet18()
+            .init(&device)
+            .load_torchvision(&path, &TorchvisionLoad::strict())
+            .unwrap_err();
         assert!(matches!(err, WeightsError::Read { .. }), "{err}");
-        assert!(err.to_string().contains(path.file_name().unwrap().to_str().unwrap()), "{err}");
+        assert!(
+            err.to_string()
+                .contains(path.file_name().unwrap().to_str().unwrap()),
+            "{err}"
+        );
     }
 }
 

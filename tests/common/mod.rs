@@ -19,7 +19,11 @@ pub fn fixtures_dir() -> PathBuf {
 
 pub fn fixture_path(name: &str) -> PathBuf {
     let p = fixtures_dir().join(name);
-    assert!(p.is_file(), "fixture {} not found (set PONNET_FIXTURES)", p.display());
+    assert!(
+        p.is_file(),
+        "fixture {} not found (set PONNET_FIXTURES)",
+        p.display()
+    );
     p
 }
 
@@ -48,12 +52,18 @@ impl Fixture {
             let shape = view.shape().to_vec();
             let (f, i) = match view.dtype() {
                 safetensors::Dtype::F32 => (
-                    view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect(),
+                    view.data()
+                        .chunks_exact(4)
+                        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                        .collect(),
                     vec![],
                 ),
                 safetensors::Dtype::I64 => (
                     vec![],
-                    view.data().chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap())).collect(),
+                    view.data()
+                        .chunks_exact(8)
+                        .map(|c| i64::from_le_bytes(c.try_into().unwrap()))
+                        .collect(),
                 ),
                 other => panic!("fixture tensor {key}: unexpected dtype {other:?}"),
             };
@@ -69,7 +79,10 @@ impl Fixture {
     }
 
     pub fn f32(&self, key: &str) -> (Vec<usize>, Vec<f32>) {
-        let (s, f, _) = self.tensors.get(key).unwrap_or_else(|| panic!("fixture has no '{key}'"));
+        let (s, f, _) = self
+            .tensors
+            .get(key)
+            .unwrap_or_else(|| panic!("fixture has no '{key}'"));
         (s.clone(), f.clone())
     }
 
@@ -79,7 +92,10 @@ impl Fixture {
     }
 
     pub fn int(&self, key: &str, device: &Device) -> Tensor<1, Int> {
-        let (shape, _, values) = self.tensors.get(key).unwrap_or_else(|| panic!("no '{key}'"));
+        let (shape, _, values) = self
+            .tensors
+            .get(key)
+            .unwrap_or_else(|| panic!("no '{key}'"));
         Tensor::from_data(TensorData::new(values.clone(), shape.clone()), device)
     }
 }
@@ -87,22 +103,36 @@ impl Fixture {
 /// Checks `|got − want| ≤ atol + rtol·|want|` with `atol = atol_frac · max|want|` (the
 /// fixture README's rule) and returns the max abs difference.
 pub fn assert_close(label: &str, got: &[f32], want: &[f32], rtol: f32, atol_frac: f32) -> f32 {
-    assert_eq!(got.len(), want.len(), "{label}: {} values, expected {}", got.len(), want.len());
+    assert_eq!(
+        got.len(),
+        want.len(),
+        "{label}: {} values, expected {}",
+        got.len(),
+        want.len()
+    );
     let max_want = want.iter().fold(0f32, |m, v| m.max(v.abs()));
     let atol = atol_frac * max_want;
     let mut max_diff = 0f32;
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let d = (g - w).abs();
         assert!(g.is_finite(), "{label}[{i}] = {g}");
-        assert!(d <= atol + rtol * w.abs(), "{label}[{i}]: got {g}, want {w} (diff {d:e}, atol {atol:e})");
+        assert!(
+            d <= atol + rtol * w.abs(),
+            "{label}[{i}]: got {g}, want {w} (diff {d:e}, atol {atol:e})"
+        );
         max_diff = max_diff.max(d);
     }
-    eprintln!("{label}: max |diff| = {max_diff:.3e} (max |want| {max_want:.3}, limit ≥ {atol:.1e})");
+    eprintln!(
+        "{label}: max |diff| = {max_diff:.3e} (max |want| {max_want:.3}, limit ≥ {atol:.1e})"
+    );
     max_diff
 }
 
 pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 data")
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32 data")
 }
 
 struct GradCollector<'a> {
@@ -113,7 +143,8 @@ struct GradCollector<'a> {
 impl ModuleVisitor for GradCollector<'_> {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if let Some(g) = param.val().grad(self.grads) {
-            self.out.insert(param.id.val(), (g.dims().to_vec(), values(g)));
+            self.out
+                .insert(param.id.val(), (g.dims().to_vec(), values(g)));
         }
     }
 }
@@ -124,16 +155,24 @@ pub fn grads_by_torch_name<M: Module>(
     grads: &Gradients,
     map: &KeyMap,
 ) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
-    let mut collector = GradCollector { grads, out: HashMap::new() };
+    let mut collector = GradCollector {
+        grads,
+        out: HashMap::new(),
+    };
     module.visit(&mut collector);
     let mut named = BTreeMap::new();
     for t in module.collect(None, Some(Box::new(BurnToPyTorchAdapter)), true) {
-        let Some((shape, g)) = t.param_id.and_then(|id| collector.out.remove(&id)) else { continue };
+        let Some((shape, g)) = t.param_id.and_then(|id| collector.out.remove(&id)) else {
+            continue;
+        };
         let torch_shape = t.shape.to_vec();
         let g = if shape.len() == 2 && shape != torch_shape {
             // Linear: Burn [in, out] → PyTorch [out, in]
             let (r, c) = (shape[0], shape[1]);
-            (0..c).flat_map(|j| (0..r).map(move |i| (i, j))).map(|(i, j)| g[i * c + j]).collect()
+            (0..c)
+                .flat_map(|j| (0..r).map(move |i| (i, j)))
+                .map(|(i, j)| g[i * c + j])
+                .collect()
         } else {
             g
         };

@@ -100,7 +100,9 @@ impl AttentionBranchConfig {
     pub fn init(&self, device: &Device) -> AttentionBranch {
         let (c, k) = (self.channels, self.num_classes);
         AttentionBranch {
-            blocks: (0..self.blocks).map(|_| PreActBlock::new(c, device)).collect(),
+            blocks: (0..self.blocks)
+                .map(|_| PreActBlock::new(c, device))
+                .collect(),
             bn_att: BatchNormConfig::new(c).init(device),
             att_conv: conv([c, k], 1, device),
             bn_att2: BatchNormConfig::new(k).init(device),
@@ -118,10 +120,17 @@ impl AttentionBranch {
         for block in &self.blocks {
             x = block.forward(x);
         }
-        let h = relu(self.bn_att2.forward(self.att_conv.forward(self.bn_att.forward(x)))); // [B, 2, H, W]
+        let h = relu(
+            self.bn_att2
+                .forward(self.att_conv.forward(self.bn_att.forward(x))),
+        ); // [B, 2, H, W]
         let logits = global_avg_pool(self.att_conv2.forward(h.clone())); // [B, 2]
         let map = sigmoid(self.bn_att3.forward(self.att_conv3.forward(h))); // [B, 1, H, W]
         let weighted = f * (map.clone() + 1.0); // broadcast over channels
-        AttentionOutput { logits, map, weighted }
+        AttentionOutput {
+            logits,
+            map,
+            weighted,
+        }
     }
 }

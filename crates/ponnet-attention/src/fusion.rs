@@ -56,6 +56,9 @@ impl SelfAttentionFusion {
         let alpha = softmax(Tensor::cat(vec![e_r, e_d], 1), 1); // [B, 2]
         let a_r = alpha.clone().narrow(1, 0, 1);
         let a_d = alpha.clone().narrow(1, 1, 1);
-        FusionOutput { fused: o_r * a_r + o_d * a_d, alpha }
+        FusionOutput {
+            fused: o_r * a_r + o_d * a_d,
+            alpha,
+        }
     }
 }

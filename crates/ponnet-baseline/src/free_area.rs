@@ -32,7 +32,11 @@ pub struct FootprintScore {
 impl FootprintScore {
     /// The rule's score: the larger of the two fractions (1 without a support plane).
     pub fn score(&self) -> f32 {
-        if self.support.is_none() { 1.0 } else { self.occupied.max(self.overflow) }
+        if self.support.is_none() {
+            1.0
+        } else {
+            self.occupied.max(self.overflow)
+        }
     }
 }
 
@@ -60,46 +64,86 @@ pub fn support_plane(seg: &Segmentation, roi: Roi) -> Option<usize> {
         .max_by_key(|&k| counts[k])
 }
 
-/// Measures the footprint at the placing point, grown by `margin` metres on each side.
-pub fn score_footprint(seg: &Segmentation, place: &Placement, margin: f32) -> FootprintScore {
-    let Some(k) = support_plane(seg, place.roi) else {
-        return FootprintScore { support: None, occupied: 0.0, overflow: 0.0 };
-    };
-    let plane: &Plane = &seg.planes[k];
+/// The placing point on a plane and two in-plane axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootprintFrame {
+    /// The placing point: the ray through the ROI centre meets the plane.
+    pub p0: [f32; 3],
+    /// In-plane axis towards image x.
+    pub e1: [f32; 3],
+    /// `n × e1`.
+    pub e2: [f32; 3],
+}
+
+/// Where the footprint lies on `plane` (`None` if the ROI centre's ray is parallel to it).
+pub fn footprint_frame(plane: &Plane, place: &Placement) -> Option<FootprintFrame> {
     let kk = place.intrinsics;
-    // The placing point: the ray through the ROI centre meets the plane.
-    let (cu, cv) = (place.roi.x as f32 + place.roi.w as f32 / 2.0, place.roi.y as f32 + place.roi.h as f32 / 2.0);
+    let roi = place.roi;
+    let (cu, cv) = (
+        roi.x as f32 + roi.w as f32 / 2.0,
+        roi.y as f32 + roi.h as f32 / 2.0,
+    );
     let ray = [(cu - kk.cx) / kk.fx, (cv - kk.cy) / kk.fy, 1.0];
     let denom = dot(plane.normal, ray);
     if denom.abs() < 1e-6 {
-        return FootprintScore { support: Some(k), occupied: 0.0, overflow: 1.0 };
+        return None;
     }
     let t = dot(plane.normal, plane.center) / denom;
     let p0 = ray.map(|r| r * t);
-    // Plane axes: e1 ⟂ n (towards image x), e2 = n × e1.
     let n = plane.normal;
-    let x = [1.0, 0.0, 0.0];
-    let d = dot(x, n);
-    let e1 = {
-        let v = [x[0] - d * n[0], x[1] - d * n[1], x[2] - d * n[2]];
-        let l = dot(v, v).sqrt();
-        v.map(|c| c / l)
+    let d = n[0]; // x · n
+    let v = [1.0 - d * n[0], -d * n[1], -d * n[2]];
+    let l = dot(v, v).sqrt();
+    let e1 = v.map(|c| c / l);
+    let e2 = [
+        n[1] * e1[2] - n[2] * e1[1],
+        n[2] * e1[0] - n[0] * e1[2],
+        n[0] * e1[1] - n[1] * e1[0],
+    ];
+    Some(FootprintFrame { p0, e1, e2 })
+}
+
+/// Measures the footprint at the placing point, grown by `margin` metres on each side.
+pub fn score_footprint(seg: &Segmentation, place: &Placement, margin: f32) -> FootprintScore {
+    let Some(k) = support_plane(seg, place.roi) else {
+        return FootprintScore {
+            support: None,
+            occupied: 0.0,
+            overflow: 0.0,
+        };
     };
-    let e2 = [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]];
-    let (hx, hy) = (place.footprint.0 / 2.0 + margin, place.footprint.1 / 2.0 + margin);
+    let plane: &Plane = &seg.planes[k];
+    let kk = place.intrinsics;
+    let Some(FootprintFrame { p0, e1, e2 }) = footprint_frame(plane, place) else {
+        return FootprintScore {
+            support: Some(k),
+            occupied: 0.0,
+            overflow: 1.0,
+        };
+    };
+    let (hx, hy) = (
+        place.footprint.0 / 2.0 + margin,
+        place.footprint.1 / 2.0 + margin,
+    );
     let tol = 0.015 + 0.005 * p0[2];
     let (mut occupied, mut overflow, mut total) = (0usize, 0usize, 0usize);
     let steps = 12;
     for i in 0..=steps {
         for j in 0..=steps {
-            let (a, b) = (-hx + 2.0 * hx * i as f32 / steps as f32, -hy + 2.0 * hy * j as f32 / steps as f32);
+            let (a, b) = (
+                -hx + 2.0 * hx * i as f32 / steps as f32,
+                -hy + 2.0 * hy * j as f32 / steps as f32,
+            );
             let q = [0, 1, 2].map(|c| p0[c] + a * e1[c] + b * e2[c]);
             total += 1;
             if q[2] <= 0.0 {
                 overflow += 1;
                 continue;
             }
-            let (u, v) = ((q[0] / q[2] * kk.fx + kk.cx).floor(), (q[1] / q[2] * kk.fy + kk.cy).floor());
+            let (u, v) = (
+                (q[0] / q[2] * kk.fx + kk.cx).floor(),
+                (q[1] / q[2] * kk.fy + kk.cy).floor(),
+            );
             if u < 0.0 || v < 0.0 || u >= seg.width as f32 || v >= seg.height as f32 {
                 overflow += 1;
                 continue;
@@ -120,7 +164,11 @@ pub fn score_footprint(seg: &Segmentation, place: &Placement, margin: f32) -> Fo
             }
         }
     }
-    FootprintScore { support: Some(k), occupied: occupied as f32 / total as f32, overflow: overflow as f32 / total as f32 }
+    FootprintScore {
+        support: Some(k),
+        occupied: occupied as f32 / total as f32,
+        overflow: overflow as f32 / total as f32,
+    }
 }
 
 /// The tuned rule: DC when the score (at `margin`) exceeds `threshold`.
@@ -139,14 +187,30 @@ impl FreeAreaRule {
     /// Picks margin and threshold maximising accuracy on `(scores per margin, truth)` of the
     /// validation split.
     pub fn tune(scores: &[[f32; MARGINS.len()]], truth: &[u8]) -> Self {
-        let mut best = (f64::MIN, FreeAreaRule { margin: 0.0, threshold: 0.5 });
+        let mut best = (
+            f64::MIN,
+            FreeAreaRule {
+                margin: 0.0,
+                threshold: 0.5,
+            },
+        );
         for (m, margin) in MARGINS.iter().enumerate() {
             for step in 0..=100 {
                 let threshold = step as f32 / 100.0;
-                let correct = scores.iter().zip(truth).filter(|(s, t)| (s[m] > threshold) == (**t == 1)).count();
+                let correct = scores
+                    .iter()
+                    .zip(truth)
+                    .filter(|(s, t)| (s[m] > threshold) == (**t == 1))
+                    .count();
                 let acc = correct as f64 / truth.len().max(1) as f64;
                 if acc > best.0 {
-                    best = (acc, FreeAreaRule { margin: *margin, threshold });
+                    best = (
+                        acc,
+                        FreeAreaRule {
+                            margin: *margin,
+                            threshold,
+                        },
+                    );
                 }
             }
         }

@@ -8,6 +8,9 @@ pub mod free_area;
 pub mod planes;
 pub mod run;
 
-pub use free_area::{FootprintScore, FreeAreaRule, MARGINS, Placement, score_footprint, support_plane};
+pub use free_area::{
+    FootprintFrame, FootprintScore, FreeAreaRule, MARGINS, Placement, footprint_frame,
+    score_footprint, support_plane,
+};
 pub use planes::{Plane, PlaneParams, Segmentation, extract_planes, organized_cloud};
 pub use run::{BaselineReport, debug_image, frame_scores, run_baseline};

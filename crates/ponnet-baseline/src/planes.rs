@@ -31,7 +31,16 @@ pub struct PlaneParams {
 
 impl Default for PlaneParams {
     fn default() -> Self {
-        Self { block: 10, min_support: 3000, dz_a: 0.04, dz_b: 0.02, mse_sigma: 1.6e-3, mse_eps: 3e-3, merge_cos: 60f32.to_radians().cos(), refine_cos: 30f32.to_radians().cos() }
+        Self {
+            block: 10,
+            min_support: 3000,
+            dz_a: 0.04,
+            dz_b: 0.02,
+            mse_sigma: 1.6e-3,
+            mse_eps: 3e-3,
+            merge_cos: 60f32.to_radians().cos(),
+            refine_cos: 30f32.to_radians().cos(),
+        }
     }
 }
 
@@ -75,9 +84,21 @@ impl Stats {
         let n = self.n.max(1.0);
         let c = self.s.map(|v| v / n);
         let cov = [
-            [self.ss[0] / n - c[0] * c[0], self.ss[1] / n - c[0] * c[1], self.ss[2] / n - c[0] * c[2]],
-            [self.ss[1] / n - c[0] * c[1], self.ss[3] / n - c[1] * c[1], self.ss[4] / n - c[1] * c[2]],
-            [self.ss[2] / n - c[0] * c[2], self.ss[4] / n - c[1] * c[2], self.ss[5] / n - c[2] * c[2]],
+            [
+                self.ss[0] / n - c[0] * c[0],
+                self.ss[1] / n - c[0] * c[1],
+                self.ss[2] / n - c[0] * c[2],
+            ],
+            [
+                self.ss[1] / n - c[0] * c[1],
+                self.ss[3] / n - c[1] * c[1],
+                self.ss[4] / n - c[1] * c[2],
+            ],
+            [
+                self.ss[2] / n - c[0] * c[2],
+                self.ss[4] / n - c[1] * c[2],
+                self.ss[5] / n - c[2] * c[2],
+            ],
         ];
         let (lambda, v) = smallest_eigen(cov);
         let mut normal = v;
@@ -85,7 +106,11 @@ impl Stats {
         if normal[0] * c[0] + normal[1] * c[1] + normal[2] * c[2] > 0.0 {
             normal = normal.map(|x| -x);
         }
-        (normal.map(|x| x as f32), c.map(|x| x as f32), lambda.max(0.0))
+        (
+            normal.map(|x| x as f32),
+            c.map(|x| x as f32),
+            lambda.max(0.0),
+        )
     }
 
     /// Number of points.
@@ -105,20 +130,49 @@ fn smallest_eigen(a: [[f64; 3]; 3]) -> (f64, [f64; 3]) {
     let lambda = if p < 1e-18 {
         q
     } else {
-        let b: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| (a[i][j] - if i == j { q } else { 0.0 }) / p).collect()).collect();
-        let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1]) - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
+        let b: Vec<Vec<f64>> = (0..3)
+            .map(|i| {
+                (0..3)
+                    .map(|j| (a[i][j] - if i == j { q } else { 0.0 }) / p)
+                    .collect()
+            })
+            .collect();
+        let det = b[0][0] * (b[1][1] * b[2][2] - b[1][2] * b[2][1])
+            - b[0][1] * (b[1][0] * b[2][2] - b[1][2] * b[2][0])
             + b[0][2] * (b[1][0] * b[2][1] - b[1][1] * b[2][0]);
         let r = (det / 2.0).clamp(-1.0, 1.0);
         let phi = r.acos() / 3.0;
         q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos()
     };
     // Eigenvector: the largest cross product of rows of (A − λI).
-    let m: Vec<[f64; 3]> = (0..3).map(|i| [a[i][0] - if i == 0 { lambda } else { 0.0 }, a[i][1] - if i == 1 { lambda } else { 0.0 }, a[i][2] - if i == 2 { lambda } else { 0.0 }]).collect();
-    let cross = |u: [f64; 3], v: [f64; 3]| [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+    let m: Vec<[f64; 3]> = (0..3)
+        .map(|i| {
+            [
+                a[i][0] - if i == 0 { lambda } else { 0.0 },
+                a[i][1] - if i == 1 { lambda } else { 0.0 },
+                a[i][2] - if i == 2 { lambda } else { 0.0 },
+            ]
+        })
+        .collect();
+    let cross = |u: [f64; 3], v: [f64; 3]| {
+        [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ]
+    };
     let cands = [cross(m[0], m[1]), cross(m[0], m[2]), cross(m[1], m[2])];
-    let best = cands.iter().copied().max_by(|x, y| norm(*x).partial_cmp(&norm(*y)).unwrap_or(Ordering::Equal)).expect("3 candidates");
+    let best = cands
+        .iter()
+        .copied()
+        .max_by(|x, y| norm(*x).partial_cmp(&norm(*y)).unwrap_or(Ordering::Equal))
+        .expect("3 candidates");
     let n = norm(best);
-    if n < 1e-30 { (lambda, [0.0, 0.0, 1.0]) } else { (lambda, best.map(|x| x / n)) }
+    if n < 1e-30 {
+        (lambda, [0.0, 0.0, 1.0])
+    } else {
+        (lambda, best.map(|x| x / n))
+    }
 }
 
 fn norm(v: [f64; 3]) -> f64 {
@@ -141,7 +195,9 @@ pub struct Plane {
 impl Plane {
     /// Signed distance of `p` from the plane (positive on the camera's side).
     pub fn distance(&self, p: [f32; 3]) -> f32 {
-        (0..3).map(|i| self.normal[i] * (p[i] - self.center[i])).sum()
+        (0..3)
+            .map(|i| self.normal[i] * (p[i] - self.center[i]))
+            .sum()
     }
 }
 
@@ -161,7 +217,12 @@ pub struct Segmentation {
 }
 
 /// Back-projection `x = (u − cx) z / fx`, `y = (v − cy) z / fy`; invalid where z ≤ 0 or NaN.
-pub fn organized_cloud(depth: &[f32], width: usize, height: usize, k: Intrinsics) -> Vec<Option<[f32; 3]>> {
+pub fn organized_cloud(
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    k: Intrinsics,
+) -> Vec<Option<[f32; 3]>> {
     (0..width * height)
         .map(|i| {
             let z = depth[i];
@@ -183,12 +244,20 @@ impl PartialOrd for HeapItem {
 }
 impl Ord for HeapItem {
     fn cmp(&self, o: &Self) -> Ordering {
-        o.0.partial_cmp(&self.0).unwrap_or(Ordering::Equal).then(o.1.cmp(&self.1)) // min-heap on MSE
+        o.0.partial_cmp(&self.0)
+            .unwrap_or(Ordering::Equal)
+            .then(o.1.cmp(&self.1)) // min-heap on MSE
     }
 }
 
 /// Extracts planes (see the module docs).
-pub fn extract_planes(depth: &[f32], width: usize, height: usize, k: Intrinsics, params: &PlaneParams) -> Segmentation {
+pub fn extract_planes(
+    depth: &[f32],
+    width: usize,
+    height: usize,
+    k: Intrinsics,
+    params: &PlaneParams,
+) -> Segmentation {
     let points = organized_cloud(depth, width, height, k);
     let bs = params.block;
     let (bw, bh) = (width / bs, height / bs);
@@ -201,7 +270,10 @@ pub fn extract_planes(depth: &[f32], width: usize, height: usize, k: Intrinsics,
             let mut ok = true;
             'px: for v in by * bs..(by + 1) * bs {
                 for u in bx * bs..(bx + 1) * bs {
-                    let Some(p) = points[v * width + u] else { ok = false; break 'px };
+                    let Some(p) = points[v * width + u] else {
+                        ok = false;
+                        break 'px;
+                    };
                     let t = params.dz_a * p[2].abs() + params.dz_b;
                     for (du, dv) in [(1usize, 0usize), (0, 1)] {
                         let (nu, nv) = (u + du, v + dv);
@@ -251,7 +323,9 @@ pub fn extract_planes(depth: &[f32], width: usize, height: usize, k: Intrinsics,
             }
         }
     }
-    let mut heap: BinaryHeap<HeapItem> = (0..nb).filter_map(|i| stats[i].map(|s| HeapItem(s.fit().2, i))).collect();
+    let mut heap: BinaryHeap<HeapItem> = (0..nb)
+        .filter_map(|i| stats[i].map(|s| HeapItem(s.fit().2, i)))
+        .collect();
     let mut finished: Vec<usize> = Vec::new();
     let mut version = vec![0u32; nb];
     let mut alive = vec![true; nb];
@@ -316,18 +390,41 @@ pub fn extract_planes(depth: &[f32], width: usize, height: usize, k: Intrinsics,
         .map(|&i| {
             let s = stats_of_root(&block_stats, &mut node_of, i);
             let (normal, center, mse) = s.fit();
-            (Plane { normal, center, mse, pixels: 0 }, i, s.count())
+            (
+                Plane {
+                    normal,
+                    center,
+                    mse,
+                    pixels: 0,
+                },
+                i,
+                s.count(),
+            )
         })
         .collect();
     planes.sort_by_key(|(_, root, count)| (std::cmp::Reverse(*count), *root));
-    let root_to_plane: std::collections::HashMap<usize, usize> = planes.iter().enumerate().map(|(k, (_, r, _))| (*r, k)).collect();
+    let root_to_plane: std::collections::HashMap<usize, usize> = planes
+        .iter()
+        .enumerate()
+        .map(|(k, (_, r, _))| (*r, k))
+        .collect();
     let block_plane: Vec<i32> = (0..nb)
-        .map(|b| if block_stats[b].is_some() { root_to_plane.get(&find(&mut node_of, b)).map_or(-1, |k| *k as i32) } else { -1 })
+        .map(|b| {
+            if block_stats[b].is_some() {
+                root_to_plane
+                    .get(&find(&mut node_of, b))
+                    .map_or(-1, |k| *k as i32)
+            } else {
+                -1
+            }
+        })
         .collect();
     let mut labels = vec![-1i32; width * height];
     for v in 0..bh * bs {
         for u in 0..bw * bs {
-            let Some(p) = points[v * width + u] else { continue };
+            let Some(p) = points[v * width + u] else {
+                continue;
+            };
             let (bx, by) = (u / bs, v / bs);
             let mut best: Option<(f32, i32)> = None;
             for (dx, dy) in [(0i64, 0i64), (-1, 0), (1, 0), (0, -1), (0, 1)] {
@@ -357,7 +454,13 @@ pub fn extract_planes(depth: &[f32], width: usize, height: usize, k: Intrinsics,
             planes[l as usize].pixels += 1;
         }
     }
-    Segmentation { width, height, points, planes, labels }
+    Segmentation {
+        width,
+        height,
+        points,
+        planes,
+        labels,
+    }
 }
 
 fn stats_of_root(blocks: &[Option<Stats>], parent: &mut [usize], root: usize) -> Stats {

@@ -12,9 +12,17 @@ use crate::free_area::{FreeAreaRule, MARGINS, Placement, score_footprint};
 use crate::planes::{PlaneParams, Segmentation, extract_planes};
 
 /// Scores of one frame for every margin of [`MARGINS`].
-pub fn frame_scores(root: &Path, r: &SampleRecord) -> Result<([f32; MARGINS.len()], Segmentation, f64), DataError> {
+pub fn frame_scores(
+    root: &Path,
+    r: &SampleRecord,
+) -> Result<([f32; MARGINS.len()], Segmentation, f64), DataError> {
     let rgb = load_rgb(&root.join(&r.rgb))?;
-    let depth = load_depth(&root.join(&r.depth), r.depth_encoding, r.depth_scale, (rgb.width, rgb.height))?;
+    let depth = load_depth(
+        &root.join(&r.depth),
+        r.depth_encoding,
+        r.depth_scale,
+        (rgb.width, rgb.height),
+    )?;
     let (w, h) = (depth.width as usize, depth.height as usize);
     let mut params = PlaneParams::default();
     // minSupport is 3000 points at 640×480; keep the same fraction of the frame.
@@ -22,8 +30,16 @@ pub fn frame_scores(root: &Path, r: &SampleRecord) -> Result<([f32; MARGINS.len(
     let t = Instant::now();
     let seg = extract_planes(&depth.data, w, h, r.intrinsics, &params);
     let ms = t.elapsed().as_secs_f64() * 1e3;
-    let place = Placement { roi: r.roi, intrinsics: r.intrinsics, footprint: (r.target.w, r.target.l) };
-    Ok((MARGINS.map(|m| score_footprint(&seg, &place, m).score()), seg, ms))
+    let place = Placement {
+        roi: r.roi,
+        intrinsics: r.intrinsics,
+        footprint: (r.target.w, r.target.l),
+    };
+    Ok((
+        MARGINS.map(|m| score_footprint(&seg, &place, m).score()),
+        seg,
+        ms,
+    ))
 }
 
 /// The baseline's figures, in the shape of `ponnet evaluate --json`.
@@ -46,7 +62,11 @@ pub struct BaselineReport {
 }
 
 /// Tunes on `valid`, evaluates on `split`.
-pub fn run_baseline(root: &Path, split: Split, mut progress: impl FnMut(usize) + Send) -> Result<BaselineReport, DataError> {
+pub fn run_baseline(
+    root: &Path,
+    split: Split,
+    mut progress: impl FnMut(usize) + Send,
+) -> Result<BaselineReport, DataError> {
     let manifest = Manifest::read_strict(root)?;
     let splits = split_records(&manifest.records, ponnet_data::DEFAULT_SPLIT_SEED);
     let get = |s: Split| splits.get(&s).cloned().unwrap_or_default();
@@ -55,8 +75,15 @@ pub fn run_baseline(root: &Path, split: Split, mut progress: impl FnMut(usize) +
     };
     let valid = score_all(&get(Split::Valid))?;
     progress(valid.len());
-    let rule = FreeAreaRule::tune(&valid.iter().map(|v| v.0).collect::<Vec<_>>(), &valid.iter().map(|v| v.1).collect::<Vec<_>>());
-    let eval = if split == Split::Valid { valid.clone() } else { score_all(&get(split))? };
+    let rule = FreeAreaRule::tune(
+        &valid.iter().map(|v| v.0).collect::<Vec<_>>(),
+        &valid.iter().map(|v| v.1).collect::<Vec<_>>(),
+    );
+    let eval = if split == Split::Valid {
+        valid.clone()
+    } else {
+        score_all(&get(split))?
+    };
     progress(eval.len());
     let mut confusion = [[0u64; 2]; 2];
     for (s, t, _) in &eval {
@@ -79,7 +106,16 @@ pub fn run_baseline(root: &Path, split: Split, mut progress: impl FnMut(usize) +
 /// A debug image: planes in colours (the support plane green), the ROI in white and the
 /// footprint's projected outline in red.
 pub fn debug_image(seg: &Segmentation, place: &Placement, margin: f32) -> image::RgbImage {
-    let palette = [[230, 25, 75], [60, 180, 245], [255, 225, 25], [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230], [0, 128, 128]];
+    let palette = [
+        [230, 25, 75],
+        [60, 180, 245],
+        [255, 225, 25],
+        [245, 130, 48],
+        [145, 30, 180],
+        [70, 240, 240],
+        [240, 50, 230],
+        [0, 128, 128],
+    ];
     let support = crate::free_area::support_plane(seg, place.roi);
     let mut img = image::RgbImage::from_fn(seg.width as u32, seg.height as u32, |u, v| {
         let i = v as usize * seg.width + u as usize;
@@ -93,32 +129,35 @@ pub fn debug_image(seg: &Segmentation, place: &Placement, margin: f32) -> image:
     let r = place.roi;
     for u in r.x..r.x + r.w {
         for v in [r.y, r.y + r.h - 1] {
-            img.put_pixel(u.min(img.width() - 1), v.min(img.height() - 1), image::Rgb([255, 255, 255]));
+            img.put_pixel(
+                u.min(img.width() - 1),
+                v.min(img.height() - 1),
+                image::Rgb([255, 255, 255]),
+            );
         }
     }
     for v in r.y..r.y + r.h {
         for u in [r.x, r.x + r.w - 1] {
-            img.put_pixel(u.min(img.width() - 1), v.min(img.height() - 1), image::Rgb([255, 255, 255]));
+            img.put_pixel(
+                u.min(img.width() - 1),
+                v.min(img.height() - 1),
+                image::Rgb([255, 255, 255]),
+            );
         }
     }
     let s = score_footprint(seg, place, margin);
     if let Some(k) = s.support {
         // Outline: sample the footprint border on the plane and project it.
-        let pl = &seg.planes[k];
         let kk = place.intrinsics;
-        let (cu, cv) = (r.x as f32 + r.w as f32 / 2.0, r.y as f32 + r.h as f32 / 2.0);
-        let ray = [(cu - kk.cx) / kk.fx, (cv - kk.cy) / kk.fy, 1.0];
-        let denom: f32 = (0..3).map(|i| pl.normal[i] * ray[i]).sum();
-        let t: f32 = (0..3).map(|i| pl.normal[i] * pl.center[i]).sum::<f32>() / denom;
-        let p0 = ray.map(|x| x * t);
-        let n = pl.normal;
-        let e1 = {
-            let v = [1.0 - n[0] * n[0], -n[0] * n[1], -n[0] * n[2]];
-            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-            v.map(|c| c / l)
+        let Some(crate::free_area::FootprintFrame { p0, e1, e2 }) =
+            crate::free_area::footprint_frame(&seg.planes[k], place)
+        else {
+            return img;
         };
-        let e2 = [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]];
-        let (hx, hy) = (place.footprint.0 / 2.0 + margin, place.footprint.1 / 2.0 + margin);
+        let (hx, hy) = (
+            place.footprint.0 / 2.0 + margin,
+            place.footprint.1 / 2.0 + margin,
+        );
         for i in 0..400 {
             let f = i as f32 / 100.0;
             let (a, b) = match i / 100 {

@@ -5,7 +5,12 @@ use ponnet_data::{Intrinsics, Roi};
 
 const W: usize = 160;
 const H: usize = 120;
-const K: Intrinsics = Intrinsics { fx: 120.0, fy: 120.0, cx: 80.0, cy: 60.0 };
+const K: Intrinsics = Intrinsics {
+    fx: 120.0,
+    fy: 120.0,
+    cx: 80.0,
+    cy: 60.0,
+};
 
 fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -15,6 +20,11 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
 /// with extent `half` metres around that point along the table; `extra` adds objects as
 /// (plane point, normal, in-plane radius around the point) patches drawn in front.
 fn frame(half: f32, extra: &[([f32; 3], [f32; 3], f32)]) -> Vec<f32> {
+    frame_with_edge(half, f32::MAX, extra)
+}
+
+/// As [`frame`], with the table ending `edge` metres to the right of the placing point.
+fn frame_with_edge(half: f32, edge: f32, extra: &[([f32; 3], [f32; 3], f32)]) -> Vec<f32> {
     let th = 45f32.to_radians();
     let n = [0.0, -th.cos(), -th.sin()];
     let p0 = [0.0, 0.0, 1.0];
@@ -26,7 +36,7 @@ fn frame(half: f32, extra: &[([f32; 3], [f32; 3], f32)]) -> Vec<f32> {
             let t = dot(n, p0) / dot(n, r);
             let q = r.map(|c| c * t);
             let d = [q[0] - p0[0], q[1] - p0[1], q[2] - p0[2]];
-            if t > 0.0 && d.iter().map(|x| x.abs()).fold(0.0, f32::max) <= half {
+            if t > 0.0 && d.iter().map(|x| x.abs()).fold(0.0, f32::max) <= half && d[0] <= edge {
                 best = t;
             } else if t > 0.0 {
                 // the floor, 0.7 m below the table
@@ -36,7 +46,8 @@ fn frame(half: f32, extra: &[([f32; 3], [f32; 3], f32)]) -> Vec<f32> {
             for (pp, nn, rad) in extra {
                 let t = dot(*nn, *pp) / dot(*nn, r);
                 let q = r.map(|c| c * t);
-                let dd = ((q[0] - pp[0]).powi(2) + (q[1] - pp[1]).powi(2) + (q[2] - pp[2]).powi(2)).sqrt();
+                let dd = ((q[0] - pp[0]).powi(2) + (q[1] - pp[1]).powi(2) + (q[2] - pp[2]).powi(2))
+                    .sqrt();
                 if t > 0.0 && dd <= *rad && t < best {
                     best = t;
                 }
@@ -48,13 +59,25 @@ fn frame(half: f32, extra: &[([f32; 3], [f32; 3], f32)]) -> Vec<f32> {
 }
 
 fn params() -> PlaneParams {
-    PlaneParams { min_support: 187, ..PlaneParams::default() }
+    PlaneParams {
+        min_support: 187,
+        ..PlaneParams::default()
+    }
 }
 
-const ROI: Roi = Roi { x: 50, y: 30, w: 60, h: 60 };
+const ROI: Roi = Roi {
+    x: 50,
+    y: 30,
+    w: 60,
+    h: 60,
+};
 
 fn place(footprint: f32) -> Placement {
-    Placement { roi: ROI, intrinsics: K, footprint: (footprint, footprint) }
+    Placement {
+        roi: ROI,
+        intrinsics: K,
+        footprint: (footprint, footprint),
+    }
 }
 
 #[test]
@@ -70,21 +93,36 @@ fn a_flat_table_is_one_plane_and_a_footprint_inside_it_is_free() {
 fn a_box_inside_the_footprint_is_occupied() {
     let th = 45f32.to_radians();
     let n = [0.0, -th.cos(), -th.sin()];
-    // The box top: parallel to the table, 8 cm above it, around the placing point.
-    let top = [0.0 - 0.08 * n[0], 0.0 - 0.08 * n[1], 1.0 - 0.08 * n[2]];
-    let seg = extract_planes(&frame(2.0, &[(top, n, 0.05)]), W, H, K, &params());
+    // The box top: parallel to the table, 8 cm above it (towards the camera), around the
+    // placing point.
+    let top = [0.08 * n[0], 0.08 * n[1], 1.0 + 0.08 * n[2]];
+    let seg = extract_planes(&frame(2.0, &[(top, n, 0.12)]), W, H, K, &params());
     let s = score_footprint(&seg, &place(0.1), 0.0);
     assert!(s.occupied > 0.3, "{s:?}");
-    let rule = FreeAreaRule { margin: 0.0, threshold: 0.2 };
+    let rule = FreeAreaRule {
+        margin: 0.0,
+        threshold: 0.2,
+    };
     assert!(rule.decide(&MARGINS.map(|m| score_footprint(&seg, &place(0.1), m).score())));
 }
 
 #[test]
 fn a_footprint_beyond_the_table_edge_overflows() {
-    let seg = extract_planes(&frame(0.06, &[]), W, H, K, &PlaneParams { min_support: 50, ..params() });
+    // The table ends 5 cm to the right of the placing point; the floor is 0.7 m below.
+    let seg = extract_planes(&frame_with_edge(2.0, 0.05, &[]), W, H, K, &params());
+    let inside = score_footprint(&seg, &place(0.06), 0.0);
+    assert!(
+        inside.score() < 0.1,
+        "a footprint clear of the edge: {inside:?}"
+    );
     let s = score_footprint(&seg, &place(0.2), 0.0);
-    assert!(s.support.is_some(), "{:?}", seg.planes);
-    assert!(s.overflow > 0.3, "{s:?}");
+    let table = seg.planes[s.support.expect("support found")].center;
+    assert!(
+        (table[2] - 1.0).abs() < 0.3,
+        "the table is the support, not the floor: {table:?}"
+    );
+    // 3 of the 13 footprint columns lie past the edge.
+    assert!(s.overflow > 0.2 && s.occupied < 0.05, "{s:?}");
 }
 
 #[test]
@@ -94,13 +132,17 @@ fn a_tilted_plane_is_not_chosen_as_support() {
     let tilt = (45f32 + 40.0).to_radians();
     let ramp_n = [0.0, -tilt.cos(), -tilt.sin()];
     let n = [0.0, -th.cos(), -th.sin()];
-    let p = [0.0 - 0.05 * n[0], 0.0 - 0.05 * n[1], 1.0 - 0.05 * n[2]];
+    let p = [0.05 * n[0], 0.05 * n[1], 1.0 + 0.05 * n[2]];
     let seg = extract_planes(&frame(2.0, &[(p, ramp_n, 0.35)]), W, H, K, &params());
     assert!(seg.planes.len() >= 2, "{:?}", seg.planes);
     let support = support_plane(&seg, ROI);
     if let Some(k) = support {
         let c = dot(seg.planes[k].normal, n);
-        assert!(c > 0.95, "chose a plane at {:.0}° from the table", c.acos().to_degrees());
+        assert!(
+            c > 0.95,
+            "chose a plane at {:.0}° from the table",
+            c.acos().to_degrees()
+        );
     }
 }
 
@@ -125,6 +167,10 @@ fn tuning_finds_the_separating_threshold() {
     let scores: Vec<[f32; 4]> = (0..20).map(|i| [i as f32 / 20.0; 4]).collect();
     let truth: Vec<u8> = (0..20).map(|i| (i >= 12) as u8).collect();
     let rule = FreeAreaRule::tune(&scores, &truth);
-    let acc = scores.iter().zip(&truth).filter(|(s, t)| rule.decide(s) == (**t == 1)).count();
+    let acc = scores
+        .iter()
+        .zip(&truth)
+        .filter(|(s, t)| rule.decide(s) == (**t == 1))
+        .count();
     assert_eq!(acc, 20, "{rule:?}");
 }

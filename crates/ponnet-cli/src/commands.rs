@@ -4,7 +4,9 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use burn::tensor::Device;
-use ponnet_data::{DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, live_input, load_depth, load_rgb};
+use ponnet_data::{
+    DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, live_input, load_depth, load_rgb,
+};
 use ponnet_model::{PonNet, PonNetConfig};
 use ponnet_train::{TrainConfig, TrainOptions, open_split, report};
 
@@ -24,9 +26,13 @@ pub fn device(name: &str) -> Result<Device, String> {
 }
 
 fn floats<const N: usize>(s: &str, what: &str) -> Result<[f32; N], String> {
-    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>()).collect::<Result<_, _>>()
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
         .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))?;
-    v.try_into().map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))
+    v.try_into()
+        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -45,7 +51,10 @@ pub fn train(
     flip: bool,
 ) -> ExitCode {
     let Some(mut model) = PonNetConfig::preset(preset) else {
-        return fail(format!("unknown preset '{preset}'; one of {}", PonNetConfig::preset_names().join(", ")));
+        return fail(format!(
+            "unknown preset '{preset}'; one of {}",
+            PonNetConfig::preset_names().join(", ")
+        ));
     };
     if let Some(s) = size {
         model.input_size = s;
@@ -60,7 +69,12 @@ pub fn train(
     cfg.epochs = epochs.unwrap_or(cfg.epochs);
     cfg.batch_size = batch.unwrap_or(cfg.batch_size);
     cfg.learning_rate = lr.unwrap_or(cfg.learning_rate);
-    let opts = TrainOptions { resume, backbone_weights, progress: true, ..Default::default() };
+    let opts = TrainOptions {
+        resume,
+        backbone_weights,
+        progress: true,
+        ..Default::default()
+    };
     let outcome = match ponnet_train::train(data, out, &cfg, &device, &opts) {
         Ok(o) => o,
         Err(e) => return fail(e),
@@ -68,22 +82,37 @@ pub fn train(
     match report::finish(data, out, &outcome.state, &device) {
         Ok(rep) => println!(
             "test accuracy {:.3} (majority class {:.3}) at best epoch {}; report: {}",
-            rep.test.accuracy(), rep.majority_rate, rep.best_epoch, out.join("report.md").display()
+            rep.test.accuracy(),
+            rep.majority_rate,
+            rep.best_epoch,
+            out.join("report.md").display()
         ),
         Err(e) => return fail(e),
     }
     ExitCode::SUCCESS
 }
 
-pub fn evaluate(data: &Path, checkpoint: &Path, split: &str, device_name: &str, json: bool) -> ExitCode {
+pub fn evaluate(
+    data: &Path,
+    checkpoint: &Path,
+    split: &str,
+    device_name: &str,
+    json: bool,
+) -> ExitCode {
     let run = || -> Result<(), String> {
         let split: Split = split.parse()?;
         let device = device(device_name)?;
-        let model = PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let model =
+            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
         let size = model.config().input_size;
         let ds = open_split(data, split, size, None, false).map_err(|e| e.to_string())?;
-        let bar = ponnet_train::bar(!json, burn::data::dataset::Dataset::len(&ds) as u64, "evaluate");
-        let (m, _) = ponnet_train::evaluate(&model, &ds, 32, &device, |n| bar.inc(n as u64)).map_err(|e| e.to_string())?;
+        let bar = ponnet_train::bar(
+            !json,
+            burn::data::dataset::Dataset::len(&ds) as u64,
+            "evaluate",
+        );
+        let (m, _) = ponnet_train::evaluate(&model, &ds, 32, &device, |n| bar.inc(n as u64))
+            .map_err(|e| e.to_string())?;
         bar.finish_and_clear();
         let value = serde_json::json!({
             "split": split.to_string(),
@@ -99,7 +128,13 @@ pub fn evaluate(data: &Path, checkpoint: &Path, split: &str, device_name: &str, 
         if json {
             println!("{value}");
         } else {
-            println!("{split}: {} samples, accuracy {:.4} (majority class {:.4}), loss {:.4}", m.samples, m.accuracy(), m.majority_rate(), m.loss);
+            println!(
+                "{split}: {} samples, accuracy {:.4} (majority class {:.4}), loss {:.4}",
+                m.samples,
+                m.accuracy(),
+                m.majority_rate(),
+                m.loss
+            );
             print!("{}", m.perception.markdown("perception"));
             if let Some(r) = m.rgb {
                 print!("{}", r.markdown("RGB branch"));
@@ -135,15 +170,26 @@ pub fn predict(
         let [x, y, w, h] = floats::<4>(roi, "roi")?;
         let [tw, th, tl] = floats::<3>(target, "target")?;
         let device = Device::flex();
-        let model = PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let model =
+            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
         let rgb = load_rgb(rgb).map_err(|e| e.to_string())?;
-        let depth = load_depth(depth, DepthEncoding::Png16, 0.001, (rgb.width, rgb.height)).map_err(|e| e.to_string())?;
+        let depth = load_depth(depth, DepthEncoding::Png16, 0.001, (rgb.width, rgb.height))
+            .map_err(|e| e.to_string())?;
         let frame = Frame {
             rgb: &rgb,
             depth: &depth,
             intrinsics: Intrinsics { fx, fy, cx, cy },
-            roi: Roi { x: x as u32, y: y as u32, w: w as u32, h: h as u32 },
-            target: TargetSize { w: tw, h: th, l: tl },
+            roi: Roi {
+                x: x as u32,
+                y: y as u32,
+                w: w as u32,
+                h: h as u32,
+            },
+            target: TargetSize {
+                w: tw,
+                h: th,
+                l: tl,
+            },
             camera_height,
         };
         let size = model.config().input_size;
@@ -154,15 +200,29 @@ pub fn predict(
         let mut files = vec![];
         if let Some(dir) = out {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32"));
-            for (name, img, m) in [("rgb-attention", &prepared.rgb, map(pred.att_r)), ("depth-attention", &prepared.normals, map(pred.att_d))] {
+            let map = |t: Option<burn::tensor::Tensor<4>>| {
+                t.map(|t| {
+                    t.into_data()
+                        .convert::<f32>()
+                        .try_into_vec::<f32>()
+                        .expect("f32")
+                })
+            };
+            for (name, img, m) in [
+                ("rgb-attention", &prepared.rgb, map(pred.att_r)),
+                ("depth-attention", &prepared.normals, map(pred.att_d)),
+            ] {
                 let path = dir.join(format!("{name}.png"));
-                ponnet_train::plots::overlay(img, m.as_deref(), size).save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                ponnet_train::plots::overlay(img, m.as_deref(), size)
+                    .save(&path)
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
                 files.push(path.display().to_string());
             }
         }
         let threshold = model.config().threshold;
-        Ok(serde_json::json!({"p_dc": p, "threshold": threshold, "decision": if p as f64 >= threshold { "DC" } else { "NDC" }, "overlays": files}))
+        Ok(
+            serde_json::json!({"p_dc": p, "threshold": threshold, "decision": if p as f64 >= threshold { "DC" } else { "NDC" }, "overlays": files}),
+        )
     };
     match run() {
         Ok(v) => {
@@ -176,12 +236,31 @@ pub fn predict(
 pub fn visualize(data: &Path, checkpoint: &Path, out: &Path, per_case: usize) -> ExitCode {
     let run = || -> Result<usize, String> {
         let device = Device::flex();
-        let model = PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
-        let ds = open_split(data, Split::Test, model.config().input_size, None, false).map_err(|e| e.to_string())?;
-        let (_, preds) = ponnet_train::evaluate(&model, &ds, 32, &device, |_| {}).map_err(|e| e.to_string())?;
-        let written = report::write_overlays(&model, &ds, &preds, model.config().threshold as f32, per_case, out, &device).map_err(|e| e.to_string())?;
+        let model =
+            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let ds = open_split(data, Split::Test, model.config().input_size, None, false)
+            .map_err(|e| e.to_string())?;
+        let (_, preds) =
+            ponnet_train::evaluate(&model, &ds, 32, &device, |_| {}).map_err(|e| e.to_string())?;
+        let written = report::write_overlays(
+            &model,
+            &ds,
+            &preds,
+            model.config().threshold as f32,
+            per_case,
+            out,
+            &device,
+        )
+        .map_err(|e| e.to_string())?;
         for (case, id, files) in &written {
-            println!("{case} {id}: {}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(" "));
+            println!(
+                "{case} {id}: {}",
+                files
+                    .iter()
+                    .map(|f| f.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
         }
         Ok(written.len())
     };
@@ -203,10 +282,17 @@ pub fn baseline(data: &Path, split: &str, json: bool, debug: Option<&Path>) -> E
             let manifest = ponnet_data::Manifest::read_strict(data).map_err(|e| e.to_string())?;
             let recs = ponnet_data::split_records(&manifest.records, ponnet_train::SPLIT_SEED);
             for (_, r) in recs.get(&split).into_iter().flatten().take(8) {
-                let (_, seg, _) = ponnet_baseline::frame_scores(data, r).map_err(|e| e.to_string())?;
-                let place = ponnet_baseline::Placement { roi: r.roi, intrinsics: r.intrinsics, footprint: (r.target.w, r.target.l) };
+                let (_, seg, _) =
+                    ponnet_baseline::frame_scores(data, r).map_err(|e| e.to_string())?;
+                let place = ponnet_baseline::Placement {
+                    roi: r.roi,
+                    intrinsics: r.intrinsics,
+                    footprint: (r.target.w, r.target.l),
+                };
                 let path = dir.join(format!("{}-baseline.png", r.id));
-                ponnet_baseline::debug_image(&seg, &place, rep.rule.margin).save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+                ponnet_baseline::debug_image(&seg, &place, rep.rule.margin)
+                    .save(&path)
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
             }
         }
         if json {
@@ -216,7 +302,10 @@ pub fn baseline(data: &Path, split: &str, json: bool, debug: Option<&Path>) -> E
                 "plane-detection baseline on {}: {} samples, accuracy {:.4} (majority class {:.4}); rule {:?}; {:.1} ms per frame",
                 rep.split, rep.samples, rep.accuracy, rep.majority_rate, rep.rule, rep.ms_per_frame
             );
-            println!("| baseline | pred. NDC | pred. DC |\n|---|---:|---:|\n| true NDC | {} | {} |\n| true DC | {} | {} |", rep.confusion[0][0], rep.confusion[0][1], rep.confusion[1][0], rep.confusion[1][1]);
+            println!(
+                "| baseline | pred. NDC | pred. DC |\n|---|---:|---:|\n| true NDC | {} | {} |\n| true DC | {} | {} |",
+                rep.confusion[0][0], rep.confusion[0][1], rep.confusion[1][0], rep.confusion[1][1]
+            );
         }
         Ok(())
     };
@@ -226,12 +315,6 @@ pub fn baseline(data: &Path, split: &str, json: bool, debug: Option<&Path>) -> E
     }
 }
 
-/// Rows of the paper's Table "results" (after the plane-detection baseline).
-pub const ABLATION_ROWS: [&str; 11] = [
-    "type1-rgb", "type1-depth", "type1-rgbd", "type2-rgb", "type2-depth", "type2-rgbd",
-    "type3-rgb", "type3-depth", "type3-rgbd", "type4", "ponnet",
-];
-
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len().max(1) as f64;
     let m = v.iter().sum::<f64>() / n;
@@ -239,7 +322,15 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
-pub fn ablate(data: &Path, out: &Path, trials: usize, scale: &str, epochs: Option<usize>, rows: Option<&str>, device_name: &str) -> ExitCode {
+pub fn ablate(
+    data: &Path,
+    out: &Path,
+    trials: usize,
+    scale: &str,
+    epochs: Option<usize>,
+    rows: Option<&str>,
+    device_name: &str,
+) -> ExitCode {
     let run = || -> Result<(), String> {
         let device = device(device_name)?;
         let (size, default_epochs, batch) = match scale {
@@ -249,17 +340,24 @@ pub fn ablate(data: &Path, out: &Path, trials: usize, scale: &str, epochs: Optio
         };
         let rows: Vec<String> = match rows {
             Some(r) => r.split(',').map(|s| s.trim().to_string()).collect(),
-            None => ABLATION_ROWS.iter().map(|s| s.to_string()).collect(),
+            None => PonNetConfig::paper_rows()
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
         };
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        let base = ponnet_baseline::run_baseline(data, Split::Test, |_| {}).map_err(|e| e.to_string())?;
-        let mut table = vec![serde_json::json!({"row": "Plane detect.", "accuracies": [base.accuracy], "mean": base.accuracy, "std": null})];
+        let base =
+            ponnet_baseline::run_baseline(data, Split::Test, |_| {}).map_err(|e| e.to_string())?;
+        let mut table = vec![
+            serde_json::json!({"row": "Plane detect.", "accuracies": [base.accuracy], "mean": base.accuracy, "std": null}),
+        ];
         let mut md = format!(
             "| method | trials | test accuracy |\n|---|---:|---:|\n| Plane detect. | – | {:.2} % |\n",
             100.0 * base.accuracy
         );
         for row in &rows {
-            let mut model = PonNetConfig::preset(row).ok_or_else(|| format!("unknown row '{row}'"))?;
+            let mut model =
+                PonNetConfig::preset(row).ok_or_else(|| format!("unknown row '{row}'"))?;
             model.input_size = size;
             let mut accs = Vec::new();
             for trial in 0..trials {
@@ -274,17 +372,31 @@ pub fn ablate(data: &Path, out: &Path, trials: usize, scale: &str, epochs: Optio
                 }
                 let run_dir = out.join(format!("{row}-trial{trial}"));
                 eprintln!("{row}, trial {}/{trials}", trial + 1);
-                let opts = TrainOptions { resume: true, progress: true, ..Default::default() };
-                let outcome = ponnet_train::train(data, &run_dir, &cfg, &device, &opts).map_err(|e| e.to_string())?;
+                let opts = TrainOptions {
+                    resume: true,
+                    progress: true,
+                    ..Default::default()
+                };
+                let outcome = ponnet_train::train(data, &run_dir, &cfg, &device, &opts)
+                    .map_err(|e| e.to_string())?;
                 let rep = report::finish(data, &run_dir, &outcome.state, &device)?;
                 accs.push(rep.test.accuracy());
             }
             let (m, sd) = mean_std(&accs);
-            md += &format!("| PonNet-{row} | {} | {:.2} ± {:.2} % |\n", accs.len(), 100.0 * m, 100.0 * sd);
+            md += &format!(
+                "| PonNet-{row} | {} | {:.2} ± {:.2} % |\n",
+                accs.len(),
+                100.0 * m,
+                100.0 * sd
+            );
             table.push(serde_json::json!({"row": row, "accuracies": accs, "mean": m, "std": sd}));
         }
         std::fs::write(out.join("table.md"), &md).map_err(|e| e.to_string())?;
-        std::fs::write(out.join("table.json"), serde_json::to_string_pretty(&table).expect("serialises")).map_err(|e| e.to_string())?;
+        std::fs::write(
+            out.join("table.json"),
+            serde_json::to_string_pretty(&table).expect("serialises"),
+        )
+        .map_err(|e| e.to_string())?;
         print!("{md}");
         Ok(())
     };

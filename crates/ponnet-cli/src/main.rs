@@ -203,21 +203,109 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Validate { data, size, json } => validate(&data, size, json),
-        Command::Train { data, out, preset, epochs, batch, size, lr, device, seed, backbone_weights, resume, flip } => {
-            commands::train(&data, &out, &preset, epochs, batch, size, lr, &device, seed, backbone_weights, resume, flip)
-        }
-        Command::Evaluate { data, checkpoint, split, device, json } => commands::evaluate(&data, &checkpoint, &split, &device, json),
-        Command::Predict { checkpoint, rgb, depth, intrinsics, roi, target, camera_height, out } => {
-            commands::predict(&checkpoint, &rgb, &depth, &intrinsics, &roi, &target, camera_height, out.as_deref())
-        }
-        Command::Ablate { data, out, trials, preset_scale, epochs, rows, device } => {
-            commands::ablate(&data, &out, trials, &preset_scale, epochs, rows.as_deref(), &device)
-        }
-        Command::Baseline { data, split, json, debug } => commands::baseline(&data, &split, json, debug.as_deref()),
-        Command::Visualize { data, checkpoint, out, per_case } => commands::visualize(&data, &checkpoint, &out, per_case),
-        Command::Simulate { out, samples, seed, threads, shard, width, height, v_dc, depth_noise } => {
-            simulate(&out, samples, seed, threads, &shard, width, height, v_dc, depth_noise)
-        }
+        Command::Train {
+            data,
+            out,
+            preset,
+            epochs,
+            batch,
+            size,
+            lr,
+            device,
+            seed,
+            backbone_weights,
+            resume,
+            flip,
+        } => commands::train(
+            &data,
+            &out,
+            &preset,
+            epochs,
+            batch,
+            size,
+            lr,
+            &device,
+            seed,
+            backbone_weights,
+            resume,
+            flip,
+        ),
+        Command::Evaluate {
+            data,
+            checkpoint,
+            split,
+            device,
+            json,
+        } => commands::evaluate(&data, &checkpoint, &split, &device, json),
+        Command::Predict {
+            checkpoint,
+            rgb,
+            depth,
+            intrinsics,
+            roi,
+            target,
+            camera_height,
+            out,
+        } => commands::predict(
+            &checkpoint,
+            &rgb,
+            &depth,
+            &intrinsics,
+            &roi,
+            &target,
+            camera_height,
+            out.as_deref(),
+        ),
+        Command::Ablate {
+            data,
+            out,
+            trials,
+            preset_scale,
+            epochs,
+            rows,
+            device,
+        } => commands::ablate(
+            &data,
+            &out,
+            trials,
+            &preset_scale,
+            epochs,
+            rows.as_deref(),
+            &device,
+        ),
+        Command::Baseline {
+            data,
+            split,
+            json,
+            debug,
+        } => commands::baseline(&data, &split, json, debug.as_deref()),
+        Command::Visualize {
+            data,
+            checkpoint,
+            out,
+            per_case,
+        } => commands::visualize(&data, &checkpoint, &out, per_case),
+        Command::Simulate {
+            out,
+            samples,
+            seed,
+            threads,
+            shard,
+            width,
+            height,
+            v_dc,
+            depth_noise,
+        } => simulate(
+            &out,
+            samples,
+            seed,
+            threads,
+            &shard,
+            width,
+            height,
+            v_dc,
+            depth_noise,
+        ),
     }
 }
 
@@ -240,21 +328,31 @@ fn simulate(
             return ExitCode::from(2);
         }
     };
-    let mut cfg = ponnet_sim::SimConfig { width, height, depth_noise, ..Default::default() };
+    let mut cfg = ponnet_sim::SimConfig {
+        width,
+        height,
+        depth_noise,
+        ..Default::default()
+    };
     cfg.physics.v_dc = v_dc;
     let (i, n) = shard;
     let count = (i + 1) * samples / n - i * samples / n;
     let bar = indicatif::ProgressBar::new(count);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} simulate [{bar:40}] {pos}/{len} {per_sec} ETA {eta} {msg}")
-            .expect("valid template"),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} simulate [{bar:40}] {pos}/{len} {per_sec} ETA {eta} {msg}",
+        )
+        .expect("valid template"),
     );
     let run = || {
         let mut dc = 0u64;
         ponnet_sim::generate(out, samples, seed, shard, &cfg, |s| {
             dc += s.record.labels.any as u64;
             bar.inc(1);
-            bar.set_message(format!("DC {:.0} %", 100.0 * dc as f64 / bar.position() as f64));
+            bar.set_message(format!(
+                "DC {:.0} %",
+                100.0 * dc as f64 / bar.position() as f64
+            ));
         })
     };
     let result = match threads {
@@ -290,15 +388,27 @@ fn validate(data: &std::path::Path, size: usize, json: bool) -> ExitCode {
         }
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).expect("report serialises")
+        );
     } else {
         for s in &report.invalid {
             println!("invalid: {}", s.message);
         }
-        println!("{} samples: {} valid, {} invalid", report.total, report.valid, report.invalid.len());
+        println!(
+            "{} samples: {} valid, {} invalid",
+            report.total,
+            report.valid,
+            report.invalid.len()
+        );
         for (kind, n) in &report.counts {
             println!("  {kind}: {n}");
         }
     }
-    if report.invalid.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    if report.invalid.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }

@@ -39,7 +39,10 @@ pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
     chunk: usize,
     mut progress: impl FnMut(usize),
 ) -> Result<(), DataError> {
-    let io = |e: std::io::Error| DataError::Missing { path: path.to_path_buf(), message: e.to_string() };
+    let io = |e: std::io::Error| DataError::Missing {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     let tmp = path.with_extension("tmp");
     let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io)?);
     let mut header = [0u8; HEADER];
@@ -50,13 +53,17 @@ pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
     out.write_all(&header).map_err(io)?;
     let indices: Vec<usize> = (0..dataset.len()).collect();
     for block in indices.chunks(chunk.max(1)) {
-        let samples: Vec<Result<PonNetSample, DataError>> = block.par_iter().map(|&i| dataset.get(i)).collect();
+        let samples: Vec<Result<PonNetSample, DataError>> =
+            block.par_iter().map(|&i| dataset.get(i)).collect();
         for s in samples {
             let s = s?;
             if s.frame.size != size {
                 return Err(DataError::Invalid {
                     path: path.to_path_buf(),
-                    reason: InvalidReason::Value(format!("sample of size {} in a cache of size {size}", s.frame.size)),
+                    reason: InvalidReason::Value(format!(
+                        "sample of size {} in a cache of size {size}",
+                        s.frame.size
+                    )),
                 });
             }
             let mut rec = Vec::with_capacity(record_bytes(size));
@@ -75,7 +82,10 @@ pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
         }
         progress(block.len());
     }
-    out.into_inner().map_err(|e| io(e.into_error()))?.sync_all().map_err(io)?;
+    out.into_inner()
+        .map_err(|e| io(e.into_error()))?
+        .sync_all()
+        .map_err(io)?;
     std::fs::rename(&tmp, path).map_err(io)
 }
 
@@ -91,19 +101,34 @@ pub struct CachedDataset {
 impl CachedDataset {
     /// Opens and checks a cache file.
     pub fn open(path: &Path) -> Result<Self, DataError> {
-        let bad = |m: String| DataError::Invalid { path: path.to_path_buf(), reason: InvalidReason::Value(m) };
-        let file = std::fs::File::open(path).map_err(|e| DataError::Missing { path: path.to_path_buf(), message: e.to_string() })?;
+        let bad = |m: String| DataError::Invalid {
+            path: path.to_path_buf(),
+            reason: InvalidReason::Value(m),
+        };
+        let file = std::fs::File::open(path).map_err(|e| DataError::Missing {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         // SAFETY: the cache is written once (atomically) and only read afterwards.
         let map = unsafe { Mmap::map(&file) }.map_err(|e| bad(format!("cannot map: {e}")))?;
         if map.len() < HEADER || &map[..8] != MAGIC {
             return Err(bad("not a ponnet cache file".into()));
         }
-        let word = |i: usize| u64::from_le_bytes(map[i..i + 8].try_into().expect("8 bytes")) as usize;
+        let word =
+            |i: usize| u64::from_le_bytes(map[i..i + 8].try_into().expect("8 bytes")) as usize;
         let (size, len, rec) = (word(8), word(16), word(24));
         if rec != record_bytes(size) || map.len() != HEADER + len * rec {
-            return Err(bad(format!("truncated or inconsistent cache ({} bytes for {len} records of {rec})", map.len())));
+            return Err(bad(format!(
+                "truncated or inconsistent cache ({} bytes for {len} records of {rec})",
+                map.len()
+            )));
         }
-        Ok(Self { path: path.to_path_buf(), map, size, len })
+        Ok(Self {
+            path: path.to_path_buf(),
+            map,
+            size,
+            len,
+        })
     }
 
     /// Input side of the cached images.
@@ -119,21 +144,42 @@ impl CachedDataset {
 
 impl Dataset<PonNetSample, DataError> for CachedDataset {
     fn get(&self, index: usize) -> Result<PonNetSample, DataError> {
-        assert!(index < self.len, "index {index} out of {} cached samples", self.len);
+        assert!(
+            index < self.len,
+            "index {index} out of {} cached samples",
+            self.len
+        );
         let s = self.size;
         let n = 3 * s * s;
         let rec = record_bytes(s);
         let r = &self.map[HEADER + index * rec..HEADER + (index + 1) * rec];
         let unq = |b: &[u8]| b.iter().map(|v| *v as f32 / 255.0).collect::<Vec<f32>>();
-        let f = |i: usize| f32::from_le_bytes(r[2 * n + 4 * i..2 * n + 4 * i + 4].try_into().expect("4 bytes"));
+        let f = |i: usize| {
+            f32::from_le_bytes(
+                r[2 * n + 4 * i..2 * n + 4 * i + 4]
+                    .try_into()
+                    .expect("4 bytes"),
+            )
+        };
         let lab = &r[2 * n + 16..2 * n + 21];
         let opt = |v: u8| (v != 255).then_some(v);
         let id_bytes = &r[2 * n + 21..];
         let id_len = id_bytes.iter().position(|b| *b == 0).unwrap_or(ID_BYTES);
         Ok(PonNetSample {
             id: String::from_utf8_lossy(&id_bytes[..id_len]).into_owned(),
-            frame: PreparedFrame { size: s, rgb: unq(&r[..n]), normals: unq(&r[n..2 * n]), x_h: [f(0), f(1), f(2), f(3)] },
-            labels: Labels { any: lab[0], ao: opt(lab[1]), to: opt(lab[2]), oo: opt(lab[3]), od: opt(lab[4]) },
+            frame: PreparedFrame {
+                size: s,
+                rgb: unq(&r[..n]),
+                normals: unq(&r[n..2 * n]),
+                x_h: [f(0), f(1), f(2), f(3)],
+            },
+            labels: Labels {
+                any: lab[0],
+                ao: opt(lab[1]),
+                to: opt(lab[2]),
+                oo: opt(lab[3]),
+                od: opt(lab[4]),
+            },
         })
     }
 

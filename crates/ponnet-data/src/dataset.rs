@@ -27,11 +27,20 @@ pub struct PonNetSample {
 }
 
 /// Decodes and preprocesses one manifest record of the dataset at `root`.
-pub fn load_record(root: &Path, record: &SampleRecord, size: usize) -> Result<PonNetSample, DataError> {
+pub fn load_record(
+    root: &Path,
+    record: &SampleRecord,
+    size: usize,
+) -> Result<PonNetSample, DataError> {
     let rgb_path = root.join(&record.rgb);
     let depth_path = root.join(&record.depth);
     let rgb = load_rgb(&rgb_path)?;
-    let depth = load_depth(&depth_path, record.depth_encoding, record.depth_scale, (rgb.width, rgb.height))?;
+    let depth = load_depth(
+        &depth_path,
+        record.depth_encoding,
+        record.depth_scale,
+        (rgb.width, rgb.height),
+    )?;
     let frame = Frame {
         rgb: &rgb,
         depth: &depth,
@@ -47,7 +56,11 @@ pub fn load_record(root: &Path, record: &SampleRecord, size: usize) -> Result<Po
         };
         DataError::Invalid { path, reason }
     })?;
-    Ok(PonNetSample { id: record.id.clone(), frame: prepared, labels: record.labels })
+    Ok(PonNetSample {
+        id: record.id.clone(),
+        frame: prepared,
+        labels: record.labels,
+    })
 }
 
 /// Seed of the split of a manifest without one, used by training, evaluation and the
@@ -56,11 +69,16 @@ pub const DEFAULT_SPLIT_SEED: u64 = 0;
 
 /// Splits records: by their `split` field when every record has one, else a seeded shuffle
 /// into train / valid / test in the paper's 10,000 : 1,000 : 1,000 proportions.
-pub fn split_records(records: &[(usize, SampleRecord)], seed: u64) -> BTreeMap<Split, Vec<(usize, SampleRecord)>> {
+pub fn split_records(
+    records: &[(usize, SampleRecord)],
+    seed: u64,
+) -> BTreeMap<Split, Vec<(usize, SampleRecord)>> {
     let mut out: BTreeMap<Split, Vec<(usize, SampleRecord)>> = BTreeMap::new();
     if !records.is_empty() && records.iter().all(|(_, r)| r.split.is_some()) {
         for rec in records {
-            out.entry(rec.1.split.expect("checked")).or_default().push(rec.clone());
+            out.entry(rec.1.split.expect("checked"))
+                .or_default()
+                .push(rec.clone());
         }
         return out;
     }
@@ -130,13 +148,21 @@ impl PonNetDataset {
     /// Malformed manifest lines are an error: run [`crate::validate`] to find them.
     pub fn open(root: &Path, split: Split, size: usize, seed: u64) -> Result<Self, DataError> {
         let manifest = Manifest::read_strict(root)?;
-        let records = split_records(&manifest.records, seed).remove(&split).unwrap_or_default();
+        let records = split_records(&manifest.records, seed)
+            .remove(&split)
+            .unwrap_or_default();
         Ok(Self::from_records(root, records, size))
     }
 
     /// A dataset over the given records.
     pub fn from_records(root: &Path, records: Vec<(usize, SampleRecord)>, size: usize) -> Self {
-        Self { root: root.to_path_buf(), records, size, flip: None, epoch: AtomicU64::new(0) }
+        Self {
+            root: root.to_path_buf(),
+            records,
+            size,
+            flip: None,
+            epoch: AtomicU64::new(0),
+        }
     }
 
     /// Random horizontal flips (p = 0.5, seeded per epoch and sample) as training
@@ -180,7 +206,10 @@ impl Dataset<PonNetSample, DataError> for PonNetDataset {
         let mut sample = load_record(&self.root, record, self.size)?;
         if let Some(seed) = self.flip {
             let epoch = self.epoch.load(Ordering::Relaxed);
-            let coin = SplitMix64(seed ^ epoch.wrapping_mul(0x1000_0001) ^ (index as u64).wrapping_mul(0x9E37)).next_u64();
+            let coin = SplitMix64(
+                seed ^ epoch.wrapping_mul(0x1000_0001) ^ (index as u64).wrapping_mul(0x9E37),
+            )
+            .next_u64();
             if coin & 1 == 1 {
                 sample.frame = sample.frame.flipped();
             }
@@ -223,7 +252,8 @@ impl Batcher<PonNetSample, PonNetBatch> for PonNetBatcher {
             input,
             targets: PonNetTargets {
                 any: Tensor::<1, Int>::from_data(TensorData::new(any, [b]), device),
-                types: types.map(|t| Tensor::<2, Int>::from_data(TensorData::new(t, [b, 4]), device)),
+                types: types
+                    .map(|t| Tensor::<2, Int>::from_data(TensorData::new(t, [b, 4]), device)),
             },
             ids: items.into_iter().map(|s| s.id).collect(),
         }

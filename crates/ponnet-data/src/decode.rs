@@ -28,22 +28,35 @@ pub struct DepthFrame {
 }
 
 fn read_bytes(path: &Path) -> Result<Vec<u8>, DataError> {
-    std::fs::read(path).map_err(|e| DataError::Missing { path: path.to_path_buf(), message: e.to_string() })
+    std::fs::read(path).map_err(|e| DataError::Missing {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 fn decode_image(path: &Path) -> Result<image::DynamicImage, DataError> {
     let bytes = read_bytes(path)?;
     image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
-        .map_err(|e| DataError::Decode { path: path.to_path_buf(), message: e.to_string() })?
+        .map_err(|e| DataError::Decode {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?
         .decode()
-        .map_err(|e| DataError::Decode { path: path.to_path_buf(), message: e.to_string() })
+        .map_err(|e| DataError::Decode {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
 }
 
 /// Reads a PNG or JPEG as 8-bit RGB (grayscale and alpha are converted).
 pub fn load_rgb(path: &Path) -> Result<RgbFrame, DataError> {
     let img = decode_image(path)?.into_rgb8();
-    Ok(RgbFrame { width: img.width(), height: img.height(), data: img.into_raw() })
+    Ok(RgbFrame {
+        width: img.width(),
+        height: img.height(),
+        data: img.into_raw(),
+    })
 }
 
 /// Reads a depth file of the given encoding; `(width, height)` is needed for raw `f32`
@@ -54,11 +67,16 @@ pub fn load_depth(
     scale: f32,
     size: (u32, u32),
 ) -> Result<DepthFrame, DataError> {
-    let invalid = |reason| DataError::Invalid { path: path.to_path_buf(), reason };
+    let invalid = |reason| DataError::Invalid {
+        path: path.to_path_buf(),
+        reason,
+    };
     let frame = match encoding {
         DepthEncoding::Png16 => {
             if !(scale.is_finite() && scale > 0.0) {
-                return Err(invalid(InvalidReason::Value(format!("depth_scale {scale} must be positive"))));
+                return Err(invalid(InvalidReason::Value(format!(
+                    "depth_scale {scale} must be positive"
+                ))));
             }
             let img = decode_image(path)?;
             let img = match img {
@@ -66,14 +84,21 @@ pub fn load_depth(
                 other => {
                     return Err(DataError::Decode {
                         path: path.to_path_buf(),
-                        message: format!("expected a 16-bit grayscale PNG, found {:?}", other.color()),
+                        message: format!(
+                            "expected a 16-bit grayscale PNG, found {:?}",
+                            other.color()
+                        ),
                     });
                 }
             };
             DepthFrame {
                 width: img.width(),
                 height: img.height(),
-                data: img.into_raw().into_iter().map(|v| v as f32 * scale).collect(),
+                data: img
+                    .into_raw()
+                    .into_iter()
+                    .map(|v| v as f32 * scale)
+                    .collect(),
             }
         }
         DepthEncoding::F32 => {
@@ -90,7 +115,10 @@ pub fn load_depth(
             DepthFrame {
                 width: size.0,
                 height: size.1,
-                data: bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                data: bytes
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
             }
         }
     };
@@ -116,7 +144,11 @@ pub fn check_depth_values(depth: &[f32]) -> Result<(), InvalidReason> {
 
 /// Writes metres as a 16-bit PNG with `scale` metres per unit (values clamp to 0..65535).
 pub fn save_depth_png16(path: &Path, depth: &DepthFrame, scale: f32) -> image::ImageResult<()> {
-    let raw: Vec<u16> = depth.data.iter().map(|m| (m / scale).round().clamp(0.0, 65535.0) as u16).collect();
+    let raw: Vec<u16> = depth
+        .data
+        .iter()
+        .map(|m| (m / scale).round().clamp(0.0, 65535.0) as u16)
+        .collect();
     let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(depth.width, depth.height, raw)
         .expect("buffer size matches the frame");
     img.save(path)

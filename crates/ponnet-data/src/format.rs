@@ -31,7 +31,11 @@ pub struct DatasetInfo {
 
 impl Default for DatasetInfo {
     fn default() -> Self {
-        Self { format: "ponnet-dataset".into(), version: FORMAT_VERSION, description: String::new() }
+        Self {
+            format: "ponnet-dataset".into(),
+            version: FORMAT_VERSION,
+            description: String::new(),
+        }
     }
 }
 
@@ -109,10 +113,19 @@ impl Labels {
 
     /// Checks every label is 0 or 1.
     pub fn check(&self) -> Result<(), InvalidReason> {
-        let all = [("any", Some(self.any)), ("ao", self.ao), ("to", self.to), ("oo", self.oo), ("od", self.od)];
+        let all = [
+            ("any", Some(self.any)),
+            ("ao", self.ao),
+            ("to", self.to),
+            ("oo", self.oo),
+            ("od", self.od),
+        ];
         for (name, v) in all {
             if let Some(v) = v.filter(|v| *v > 1) {
-                return Err(InvalidReason::Label { name: name.into(), value: v.to_string() });
+                return Err(InvalidReason::Label {
+                    name: name.into(),
+                    value: v.to_string(),
+                });
             }
         }
         Ok(())
@@ -208,13 +221,16 @@ impl Manifest {
     /// [`Manifest::errors`] (use [`Manifest::read_strict`] to fail on the first one).
     pub fn read(root: &Path) -> Result<Self, DataError> {
         let info_path = root.join(DATASET_JSON);
-        let info_text = std::fs::read_to_string(&info_path)
-            .map_err(|e| DataError::Missing { path: info_path.clone(), message: e.to_string() })?;
-        let info: DatasetInfo = serde_json::from_str(&info_text).map_err(|e| DataError::Malformed {
+        let info_text = std::fs::read_to_string(&info_path).map_err(|e| DataError::Missing {
             path: info_path.clone(),
-            line: e.line(),
             message: e.to_string(),
         })?;
+        let info: DatasetInfo =
+            serde_json::from_str(&info_text).map_err(|e| DataError::Malformed {
+                path: info_path.clone(),
+                line: e.line(),
+                message: e.to_string(),
+            })?;
         if info.format != "ponnet-dataset" || info.version > FORMAT_VERSION {
             return Err(DataError::Malformed {
                 path: info_path,
@@ -226,25 +242,44 @@ impl Manifest {
             });
         }
         let path = root.join(MANIFEST);
-        let file = std::fs::File::open(&path)
-            .map_err(|e| DataError::Missing { path: path.clone(), message: e.to_string() })?;
+        let file = std::fs::File::open(&path).map_err(|e| DataError::Missing {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
         let mut records = Vec::new();
         let mut errors = Vec::new();
         for (i, line) in BufReader::new(file).lines().enumerate() {
             let line_no = i + 1;
-            let line = line.map_err(|e| DataError::Malformed { path: path.clone(), line: line_no, message: e.to_string() })?;
+            let line = line.map_err(|e| DataError::Malformed {
+                path: path.clone(),
+                line: line_no,
+                message: e.to_string(),
+            })?;
             if line.trim().is_empty() {
                 continue;
             }
             match serde_json::from_str::<SampleRecord>(&line) {
                 Ok(r) => match r.labels.check() {
                     Ok(()) => records.push((line_no, r)),
-                    Err(reason) => errors.push(DataError::Malformed { path: path.clone(), line: line_no, message: reason.to_string() }),
+                    Err(reason) => errors.push(DataError::Malformed {
+                        path: path.clone(),
+                        line: line_no,
+                        message: reason.to_string(),
+                    }),
                 },
-                Err(e) => errors.push(DataError::Malformed { path: path.clone(), line: line_no, message: e.to_string() }),
+                Err(e) => errors.push(DataError::Malformed {
+                    path: path.clone(),
+                    line: line_no,
+                    message: e.to_string(),
+                }),
             }
         }
-        Ok(Self { root: root.to_path_buf(), info, records, errors })
+        Ok(Self {
+            root: root.to_path_buf(),
+            info,
+            records,
+            errors,
+        })
     }
 
     /// Like [`Manifest::read`], but the first malformed line is an error.
@@ -267,9 +302,18 @@ impl DatasetWriter {
     /// Creates (or appends to) the dataset folder `root`.
     pub fn create(root: &Path, info: &DatasetInfo) -> std::io::Result<Self> {
         std::fs::create_dir_all(root)?;
-        std::fs::write(root.join(DATASET_JSON), serde_json::to_string_pretty(info)? + "\n")?;
-        let manifest = std::fs::OpenOptions::new().create(true).append(true).open(root.join(MANIFEST))?;
-        Ok(Self { root: root.to_path_buf(), manifest: std::io::BufWriter::new(manifest) })
+        std::fs::write(
+            root.join(DATASET_JSON),
+            serde_json::to_string_pretty(info)? + "\n",
+        )?;
+        let manifest = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(root.join(MANIFEST))?;
+        Ok(Self {
+            root: root.to_path_buf(),
+            manifest: std::io::BufWriter::new(manifest),
+        })
     }
 
     /// The dataset folder.

@@ -34,13 +34,24 @@ pub struct LabDataset {
 }
 
 fn read_list(path: &Path) -> Result<Vec<String>, DataError> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::Missing { path: path.into(), message: e.to_string() })?;
-    Ok(text.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect())
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::Missing {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .map(String::from)
+        .collect())
 }
 
 /// The single `*.txt` list in `dir` (e.g. `train/RGB/N10k_train.txt`).
 fn find_list(dir: &Path) -> Result<PathBuf, DataError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| DataError::Missing { path: dir.into(), message: e.to_string() })?;
+    let entries = std::fs::read_dir(dir).map_err(|e| DataError::Missing {
+        path: dir.into(),
+        message: e.to_string(),
+    })?;
     let mut lists: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "txt"))
@@ -48,12 +59,19 @@ fn find_list(dir: &Path) -> Result<PathBuf, DataError> {
     lists.sort();
     match lists.len() {
         1 => Ok(lists.remove(0)),
-        n => Err(DataError::Malformed { path: dir.into(), line: 0, message: format!("expected one .txt list, found {n}") }),
+        n => Err(DataError::Malformed {
+            path: dir.into(),
+            line: 0,
+            message: format!("expected one .txt list, found {n}"),
+        }),
     }
 }
 
 fn parse_csv(path: &Path, sep: &str, expected: usize) -> Result<Vec<f32>, DataError> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::Missing { path: path.into(), message: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::Missing {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
     let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
     let fields: Vec<&str> = line.split(sep).map(str::trim).collect();
     if fields.len() != expected {
@@ -66,7 +84,11 @@ fn parse_csv(path: &Path, sep: &str, expected: usize) -> Result<Vec<f32>, DataEr
     fields
         .iter()
         .map(|f| {
-            f.parse::<f32>().map_err(|_| DataError::Malformed { path: path.into(), line: 1, message: format!("'{f}' is not a number") })
+            f.parse::<f32>().map_err(|_| DataError::Malformed {
+                path: path.into(),
+                line: 1,
+                message: format!("'{f}' is not a number"),
+            })
         })
         .collect()
 }
@@ -75,7 +97,13 @@ fn label(path: &Path, name: &str, v: f32) -> Result<u8, DataError> {
     match v {
         0.0 => Ok(0),
         1.0 => Ok(1),
-        _ => Err(DataError::Invalid { path: path.into(), reason: InvalidReason::Label { name: name.into(), value: v.to_string() } }),
+        _ => Err(DataError::Invalid {
+            path: path.into(),
+            reason: InvalidReason::Label {
+                name: name.into(),
+                value: v.to_string(),
+            },
+        }),
     }
 }
 
@@ -90,11 +118,20 @@ impl LabDataset {
         let lists = [&rgb_list, &depth_list, &meta_list, &y_list].map(|p| read_list(p));
         let [rgb, depth, meta, y] = lists;
         let (rgb, depth, meta, y) = (rgb?, depth?, meta?, y?);
-        if [depth.len(), meta.len(), y.len()].iter().any(|n| *n != rgb.len()) {
+        if [depth.len(), meta.len(), y.len()]
+            .iter()
+            .any(|n| *n != rgb.len())
+        {
             return Err(DataError::Malformed {
                 path: dir,
                 line: 0,
-                message: format!("lists differ in length: RGB {}, depth {}, meta {}, y {}", rgb.len(), depth.len(), meta.len(), y.len()),
+                message: format!(
+                    "lists differ in length: RGB {}, depth {}, meta {}, y {}",
+                    rgb.len(),
+                    depth.len(),
+                    meta.len(),
+                    y.len()
+                ),
             });
         }
         let data = root.join("03preprocessed");
@@ -136,15 +173,35 @@ fn image_chw(path: &Path, size: usize) -> Result<Vec<f32>, DataError> {
             chw[c * plane + i] = px[c] as f32 / 255.0;
         }
     }
-    Ok(crop_resize(&chw, w, h, Roi { x: 0, y: 0, w: img.width, h: img.height }, size))
+    Ok(crop_resize(
+        &chw,
+        w,
+        h,
+        Roi {
+            x: 0,
+            y: 0,
+            w: img.width,
+            h: img.height,
+        },
+        size,
+    ))
 }
 
 impl Dataset<PonNetSample, DataError> for LabDataset {
     fn get(&self, index: usize) -> Result<PonNetSample, DataError> {
         let r = &self.records[index];
         Ok(PonNetSample {
-            id: r.rgb.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
-            frame: PreparedFrame { size: self.size, rgb: image_chw(&r.rgb, self.size)?, normals: image_chw(&r.depth, self.size)?, x_h: r.x_h },
+            id: r
+                .rgb
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            frame: PreparedFrame {
+                size: self.size,
+                rgb: image_chw(&r.rgb, self.size)?,
+                normals: image_chw(&r.depth, self.size)?,
+                x_h: r.x_h,
+            },
             labels: r.labels,
         })
     }

@@ -24,10 +24,16 @@ pub mod preprocess;
 mod validate;
 
 pub use cache::{CachedDataset, build_cache};
-pub use dataset::{DEFAULT_SPLIT_SEED, PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, SplitMix64, load_record, shuffle, split_records};
+pub use dataset::{
+    DEFAULT_SPLIT_SEED, PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, SplitMix64,
+    load_record, shuffle, split_records,
+};
 pub use decode::{DepthFrame, RgbFrame, load_depth, load_rgb};
 pub use error::{DataError, InvalidReason};
-pub use format::{DatasetInfo, DatasetWriter, DepthEncoding, Intrinsics, Labels, Manifest, Roi, SampleRecord, Split, TargetSize};
+pub use format::{
+    DatasetInfo, DatasetWriter, DepthEncoding, Intrinsics, Labels, Manifest, Roi, SampleRecord,
+    Split, TargetSize,
+};
 pub use lab::{LabDataset, LabRecord};
 pub use normals::surface_normals;
 pub use preprocess::{Frame, PreparedFrame, frames_to_input, live_input, prepare_frame};

@@ -8,7 +8,11 @@
 /// where one is, 0 where neither is; `n = normalize(−dz/du·fx/z, −dz/dv·fy/z, 1)` and the
 /// colour is `(n + 1) / 2`. Pixels without depth get `n = (0, 0, 1)`.
 pub fn surface_normals(depth: &[f32], width: usize, height: usize, fx: f32, fy: f32) -> Vec<f32> {
-    assert_eq!(depth.len(), width * height, "depth buffer has width × height values");
+    assert_eq!(
+        depth.len(),
+        width * height,
+        "depth buffer has width × height values"
+    );
     let plane = width * height;
     let mut out = vec![0f32; 3 * plane];
     let valid = |z: f32| z.is_finite() && z > 0.0;
@@ -27,8 +31,16 @@ pub fn surface_normals(depth: &[f32], width: usize, height: usize, fx: f32, fy: 
             let i = v * width + u;
             let z = depth[i];
             let (nx, ny, nz) = if valid(z) {
-                let dzdu = derivative(z, (u > 0).then(|| at(u - 1, v)), (u + 1 < width).then(|| at(u + 1, v)));
-                let dzdv = derivative(z, (v > 0).then(|| at(u, v - 1)), (v + 1 < height).then(|| at(u, v + 1)));
+                let dzdu = derivative(
+                    z,
+                    (u > 0).then(|| at(u - 1, v)),
+                    (u + 1 < width).then(|| at(u + 1, v)),
+                );
+                let dzdv = derivative(
+                    z,
+                    (v > 0).then(|| at(u, v - 1)),
+                    (v + 1 < height).then(|| at(u, v + 1)),
+                );
                 let (x, y) = (-dzdu * fx / z, -dzdv * fy / z);
                 let norm = (x * x + y * y + 1.0).sqrt();
                 (x / norm, y / norm, 1.0 / norm)

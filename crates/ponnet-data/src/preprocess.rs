@@ -54,7 +54,11 @@ pub fn check_roi(roi: Roi, width: u32, height: u32) -> Result<(), InvalidReason>
     if inside {
         Ok(())
     } else {
-        Err(InvalidReason::Roi { roi: [roi.x, roi.y, roi.w, roi.h], width, height })
+        Err(InvalidReason::Roi {
+            roi: [roi.x, roi.y, roi.w, roi.h],
+            width,
+            height,
+        })
     }
 }
 
@@ -63,12 +67,18 @@ pub fn check_roi(roi: Roi, width: u32, height: u32) -> Result<(), InvalidReason>
 pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, InvalidReason> {
     let (w, h) = (frame.rgb.width, frame.rgb.height);
     if (frame.depth.width, frame.depth.height) != (w, h) {
-        return Err(InvalidReason::SizeMismatch { depth: (frame.depth.width, frame.depth.height), rgb: (w, h) });
+        return Err(InvalidReason::SizeMismatch {
+            depth: (frame.depth.width, frame.depth.height),
+            rgb: (w, h),
+        });
     }
     check_roi(frame.roi, w, h)?;
     let k = frame.intrinsics;
     if !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
-        return Err(InvalidReason::Value(format!("focal lengths fx {} fy {} must be positive", k.fx, k.fy)));
+        return Err(InvalidReason::Value(format!(
+            "focal lengths fx {} fy {} must be positive",
+            k.fx, k.fy
+        )));
     }
     let roi = frame.roi;
     let roi_has_depth = (roi.y..roi.y + roi.h)
@@ -99,7 +109,12 @@ pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, In
 pub fn crop_resize(image: &[f32], width: usize, height: usize, roi: Roi, size: usize) -> Vec<f32> {
     let plane = width * height;
     let channels = image.len() / plane;
-    let (rx, ry, rw, rh) = (roi.x as usize, roi.y as usize, roi.w as usize, roi.h as usize);
+    let (rx, ry, rw, rh) = (
+        roi.x as usize,
+        roi.y as usize,
+        roi.w as usize,
+        roi.h as usize,
+    );
     // Source coordinate and weights per output index along one axis.
     let taps = |out: usize, len: usize| -> Vec<(usize, usize, f32)> {
         let scale = len as f32 / out as f32;
@@ -156,7 +171,12 @@ impl PreparedFrame {
         for v in &mut normals[..s * s] {
             *v = 1.0 - *v;
         }
-        Self { size: s, rgb: flip(&self.rgb), normals, x_h: self.x_h }
+        Self {
+            size: s,
+            rgb: flip(&self.rgb),
+            normals,
+            x_h: self.x_h,
+        }
     }
 
     /// ImageNet-normalised `(x_r, x_d)` as flat `[3, S, S]` buffers.
@@ -195,6 +215,10 @@ pub fn frames_to_input(frames: &[PreparedFrame], device: &Device) -> PonNetInput
 }
 
 /// Robot entry point: one live frame → model input of side `size` (batch of one).
-pub fn live_input(frame: &Frame<'_>, size: usize, device: &Device) -> Result<PonNetInput, InvalidReason> {
+pub fn live_input(
+    frame: &Frame<'_>,
+    size: usize,
+    device: &Device,
+) -> Result<PonNetInput, InvalidReason> {
     Ok(prepare_frame(frame, size)?.to_input(device))
 }

@@ -36,7 +36,12 @@ pub enum CheckpointError {
 pub fn reference_key_map(config: &PonNetConfig) -> KeyMap {
     let mut map = KeyMap::default();
     if config.two_stream() && !config.shared_backbone {
-        map = map.rename_regex(r"^backbone_rgb\.", "backbone.", r"^backbone\.", "backbone_rgb.");
+        map = map.rename_regex(
+            r"^backbone_rgb\.",
+            "backbone.",
+            r"^backbone\.",
+            "backbone_rgb.",
+        );
     }
     // head is nn.Sequential(Linear, ReLU, Linear, ReLU, Linear): indices 0, 2, 4.
     map = map
@@ -74,7 +79,9 @@ impl PonNet {
             Some(c) => c.clone(),
             None => read_config(path)?,
         };
-        Ok(config.init(device).load_reference(path, &LoadOptions::strict())?)
+        Ok(config
+            .init(device)
+            .load_reference(path, &LoadOptions::strict())?)
     }
 }
 
@@ -87,22 +94,33 @@ impl PonNetConfig {
 
 /// Reads the [`PonNetConfig`] stored in a checkpoint's safetensors metadata (header only).
 pub fn read_config(path: &Path) -> Result<PonNetConfig, CheckpointError> {
-    let err = |message: String| CheckpointError::Config { path: path.to_path_buf(), message };
+    let err = |message: String| CheckpointError::Config {
+        path: path.to_path_buf(),
+        message,
+    };
     let mut file = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
     let mut len = [0u8; 8];
-    file.read_exact(&mut len).map_err(|e| err(format!("not a safetensors file ({e})")))?;
+    file.read_exact(&mut len)
+        .map_err(|e| err(format!("not a safetensors file ({e})")))?;
     let len = u64::from_le_bytes(len);
     if len > 100 << 20 {
-        return Err(err(format!("header of {len} bytes: not a safetensors file")));
+        return Err(err(format!(
+            "header of {len} bytes: not a safetensors file"
+        )));
     }
     let mut header = vec![0u8; len as usize];
-    file.read_exact(&mut header).map_err(|e| err(format!("truncated header ({e})")))?;
+    file.read_exact(&mut header)
+        .map_err(|e| err(format!("truncated header ({e})")))?;
     let header: serde_json::Value =
         serde_json::from_slice(&header).map_err(|e| err(format!("header is not JSON ({e})")))?;
     let json = header
         .get("__metadata__")
         .and_then(|m| m.get(CONFIG_METADATA_KEY))
         .and_then(|v| v.as_str())
-        .ok_or_else(|| err(format!("no '{CONFIG_METADATA_KEY}' in the metadata; pass the configuration explicitly")))?;
+        .ok_or_else(|| {
+            err(format!(
+                "no '{CONFIG_METADATA_KEY}' in the metadata; pass the configuration explicitly"
+            ))
+        })?;
     serde_json::from_str(json).map_err(|e| err(format!("invalid configuration JSON ({e})")))
 }

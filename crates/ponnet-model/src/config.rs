@@ -104,15 +104,36 @@ impl PonNetConfig {
 
     /// Input channels of the backbone's `conv1`.
     pub fn in_channels(&self) -> usize {
-        if !self.two_stream() && self.modality == Modality::Rgbd { 6 } else { 3 }
+        if !self.two_stream() && self.modality == Modality::Rgbd {
+            6
+        } else {
+            3
+        }
     }
 
-    /// Every named preset, in the order of the paper's Table "results".
+    /// The presets of the paper's Table "results" rows (type1-rgb … type4, ponnet), in order.
+    pub fn paper_rows() -> &'static [&'static str] {
+        &Self::preset_names()[..11]
+    }
+
+    /// Every named preset: the paper's rows ([`PonNetConfig::paper_rows`]), then
+    /// `ponnet-types`, `small` and `tiny`.
     pub fn preset_names() -> &'static [&'static str] {
         &[
-            "type1-rgb", "type1-depth", "type1-rgbd", "type2-rgb", "type2-depth", "type2-rgbd",
-            "type3-rgb", "type3-depth", "type3-rgbd", "type4", "ponnet", "ponnet-types",
-            "small", "tiny",
+            "type1-rgb",
+            "type1-depth",
+            "type1-rgbd",
+            "type2-rgb",
+            "type2-depth",
+            "type2-rgbd",
+            "type3-rgb",
+            "type3-depth",
+            "type3-rgbd",
+            "type4",
+            "ponnet",
+            "ponnet-types",
+            "small",
+            "tiny",
         ]
     }
 
@@ -121,7 +142,10 @@ impl PonNetConfig {
     /// `tiny` (PonNet at 32², for tests). `None` for an unknown name.
     pub fn preset(name: &str) -> Option<Self> {
         let single = |depth: ResNetDepth, attention: AttentionKind, modality: Modality| {
-            Self::new().with_backbone(depth).with_attention(attention).with_modality(modality)
+            Self::new()
+                .with_backbone(depth)
+                .with_attention(attention)
+                .with_modality(modality)
         };
         let (type_, modality) = match name.split_once('-') {
             Some((t, m)) if t.starts_with("type") && t != "type4" => (t, m),

@@ -40,8 +40,14 @@ impl PonNet {
         let c = self.config();
         let perception = cross_entropy(out.logits_p.clone(), targets.any.clone());
         let mut total = perception.clone().mul_scalar(c.lambda_p);
-        let rgb = out.logits_r.clone().map(|l| cross_entropy(l, targets.any.clone()));
-        let depth = out.logits_d.clone().map(|l| cross_entropy(l, targets.any.clone()));
+        let rgb = out
+            .logits_r
+            .clone()
+            .map(|l| cross_entropy(l, targets.any.clone()));
+        let depth = out
+            .logits_d
+            .clone()
+            .map(|l| cross_entropy(l, targets.any.clone()));
         if let Some(j) = &rgb {
             total = total + j.clone().mul_scalar(c.lambda_r);
         }
@@ -63,6 +69,12 @@ impl PonNet {
         if let Some(j) = &types {
             total = total + j.clone().mul_scalar(c.lambda_type);
         }
-        PonNetLoss { total, perception, rgb, depth, types }
+        PonNetLoss {
+            total,
+            perception,
+            rgb,
+            depth,
+            types,
+        }
     }
 }

@@ -10,7 +10,9 @@ use ponnet_attention::{
 };
 use ponnet_resnet::{ResNet, ResNetConfig, global_avg_pool};
 
-use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig, COLLISION_TYPES};
+use crate::config::{
+    AttentionKind, COLLISION_TYPES, CollisionHeads, FusionKind, Modality, PonNetConfig,
+};
 use crate::input::PonNetInput;
 
 /// Everything a forward pass gives. Branch fields of a single-stream model are filled
@@ -90,7 +92,9 @@ impl PonNetConfig {
             fc_rgb: fc(),
             fc_depth: two.then(fc),
             fusion: (two && self.fusion == FusionKind::SelfAttention).then(|| {
-                SelfAttentionFusionConfig::new().with_features(self.feature_dim).init(device)
+                SelfAttentionFusionConfig::new()
+                    .with_features(self.feature_dim)
+                    .init(device)
             }),
             head: vec![
                 LinearConfig::new(head_in, 256).init(device),
@@ -121,13 +125,18 @@ impl PonNet {
             (Some(r), Some(d)) => (r, d),
             _ => unreachable!("a two-stream PonNet is built with both attention branches"),
         };
-        let fc_depth = self.fc_depth.as_ref().expect("two-stream PonNet has fc_depth");
+        let fc_depth = self
+            .fc_depth
+            .as_ref()
+            .expect("two-stream PonNet has fc_depth");
         // Two separate backbone calls: in training each stream's BN uses its own batch.
         let f_r = self.backbone.forward_pre(x_r); // [B, 256, 14, 14]
         let f_d = backbone_d.forward_pre(x_d); // [B, 256, 14, 14]
         let a_r = att_rgb.forward(f_r);
         let a_d = att_depth.forward(f_d);
-        let o_r = self.fc_rgb.forward(global_avg_pool(self.backbone.forward_post(a_r.weighted))); // [B, 256]
+        let o_r = self
+            .fc_rgb
+            .forward(global_avg_pool(self.backbone.forward_post(a_r.weighted))); // [B, 256]
         let o_d = fc_depth.forward(global_avg_pool(backbone_d.forward_post(a_d.weighted))); // [B, 256]
         let (m, alpha) = match &self.fusion {
             Some(fusion) => {
@@ -148,7 +157,12 @@ impl PonNet {
         }
     }
 
-    fn forward_single_stream(&self, x_r: Tensor<4>, x_d: Tensor<4>, x_h: Tensor<2>) -> PonNetOutput {
+    fn forward_single_stream(
+        &self,
+        x_r: Tensor<4>,
+        x_d: Tensor<4>,
+        x_h: Tensor<2>,
+    ) -> PonNetOutput {
         let modality = self.config.modality;
         let x = match modality {
             Modality::Rgb => x_r,
@@ -163,7 +177,9 @@ impl PonNet {
             }
             None => (f, None),
         };
-        let o = self.fc_rgb.forward(global_avg_pool(self.backbone.forward_post(w)));
+        let o = self
+            .fc_rgb
+            .forward(global_avg_pool(self.backbone.forward_post(w)));
         let (logits_p, logits_types) = self.head_forward(o, x_h);
         let (logits, map) = branch.unzip();
         let depth = modality == Modality::Depth;
@@ -185,7 +201,8 @@ impl PonNet {
         let hidden = relu(self.head[1].forward(z)); // [B, 16]
         let types = self.type_heads.as_ref().map(|h| {
             let [b, _] = hidden.dims();
-            h.forward(hidden.clone()).reshape([b, COLLISION_TYPES.len(), 2]) // [B, 4, 2]
+            h.forward(hidden.clone())
+                .reshape([b, COLLISION_TYPES.len(), 2]) // [B, 4, 2]
         });
         (self.head[2].forward(hidden), types)
     }

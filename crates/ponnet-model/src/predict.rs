@@ -31,7 +31,9 @@ impl PonNet {
         let [_, _, h, w] = input.x_r.dims();
         let output = self.forward(input);
         let [b, _] = output.logits_p.dims();
-        let p_dc = softmax(output.logits_p.clone(), 1).narrow(1, 1, 1).reshape([b]);
+        let p_dc = softmax(output.logits_p.clone(), 1)
+            .narrow(1, 1, 1)
+            .reshape([b]);
         let is_dc = p_dc.clone().greater_equal_elem(self.config().threshold);
         let up = |m: Tensor<4>| {
             interpolate(

@@ -82,7 +82,12 @@ impl BatchNorm {
 
     fn forward_train<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
         let dims = input.dims();
-        let count: usize = dims.iter().enumerate().filter(|(i, _)| *i != 1).map(|(_, d)| *d).product();
+        let count: usize = dims
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != 1)
+            .map(|(_, d)| *d)
+            .product();
         let device = input.device();
         let result = burn::tensor::module::batch_norm_train(
             input,
@@ -91,7 +96,11 @@ impl BatchNorm {
             self.epsilon,
         );
         // PyTorch: running_var uses the unbiased variance σ²·n/(n−1).
-        let unbiased = if count > 1 { count as f64 / (count as f64 - 1.0) } else { 1.0 };
+        let unbiased = if count > 1 {
+            count as f64 / (count as f64 - 1.0)
+        } else {
+            1.0
+        };
         let m = self.momentum;
         let mean = self
             .running_mean

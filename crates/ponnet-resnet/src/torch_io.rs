@@ -14,9 +14,7 @@ use std::path::{Path, PathBuf};
 use burn::module::Module;
 use burn::store::{
     BurnToPyTorchAdapter, ModuleSnapshot, ModuleStore, PyTorchToBurnAdapter, PytorchStore,
-    SafetensorsStore,
-    burn_pack::Tensor as PackTensor,
-    bridge,
+    SafetensorsStore, bridge, burn_pack::Tensor as PackTensor,
 };
 use burn::tensor::TensorData;
 use regex::Regex;
@@ -62,7 +60,11 @@ fn mismatch_report(missing: &[String], unexpected: &[String], mis_shaped: &[Stri
         ("mis-shaped keys", mis_shaped),
     ] {
         if !list.is_empty() {
-            out.push_str(&format!("\n  {title} ({}): {}", list.len(), list.join(", ")));
+            out.push_str(&format!(
+                "\n  {title} ({}): {}",
+                list.len(),
+                list.join(", ")
+            ));
         }
     }
     out
@@ -89,8 +91,10 @@ impl KeyMap {
     /// Adds a rule in both directions from two regexes with replacement templates
     /// (`$1` … refer to capture groups).
     pub fn rename_regex(mut self, torch: &str, to_burn: &str, burn: &str, to_torch: &str) -> Self {
-        self.to_burn.push((Regex::new(torch).expect("valid regex"), to_burn.into()));
-        self.to_torch.push((Regex::new(burn).expect("valid regex"), to_torch.into()));
+        self.to_burn
+            .push((Regex::new(torch).expect("valid regex"), to_burn.into()));
+        self.to_torch
+            .push((Regex::new(burn).expect("valid regex"), to_torch.into()));
         self
     }
 
@@ -113,7 +117,9 @@ impl KeyMap {
 }
 
 fn apply_rules<'a>(rules: impl Iterator<Item = &'a (Regex, String)>, key: &str) -> String {
-    rules.fold(key.to_string(), |k, (re, rep)| re.replace_all(&k, rep.as_str()).into_owned())
+    rules.fold(key.to_string(), |k, (re, rep)| {
+        re.replace_all(&k, rep.as_str()).into_owned()
+    })
 }
 
 /// How strictly a checkpoint must fit the model.
@@ -132,7 +138,8 @@ impl LoadOptions {
 
     /// Also tolerate the keys matching `pattern` (a regex over PyTorch keys).
     pub fn ignoring(mut self, pattern: &str) -> Self {
-        self.ignore.push(Regex::new(pattern).expect("valid ignore regex"));
+        self.ignore
+            .push(Regex::new(pattern).expect("valid ignore regex"));
         self
     }
 
@@ -148,11 +155,18 @@ fn is_bookkeeping(key: &str) -> bool {
 
 /// Reads every tensor of a safetensors or `.pth`/`.pt` file, keyed by its PyTorch name.
 pub fn read_tensors(path: &Path) -> Result<BTreeMap<String, PackTensor>, WeightsError> {
-    let read_err = |message: String| WeightsError::Read { path: path.to_path_buf(), message };
+    let read_err = |message: String| WeightsError::Read {
+        path: path.to_path_buf(),
+        message,
+    };
     if !path.is_file() {
         return Err(read_err("no such file".into()));
     }
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     match ext.as_str() {
         "safetensors" => SafetensorsStore::from_file(path)
             .get_all_tensors()
@@ -200,7 +214,10 @@ pub fn apply_tensors<M: Module>(
         match tensors.get(key) {
             None if !options.ignores(key) => missing.push(key.clone()),
             Some(t) if t.shape.as_slice() != shape.as_slice() && !options.ignores(key) => {
-                mis_shaped.push(format!("{key}: expected {shape:?}, found {:?}", t.shape.as_slice()))
+                mis_shaped.push(format!(
+                    "{key}: expected {shape:?}, found {:?}",
+                    t.shape.as_slice()
+                ))
             }
             _ => {}
         }
@@ -220,7 +237,11 @@ pub fn apply_tensors<M: Module>(
     }
     let to_apply: Vec<PackTensor> = tensors
         .into_iter()
-        .filter(|(k, t)| expected.get(k).is_some_and(|s| t.shape.as_slice() == s.as_slice()))
+        .filter(|(k, t)| {
+            expected
+                .get(k)
+                .is_some_and(|s| t.shape.as_slice() == s.as_slice())
+        })
         .map(|(k, mut t)| {
             t.name = map.to_burn(&k);
             t
@@ -234,7 +255,12 @@ pub fn apply_tensors<M: Module>(
             message: format!(
                 "{} of {n} tensors applied; errors: {}; not matched: {}",
                 result.applied.len(),
-                result.errors.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "),
+                result
+                    .errors
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; "),
                 result.unused.join(", ")
             ),
         });
@@ -267,14 +293,25 @@ pub fn save_file_with_metadata<M: Module>(
     map: &KeyMap,
     mut metadata: HashMap<String, String>,
 ) -> Result<(), WeightsError> {
-    let write_err = |message: String| WeightsError::Write { path: path.to_path_buf(), message };
+    let write_err = |message: String| WeightsError::Write {
+        path: path.to_path_buf(),
+        message,
+    };
     let mut named: Vec<(String, Vec<usize>, safetensors::Dtype, Vec<u8>)> = Vec::new();
     for (key, t) in collect_torch(module, map) {
         let data: TensorData = bridge::into_data(t).map_err(|e| write_err(e.to_string()))?;
         let shape = data.shape().to_vec();
-        let values: Vec<f32> = data.convert::<f32>().try_into_vec().map_err(|e| write_err(format!("{e:?}")))?;
+        let values: Vec<f32> = data
+            .convert::<f32>()
+            .try_into_vec()
+            .map_err(|e| write_err(format!("{e:?}")))?;
         if let Some(prefix) = key.strip_suffix("running_mean") {
-            named.push((format!("{prefix}num_batches_tracked"), vec![], safetensors::Dtype::I64, 0i64.to_le_bytes().to_vec()));
+            named.push((
+                format!("{prefix}num_batches_tracked"),
+                vec![],
+                safetensors::Dtype::I64,
+                0i64.to_le_bytes().to_vec(),
+            ));
         }
         let bytes = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         named.push((key, shape, safetensors::Dtype::F32, bytes));
@@ -299,9 +336,15 @@ pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), String>,
 ) -> Result<(), String> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("weights");
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("weights");
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     match write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string())) {
         Ok(()) => Ok(()),

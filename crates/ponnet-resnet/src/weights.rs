@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use burn::tensor::{Tensor, TensorData};
 use burn::store::{bridge, burn_pack::Tensor as PackTensor};
+use burn::tensor::{Tensor, TensorData};
 
 use crate::resnet::ResNet;
 use crate::torch_io::{self, KeyMap, LoadOptions, WeightsError};
@@ -36,7 +36,10 @@ impl TorchvisionLoad {
 
     /// For a backbone: the `fc.*` keys are neither required nor loaded.
     pub fn backbone() -> Self {
-        Self { options: LoadOptions::strict().ignoring(r"^fc\."), conv1_from_rgb: false }
+        Self {
+            options: LoadOptions::strict().ignoring(r"^fc\."),
+            conv1_from_rgb: false,
+        }
     }
 
     /// Also build a 6-channel `conv1` from a 3-channel checkpoint.
@@ -48,12 +51,24 @@ impl TorchvisionLoad {
 
 impl ResNet {
     /// Loads torchvision weights from `path` (`.safetensors`, `.pth`, `.pt`).
-    pub fn load_torchvision(self, path: &Path, how: &TorchvisionLoad) -> Result<Self, WeightsError> {
+    pub fn load_torchvision(
+        self,
+        path: &Path,
+        how: &TorchvisionLoad,
+    ) -> Result<Self, WeightsError> {
         let mut tensors = torch_io::read_tensors(path)?;
         if how.conv1_from_rgb && self.in_channels() == 6 {
-            if let Some(w) = tensors.get("conv1.weight").filter(|t| t.shape.as_slice()[1] == 3) {
-                let expanded = repeat_rgb_filters(w, &self.conv1.weight.device())
-                    .map_err(|message| WeightsError::Read { path: path.into(), message })?;
+            if let Some(w) = tensors
+                .get("conv1.weight")
+                .filter(|t| t.shape.as_slice()[1] == 3)
+            {
+                let expanded =
+                    repeat_rgb_filters(w, &self.conv1.weight.device()).map_err(|message| {
+                        WeightsError::Read {
+                            path: path.into(),
+                            message,
+                        }
+                    })?;
                 tensors.insert("conv1.weight".into(), expanded);
             }
         }
@@ -70,5 +85,9 @@ fn repeat_rgb_filters(w: &PackTensor, device: &burn::tensor::Device) -> Result<P
     let data: TensorData = bridge::to_data(w).map_err(|e| e.to_string())?;
     let t: Tensor<4> = Tensor::from_data(data.convert::<f32>(), device);
     let six = Tensor::cat(vec![t.clone(), t], 1).mul_scalar(0.5);
-    Ok(bridge::from_data(six.into_data(), "conv1.weight".into(), None))
+    Ok(bridge::from_data(
+        six.into_data(),
+        "conv1.weight".into(),
+        None,
+    ))
 }

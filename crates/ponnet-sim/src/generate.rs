@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use ponnet_data::{
-    DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi, SampleRecord, SplitMix64, TargetSize,
+    DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi, SampleRecord,
+    SplitMix64, TargetSize,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -30,7 +31,12 @@ pub struct SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { width: 640, height: 480, physics: PhysicsConfig::default(), depth_noise: false }
+        Self {
+            width: 640,
+            height: 480,
+            physics: PhysicsConfig::default(),
+            depth_noise: false,
+        }
     }
 }
 
@@ -74,7 +80,13 @@ pub fn make_sample(seed: u64, index: u64, cfg: &SimConfig) -> SimSample {
         }
     }
     let record = record_of(index, &scene, &outcome, cfg);
-    SimSample { index, scene, outcome, frame, record }
+    SimSample {
+        index,
+        scene,
+        outcome,
+        frame,
+        record,
+    }
 }
 
 fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> SampleRecord {
@@ -85,13 +97,32 @@ fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> S
     let (tw, tl) = scene.target.shape.footprint();
     let mut extras = BTreeMap::new();
     extras.insert("location".into(), serde_json::json!(scene.location.name));
-    extras.insert("destination".into(), serde_json::json!(scene.destination.name));
+    extras.insert(
+        "destination".into(),
+        serde_json::json!(scene.destination.name),
+    );
     extras.insert("target_kind".into(), serde_json::json!(scene.target.name));
-    extras.insert("obstacles".into(), serde_json::json!(scene.obstacles.iter().map(|o| o.kind.name).collect::<Vec<_>>()));
+    extras.insert(
+        "obstacles".into(),
+        serde_json::json!(
+            scene
+                .obstacles
+                .iter()
+                .map(|o| o.kind.name)
+                .collect::<Vec<_>>()
+        ),
+    );
     extras.insert("placing_mode".into(), serde_json::json!(scene.mode.name()));
     extras.insert("arm_result".into(), serde_json::json!(outcome.result));
-    let speeds: BTreeMap<String, f32> =
-        CollisionType::ALL.iter().map(|t| (format!("{t:?}"), outcome.max_speed.get(t).copied().unwrap_or(0.0))).collect();
+    let speeds: BTreeMap<String, f32> = CollisionType::ALL
+        .iter()
+        .map(|t| {
+            (
+                format!("{t:?}"),
+                outcome.max_speed.get(t).copied().unwrap_or(0.0),
+            )
+        })
+        .collect();
     extras.insert("max_speed".into(), serde_json::json!(speeds));
     extras.insert("v_dc".into(), serde_json::json!(v));
     let id = format!("{index:06}");
@@ -101,9 +132,18 @@ fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> S
         id,
         depth_encoding: DepthEncoding::Png16,
         depth_scale: 0.001,
-        intrinsics: Intrinsics { fx: f, fy: f, cx: cfg.width as f32 / 2.0, cy: cfg.height as f32 / 2.0 },
+        intrinsics: Intrinsics {
+            fx: f,
+            fy: f,
+            cx: cfg.width as f32 / 2.0,
+            cy: cfg.height as f32 / 2.0,
+        },
         camera_height: scene.camera.eye.y,
-        target: TargetSize { w: tw, h: scene.target.shape.height(), l: tl },
+        target: TargetSize {
+            w: tw,
+            h: scene.target.shape.height(),
+            l: tl,
+        },
         roi: Roi { x, y, w, h },
         labels: Labels {
             any: outcome.any(v) as u8,
@@ -119,7 +159,10 @@ fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> S
 
 /// Writes a sample's PNGs under `root`.
 pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result<(), SimError> {
-    let err = |p: &Path, e: String| SimError::Io { path: p.to_path_buf(), message: e };
+    let err = |p: &Path, e: String| SimError::Io {
+        path: p.to_path_buf(),
+        message: e,
+    };
     let rgb_path = root.join(&s.record.rgb);
     let depth_path = root.join(&s.record.depth);
     for p in [&rgb_path, &depth_path] {
@@ -131,8 +174,13 @@ pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result
         .expect("frame size")
         .save(&rgb_path)
         .map_err(|e| err(&rgb_path, e.to_string()))?;
-    let depth = DepthFrame { width: cfg.width, height: cfg.height, data: s.frame.depth.clone() };
-    ponnet_data::decode::save_depth_png16(&depth_path, &depth, 0.001).map_err(|e| err(&depth_path, e.to_string()))
+    let depth = DepthFrame {
+        width: cfg.width,
+        height: cfg.height,
+        data: s.frame.depth.clone(),
+    };
+    ponnet_data::decode::save_depth_png16(&depth_path, &depth, 0.001)
+        .map_err(|e| err(&depth_path, e.to_string()))
 }
 
 /// A generator failure (always an I/O problem naming the file).
@@ -175,14 +223,23 @@ impl Summary {
         for (name, v) in [("AO", l.ao), ("TO", l.to), ("OO", l.oo), ("OD", l.od)] {
             *self.per_type.entry(name.into()).or_insert(0) += v.unwrap_or(0) as usize;
         }
-        let e = self.per_destination.entry(s.scene.destination.name.into()).or_insert((0, 0));
+        let e = self
+            .per_destination
+            .entry(s.scene.destination.name.into())
+            .or_insert((0, 0));
         e.0 += 1;
         e.1 += l.any as usize;
     }
 
     /// A few human-readable lines.
     pub fn report(&self) -> String {
-        let pct = |a: usize, b: usize| if b == 0 { 0.0 } else { 100.0 * a as f64 / b as f64 };
+        let pct = |a: usize, b: usize| {
+            if b == 0 {
+                0.0
+            } else {
+                100.0 * a as f64 / b as f64
+            }
+        };
         let mut s = format!(
             "{} samples in {:.1} s ({:.1} samples/s); DC {} ({:.1} %)\n",
             self.samples,
@@ -206,7 +263,10 @@ impl Summary {
 /// Parses `i/n`.
 pub fn parse_shard(s: &str) -> Result<(u64, u64), SimError> {
     let (i, n) = s.split_once('/').ok_or_else(|| SimError::Shard(s.into()))?;
-    let (i, n): (u64, u64) = (i.trim().parse().map_err(|_| SimError::Shard(s.into()))?, n.trim().parse().map_err(|_| SimError::Shard(s.into()))?);
+    let (i, n): (u64, u64) = (
+        i.trim().parse().map_err(|_| SimError::Shard(s.into()))?,
+        n.trim().parse().map_err(|_| SimError::Shard(s.into()))?,
+    );
     if n == 0 || i >= n {
         return Err(SimError::Shard(s.into()));
     }
@@ -225,10 +285,16 @@ pub fn generate(
 ) -> Result<Summary, SimError> {
     let start = Instant::now();
     let info = DatasetInfo {
-        description: format!("ponnet-sim: {total} samples, seed {seed}, {}x{}, v_dc {} m/s", cfg.width, cfg.height, cfg.physics.v_dc),
+        description: format!(
+            "ponnet-sim: {total} samples, seed {seed}, {}x{}, v_dc {} m/s",
+            cfg.width, cfg.height, cfg.physics.v_dc
+        ),
         ..DatasetInfo::default()
     };
-    let mut writer = DatasetWriter::create(out, &info).map_err(|e| SimError::Io { path: out.into(), message: e.to_string() })?;
+    let mut writer = DatasetWriter::create(out, &info).map_err(|e| SimError::Io {
+        path: out.into(),
+        message: e.to_string(),
+    })?;
     let (i, n) = shard;
     let (lo, hi) = (i * total / n, (i + 1) * total / n);
     let mut summary = Summary::default();
@@ -243,12 +309,18 @@ pub fn generate(
             })
             .collect::<Result<_, _>>()?;
         for s in &samples {
-            writer.push(&s.record).map_err(|e| SimError::Io { path: out.join("manifest.jsonl"), message: e.to_string() })?;
+            writer.push(&s.record).map_err(|e| SimError::Io {
+                path: out.join("manifest.jsonl"),
+                message: e.to_string(),
+            })?;
             summary.add(s);
             progress(s);
         }
     }
-    writer.finish().map_err(|e| SimError::Io { path: out.join("manifest.jsonl"), message: e.to_string() })?;
+    writer.finish().map_err(|e| SimError::Io {
+        path: out.join("manifest.jsonl"),
+        message: e.to_string(),
+    })?;
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
 }

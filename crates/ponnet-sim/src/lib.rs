@@ -16,4 +16,4 @@ pub mod scene;
 
 pub use generate::{SimConfig, SimError, SimSample, Summary, generate, make_sample, parse_shard};
 pub use physics::{CollisionType, Outcome, PhysicsConfig, simulate};
-pub use scene::{Scene, PlacingMode};
+pub use scene::{PlacingMode, Scene};

@@ -103,7 +103,14 @@ pub struct PhysicsConfig {
 
 impl Default for PhysicsConfig {
     fn default() -> Self {
-        Self { v_dc: 0.1, dt: 1.0 / 120.0, arm_speed: 0.25, lower_speed: 0.04, clearance: 0.06, reach: 0.35 }
+        Self {
+            v_dc: 0.1,
+            dt: 1.0 / 120.0,
+            arm_speed: 0.25,
+            lower_speed: 0.04,
+            clearance: 0.06,
+            reach: 0.35,
+        }
     }
 }
 
@@ -149,7 +156,10 @@ fn collider_for(shape: Shape) -> ColliderBuilder {
             let pts: Vec<Vector> = (0..16)
                 .flat_map(|i| {
                     let a = i as f32 * std::f32::consts::TAU / 16.0;
-                    [Vector::new(r * a.cos(), -h / 2.0, r * a.sin()), Vector::new(r * a.cos(), h / 2.0, r * a.sin())]
+                    [
+                        Vector::new(r * a.cos(), -h / 2.0, r * a.sin()),
+                        Vector::new(r * a.cos(), h / 2.0, r * a.sin()),
+                    ]
                 })
                 .collect();
             ColliderBuilder::convex_hull(&pts).expect("a prism is convex")
@@ -165,7 +175,10 @@ struct World {
 fn fixed_box(w: &mut PhysicsWorld, center: Vector, half: Vector, role: Role) {
     w.insert(
         RigidBodyBuilder::fixed().translation(center),
-        ColliderBuilder::cuboid(half.x, half.y, half.z).friction(0.6).restitution(0.05).user_data(role as u128),
+        ColliderBuilder::cuboid(half.x, half.y, half.z)
+            .friction(0.6)
+            .restitution(0.05)
+            .user_data(role as u128),
     );
 }
 
@@ -175,10 +188,19 @@ pub fn destination_boxes(scene: &Scene) -> Vec<(Vector, Vector)> {
     let d = scene.destination;
     let (sx, sz) = d.size;
     let t = 0.04;
-    let mut boxes = vec![(Vector::new(0.0, d.height - t / 2.0, 0.0), Vector::new(sx / 2.0, t / 2.0, sz / 2.0))];
+    let mut boxes = vec![(
+        Vector::new(0.0, d.height - t / 2.0, 0.0),
+        Vector::new(sx / 2.0, t / 2.0, sz / 2.0),
+    )];
     match (d.name, d.upper) {
-        ("sofa", Some(h)) => boxes.push((Vector::new(0.0, d.height + h / 2.0, sz / 2.0 + 0.08), Vector::new(sx / 2.0, h / 2.0, 0.08))),
-        (_, Some(h)) => boxes.push((Vector::new(0.0, d.height + h + t / 2.0, 0.0), Vector::new(sx / 2.0, t / 2.0, sz / 2.0))),
+        ("sofa", Some(h)) => boxes.push((
+            Vector::new(0.0, d.height + h / 2.0, sz / 2.0 + 0.08),
+            Vector::new(sx / 2.0, h / 2.0, 0.08),
+        )),
+        (_, Some(h)) => boxes.push((
+            Vector::new(0.0, d.height + h + t / 2.0, 0.0),
+            Vector::new(sx / 2.0, t / 2.0, sz / 2.0),
+        )),
         _ => {}
     }
     boxes
@@ -188,7 +210,12 @@ fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
     let mut w = PhysicsWorld::default();
     w.integration_parameters.dt = cfg.dt;
     w.integration_parameters.contact_recycling = false;
-    fixed_box(&mut w, Vector::new(0.0, -0.05, 0.0), Vector::new(6.0, 0.05, 6.0), Role::Floor);
+    fixed_box(
+        &mut w,
+        Vector::new(0.0, -0.05, 0.0),
+        Vector::new(6.0, 0.05, 6.0),
+        Role::Floor,
+    );
     for (c, h) in destination_boxes(scene) {
         fixed_box(&mut w, c, h, Role::Destination);
     }
@@ -200,7 +227,14 @@ fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
             .translation(Vector::new(o.x, top + h / 2.0 + 0.01, o.z))
             .rotation(Vector::new(0.0, o.yaw, 0.0))
             .can_sleep(false);
-        let (handle, _) = w.insert(body, collider_for(o.kind.shape).mass(o.kind.mass).friction(0.6).restitution(0.05).user_data(Role::Obstacle as u128));
+        let (handle, _) = w.insert(
+            body,
+            collider_for(o.kind.shape)
+                .mass(o.kind.mass)
+                .friction(0.6)
+                .restitution(0.05)
+                .user_data(Role::Obstacle as u128),
+        );
         obstacles.push((handle, o.kind));
     }
     World { w, obstacles }
@@ -219,24 +253,54 @@ fn velocity_at(m: Option<&Motion>, p: Vector) -> Vector {
 }
 
 /// Runs the step and records the max approach speed of every typed contact.
-fn step_and_measure(w: &mut PhysicsWorld, kinematic: &HashMap<RigidBodyHandle, Vector>, max: &mut HashMap<CollisionType, f32>) -> bool {
+fn step_and_measure(
+    w: &mut PhysicsWorld,
+    kinematic: &HashMap<RigidBodyHandle, Vector>,
+    max: &mut HashMap<CollisionType, f32>,
+) -> bool {
     let dt = w.integration_parameters.dt;
     let mut before: HashMap<RigidBodyHandle, Motion> = HashMap::new();
     for (h, b) in w.bodies.iter() {
         if b.is_dynamic() {
-            before.insert(h, Motion { linvel: b.linvel(), angvel: b.angvel(), com: b.center_of_mass() });
+            before.insert(
+                h,
+                Motion {
+                    linvel: b.linvel(),
+                    angvel: b.angvel(),
+                    com: b.center_of_mass(),
+                },
+            );
         } else if let Some(v) = kinematic.get(&h) {
-            before.insert(h, Motion { linvel: *v, angvel: Vector::ZERO, com: b.translation() });
+            before.insert(
+                h,
+                Motion {
+                    linvel: *v,
+                    angvel: Vector::ZERO,
+                    com: b.translation(),
+                },
+            );
         }
     }
     w.step();
     let mut touched_robot = false;
     for pair in w.narrow_phase.contact_pairs() {
-        let (Some(c1), Some(c2)) = (w.colliders.get(pair.collider1), w.colliders.get(pair.collider2)) else { continue };
-        let (r1, r2) = (Role::from_user_data(c1.user_data), Role::from_user_data(c2.user_data));
+        let (Some(c1), Some(c2)) = (
+            w.colliders.get(pair.collider1),
+            w.colliders.get(pair.collider2),
+        ) else {
+            continue;
+        };
+        let (r1, r2) = (
+            Role::from_user_data(c1.user_data),
+            Role::from_user_data(c2.user_data),
+        );
         let kind = CollisionType::of(r1, r2);
-        let robot = matches!(r1, Role::Arm | Role::Target) || matches!(r2, Role::Arm | Role::Target);
-        let (m1, m2) = (c1.parent().and_then(|h| before.get(&h)), c2.parent().and_then(|h| before.get(&h)));
+        let robot =
+            matches!(r1, Role::Arm | Role::Target) || matches!(r2, Role::Arm | Role::Target);
+        let (m1, m2) = (
+            c1.parent().and_then(|h| before.get(&h)),
+            c2.parent().and_then(|h| before.get(&h)),
+        );
         for manifold in pair.manifolds() {
             let n = manifold.data.normal;
             for pt in &manifold.points {
@@ -246,7 +310,10 @@ fn step_and_measure(w: &mut PhysicsWorld, kinematic: &HashMap<RigidBodyHandle, V
                 if pt.dist - approach.max(0.0) * dt > 0.002 {
                     continue;
                 }
-                if robot && !(matches!(r1, Role::Arm | Role::Target) && matches!(r2, Role::Arm | Role::Target)) {
+                if robot
+                    && !(matches!(r1, Role::Arm | Role::Target)
+                        && matches!(r2, Role::Arm | Role::Target))
+                {
                     touched_robot = true;
                 }
                 if let Some(k) = kind {
@@ -260,11 +327,22 @@ fn step_and_measure(w: &mut PhysicsWorld, kinematic: &HashMap<RigidBodyHandle, V
 }
 
 fn obstacle_poses(world: &World) -> Vec<BodyPose> {
-    world.obstacles.iter().map(|(h, kind)| BodyPose { kind: *kind, pose: *world.w.bodies[*h].position() }).collect()
+    world
+        .obstacles
+        .iter()
+        .map(|(h, kind)| BodyPose {
+            kind: *kind,
+            pose: *world.w.bodies[*h].position(),
+        })
+        .collect()
 }
 
 fn max_obstacle_speed(world: &World) -> f32 {
-    world.obstacles.iter().map(|(h, _)| world.w.bodies[*h].linvel().length()).fold(0.0, f32::max)
+    world
+        .obstacles
+        .iter()
+        .map(|(h, _)| world.w.bodies[*h].linvel().length())
+        .fold(0.0, f32::max)
 }
 
 /// Drops and settles the obstacles, then performs the placing motion.
@@ -274,7 +352,11 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     let mut still = 0;
     for _ in 0..(3.0 / cfg.dt) as usize {
         world.w.step();
-        still = if max_obstacle_speed(&world) < 0.005 { still + 1 } else { 0 };
+        still = if max_obstacle_speed(&world) < 0.005 {
+            still + 1
+        } else {
+            0
+        };
         if still * 12 >= (1.0 / cfg.dt) as usize {
             break;
         }
@@ -297,15 +379,26 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     let start = Vector::new(px, carry_y, pz - cfg.reach);
     let kin_types = ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED;
     let (target_h, _) = world.w.insert(
-        RigidBodyBuilder::kinematic_position_based().translation(start).can_sleep(false),
-        collider_for(t.shape).mass(t.mass).friction(0.6).restitution(0.05).user_data(Role::Target as u128).active_collision_types(kin_types),
+        RigidBodyBuilder::kinematic_position_based()
+            .translation(start)
+            .can_sleep(false),
+        collider_for(t.shape)
+            .mass(t.mass)
+            .friction(0.6)
+            .restitution(0.05)
+            .user_data(Role::Target as u128)
+            .active_collision_types(kin_types),
     );
     let arm_len = 0.45;
     // The forearm grips the target's upper part, so the target touches the surface first.
     let arm_offset = Vector::new(0.0, th / 2.0, -(tz / 2.0 + arm_len / 2.0));
     let (arm_h, _) = world.w.insert(
-        RigidBodyBuilder::kinematic_position_based().translation(start + arm_offset).can_sleep(false),
-        ColliderBuilder::cuboid(0.04, 0.015, arm_len / 2.0).user_data(Role::Arm as u128).active_collision_types(kin_types),
+        RigidBodyBuilder::kinematic_position_based()
+            .translation(start + arm_offset)
+            .can_sleep(false),
+        ColliderBuilder::cuboid(0.04, 0.015, arm_len / 2.0)
+            .user_data(Role::Arm as u128)
+            .active_collision_types(kin_types),
     );
 
     let mut max = HashMap::new();
@@ -313,7 +406,11 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     let mut pos = start;
     let mut holding = true;
     let mut result = "placed";
-    let move_robot = |world: &mut World, vel: Vector, holding: bool, pos: &mut Vector, max: &mut HashMap<CollisionType, f32>| {
+    let move_robot = |world: &mut World,
+                      vel: Vector,
+                      holding: bool,
+                      pos: &mut Vector,
+                      max: &mut HashMap<CollisionType, f32>| {
         *pos += vel * dt;
         let mut kin = HashMap::from([(arm_h, vel)]);
         world.w.bodies[arm_h].set_next_kinematic_translation(*pos + arm_offset);
@@ -326,7 +423,13 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     // Extend.
     let steps = (cfg.reach / cfg.arm_speed / dt).round() as usize;
     for _ in 0..steps {
-        if move_robot(&mut world, Vector::new(0.0, 0.0, cfg.arm_speed), true, &mut pos, &mut max) {
+        if move_robot(
+            &mut world,
+            Vector::new(0.0, 0.0, cfg.arm_speed),
+            true,
+            &mut pos,
+            &mut max,
+        ) {
             result = "blocked";
             break;
         }
@@ -334,7 +437,13 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     // Lower until the first contact, then release.
     if result == "placed" {
         for _ in 0..((cfg.clearance + 0.5) / cfg.lower_speed / dt) as usize {
-            if move_robot(&mut world, Vector::new(0.0, -cfg.lower_speed, 0.0), true, &mut pos, &mut max) {
+            if move_robot(
+                &mut world,
+                Vector::new(0.0, -cfg.lower_speed, 0.0),
+                true,
+                &mut pos,
+                &mut max,
+            ) {
                 break;
             }
         }
@@ -349,11 +458,22 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
     }
     // Retract.
     for _ in 0..(0.4 / dt) as usize {
-        move_robot(&mut world, Vector::new(0.0, 0.0, -cfg.arm_speed), holding, &mut pos, &mut max);
+        move_robot(
+            &mut world,
+            Vector::new(0.0, 0.0, -cfg.arm_speed),
+            holding,
+            &mut pos,
+            &mut max,
+        );
     }
     // Let things fall and settle.
     for _ in 0..(1.0 / dt) as usize {
         move_robot(&mut world, Vector::ZERO, holding, &mut pos, &mut max);
     }
-    Outcome { max_speed: max, settled, settle_residual, result }
+    Outcome {
+        max_speed: max,
+        settled,
+        settle_residual,
+        result,
+    }
 }

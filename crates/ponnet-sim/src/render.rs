@@ -98,7 +98,10 @@ fn intersect(p: &Primitive, o: Vector, d: Vector) -> Option<(f32, Vector)> {
                 for cap in [-hh, hh] {
                     let t = (cap - lo.y) / ld.y;
                     let q = lo + ld * t;
-                    if t > 1e-4 && q.x * q.x + q.z * q.z <= r * r && best.is_none_or(|(bt, _)| t < bt) {
+                    if t > 1e-4
+                        && q.x * q.x + q.z * q.z <= r * r
+                        && best.is_none_or(|(bt, _)| t < bt)
+                    {
                         best = Some((t, Vector::new(0.0, cap.signum(), 0.0)));
                     }
                 }
@@ -122,34 +125,93 @@ pub struct Rendered {
 pub fn primitives(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Primitive> {
     let loc = scene.location;
     let dest = scene.destination;
-    let b = |c: Vector, h: Vector, color: [f32; 3], pattern| Primitive { pose: Pose::from_translation(c), shape: PrimShape::Box(h), color, pattern };
+    let b = |c: Vector, h: Vector, color: [f32; 3], pattern| Primitive {
+        pose: Pose::from_translation(c),
+        shape: PrimShape::Box(h),
+        color,
+        pattern,
+    };
     let mut out = vec![
-        b(Vector::new(0.0, -0.05, 0.0), Vector::new(6.0, 0.05, 6.0), loc.floor, if loc.tiles { Pattern::Checker } else { Pattern::Grain }),
-        b(Vector::new(0.0, 1.5, 2.0), Vector::new(6.0, 1.5, 0.05), loc.wall, Pattern::Plain),
-        b(Vector::new(-3.0, 1.5, 0.0), Vector::new(0.05, 1.5, 6.0), loc.wall, Pattern::Plain),
-        b(Vector::new(3.0, 1.5, 0.0), Vector::new(0.05, 1.5, 6.0), loc.wall, Pattern::Plain),
+        b(
+            Vector::new(0.0, -0.05, 0.0),
+            Vector::new(6.0, 0.05, 6.0),
+            loc.floor,
+            if loc.tiles {
+                Pattern::Checker
+            } else {
+                Pattern::Grain
+            },
+        ),
+        b(
+            Vector::new(0.0, 1.5, 2.0),
+            Vector::new(6.0, 1.5, 0.05),
+            loc.wall,
+            Pattern::Plain,
+        ),
+        b(
+            Vector::new(-3.0, 1.5, 0.0),
+            Vector::new(0.05, 1.5, 6.0),
+            loc.wall,
+            Pattern::Plain,
+        ),
+        b(
+            Vector::new(3.0, 1.5, 0.0),
+            Vector::new(0.05, 1.5, 6.0),
+            loc.wall,
+            Pattern::Plain,
+        ),
     ];
     let shade = |c: [f32; 3]| c.map(|v| v * dest.reflectance);
     for (i, (c, h)) in destination_boxes(scene).into_iter().enumerate() {
-        out.push(b(c, h, shade(dest.color), if dest.grain && i == 0 { Pattern::Grain } else { Pattern::Plain }));
+        out.push(b(
+            c,
+            h,
+            shade(dest.color),
+            if dest.grain && i == 0 {
+                Pattern::Grain
+            } else {
+                Pattern::Plain
+            },
+        ));
     }
     // Legs (or a solid base for the sofa), render only.
     let (sx, sz) = dest.size;
-    let leg = |x: f32, z: f32| b(Vector::new(x, dest.height / 2.0, z), Vector::new(0.025, dest.height / 2.0, 0.025), shade(dest.color), Pattern::Plain);
+    let leg = |x: f32, z: f32| {
+        b(
+            Vector::new(x, dest.height / 2.0, z),
+            Vector::new(0.025, dest.height / 2.0, 0.025),
+            shade(dest.color),
+            Pattern::Plain,
+        )
+    };
     if dest.name == "sofa" {
-        out.push(b(Vector::new(0.0, dest.height / 2.0, 0.0), Vector::new(sx / 2.0, dest.height / 2.0 - 0.02, sz / 2.0), shade(dest.color), Pattern::Plain));
+        out.push(b(
+            Vector::new(0.0, dest.height / 2.0, 0.0),
+            Vector::new(sx / 2.0, dest.height / 2.0 - 0.02, sz / 2.0),
+            shade(dest.color),
+            Pattern::Plain,
+        ));
     } else {
         for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
             out.push(leg(x * (sx / 2.0 - 0.04), z * (sz / 2.0 - 0.04)));
         }
     }
     for o in obstacles {
-        let pattern = if o.kind.striped { Pattern::Stripe } else { Pattern::Plain };
+        let pattern = if o.kind.striped {
+            Pattern::Stripe
+        } else {
+            Pattern::Plain
+        };
         let shape = match o.kind.shape {
             Shape::Box(x, y, z) => PrimShape::Box(Vector::new(x / 2.0, y / 2.0, z / 2.0)),
             Shape::Cylinder(r, h) => PrimShape::Cylinder(r, h / 2.0),
         };
-        out.push(Primitive { pose: o.pose, shape, color: o.kind.color, pattern });
+        out.push(Primitive {
+            pose: o.pose,
+            shape,
+            color: o.kind.color,
+            pattern,
+        });
     }
     out
 }
@@ -202,7 +264,9 @@ pub fn render(scene: &Scene, prims: &[Primitive], camera: &CameraSpec) -> Render
             // Unnormalised: the hit parameter t is the z-depth.
             let d = r * x + dn * y + f;
             let i = v * w + u;
-            let Some((t, n, k)) = nearest(prims, camera.eye, d) else { continue };
+            let Some((t, n, k)) = nearest(prims, camera.eye, d) else {
+                continue;
+            };
             depth[i] = t;
             let p = camera.eye + d * t;
             let n = if n.dot(d) > 0.0 { -n } else { n };

@@ -5,7 +5,9 @@
 use ponnet_data::SplitMix64;
 use rapier3d::prelude::Vector;
 
-use crate::catalog::{DESTINATIONS, DestinationKind, LOCATIONS, Location, OBSTACLES, ObjectKind, TARGETS};
+use crate::catalog::{
+    DESTINATIONS, DestinationKind, LOCATIONS, Location, OBSTACLES, ObjectKind, TARGETS,
+};
 
 /// Uniform and discrete draws on top of [`SplitMix64`].
 pub trait Draw {
@@ -94,7 +96,11 @@ impl CameraSpec {
         let q = p - self.eye;
         let z = q.dot(f);
         let fl = self.focal();
-        (fl * q.dot(r) / z + self.width as f32 / 2.0, fl * q.dot(d) / z + self.height as f32 / 2.0, z)
+        (
+            fl * q.dot(r) / z + self.width as f32 / 2.0,
+            fl * q.dot(d) / z + self.height as f32 / 2.0,
+            z,
+        )
     }
 }
 
@@ -143,12 +149,28 @@ impl Scene {
             })
             .collect();
         let (mode, place) = choose_place(rng, &destination, &obstacles, &target);
-        let mut scene = Self { location, destination, obstacles, target, place, mode, camera: CameraSpec {
-            eye: Vector::ZERO, look_at: Vector::ZERO, width, height, hfov_deg: 58.0 } };
+        let mut scene = Self {
+            location,
+            destination,
+            obstacles,
+            target,
+            place,
+            mode,
+            camera: CameraSpec {
+                eye: Vector::ZERO,
+                look_at: Vector::ZERO,
+                width,
+                height,
+                hfov_deg: 58.0,
+            },
+        };
         // The head camera behind the placing point, at HSR-like heights; moved back until the
         // whole placing area is inside the frame.
         let top = destination.height;
-        let cam_h = rng.uniform((top + 0.35).max(0.9), (top + 0.65).min(1.35).max((top + 0.35).max(0.9) + 0.05));
+        let cam_h = rng.uniform(
+            (top + 0.35).max(0.9),
+            (top + 0.65).min(1.35).max((top + 0.35).max(0.9) + 0.05),
+        );
         let mut back = rng.uniform(0.45, 0.75);
         let side = rng.uniform(-0.1, 0.1);
         for _ in 0..20 {
@@ -214,7 +236,12 @@ fn choose_place(
         let best = (0..24)
             .map(|_| uniform(rng))
             .map(|p| {
-                let d = obstacles.iter().map(|o| ((o.x - p.0).powi(2) + (o.z - p.1).powi(2)).sqrt() - o.kind.shape.radius()).fold(f32::MAX, f32::min);
+                let d = obstacles
+                    .iter()
+                    .map(|o| {
+                        ((o.x - p.0).powi(2) + (o.z - p.1).powi(2)).sqrt() - o.kind.shape.radius()
+                    })
+                    .fold(f32::MAX, f32::min);
                 (d, p)
             })
             .fold((f32::MIN, (0.0, 0.0)), |a, b| if b.0 > a.0 { b } else { a });
@@ -224,7 +251,16 @@ fn choose_place(
     } else {
         let o = obstacles[rng.below(obstacles.len())];
         let reach = o.kind.shape.radius() + target.shape.radius() + 0.06;
-        let (a, r) = (rng.uniform(0.0, std::f32::consts::TAU), rng.uniform(0.0, reach));
-        ((PlacingMode::NearObstacle), ((o.x + r * a.cos()).clamp(-hx, hx), (o.z + r * a.sin()).clamp(-hz, hz)))
+        let (a, r) = (
+            rng.uniform(0.0, std::f32::consts::TAU),
+            rng.uniform(0.0, reach),
+        );
+        (
+            (PlacingMode::NearObstacle),
+            (
+                (o.x + r * a.cos()).clamp(-hx, hx),
+                (o.z + r * a.sin()).clamp(-hz, hz),
+            ),
+        )
     }
 }

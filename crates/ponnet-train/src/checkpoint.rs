@@ -42,7 +42,12 @@ pub struct CheckpointFileError {
 }
 
 /// Writes a checkpoint atomically.
-pub fn write_checkpoint(path: &Path, state: &TrainState, model: &[u8], optim: &[u8]) -> Result<(), CheckpointFileError> {
+pub fn write_checkpoint(
+    path: &Path,
+    state: &TrainState,
+    model: &[u8],
+    optim: &[u8],
+) -> Result<(), CheckpointFileError> {
     let json = serde_json::to_vec(state).expect("state serialises");
     let mut bytes = Vec::with_capacity(8 + 24 + json.len() + model.len() + optim.len());
     bytes.extend_from_slice(MAGIC);
@@ -50,13 +55,21 @@ pub fn write_checkpoint(path: &Path, state: &TrainState, model: &[u8], optim: &[
         bytes.extend_from_slice(&(block.len() as u64).to_le_bytes());
         bytes.extend_from_slice(block);
     }
-    ponnet_resnet::torch_io::write_atomic(path, |tmp| std::fs::write(tmp, &bytes).map_err(|e| e.to_string()))
-        .map_err(|message| CheckpointFileError { path: path.into(), message })
+    ponnet_resnet::torch_io::write_atomic(path, |tmp| {
+        std::fs::write(tmp, &bytes).map_err(|e| e.to_string())
+    })
+    .map_err(|message| CheckpointFileError {
+        path: path.into(),
+        message,
+    })
 }
 
 /// Reads a checkpoint: state, model record bytes, optimiser record bytes.
 pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), CheckpointFileError> {
-    let err = |message: String| CheckpointFileError { path: path.into(), message };
+    let err = |message: String| CheckpointFileError {
+        path: path.into(),
+        message,
+    };
     let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(err("not a ponnet training checkpoint (bad magic)".into()));
@@ -64,10 +77,14 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
     let mut at = 8;
     let mut blocks = Vec::new();
     for name in ["state", "model", "optimiser"] {
-        let len = bytes.get(at..at + 8).ok_or_else(|| err(format!("truncated before the {name} block")))?;
+        let len = bytes
+            .get(at..at + 8)
+            .ok_or_else(|| err(format!("truncated before the {name} block")))?;
         let len = u64::from_le_bytes(len.try_into().expect("8 bytes")) as usize;
         at += 8;
-        let block = bytes.get(at..at.saturating_add(len)).ok_or_else(|| err(format!("truncated {name} block ({len} bytes announced)")))?;
+        let block = bytes
+            .get(at..at.saturating_add(len))
+            .ok_or_else(|| err(format!("truncated {name} block ({len} bytes announced)")))?;
         blocks.push(block.to_vec());
         at += len;
     }
@@ -76,6 +93,7 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
     }
     let optim = blocks.pop().expect("3 blocks");
     let model = blocks.pop().expect("3 blocks");
-    let state: TrainState = serde_json::from_slice(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
+    let state: TrainState =
+        serde_json::from_slice(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
     Ok((state, model, optim))
 }

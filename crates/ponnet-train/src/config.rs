@@ -31,7 +31,17 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// The paper's recipe for `model`.
     pub fn paper(model: PonNetConfig) -> Self {
-        Self { model, epochs: 150, batch_size: 48, learning_rate: 5e-4, beta_1: 0.99, beta_2: 0.9, seed: 0, flip: false, cache: true }
+        Self {
+            model,
+            epochs: 150,
+            batch_size: 48,
+            learning_rate: 5e-4,
+            beta_1: 0.99,
+            beta_2: 0.9,
+            seed: 0,
+            flip: false,
+            cache: true,
+        }
     }
 }
 

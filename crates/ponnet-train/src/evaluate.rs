@@ -24,18 +24,25 @@ pub struct SamplePrediction {
 }
 
 fn host_i64(t: Tensor<1, Int>) -> Vec<i64> {
-    t.into_data().convert::<i64>().try_into_vec().expect("int data")
+    t.into_data()
+        .convert::<i64>()
+        .try_into_vec()
+        .expect("int data")
 }
 
 fn argmax(logits: &Tensor<2>) -> Vec<usize> {
-    host_i64(logits.clone().argmax(1).flatten(0, 1)).into_iter().map(|v| v as usize).collect()
+    host_i64(logits.clone().argmax(1).flatten(0, 1))
+        .into_iter()
+        .map(|v| v as usize)
+        .collect()
 }
 
 /// Adds one batch's outputs to `m` (`loss` = the batch's mean `J_total`).
-pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch, loss: f64) {
+pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch, loss: f32) {
     let truth = host_i64(batch.targets.any.clone());
     let b = truth.len();
-    m.loss = (m.loss * m.samples as f64 + loss * b as f64) / (m.samples + b as u64) as f64;
+    m.loss = ((m.loss as f64 * m.samples as f64 + loss as f64 * b as f64)
+        / (m.samples + b as u64) as f64) as f32;
     m.samples += b as u64;
     let add = |c: &mut Confusion, pred: Vec<usize>| {
         for (t, p) in truth.iter().zip(pred) {
@@ -69,7 +76,10 @@ pub fn load_batch<D: Dataset<PonNetSample, DataError>>(
     device: &Device,
 ) -> Result<PonNetBatch, DataError> {
     use burn::data::dataloader::batcher::Batcher;
-    let samples: Vec<PonNetSample> = indices.par_iter().map(|&i| dataset.get(i)).collect::<Result<_, _>>()?;
+    let samples: Vec<PonNetSample> = indices
+        .par_iter()
+        .map(|&i| dataset.get(i))
+        .collect::<Result<_, _>>()?;
     Ok(ponnet_data::PonNetBatcher.batch(samples, device))
 }
 
@@ -89,7 +99,7 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
         let batch = load_batch(dataset, chunk, device)?;
         let out = model.forward(batch.input.clone());
         let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
-        accumulate(&mut m, &out, &batch, loss as f64);
+        accumulate(&mut m, &out, &batch, loss);
         let p: Vec<f32> = burn::tensor::activation::softmax(out.logits_p.clone(), 1)
             .narrow(1, 1, 1)
             .into_data()
@@ -98,7 +108,12 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
             .expect("f32");
         let truth = host_i64(batch.targets.any.clone());
         for (k, &i) in chunk.iter().enumerate() {
-            preds.push(SamplePrediction { index: i, id: batch.ids[k].clone(), truth: truth[k] as u8, p_dc: p[k] });
+            preds.push(SamplePrediction {
+                index: i,
+                id: batch.ids[k].clone(),
+                truth: truth[k] as u8,
+                p_dc: p[k],
+            });
         }
         on_batch(chunk.len());
     }

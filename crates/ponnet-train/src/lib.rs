@@ -17,4 +17,7 @@ pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
 pub use config::TrainConfig;
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
-pub use trainer::{RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, bar, epoch_order, init_model, open_split, train};
+pub use trainer::{
+    RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, bar, epoch_order,
+    init_model, open_split, train,
+};

@@ -26,7 +26,11 @@ impl Confusion {
     /// Fraction correct (0 when empty).
     pub fn accuracy(&self) -> f64 {
         let t = self.total();
-        if t == 0 { 0.0 } else { (self.m[0][0] + self.m[1][1]) as f64 / t as f64 }
+        if t == 0 {
+            0.0
+        } else {
+            (self.m[0][0] + self.m[1][1]) as f64 / t as f64
+        }
     }
 
     /// Adds another matrix.
@@ -52,8 +56,9 @@ impl Confusion {
 pub struct SplitMetrics {
     /// Samples.
     pub samples: u64,
-    /// Mean `J_total`.
-    pub loss: f64,
+    /// Mean `J_total` (f32: it is computed in f32, and it survives a JSON round trip
+    /// exactly, which keeps resumed runs bit-identical).
+    pub loss: f32,
     /// Perception output.
     pub perception: Confusion,
     /// RGB attention branch (when the model has one).

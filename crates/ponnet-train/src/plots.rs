@@ -33,7 +33,12 @@ fn text(img: &mut RgbImage, x: i64, y: i64, s: &str, color: Rgb<u8>) {
                 if bits & (4 >> col) != 0 {
                     for dy in 0..scale {
                         for dx in 0..scale {
-                            put(img, x + (k as i64 * 4 + col) * scale + dx, y + row as i64 * scale + dy, color);
+                            put(
+                                img,
+                                x + (k as i64 * 4 + col) * scale + dx,
+                                y + row as i64 * scale + dy,
+                                color,
+                            );
                         }
                     }
                 }
@@ -61,16 +66,30 @@ fn line(img: &mut RgbImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: Rgb<u
 }
 
 /// Series colours, in order: blue, orange, green, red, purple.
-pub const COLORS: [[u8; 3]; 5] = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189]];
+pub const COLORS: [[u8; 3]; 5] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+];
 
 /// Draws `series` (y values per epoch 1..) into a PNG with axes, grid and numeric ticks.
-pub fn line_plot(path: &Path, series: &[&[f64]], y_range: Option<(f64, f64)>) -> Result<(), String> {
+pub fn line_plot(
+    path: &Path,
+    series: &[&[f64]],
+    y_range: Option<(f64, f64)>,
+) -> Result<(), String> {
     let (w, h) = (640u32, 400u32);
     let (l, r, t, b) = (60.0, 20.0, 20.0, 40.0);
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
     let n = series.iter().map(|s| s.len()).max().unwrap_or(0).max(2);
-    let all = series.iter().flat_map(|s| s.iter().copied()).filter(|v| v.is_finite());
-    let (mut lo, mut hi) = y_range.unwrap_or_else(|| all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v))));
+    let all = series
+        .iter()
+        .flat_map(|s| s.iter().copied())
+        .filter(|v| v.is_finite());
+    let (mut lo, mut hi) =
+        y_range.unwrap_or_else(|| all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v))));
     if !(lo < hi) {
         lo -= 0.5;
         hi += 0.5;
@@ -88,26 +107,55 @@ pub fn line_plot(path: &Path, series: &[&[f64]], y_range: Option<(f64, f64)>) ->
     for k in 0..=ticks {
         let e = 1.0 + (n as f64 - 1.0) * k as f64 / ticks as f64;
         line(&mut img, (px(e), t), (px(e), h as f64 - b), grey, 1);
-        text(&mut img, px(e) as i64 - 4, h as i64 - b as i64 + 8, &format!("{}", e.round() as i64), black);
+        text(
+            &mut img,
+            px(e) as i64 - 4,
+            h as i64 - b as i64 + 8,
+            &format!("{}", e.round() as i64),
+            black,
+        );
     }
     line(&mut img, (l, t), (l, h as f64 - b), black, 1);
-    line(&mut img, (l, h as f64 - b), (w as f64 - r, h as f64 - b), black, 1);
+    line(
+        &mut img,
+        (l, h as f64 - b),
+        (w as f64 - r, h as f64 - b),
+        black,
+        1,
+    );
     for (s, c) in series.iter().zip(COLORS.iter().cycle()) {
         let c = Rgb(*c);
         for (i, pair) in s.windows(2).enumerate() {
-            line(&mut img, (px(i as f64 + 1.0), py(pair[0])), (px(i as f64 + 2.0), py(pair[1])), c, 3);
+            line(
+                &mut img,
+                (px(i as f64 + 1.0), py(pair[0])),
+                (px(i as f64 + 2.0), py(pair[1])),
+                c,
+                3,
+            );
         }
         if s.len() == 1 {
-            line(&mut img, (px(1.0) - 3.0, py(s[0])), (px(1.0) + 3.0, py(s[0])), c, 5);
+            line(
+                &mut img,
+                (px(1.0) - 3.0, py(s[0])),
+                (px(1.0) + 3.0, py(s[0])),
+                c,
+                5,
+            );
         }
     }
-    img.save(path).map_err(|e| format!("{}: {e}", path.display()))
+    img.save(path)
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Jet-like colour map of `v` in [0, 1].
 pub fn heat(v: f32) -> [f32; 3] {
     let v = v.clamp(0.0, 1.0);
-    [(1.5 - (4.0 * v - 3.0).abs()).clamp(0.0, 1.0), (1.5 - (4.0 * v - 2.0).abs()).clamp(0.0, 1.0), (1.5 - (4.0 * v - 1.0).abs()).clamp(0.0, 1.0)]
+    [
+        (1.5 - (4.0 * v - 3.0).abs()).clamp(0.0, 1.0),
+        (1.5 - (4.0 * v - 2.0).abs()).clamp(0.0, 1.0),
+        (1.5 - (4.0 * v - 1.0).abs()).clamp(0.0, 1.0),
+    ]
 }
 
 /// An image `[3, S, S]` in [0, 1] as a PNG-ready RGB image, optionally blended 50 % with

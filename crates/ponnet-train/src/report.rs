@@ -34,8 +34,9 @@ pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, Stri
     let dir = run.join("plots");
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let h = &state.history;
-    let get = |f: &dyn Fn(&crate::metrics::EpochRecord) -> f64| h.iter().map(f).collect::<Vec<f64>>();
-    let (tl, vl) = (get(&|r| r.train.loss), get(&|r| r.valid.loss));
+    let get =
+        |f: &dyn Fn(&crate::metrics::EpochRecord) -> f64| h.iter().map(f).collect::<Vec<f64>>();
+    let (tl, vl) = (get(&|r| r.train.loss as f64), get(&|r| r.valid.loss as f64));
     let (ta, va) = (get(&|r| r.train.accuracy()), get(&|r| r.valid.accuracy()));
     let vr = get(&|r| r.valid.rgb.map_or(f64::NAN, |c| c.accuracy()));
     let vd = get(&|r| r.valid.depth.map_or(f64::NAN, |c| c.accuracy()));
@@ -58,7 +59,8 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
     out: &Path,
     device: &Device,
 ) -> Result<Vec<(String, String, Vec<PathBuf>)>, TrainError> {
-    std::fs::create_dir_all(out).map_err(|e| TrainError::Other(format!("{}: {e}", out.display())))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| TrainError::Other(format!("{}: {e}", out.display())))?;
     let case = |p: &SamplePrediction| match (p.truth == 1, p.p_dc >= threshold) {
         (true, true) => "TP",
         (false, true) => "FP",
@@ -72,7 +74,14 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
             let batch = load_batch(dataset, &[p.index], device)?;
             let pred = model.predict(batch.input);
             let size = sample.frame.size;
-            let map = |t: Option<burn::tensor::Tensor<4>>| t.map(|t| t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32"));
+            let map = |t: Option<burn::tensor::Tensor<4>>| {
+                t.map(|t| {
+                    t.into_data()
+                        .convert::<f32>()
+                        .try_into_vec::<f32>()
+                        .expect("f32")
+                })
+            };
             let (ar, ad) = (map(pred.att_r), map(pred.att_d));
             let stem = format!("{name}-{}", p.id);
             let mut files = Vec::new();
@@ -86,7 +95,9 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
                     continue;
                 }
                 let path = out.join(format!("{stem}-{suffix}.png"));
-                overlay(img, m, size).save(&path).map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
+                overlay(img, m, size)
+                    .save(&path)
+                    .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
                 files.push(path);
             }
             written.push((name.to_string(), p.id.clone(), files));
@@ -105,7 +116,12 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
     let best = PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)
         .map_err(|e| TrainError::Other(e.to_string()))?;
     let (m, preds) = evaluate(&best, test, state.config.batch_size, device, |_| {})?;
-    let report = TestReport { best_epoch: state.best_epoch, best_valid_accuracy: state.best_valid_accuracy, majority_rate: m.majority_rate(), test: m };
+    let report = TestReport {
+        best_epoch: state.best_epoch,
+        best_valid_accuracy: state.best_valid_accuracy,
+        majority_rate: m.majority_rate(),
+        test: m,
+    };
     Ok((report, best, preds))
 }
 
@@ -116,13 +132,28 @@ pub fn markdown(state: &TrainState, test: &TestReport, extra: &str) -> String {
     let mut s = format!(
         "# PonNet run report\n\nModel: backbone {:?}, attention {:?}, fusion {:?}, input {}², heads {:?}. \
          Adam lr {} β=({}, {}), batch {}, {} epochs, seed {}.\n\n",
-        c.model.backbone, c.model.attention, c.model.fusion, c.model.input_size, c.model.heads, c.learning_rate, c.beta_1, c.beta_2,
-        c.batch_size, c.epochs, c.seed
+        c.model.backbone,
+        c.model.attention,
+        c.model.fusion,
+        c.model.input_size,
+        c.model.heads,
+        c.learning_rate,
+        c.beta_1,
+        c.beta_2,
+        c.batch_size,
+        c.epochs,
+        c.seed
     );
     s += &format!(
         "## Test (model of the best validation epoch: {} of {}, valid accuracy {:.3})\n\n\
          | | value |\n|---|---:|\n| test samples | {} |\n| test accuracy (perception) | **{:.3}** |\n| majority-class rate | {:.3} |\n| test loss | {:.4} |\n",
-        test.best_epoch, state.epochs_done, test.best_valid_accuracy, t.samples, t.accuracy(), test.majority_rate, t.loss
+        test.best_epoch,
+        state.epochs_done,
+        test.best_valid_accuracy,
+        t.samples,
+        t.accuracy(),
+        test.majority_rate,
+        t.loss
     );
     if let Some(r) = t.rgb {
         s += &format!("| RGB branch accuracy | {:.3} |\n", r.accuracy());
@@ -147,26 +178,62 @@ pub fn markdown(state: &TrainState, test: &TestReport, extra: &str) -> String {
           ![accuracy](plots/accuracy.png)\n\nAccuracy per epoch: train perception (blue), valid perception (orange), \
           valid RGB branch (green), valid depth branch (red).\n\n## Epochs\n\n| epoch | train loss | train acc | valid loss | valid acc | s |\n|---:|---:|---:|---:|---:|---:|\n";
     for r in &state.history {
-        s += &format!("| {} | {:.4} | {:.3} | {:.4} | {:.3} | {:.1} |\n", r.epoch, r.train.loss, r.train.accuracy(), r.valid.loss, r.valid.accuracy(), r.seconds);
+        s += &format!(
+            "| {} | {:.4} | {:.3} | {:.4} | {:.3} | {:.1} |\n",
+            r.epoch,
+            r.train.loss,
+            r.train.accuracy(),
+            r.valid.loss,
+            r.valid.accuracy(),
+            r.seconds
+        );
     }
     s += extra;
     s
 }
 
 /// Curves, test evaluation at the best epoch, overlays and `report.md` of a finished run.
-pub fn finish(data: &Path, out: &Path, state: &TrainState, device: &Device) -> Result<TestReport, String> {
+pub fn finish(
+    data: &Path,
+    out: &Path,
+    state: &TrainState,
+    device: &Device,
+) -> Result<TestReport, String> {
     write_curves(out, state)?;
-    let test = crate::open_split(data, ponnet_data::Split::Test, state.config.model.input_size, None, false).map_err(|e| e.to_string())?;
+    let test = crate::open_split(
+        data,
+        ponnet_data::Split::Test,
+        state.config.model.input_size,
+        None,
+        false,
+    )
+    .map_err(|e| e.to_string())?;
     let (rep, best, preds) = test_best(out, state, &test, device).map_err(|e| e.to_string())?;
-    let overlays = write_overlays(&best, &test, &preds, state.config.model.threshold as f32, 2, &out.join("overlays"), device)
-        .map_err(|e| e.to_string())?;
+    let overlays = write_overlays(
+        &best,
+        &test,
+        &preds,
+        state.config.model.threshold as f32,
+        2,
+        &out.join("overlays"),
+        device,
+    )
+    .map_err(|e| e.to_string())?;
     let mut extra = String::from("\n## Attention overlays (test)\n\n");
     for (case, id, files) in &overlays {
-        let imgs: Vec<String> = files.iter().filter_map(|f| f.file_name()).map(|f| format!("![](overlays/{})", f.to_string_lossy())).collect();
+        let imgs: Vec<String> = files
+            .iter()
+            .filter_map(|f| f.file_name())
+            .map(|f| format!("![](overlays/{})", f.to_string_lossy()))
+            .collect();
         extra += &format!("{case} {id}: {}\n\n", imgs.join(" "));
     }
-    std::fs::write(out.join("report.md"), markdown(state, &rep, &extra)).map_err(|e| format!("{}: {e}", out.display()))?;
-    std::fs::write(out.join("test.json"), serde_json::to_string_pretty(&rep).expect("serialises")).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("report.md"), markdown(state, &rep, &extra))
+        .map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::write(
+        out.join("test.json"),
+        serde_json::to_string_pretty(&rep).expect("serialises"),
+    )
+    .map_err(|e| e.to_string())?;
     Ok(rep)
 }
-

@@ -13,15 +13,18 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
-use ponnet_data::{CachedDataset, DataError, PonNetBatcher, PonNetDataset, PonNetSample, Split, SplitMix64, build_cache, shuffle};
+use ponnet_data::{
+    CachedDataset, DataError, PonNetBatcher, PonNetDataset, PonNetSample, Split, SplitMix64,
+    build_cache, shuffle,
+};
 use ponnet_model::PonNet;
 use ponnet_resnet::TorchvisionLoad;
 
 use crate::checkpoint::{CheckpointFileError, TrainState, read_checkpoint, write_checkpoint};
 use crate::config::TrainConfig;
 use crate::evaluate::{accumulate, evaluate};
-use rayon::prelude::*;
 use crate::metrics::{EpochRecord, SplitMetrics};
+use rayon::prelude::*;
 
 /// Seed of the train/valid/test split of a manifest without one (see
 /// [`ponnet_data::DEFAULT_SPLIT_SEED`]).
@@ -122,10 +125,19 @@ impl Dataset<PonNetSample, DataError> for SplitData {
 
 /// Opens split `split` of `data` at `size`, building (or reusing) the cache under
 /// `cache_dir` when given.
-pub fn open_split(data: &Path, split: Split, size: usize, cache_dir: Option<&Path>, progress: bool) -> Result<SplitData, TrainError> {
+pub fn open_split(
+    data: &Path,
+    split: Split,
+    size: usize,
+    cache_dir: Option<&Path>,
+    progress: bool,
+) -> Result<SplitData, TrainError> {
     let files = PonNetDataset::open(data, split, size, SPLIT_SEED)?;
-    let Some(dir) = cache_dir else { return Ok(SplitData::Files(files)) };
-    std::fs::create_dir_all(dir).map_err(|e| TrainError::Other(format!("cannot create {}: {e}", dir.display())))?;
+    let Some(dir) = cache_dir else {
+        return Ok(SplitData::Files(files));
+    };
+    std::fs::create_dir_all(dir)
+        .map_err(|e| TrainError::Other(format!("cannot create {}: {e}", dir.display())))?;
     let path = dir.join(format!("{split}-{size}.cache"));
     if let Ok(c) = CachedDataset::open(&path) {
         if c.len() == files.len() && c.size() == size {
@@ -145,7 +157,10 @@ pub fn bar(show: bool, len: u64, what: &str) -> indicatif::ProgressBar {
     }
     let b = indicatif::ProgressBar::new(len);
     b.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>14} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}").expect("valid template"),
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>14} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
+        )
+        .expect("valid template"),
     );
     b.set_prefix(what.to_string());
     b
@@ -154,7 +169,10 @@ pub fn bar(show: bool, len: u64, what: &str) -> indicatif::ProgressBar {
 /// The sample order of epoch `epoch` (1-based): a function of the seed and the epoch only.
 pub fn epoch_order(n: usize, seed: u64, epoch: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..n).collect();
-    shuffle(&mut order, seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    shuffle(
+        &mut order,
+        seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+    );
     order
 }
 
@@ -164,7 +182,11 @@ fn flip_coin(seed: u64, epoch: usize, index: usize) -> bool {
 
 /// Builds the model of `cfg` on `device`: seeded random initialisation, plus the backbone
 /// from a torchvision checkpoint when given.
-pub fn init_model(cfg: &TrainConfig, device: &Device, backbone: Option<&Path>) -> Result<PonNet, TrainError> {
+pub fn init_model(
+    cfg: &TrainConfig,
+    device: &Device,
+    backbone: Option<&Path>,
+) -> Result<PonNet, TrainError> {
     device.seed(cfg.seed);
     let mut model = cfg.model.init(device);
     if let Some(path) = backbone {
@@ -178,47 +200,102 @@ pub fn init_model(cfg: &TrainConfig, device: &Device, backbone: Option<&Path>) -
 }
 
 fn record_bytes(model: &PonNet) -> Result<Vec<u8>, TrainError> {
-    Ok(model.clone().into_record().into_bytes().map_err(|e| TrainError::Other(format!("cannot serialise the model: {e:?}")))?.to_vec())
+    Ok(model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| TrainError::Other(format!("cannot serialise the model: {e:?}")))?
+        .to_vec())
 }
 
 /// Trains on `data` into the run folder `run` (see [`RunPaths`]) on `device` (a CPU or GPU
 /// device; autodiff is added here).
-pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: &TrainOptions) -> Result<TrainOutcome, TrainError> {
-    let paths = RunPaths { root: run.to_path_buf() };
-    std::fs::create_dir_all(run).map_err(|e| TrainError::Other(format!("cannot create run folder {}: {e}", run.display())))?;
+pub fn train(
+    data: &Path,
+    run: &Path,
+    cfg: &TrainConfig,
+    device: &Device,
+    opts: &TrainOptions,
+) -> Result<TrainOutcome, TrainError> {
+    let paths = RunPaths {
+        root: run.to_path_buf(),
+    };
+    std::fs::create_dir_all(run).map_err(|e| {
+        TrainError::Other(format!("cannot create run folder {}: {e}", run.display()))
+    })?;
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;
     let cache = cfg.cache.then(|| paths.cache());
     let train_set = open_split(data, Split::Train, size, cache.as_deref(), opts.progress)?;
     let valid_set = open_split(data, Split::Valid, size, cache.as_deref(), opts.progress)?;
     if train_set.len() == 0 || valid_set.len() == 0 {
-        return Err(TrainError::Other(format!("{}: the train and valid splits must not be empty", data.display())));
+        return Err(TrainError::Other(format!(
+            "{}: the train and valid splits must not be empty",
+            data.display()
+        )));
     }
 
-    let adam = AdamConfig::new().with_beta_1(cfg.beta_1).with_beta_2(cfg.beta_2);
+    let adam = AdamConfig::new()
+        .with_beta_1(cfg.beta_1)
+        .with_beta_2(cfg.beta_2);
     let (mut model, mut optim, mut state) = if opts.resume && paths.checkpoint().is_file() {
         let (mut state, model_bytes, optim_bytes) = read_checkpoint(&paths.checkpoint())?;
-        if !(TrainConfig { epochs: cfg.epochs, ..state.config.clone() }).same_as(cfg) {
+        if !(TrainConfig {
+            epochs: cfg.epochs,
+            ..state.config.clone()
+        })
+        .same_as(cfg)
+        {
             return Err(TrainError::Other(format!(
                 "{}: the checkpoint was made with another configuration; resume with the same options",
                 paths.checkpoint().display()
             )));
         }
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes))
-            .map_err(|e| TrainError::Checkpoint(CheckpointFileError { path: paths.checkpoint(), message: format!("model record: {e:?}") }))?;
-        let model = state.config.model.init(&ad).try_load_record(record)
-            .map_err(|e| TrainError::Checkpoint(CheckpointFileError { path: paths.checkpoint(), message: format!("model record: {e:?}") }))?;
-        let optim = adam.init().from_bytes(Bytes::from_bytes_vec(optim_bytes))
-            .map_err(|e| TrainError::Checkpoint(CheckpointFileError { path: paths.checkpoint(), message: format!("optimiser record: {e:?}") }))?;
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes)).map_err(|e| {
+            TrainError::Checkpoint(CheckpointFileError {
+                path: paths.checkpoint(),
+                message: format!("model record: {e:?}"),
+            })
+        })?;
+        let model = state
+            .config
+            .model
+            .init(&ad)
+            .try_load_record(record)
+            .map_err(|e| {
+                TrainError::Checkpoint(CheckpointFileError {
+                    path: paths.checkpoint(),
+                    message: format!("model record: {e:?}"),
+                })
+            })?;
+        let optim = adam
+            .init()
+            .from_bytes(Bytes::from_bytes_vec(optim_bytes))
+            .map_err(|e| {
+                TrainError::Checkpoint(CheckpointFileError {
+                    path: paths.checkpoint(),
+                    message: format!("optimiser record: {e:?}"),
+                })
+            })?;
         state.config.epochs = cfg.epochs; // a resumed run may be extended
         (model, optim, state)
     } else {
         let model = init_model(cfg, &ad, opts.backbone_weights.as_deref())?;
-        let state = TrainState { version: 1, epochs_done: 0, best_valid_accuracy: -1.0, best_epoch: 0, history: vec![], config: cfg.clone() };
+        let state = TrainState {
+            version: 1,
+            epochs_done: 0,
+            best_valid_accuracy: -1.0,
+            best_epoch: 0,
+            history: vec![],
+            config: cfg.clone(),
+        };
         (model, adam.init(), state)
     };
-    std::fs::write(paths.config(), serde_json::to_string_pretty(cfg).expect("config serialises"))
-        .map_err(|e| TrainError::Other(format!("cannot write {}: {e}", paths.config().display())))?;
+    std::fs::write(
+        paths.config(),
+        serde_json::to_string_pretty(cfg).expect("config serialises"),
+    )
+    .map_err(|e| TrainError::Other(format!("cannot write {}: {e}", paths.config().display())))?;
 
     let mut steps = 0usize;
     let n = train_set.len();
@@ -226,60 +303,90 @@ pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: 
     for epoch in state.epochs_done + 1..=cfg.epochs {
         let start = Instant::now();
         let order = epoch_order(n, cfg.seed, epoch);
-        let bar = bar(opts.progress, batches_per_epoch as u64, &format!("epoch {epoch}/{}", cfg.epochs));
+        let bar = bar(
+            opts.progress,
+            batches_per_epoch as u64,
+            &format!("epoch {epoch}/{}", cfg.epochs),
+        );
         let mut train_m = SplitMetrics::default();
-        let (interrupted, trained) = std::thread::scope(|scope| -> Result<(bool, PonNet), TrainError> {
-            let mut model = model;
-            // A loader thread decodes the next batches while this one trains.
-            let (tx, rx) = sync_channel(2);
-            let (train_set, order, ad) = (&train_set, &order, &ad);
-            scope.spawn(move || {
-                for chunk in order.chunks(cfg.batch_size) {
-                    let batch = chunk
-                        .par_iter()
-                        .map(|&i| {
-                            let s = train_set.get(i)?;
-                            Ok(if cfg.flip && flip_coin(cfg.seed, epoch, i) { PonNetSample { frame: s.frame.flipped(), ..s } } else { s })
-                        })
-                        .collect::<Result<Vec<PonNetSample>, DataError>>()
-                        .map(|samples| PonNetBatcher.batch(samples, ad));
-                    if tx.send(batch).is_err() {
-                        return;
+        let (interrupted, trained) =
+            std::thread::scope(|scope| -> Result<(bool, PonNet), TrainError> {
+                let mut model = model;
+                // A loader thread decodes the next batches while this one trains.
+                let (tx, rx) = sync_channel(2);
+                let (train_set, order, ad) = (&train_set, &order, &ad);
+                scope.spawn(move || {
+                    for chunk in order.chunks(cfg.batch_size) {
+                        let batch = chunk
+                            .par_iter()
+                            .map(|&i| {
+                                let s = train_set.get(i)?;
+                                Ok(if cfg.flip && flip_coin(cfg.seed, epoch, i) {
+                                    PonNetSample {
+                                        frame: s.frame.flipped(),
+                                        ..s
+                                    }
+                                } else {
+                                    s
+                                })
+                            })
+                            .collect::<Result<Vec<PonNetSample>, DataError>>()
+                            .map(|samples| PonNetBatcher.batch(samples, ad));
+                        if tx.send(batch).is_err() {
+                            return;
+                        }
+                    }
+                });
+                for batch in rx {
+                    let batch = batch?;
+                    let out = model.forward(batch.input.clone());
+                    let loss = model.loss(&out, &batch.targets);
+                    let value: f32 = loss.total.clone().into_scalar();
+                    if !value.is_finite() {
+                        return Err(TrainError::Other(format!(
+                            "epoch {epoch}: the loss became {value}"
+                        )));
+                    }
+                    accumulate(&mut train_m, &out, &batch, value);
+                    let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                    model = optim.step(cfg.learning_rate, model, grads);
+                    steps += 1;
+                    bar.inc(1);
+                    bar.set_message(format!(
+                        "loss {:.3} acc {:.3}",
+                        train_m.loss,
+                        train_m.accuracy()
+                    ));
+                    if opts.max_steps.is_some_and(|m| steps >= m) {
+                        return Ok((true, model));
                     }
                 }
-            });
-            for batch in rx {
-                let batch = batch?;
-                let out = model.forward(batch.input.clone());
-                let loss = model.loss(&out, &batch.targets);
-                let value: f32 = loss.total.clone().into_scalar();
-                if !value.is_finite() {
-                    return Err(TrainError::Other(format!("epoch {epoch}: the loss became {value}")));
-                }
-                accumulate(&mut train_m, &out, &batch, value as f64);
-                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                model = optim.step(cfg.learning_rate, model, grads);
-                steps += 1;
-                bar.inc(1);
-                bar.set_message(format!("loss {:.3} acc {:.3}", train_m.loss, train_m.accuracy()));
-                if opts.max_steps.is_some_and(|m| steps >= m) {
-                    return Ok((true, model));
-                }
-            }
-            Ok((false, model))
-        })?;
+                Ok((false, model))
+            })?;
         model = trained;
         bar.finish_and_clear();
         if interrupted {
-            return Ok(TrainOutcome { state, finished: false });
+            return Ok(TrainOutcome {
+                state,
+                finished: false,
+            });
         }
         let eval_model = model.valid();
         let (valid_m, _) = evaluate(&eval_model, &valid_set, cfg.batch_size, device, |_| {})?;
-        let record = EpochRecord { epoch, train: train_m, valid: valid_m, seconds: start.elapsed().as_secs_f64() };
+        let record = EpochRecord {
+            epoch,
+            train: train_m,
+            valid: valid_m,
+            seconds: start.elapsed().as_secs_f64(),
+        };
         if opts.progress {
             eprintln!(
                 "epoch {epoch}: train loss {:.4} acc {:.3} | valid loss {:.4} acc {:.3} | {:.1} s",
-                record.train.loss, record.train.accuracy(), record.valid.loss, record.valid.accuracy(), record.seconds
+                record.train.loss,
+                record.train.accuracy(),
+                record.valid.loss,
+                record.valid.accuracy(),
+                record.seconds
             );
         }
         if record.valid.accuracy() > state.best_valid_accuracy {
@@ -289,11 +396,28 @@ pub fn train(data: &Path, run: &Path, cfg: &TrainConfig, device: &Device, opts: 
         }
         state.history.push(record);
         state.epochs_done = epoch;
-        let optim_bytes = optim.into_bytes().map_err(|e| TrainError::Other(format!("cannot serialise the optimiser: {e:?}")))?.to_vec();
-        write_checkpoint(&paths.checkpoint(), &state, &record_bytes(&model)?, &optim_bytes)?;
-        let lines: String = state.history.iter().map(|r| serde_json::to_string(r).expect("serialises") + "\n").collect();
-        ponnet_resnet::torch_io::write_atomic(&paths.metrics(), |tmp| std::fs::write(tmp, &lines).map_err(|e| e.to_string()))
-            .map_err(|e| TrainError::Other(format!("{}: {e}", paths.metrics().display())))?;
+        let optim_bytes = optim
+            .into_bytes()
+            .map_err(|e| TrainError::Other(format!("cannot serialise the optimiser: {e:?}")))?
+            .to_vec();
+        write_checkpoint(
+            &paths.checkpoint(),
+            &state,
+            &record_bytes(&model)?,
+            &optim_bytes,
+        )?;
+        let lines: String = state
+            .history
+            .iter()
+            .map(|r| serde_json::to_string(r).expect("serialises") + "\n")
+            .collect();
+        ponnet_resnet::torch_io::write_atomic(&paths.metrics(), |tmp| {
+            std::fs::write(tmp, &lines).map_err(|e| e.to_string())
+        })
+        .map_err(|e| TrainError::Other(format!("{}: {e}", paths.metrics().display())))?;
     }
-    Ok(TrainOutcome { state, finished: true })
+    Ok(TrainOutcome {
+        state,
+        finished: true,
+    })
 }

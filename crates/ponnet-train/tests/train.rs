@@ -8,7 +8,11 @@ use ponnet_model::PonNetConfig;
 use ponnet_train::*;
 
 fn tiny_dataset(dir: &Path) {
-    let cfg = ponnet_sim::SimConfig { width: 96, height: 72, ..Default::default() };
+    let cfg = ponnet_sim::SimConfig {
+        width: 96,
+        height: 72,
+        ..Default::default()
+    };
     ponnet_sim::generate(dir, 48, 21, (0, 1), &cfg, |_| {}).unwrap();
 }
 
@@ -41,9 +45,21 @@ fn training_resume_and_determinism() {
     let h = &full.state.history;
     assert_eq!(h.len(), 2);
     assert_eq!(h[0].train.samples, 40);
-    assert!(h[1].train.loss < h[0].train.loss, "train loss {} → {}", h[0].train.loss, h[1].train.loss);
-    let paths = RunPaths { root: a.path().to_path_buf() };
-    for f in [paths.config(), paths.metrics(), paths.checkpoint(), paths.best()] {
+    assert!(
+        h[1].train.loss < h[0].train.loss,
+        "train loss {} → {}",
+        h[0].train.loss,
+        h[1].train.loss
+    );
+    let paths = RunPaths {
+        root: a.path().to_path_buf(),
+    };
+    for f in [
+        paths.config(),
+        paths.metrics(),
+        paths.checkpoint(),
+        paths.best(),
+    ] {
         assert!(f.is_file(), "{} missing", f.display());
     }
     let lines = std::fs::read_to_string(paths.metrics()).unwrap();
@@ -54,18 +70,65 @@ fn training_resume_and_determinism() {
     // Same seed, second run: identical metrics.
     let b = tempfile::tempdir().unwrap();
     let again = train(data.path(), b.path(), &cfg, &device, &opts).unwrap();
-    assert_eq!(again.state.history.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
-               h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(), "same seed, different metrics");
+    assert_eq!(
+        again
+            .state
+            .history
+            .iter()
+            .map(|r| (&r.train, &r.valid))
+            .collect::<Vec<_>>(),
+        h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
+        "same seed, different metrics"
+    );
 
     // Killed in epoch 2 (after 5 + 2 steps), then resumed: the same history.
     let c = tempfile::tempdir().unwrap();
-    let killed = train(data.path(), c.path(), &cfg, &device, &TrainOptions { max_steps: Some(7), ..Default::default() }).unwrap();
+    let killed = train(
+        data.path(),
+        c.path(),
+        &cfg,
+        &device,
+        &TrainOptions {
+            max_steps: Some(7),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert!(!killed.finished);
-    assert_eq!(read_checkpoint(&RunPaths { root: c.path().to_path_buf() }.checkpoint()).unwrap().0.epochs_done, 1);
-    let resumed = train(data.path(), c.path(), &cfg, &device, &TrainOptions { resume: true, ..Default::default() }).unwrap();
+    assert_eq!(
+        read_checkpoint(
+            &RunPaths {
+                root: c.path().to_path_buf()
+            }
+            .checkpoint()
+        )
+        .unwrap()
+        .0
+        .epochs_done,
+        1
+    );
+    let resumed = train(
+        data.path(),
+        c.path(),
+        &cfg,
+        &device,
+        &TrainOptions {
+            resume: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert!(resumed.finished);
-    assert_eq!(resumed.state.history.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
-               h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(), "resume changed the run");
+    assert_eq!(
+        resumed
+            .state
+            .history
+            .iter()
+            .map(|r| (&r.train, &r.valid))
+            .collect::<Vec<_>>(),
+        h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
+        "resume changed the run"
+    );
 
     // Test evaluation at the best epoch; the confusion matrix counts every test sample.
     let test = open_split(data.path(), ponnet_data::Split::Test, 32, None, false).unwrap();
@@ -78,8 +141,24 @@ fn training_resume_and_determinism() {
     let ck = paths.checkpoint();
     let bytes = std::fs::read(&ck).unwrap();
     std::fs::write(&ck, &bytes[..bytes.len() / 2]).unwrap();
-    let err = train(data.path(), a.path(), &TrainConfig { epochs: 3, ..cfg.clone() }, &device, &TrainOptions { resume: true, ..Default::default() }).unwrap_err();
-    assert!(err.to_string().contains("checkpoint.ponnet") && err.to_string().contains("truncated"), "{err}");
+    let err = train(
+        data.path(),
+        a.path(),
+        &TrainConfig {
+            epochs: 3,
+            ..cfg.clone()
+        },
+        &device,
+        &TrainOptions {
+            resume: true,
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("checkpoint.ponnet") && err.to_string().contains("truncated"),
+        "{err}"
+    );
 }
 
 #[test]
