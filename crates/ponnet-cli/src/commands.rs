@@ -200,17 +200,17 @@ pub fn predict(
         let mut files = vec![];
         if let Some(dir) = out {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            let map = |t: Option<burn::tensor::Tensor<4>>| {
-                t.map(|t| {
-                    t.into_data()
-                        .convert::<f32>()
-                        .try_into_vec::<f32>()
-                        .expect("f32")
-                })
-            };
             for (name, img, m) in [
-                ("rgb-attention", &prepared.rgb, map(pred.att_r)),
-                ("depth-attention", &prepared.normals, map(pred.att_d)),
+                (
+                    "rgb-attention",
+                    &prepared.rgb,
+                    ponnet_train::plots::map_values(pred.att_r),
+                ),
+                (
+                    "depth-attention",
+                    &prepared.normals,
+                    ponnet_train::plots::map_values(pred.att_d),
+                ),
             ] {
                 let path = dir.join(format!("{name}.png"));
                 ponnet_train::plots::overlay(img, m.as_deref(), size)

@@ -107,3 +107,129 @@ fn simulate_then_validate_a_small_dataset() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn train_evaluate_json_and_predict_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let run = dir.path().join("run");
+    let ok = |out: std::process::Output| {
+        assert!(
+            out.status.success(),
+            "{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    ok(ponnet()
+        .args([
+            "simulate",
+            "--samples",
+            "36",
+            "--seed",
+            "4",
+            "--width",
+            "96",
+            "--height",
+            "72",
+            "--out",
+        ])
+        .arg(&data)
+        .output()
+        .unwrap());
+    let text = ok(ponnet()
+        .args([
+            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--data",
+        ])
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    assert!(text.contains("test accuracy"), "{text}");
+    assert!(run.join("report.md").is_file() && run.join("plots/accuracy.png").is_file());
+
+    let json = ok(ponnet()
+        .args(["evaluate", "--json", "--data"])
+        .arg(&data)
+        .arg("--checkpoint")
+        .arg(run.join("best.safetensors"))
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    let cm: u64 = v["confusion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap())
+        .map(|x| x.as_u64().unwrap())
+        .sum();
+    assert_eq!(cm, v["samples"].as_u64().unwrap());
+    assert_eq!(cm, 3, "36 samples → 3 test samples");
+
+    // One frame of the dataset through `predict`.
+    let manifest = std::fs::read_to_string(data.join("manifest.jsonl")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(manifest.lines().next().unwrap()).unwrap();
+    let k = &r["intrinsics"];
+    let roi = &r["roi"];
+    let t = &r["target"];
+    let overlays = dir.path().join("overlays");
+    let json = ok(ponnet()
+        .arg("predict")
+        .arg("--checkpoint")
+        .arg(run.join("best.safetensors"))
+        .arg("--rgb")
+        .arg(data.join(r["rgb"].as_str().unwrap()))
+        .arg("--depth")
+        .arg(data.join(r["depth"].as_str().unwrap()))
+        .arg("--intrinsics")
+        .arg(format!("{},{},{},{}", k["fx"], k["fy"], k["cx"], k["cy"]))
+        .arg("--roi")
+        .arg(format!(
+            "{},{},{},{}",
+            roi["x"], roi["y"], roi["w"], roi["h"]
+        ))
+        .arg("--target")
+        .arg(format!("{},{},{}", t["w"], t["h"], t["l"]))
+        .arg("--camera-height")
+        .arg(r["camera_height"].to_string())
+        .arg("--out")
+        .arg(&overlays)
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    let p = v["p_dc"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&p), "{v}");
+    assert_eq!(v["decision"], if p >= 0.5 { "DC" } else { "NDC" });
+    assert!(
+        overlays.join("rgb-attention.png").is_file()
+            && overlays.join("depth-attention.png").is_file()
+    );
+
+    let out = ponnet()
+        .args(["predict", "--checkpoint"])
+        .arg(run.join("best.safetensors"))
+        .args([
+            "--rgb",
+            "x.png",
+            "--depth",
+            "y.png",
+            "--intrinsics",
+            "1,2",
+            "--roi",
+            "0,0,1,1",
+            "--target",
+            "1,1,1",
+            "--camera-height",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("--intrinsics"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -56,6 +56,14 @@ impl Downsample {
     }
 }
 
+/// The residual branch's input: projected when the block changes shape, else `x` itself.
+fn shortcut(downsample: Option<&Downsample>, x: &Tensor<4>) -> Tensor<4> {
+    match downsample {
+        Some(d) => d.forward(x.clone()),
+        None => x.clone(),
+    }
+}
+
 /// Two 3×3 convolutions with a residual connection (expansion 1).
 #[derive(Module, Debug)]
 pub struct BasicBlock {
@@ -87,10 +95,7 @@ impl BasicBlock {
 
     /// `relu(bn2(conv2(relu(bn1(conv1 x)))) + shortcut(x))`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let identity = match &self.downsample {
-            Some(d) => d.forward(x.clone()),
-            None => x.clone(),
-        };
+        let identity = shortcut(self.downsample.as_ref(), &x);
         let out = relu(self.bn1.forward(self.conv1.forward(x)));
         let out = self.bn2.forward(self.conv2.forward(out));
         relu(out + identity)
@@ -138,10 +143,7 @@ impl Bottleneck {
 
     /// The bottleneck residual function plus the shortcut, then ReLU.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let identity = match &self.downsample {
-            Some(d) => d.forward(x.clone()),
-            None => x.clone(),
-        };
+        let identity = shortcut(self.downsample.as_ref(), &x);
         let out = relu(self.bn1.forward(self.conv1.forward(x)));
         let out = relu(self.bn2.forward(self.conv2.forward(out)));
         let out = self.bn3.forward(self.conv3.forward(out));

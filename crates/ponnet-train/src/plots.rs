@@ -148,6 +148,16 @@ pub fn line_plot(
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// The values of an attention map `[B, 1, S, S]` (batch of one) as a flat `S × S` buffer.
+pub fn map_values(map: Option<burn::tensor::Tensor<4>>) -> Option<Vec<f32>> {
+    map.map(|t| {
+        t.into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("a float map converts to f32")
+    })
+}
+
 /// Jet-like colour map of `v` in [0, 1].
 pub fn heat(v: f32) -> [f32; 3] {
     let v = v.clamp(0.0, 1.0);

@@ -12,7 +12,7 @@ use serde::Serialize;
 use crate::checkpoint::TrainState;
 use crate::evaluate::{SamplePrediction, evaluate, load_batch};
 use crate::metrics::SplitMetrics;
-use crate::plots::{line_plot, overlay};
+use crate::plots::{line_plot, map_values, overlay};
 use crate::trainer::TrainError;
 
 /// Test figures of a run.
@@ -74,15 +74,7 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
             let batch = load_batch(dataset, &[p.index], device)?;
             let pred = model.predict(batch.input);
             let size = sample.frame.size;
-            let map = |t: Option<burn::tensor::Tensor<4>>| {
-                t.map(|t| {
-                    t.into_data()
-                        .convert::<f32>()
-                        .try_into_vec::<f32>()
-                        .expect("f32")
-                })
-            };
-            let (ar, ad) = (map(pred.att_r), map(pred.att_d));
+            let (ar, ad) = (map_values(pred.att_r), map_values(pred.att_d));
             let stem = format!("{name}-{}", p.id);
             let mut files = Vec::new();
             for (suffix, img, m) in [
