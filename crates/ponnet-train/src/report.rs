@@ -10,7 +10,7 @@ use ponnet_model::PonNet;
 use serde::Serialize;
 
 use crate::checkpoint::TrainState;
-use crate::evaluate::{SamplePrediction, evaluate, load_batch};
+use crate::evaluate::{SamplePrediction, evaluate};
 use crate::metrics::SplitMetrics;
 use crate::plots::{line_plot, map_values, overlay};
 use crate::trainer::TrainError;
@@ -71,8 +71,8 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
     for name in ["TP", "FP", "TN", "FN"] {
         for p in preds.iter().filter(|p| case(p) == name).take(per_case) {
             let sample = dataset.get(p.index)?;
-            let batch = load_batch(dataset, &[p.index], device)?;
-            let pred = model.predict(batch.input);
+            let input = sample.frame.to_input(device);
+            let pred = model.predict(input);
             let size = sample.frame.size;
             let (ar, ad) = (map_values(pred.att_r), map_values(pred.att_d));
             let stem = format!("{name}-{}", p.id);
