@@ -34,30 +34,56 @@ fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
 
 #[test]
 fn eval_outputs_match_the_reference_on_every_cpu_device() {
+    // The shared backbone runs both streams as one batch of 2B in eval; the folded model
+    // (BatchNorm folded into its convolutions) must give the same numbers.
     let io = Fixture::open("ponnet_io.safetensors");
     for (name, device) in cpu_devices() {
-        let model = reference_model(&device);
-        let (x, y) = input(&io, &device);
-        let out = model.forward(x);
-        let loss = model.loss(&out, &y);
-        let check = |label: &str, got: Option<Vec<f32>>| {
-            let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
-            assert_close(
-                &format!("{name} {label}"),
-                &got,
-                &io.f32(label).1,
-                1e-3,
-                1e-3,
-            );
-        };
-        check("logits_p", Some(values(out.logits_p.clone())));
-        check("logits_r", out.logits_r.clone().map(values));
-        check("logits_d", out.logits_d.clone().map(values));
-        check("att_r", out.att_r.clone().map(values));
-        check("att_d", out.att_d.clone().map(values));
-        check("alpha", out.alpha.clone().map(values));
-        check("loss_total", Some(values(loss.total)));
+        let plain = reference_model(&device);
+        let folded = plain.clone().fold_batch_norm();
+        assert!(folded.is_folded() && !plain.is_folded());
+        for (variant, model) in [("plain", plain), ("folded", folded)] {
+            let (x, y) = input(&io, &device);
+            let out = model.forward(x);
+            let loss = model.loss(&out, &y);
+            let check = |label: &str, got: Option<Vec<f32>>| {
+                let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
+                assert_close(
+                    &format!("{name} {variant} {label}"),
+                    &got,
+                    &io.f32(label).1,
+                    1e-3,
+                    1e-3,
+                );
+            };
+            check("logits_p", Some(values(out.logits_p.clone())));
+            check("logits_r", out.logits_r.clone().map(values));
+            check("logits_d", out.logits_d.clone().map(values));
+            check("att_r", out.att_r.clone().map(values));
+            check("att_d", out.att_d.clone().map(values));
+            check("alpha", out.alpha.clone().map(values));
+            check("loss_total", Some(values(loss.total)));
+        }
     }
+}
+
+#[test]
+fn a_folded_model_refuses_to_be_saved() {
+    let device = Device::flex();
+    let model = reference_model(&device).fold_batch_norm();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("folded.safetensors");
+    let err = model.save_reference(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("folded") && err.contains("folded.safetensors"),
+        "{err}"
+    );
+    assert!(!path.exists());
+    let err = model
+        .backbone
+        .save_torchvision(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("folded"), "{err}");
 }
 
 #[test]

@@ -6,7 +6,7 @@ use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::{relu, sigmoid};
 use burn::tensor::{Device, Tensor};
-use ponnet_resnet::{BatchNorm, BatchNormConfig, global_avg_pool};
+use ponnet_resnet::{BatchNorm, BatchNormConfig, fold_bn_conv, fold_conv_bn, global_avg_pool};
 
 fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
     let p = kernel / 2;
@@ -46,6 +46,12 @@ impl PreActBlock {
         let h = self.conv1.forward(relu(self.bn1.forward(x.clone())));
         let h = self.conv2.forward(relu(self.bn2.forward(h)));
         x + h
+    }
+
+    /// Folds `bn2` into `conv1` (inference only); `bn1` follows a residual sum and a ReLU
+    /// sits between it and `conv1`, so it stays.
+    pub fn fold_batch_norm(&mut self) {
+        fold_conv_bn(&mut self.conv1, &mut self.bn2);
     }
 }
 
@@ -114,6 +120,19 @@ impl AttentionBranchConfig {
 }
 
 impl AttentionBranch {
+    /// The same branch with every foldable BatchNorm folded into a convolution (inference
+    /// only): `bn2` of each block, `bn_att` and `bn_att2` into the 1×1 `att_conv`, `bn_att3`
+    /// into `att_conv3`.
+    pub fn fold_batch_norm(mut self) -> Self {
+        for block in &mut self.blocks {
+            block.fold_batch_norm();
+        }
+        fold_bn_conv(&mut self.bn_att, &mut self.att_conv);
+        fold_conv_bn(&mut self.att_conv, &mut self.bn_att2);
+        fold_conv_bn(&mut self.att_conv3, &mut self.bn_att3);
+        self
+    }
+
     /// `f` `[B, C, 14, 14]` → logits `[B, 2]`, map `[B, 1, 14, 14]`, weighted features.
     pub fn forward(&self, f: Tensor<4>) -> AttentionOutput {
         let mut x = f.clone();

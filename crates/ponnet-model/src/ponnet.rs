@@ -129,15 +129,33 @@ impl PonNet {
             .fc_depth
             .as_ref()
             .expect("two-stream PonNet has fc_depth");
-        // Two separate backbone calls: in training each stream's BN uses its own batch.
-        let f_r = self.backbone.forward_pre(x_r); // [B, 256, 14, 14]
-        let f_d = backbone_d.forward_pre(x_d); // [B, 256, 14, 14]
+        // Training: one backbone call per stream, so each stream's BN sees its own batch.
+        // Evaluation (running statistics) with a shared backbone: one call on [x_r; x_d],
+        // the same numbers with twice the work per convolution call.
+        let batched = self.backbone_depth.is_none() && !self.uses_batch_statistics(&x_r);
+        let b = x_r.dims()[0];
+        let (f_r, f_d) = if batched {
+            let f = self.backbone.forward_pre(Tensor::cat(vec![x_r, x_d], 0)); // [2B, 256, 14, 14]
+            (f.clone().narrow(0, 0, b), f.narrow(0, b, b))
+        } else {
+            (self.backbone.forward_pre(x_r), backbone_d.forward_pre(x_d)) // [B, 256, 14, 14]
+        };
         let a_r = att_rgb.forward(f_r);
         let a_d = att_depth.forward(f_d);
-        let o_r = self
-            .fc_rgb
-            .forward(global_avg_pool(self.backbone.forward_post(a_r.weighted))); // [B, 256]
-        let o_d = fc_depth.forward(global_avg_pool(backbone_d.forward_post(a_d.weighted))); // [B, 256]
+        let (g_r, g_d) = if batched {
+            let g = global_avg_pool(
+                self.backbone
+                    .forward_post(Tensor::cat(vec![a_r.weighted, a_d.weighted], 0)),
+            ); // [2B, 512]
+            (g.clone().narrow(0, 0, b), g.narrow(0, b, b))
+        } else {
+            (
+                global_avg_pool(self.backbone.forward_post(a_r.weighted)),
+                global_avg_pool(backbone_d.forward_post(a_d.weighted)),
+            ) // [B, 512]
+        };
+        let o_r = self.fc_rgb.forward(g_r); // [B, 256]
+        let o_d = fc_depth.forward(g_d); // [B, 256]
         let (m, alpha) = match &self.fusion {
             Some(fusion) => {
                 let out = fusion.forward(o_r, o_d);
@@ -205,6 +223,31 @@ impl PonNet {
                 .reshape([b, COLLISION_TYPES.len(), 2]) // [B, 4, 2]
         });
         (self.head[2].forward(hidden), types)
+    }
+
+    /// Whether BatchNorm normalises with batch statistics in this call (autodiff device in
+    /// training mode) rather than the running ones.
+    fn uses_batch_statistics(&self, x: &Tensor<4>) -> bool {
+        !self.backbone.is_folded()
+            && x.device().is_autodiff()
+            && self.backbone.bn1.training.is_enabled()
+    }
+
+    /// The model in evaluation mode with every foldable BatchNorm folded into a
+    /// convolution ([`ponnet_resnet::fold`]): the same outputs, less work per call. The
+    /// result is for inference only: it cannot be trained, and saving it is refused.
+    pub fn fold_batch_norm(self) -> Self {
+        let mut model = self.valid();
+        model.backbone = model.backbone.fold_batch_norm();
+        model.backbone_depth = model.backbone_depth.map(ResNet::fold_batch_norm);
+        model.att_rgb = model.att_rgb.map(AttentionBranch::fold_batch_norm);
+        model.att_depth = model.att_depth.map(AttentionBranch::fold_batch_norm);
+        model
+    }
+
+    /// Whether [`PonNet::fold_batch_norm`] was applied (an inference-only model).
+    pub fn is_folded(&self) -> bool {
+        self.backbone.is_folded()
     }
 
     /// The configuration of this model.

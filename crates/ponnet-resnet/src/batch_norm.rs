@@ -43,6 +43,10 @@ pub struct BatchNorm {
     pub momentum: f64,
     /// Added to the variance for numerical stability.
     pub epsilon: f64,
+    /// Set when the layer's affine map was folded into a neighbouring convolution
+    /// ([`crate::fold`]): the layer is then the identity.
+    #[module(skip)]
+    pub folded: bool,
 }
 
 impl BatchNormConfig {
@@ -57,6 +61,7 @@ impl BatchNormConfig {
             running_var: RunningState::new(Tensor::ones([n], device)),
             momentum: self.momentum,
             epsilon: self.epsilon,
+            folded: false,
         }
     }
 }
@@ -65,7 +70,9 @@ impl BatchNorm {
     /// Normalises `input` `[B, C, ...]`: with batch statistics (and a running-statistics
     /// update) on an autodiff device in training mode, with the running statistics otherwise.
     pub fn forward<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
-        if input.device().is_autodiff() && self.training.is_enabled() {
+        if self.folded {
+            input
+        } else if input.device().is_autodiff() && self.training.is_enabled() {
             self.forward_train(input)
         } else {
             let device = input.device();
@@ -117,6 +124,25 @@ impl BatchNorm {
         self.running_mean.update(mean.detach());
         self.running_var.update(var.detach());
         result.output
+    }
+
+    /// The evaluation-mode map as a per-channel affine `y = scale · x + shift`, with
+    /// `scale = γ / sqrt(running_var + ε)` and `shift = β − running_mean · scale`.
+    pub fn affine(&self) -> (Tensor<1>, Tensor<1>) {
+        if self.folded {
+            let n = self.num_features();
+            let device = self.gamma.device();
+            return (Tensor::ones([n], &device), Tensor::zeros([n], &device));
+        }
+        let scale = self.gamma.val().inner()
+            / self
+                .running_var
+                .value()
+                .inner()
+                .add_scalar(self.epsilon)
+                .sqrt();
+        let shift = self.beta.val().inner() - self.running_mean.value().inner() * scale.clone();
+        (scale, shift)
     }
 
     /// Number of channels this layer normalises.

@@ -3,7 +3,8 @@
 //! The network is callable whole ([`ResNet::forward`]) or in the two halves PonNet uses:
 //! [`ResNet::forward_pre`] (conv1 … layer3, the feature map the attention branches read)
 //! and [`ResNet::forward_post`] (layer4). Weights load from and save to torchvision
-//! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]).
+//! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]); for inference
+//! [`ResNet::fold_batch_norm`] folds every BatchNorm into its convolution.
 //!
 //! ```no_run
 //! use burn::tensor::{Device, Tensor};
@@ -20,12 +21,14 @@
 
 mod batch_norm;
 mod block;
+pub mod fold;
 mod resnet;
 pub mod torch_io;
 mod weights;
 
 pub use batch_norm::{BatchNorm, BatchNormConfig};
 pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
+pub use fold::{fold_bn_conv, fold_conv_bn};
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
 pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};
 pub use weights::{TorchvisionLoad, torchvision_key_map};

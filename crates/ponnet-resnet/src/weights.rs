@@ -77,6 +77,9 @@ impl ResNet {
 
     /// Saves in torchvision's names (`fc.*` only if the model has a classifier).
     pub fn save_torchvision(&self, path: &Path) -> Result<(), WeightsError> {
+        if self.is_folded() {
+            return Err(crate::fold::folded_save_error(path));
+        }
         torch_io::save_file(self, path, &torchvision_key_map())
     }
 }
