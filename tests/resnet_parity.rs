@@ -18,25 +18,31 @@ fn resnet18_eval_matches_torchvision_on_every_cpu_device() {
                 &TorchvisionLoad::strict(),
             )
             .expect("torchvision checkpoint loads strictly");
-        let input: Tensor<4> = io.tensor("input", &device);
-        let layer3 = model.forward_pre(input.clone());
-        let logits = model.forward(input);
-        assert_eq!(layer3.dims(), [2, 256, 14, 14]);
-        assert_eq!(logits.dims(), [2, 1000]);
-        assert_close(
-            &format!("{name} layer3"),
-            &values(layer3),
-            &io.f32("layer3").1,
-            1e-3,
-            1e-3,
-        );
-        assert_close(
-            &format!("{name} logits"),
-            &values(logits),
-            &io.f32("logits").1,
-            1e-3,
-            1e-3,
-        );
+        // Plain, and with BatchNorm folded into the convolutions (the CPU inference kernel).
+        for (variant, model) in [
+            ("plain", model.clone()),
+            ("folded", model.fold_batch_norm()),
+        ] {
+            let input: Tensor<4> = io.tensor("input", &device);
+            let layer3 = model.forward_pre(input.clone());
+            let logits = model.forward(input);
+            assert_eq!(layer3.dims(), [2, 256, 14, 14]);
+            assert_eq!(logits.dims(), [2, 1000]);
+            assert_close(
+                &format!("{name} {variant} layer3"),
+                &values(layer3),
+                &io.f32("layer3").1,
+                1e-3,
+                1e-3,
+            );
+            assert_close(
+                &format!("{name} {variant} logits"),
+                &values(logits),
+                &io.f32("logits").1,
+                1e-3,
+                1e-3,
+            );
+        }
     }
 }
 

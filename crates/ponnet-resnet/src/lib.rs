@@ -21,6 +21,7 @@
 
 mod batch_norm;
 mod block;
+pub mod cpu_conv;
 pub mod fold;
 mod resnet;
 pub mod torch_io;
@@ -28,6 +29,7 @@ mod weights;
 
 pub use batch_norm::{BatchNorm, BatchNormConfig};
 pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
+pub use cpu_conv::{CpuConv, Packed, conv_forward};
 pub use fold::{fold_bn_conv, fold_conv_bn};
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
 pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};

@@ -11,6 +11,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::batch_norm::BatchNorm;
 use crate::block::{BasicBlock, Bottleneck, ResidualBlock, bn, conv};
+use crate::cpu_conv::{Packed, conv_forward};
 
 /// Which torchvision ResNet.
 #[derive(Config, Debug, Copy, PartialEq, Eq)]
@@ -86,6 +87,9 @@ pub struct ResNet {
     pub layer4: Vec<ResidualBlock>,
     /// Classifier after global average pooling (absent in backbone-only use).
     pub fc: Option<Linear>,
+    /// `conv1` packed for the CPU kernel once `bn1` is folded into it.
+    #[module(skip)]
+    pub packed: Packed,
 }
 
 impl ResNetConfig {
@@ -141,6 +145,7 @@ impl ResNetConfig {
             fc: self
                 .num_classes
                 .map(|c| LinearConfig::new(depth.features(), c).init(device)),
+            packed: None,
         }
     }
 }
@@ -155,7 +160,11 @@ fn run(blocks: &[ResidualBlock], mut x: Tensor<4>) -> Tensor<4> {
 impl ResNet {
     /// `pre`: conv1 … layer3. `[B, C_in, H, W]` → `[B, 256, H/16, W/16]` (ResNet-18).
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.bn1.forward(self.conv1.forward(x))); // [B, 64, H/2, W/2]
+        let x = if self.bn1.folded {
+            conv_forward(&self.conv1, self.packed.as_deref(), x, None, true)
+        } else {
+            relu(self.bn1.forward(self.conv1.forward(x)))
+        }; // [B, 64, H/2, W/2]
         let x = self.maxpool.forward(x); // [B, 64, H/4, W/4]
         let x = run(&self.layer1, x);
         let x = run(&self.layer2, x); // [B, 128, H/8, W/8]

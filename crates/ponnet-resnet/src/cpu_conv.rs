@@ -1,0 +1,325 @@
+//! The project's own CPU convolution for inference (issue "CPU speed").
+//!
+//! Burn's Flex convolution re-arranges the weights and the input on every call, parallelises
+//! over tiles of 512 output pixels (one tile for a 14×14 map, so one core) and scatters the
+//! result back. This kernel keeps the weights in PyTorch's `[C_out, C_in·k·k]` layout, which is
+//! already the left matrix of `Y = W · im2col(X)`, builds `im2col(X)` straight from NCHW in
+//! parallel, lets `gemm` split the product over all threads and writes `Y` in NCHW in place,
+//! with the bias, an optional residual and ReLU applied in the same pass.
+//!
+//! It runs only for evaluation on a CPU device (Flex or NdArray, no autodiff) and only after
+//! [`crate::ResNet::fold_batch_norm`] packed the weights; everywhere else the layer uses
+//! Burn's `conv2d`.
+
+use std::sync::Arc;
+
+use burn::backend::DispatchDevice;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::tensor::activation::relu;
+use burn::tensor::{Tensor, TensorData};
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+/// A 2-D convolution (groups 1, dilation 1) packed for the CPU inference kernel.
+#[derive(Debug)]
+pub struct CpuConv {
+    /// `[C_out, C_in·kh·kw]`, row-major (PyTorch's weight layout flattened).
+    weight: Vec<f32>,
+    /// `[C_out]`.
+    bias: Vec<f32>,
+    c_out: usize,
+    c_in: usize,
+    kernel: [usize; 2],
+    stride: [usize; 2],
+    /// Top, left, bottom, right.
+    padding: [usize; 4],
+}
+
+/// A packed convolution beside the Burn one it mirrors (`None` until the model is folded).
+pub type Packed = Option<Arc<CpuConv>>;
+
+impl CpuConv {
+    /// Packs `conv`; `None` for what the kernel does not cover (groups, dilation, `Same`).
+    pub fn pack(conv: &Conv2d) -> Option<Arc<Self>> {
+        let padding = match &conv.padding {
+            PaddingConfig2d::Valid => [0; 4],
+            PaddingConfig2d::Explicit(top, left, bottom, right) => [*top, *left, *bottom, *right],
+            PaddingConfig2d::Same => return None,
+        };
+        if conv.groups != 1 || conv.dilation != [1, 1] {
+            return None;
+        }
+        let w = conv.weight.val().inner();
+        let [c_out, c_in, kh, kw] = w.dims();
+        let weight = w.into_data().convert::<f32>().try_into_vec::<f32>().ok()?;
+        let bias = match &conv.bias {
+            Some(b) => b
+                .val()
+                .inner()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .ok()?,
+            None => vec![0.0; c_out],
+        };
+        Some(Arc::new(Self {
+            weight,
+            bias,
+            c_out,
+            c_in,
+            kernel: [kh, kw],
+            stride: conv.stride,
+            padding,
+        }))
+    }
+
+    fn out_size(&self, h: usize, w: usize) -> Option<[usize; 2]> {
+        let [pt, pl, pb, pr] = self.padding;
+        let (hp, wp) = (h + pt + pb, w + pl + pr);
+        let [kh, kw] = self.kernel;
+        (hp >= kh && wp >= kw).then(|| {
+            [
+                (hp - kh) / self.stride[0] + 1,
+                (wp - kw) / self.stride[1] + 1,
+            ]
+        })
+    }
+
+    /// `act(conv(x) + residual)` with `act` = ReLU when `relu`, on host memory.
+    ///
+    /// `x`: `[B, C_in, H, W]`; `residual`: `[B, C_out, H', W']` like the output.
+    fn run(
+        &self,
+        x: &[f32],
+        [b, h, w]: [usize; 3],
+        residual: Option<&[f32]>,
+        relu: bool,
+    ) -> (Vec<f32>, [usize; 2]) {
+        let [oh, ow] = self.out_size(h, w).expect("checked by the caller");
+        let (p, k) = (oh * ow, self.c_in * self.kernel[0] * self.kernel[1]);
+        let direct = self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4];
+        let mut out = vec![0f32; b * self.c_out * p];
+        let threads = rayon::current_num_threads();
+        let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
+            let src = &x[i * self.c_in * h * w..(i + 1) * self.c_in * h * w];
+            let col_buf;
+            let col: &[f32] = if direct {
+                src
+            } else {
+                col_buf = self.im2col(src, [h, w], [oh, ow], matches!(par, Parallelism::Rayon(_)));
+                &col_buf
+            };
+            // dst[C_out, P] = W[C_out, K] · col[K, P]
+            unsafe {
+                gemm::gemm(
+                    self.c_out,
+                    p,
+                    k,
+                    dst.as_mut_ptr(),
+                    1,
+                    p as isize,
+                    false,
+                    self.weight.as_ptr(),
+                    1,
+                    k as isize,
+                    col.as_ptr(),
+                    1,
+                    p as isize,
+                    0.0,
+                    1.0,
+                    false,
+                    false,
+                    false,
+                    par,
+                );
+            }
+        };
+        let chunks = out.chunks_mut(self.c_out * p).enumerate();
+        if b >= threads && threads > 1 {
+            chunks
+                .collect::<Vec<_>>()
+                .into_par_iter()
+                .for_each(|c| per_image(c, Parallelism::None));
+        } else {
+            let par = if threads > 1 {
+                Parallelism::Rayon(threads)
+            } else {
+                Parallelism::None
+            };
+            chunks.for_each(|c| per_image(c, par));
+        }
+        // Epilogue: bias, residual, ReLU in one pass over each output plane.
+        out.par_chunks_mut(p).enumerate().for_each(|(row, plane)| {
+            let bias = self.bias[row % self.c_out];
+            let res = residual.map(|r| &r[row * p..(row + 1) * p]);
+            match (res, relu) {
+                (Some(r), true) => plane
+                    .iter_mut()
+                    .zip(r)
+                    .for_each(|(v, r)| *v = (*v + bias + r).max(0.0)),
+                (Some(r), false) => plane.iter_mut().zip(r).for_each(|(v, r)| *v += bias + r),
+                (None, true) => plane.iter_mut().for_each(|v| *v = (*v + bias).max(0.0)),
+                (None, false) => plane.iter_mut().for_each(|v| *v += bias),
+            }
+        });
+        (out, [oh, ow])
+    }
+
+    /// `col[(c, ki, kj), (oy, ox)] = x[c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside).
+    fn im2col(&self, x: &[f32], [h, w]: [usize; 2], [oh, ow]: [usize; 2], par: bool) -> Vec<f32> {
+        let [kh, kw] = self.kernel;
+        let [sh, sw] = self.stride;
+        let [pt, pl, ..] = self.padding;
+        let p = oh * ow;
+        let mut col = vec![0f32; self.c_in * kh * kw * p];
+        let fill = |(r, row): (usize, &mut [f32])| {
+            let (c, ki, kj) = (r / (kh * kw), (r / kw) % kh, r % kw);
+            let plane = &x[c * h * w..(c + 1) * h * w];
+            // Output columns whose input column ox·sw + kj − pl lies inside [0, w).
+            let ox_lo = pl.saturating_sub(kj).div_ceil(sw);
+            let ox_hi = ((w + pl).saturating_sub(kj)).div_ceil(sw).min(ow);
+            for oy in 0..oh {
+                let iy = oy * sh + ki;
+                if iy < pt || iy - pt >= h || ox_lo >= ox_hi {
+                    continue;
+                }
+                let src = &plane[(iy - pt) * w..(iy - pt + 1) * w];
+                let dst = &mut row[oy * ow..(oy + 1) * ow];
+                let ix0 = ox_lo * sw + kj - pl;
+                if sw == 1 {
+                    dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
+                } else {
+                    for (j, d) in dst[ox_lo..ox_hi].iter_mut().enumerate() {
+                        *d = src[ix0 + j * sw];
+                    }
+                }
+            }
+        };
+        if par {
+            col.par_chunks_mut(p).enumerate().for_each(fill);
+        } else {
+            col.chunks_mut(p).enumerate().for_each(fill);
+        }
+        col
+    }
+}
+
+/// Whether `x` lives where the CPU kernel may run: a Flex or NdArray device, no autodiff.
+fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
+    let device = x.device();
+    !device.is_autodiff()
+        && matches!(
+            device.as_dispatch(),
+            DispatchDevice::Flex(_) | DispatchDevice::NdArray(_)
+        )
+}
+
+fn host(t: Tensor<4>) -> Option<Vec<f32>> {
+    t.into_data().convert::<f32>().try_into_vec::<f32>().ok()
+}
+
+/// `act(conv(x) [+ residual])`, through the packed CPU kernel when there is one and `x` is
+/// on a CPU inference device, through Burn's ops otherwise.
+pub fn conv_forward(
+    conv: &Conv2d,
+    packed: Option<&CpuConv>,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    act: bool,
+) -> Tensor<4> {
+    let [b, c, h, w] = x.dims();
+    if let Some(k) = packed.filter(|k| k.c_in == c && on_cpu_for_inference(&x))
+        && let Some([oh, ow]) = k.out_size(h, w)
+    {
+        let device = x.device();
+        let res = residual.and_then(|r| {
+            debug_assert_eq!(r.dims(), [b, k.c_out, oh, ow]);
+            host(r)
+        });
+        if let Some(data) = host(x) {
+            let (out, [oh, ow]) = k.run(&data, [b, h, w], res.as_deref(), act);
+            return Tensor::from_data(TensorData::new(out, [b, k.c_out, oh, ow]), &device);
+        }
+        unreachable!("f32 conversion of a float tensor cannot fail");
+    }
+    let y = conv.forward(x);
+    let y = match residual {
+        Some(r) => y + r,
+        None => y,
+    };
+    if act { relu(y) } else { y }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::module::Param;
+    use burn::nn::conv::Conv2dConfig;
+    use burn::tensor::{Device, Distribution};
+
+    use super::*;
+
+    fn check(channels: [usize; 2], k: usize, stride: usize, pad: [usize; 4], hw: [usize; 2]) {
+        let device = Device::flex();
+        let mut conv = Conv2dConfig::new(channels, [k, k])
+            .with_stride([stride, stride])
+            .with_padding(PaddingConfig2d::Explicit(pad[0], pad[1], pad[2], pad[3]))
+            .init(&device);
+        conv.bias = Some(Param::from_tensor(Tensor::random(
+            [channels[1]],
+            Distribution::Normal(0.0, 1.0),
+            &device,
+        )));
+        let packed = CpuConv::pack(&conv).unwrap();
+        for b in [1, 3] {
+            let x = Tensor::<4>::random(
+                [b, channels[0], hw[0], hw[1]],
+                Distribution::Normal(0.0, 1.0),
+                &device,
+            );
+            let want = conv.forward(x.clone());
+            let res = Tensor::<4>::random(want.dims(), Distribution::Normal(0.0, 1.0), &device);
+            for (residual, act) in [(None, false), (None, true), (Some(res.clone()), true)] {
+                let mut expect = want.clone();
+                if let Some(r) = &residual {
+                    expect = expect + r.clone();
+                }
+                if act {
+                    expect = relu(expect);
+                }
+                let got = conv_forward(&conv, Some(&packed), x.clone(), residual, act);
+                assert_eq!(got.dims(), expect.dims());
+                let scale: f32 = expect.clone().abs().max().into_scalar();
+                let diff: f32 = (got - expect).abs().max().into_scalar();
+                assert!(
+                    diff <= 1e-5 * scale.max(1.0),
+                    "{channels:?} k{k} s{stride} {pad:?} {hw:?} b{b}: {diff} (scale {scale})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn matches_burn_conv2d_on_every_resnet_geometry() {
+        check([3, 8], 7, 2, [3, 3, 3, 3], [20, 18]); // stem
+        check([8, 8], 3, 1, [1, 1, 1, 1], [9, 11]); // 3×3 in a block
+        check([8, 16], 3, 2, [1, 1, 1, 1], [9, 10]); // strided 3×3
+        check([8, 16], 1, 2, [0; 4], [9, 10]); // strided 1×1 shortcut
+        check([16, 2], 1, 1, [0; 4], [5, 5]); // att_conv (direct GEMM path)
+        check([2, 1], 3, 1, [1, 1, 1, 1], [1, 1]); // att_conv3 on a 1×1 map
+        check([4, 5], 3, 1, [2, 0, 1, 2], [6, 7]); // asymmetric padding
+    }
+
+    #[test]
+    fn falls_back_to_burn_off_the_cpu_path() {
+        let device = Device::flex().autodiff();
+        let conv = Conv2dConfig::new([2, 3], [3, 3]).init(&device);
+        let packed = CpuConv::pack(&conv).unwrap();
+        let x = Tensor::<4>::random([1, 2, 5, 5], Distribution::Normal(0.0, 1.0), &device);
+        assert!(!on_cpu_for_inference(&x));
+        let got = conv_forward(&conv, Some(&packed), x.clone(), None, false);
+        assert!(got.is_autodiff());
+        let diff: f32 = (got - conv.forward(x)).abs().max().into_scalar();
+        assert_eq!(diff, 0.0);
+    }
+}

@@ -1,0 +1,150 @@
+//! Times one PonNet case on the CPU and prints one JSON line: the Burn half of the
+//! side-by-side comparison with PyTorch (`benches/pytorch/compare.py`).
+//!
+//! ```text
+//! cargo run --release --example speed -- forward 1 224 [--reps 10] [--variant folded]
+//! cargo run --release --example speed -- train 8 64 [--reps 10]
+//! ```
+//!
+//! `forward`: eval-mode PonNet (paper configuration) on a batch of B images of S²; variants
+//! `plain` (the model as built: both streams through the shared backbone as one batch of
+//! 2B), `folded` (plus `PonNet::fold_batch_norm`, the inference path of `ponnet predict`) and
+//! `two-calls` (the backbone called once per stream, as before the 2B batching; the
+//! variant measures that lever). `train`: one step = train-mode forward, weighted loss, backward and
+//! an Adam update, on `device.autodiff()`. Two warm-up repetitions are not timed.
+
+use std::time::Instant;
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Distribution, Int};
+use ponnet::{Device, PonNetConfig, PonNetInput, Tensor};
+use ponnet_model::PonNetTargets;
+
+fn usage() -> ! {
+    eprintln!(
+        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded] [--device flex|ndarray]"
+    );
+    std::process::exit(2)
+}
+
+fn input(b: usize, s: usize, device: &Device) -> PonNetInput {
+    let normal = Distribution::Normal(0.0, 1.0);
+    PonNetInput {
+        x_r: Tensor::random([b, 3, s, s], normal, device),
+        x_d: Tensor::random([b, 3, s, s], normal, device),
+        x_h: Tensor::random([b, 4], Distribution::Uniform(0.0, 1.0), device),
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 3 {
+        usage();
+    }
+    let case = args[0].as_str();
+    let (Ok(b), Ok(s)) = (args[1].parse::<usize>(), args[2].parse::<usize>()) else {
+        usage()
+    };
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let reps: usize = flag("--reps").map_or(10, |v| v.parse().unwrap_or_else(|_| usage()));
+    let variant = flag("--variant").unwrap_or_else(|| "plain".into());
+    let device_name = flag("--device").unwrap_or_else(|| "flex".into());
+    let device = match device_name.as_str() {
+        "flex" => Device::flex(),
+        #[allow(deprecated)] // NdArray only for comparison.
+        "ndarray" => Device::ndarray(),
+        _ => usage(),
+    };
+    let config = PonNetConfig::new();
+    let mut times = Vec::with_capacity(reps);
+    match case {
+        "forward" => {
+            let model = config.init(&device);
+            let model = match variant.as_str() {
+                "plain" => model,
+                "folded" => model.fold_batch_norm(),
+                "two-calls" => model,
+                _ => usage(),
+            };
+            let x = input(b, s, &device);
+            for i in 0..reps + 2 {
+                let t = Instant::now();
+                let logits = if variant == "two-calls" {
+                    two_calls(&model, x.clone())
+                } else {
+                    model.forward(x.clone()).logits_p
+                };
+                let _ = logits.into_data();
+                if i >= 2 {
+                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+        }
+        "train" => {
+            let ad = device.clone().autodiff();
+            let mut model = config.init(&ad);
+            let mut optim = AdamConfig::new()
+                // The paper's β as `TrainConfig` sets them.
+                .with_beta_1(0.99)
+                .with_beta_2(0.9)
+                .init();
+            let x = input(b, s, &ad);
+            let y = PonNetTargets {
+                any: Tensor::<1, Int>::from_ints(
+                    (0..b as i64).map(|i| i % 2).collect::<Vec<_>>().as_slice(),
+                    &ad,
+                ),
+                types: None,
+            };
+            for i in 0..reps + 2 {
+                let t = Instant::now();
+                let out = model.forward(x.clone());
+                let loss = model.loss(&out, &y);
+                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                model = optim.step(5e-4, model, grads);
+                // Force the update to finish before the clock stops.
+                let _ = model.fc_rgb.weight.val().inner().into_data();
+                if i >= 2 {
+                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+        }
+        _ => usage(),
+    }
+    let mut sorted = times.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    println!(
+        "{{\"impl\":\"burn-{device_name}\",\"case\":\"{case}\",\"batch\":{b},\"size\":{s},\"variant\":\"{variant}\",\"median_ms\":{median:.2},\"min_ms\":{:.2},\"max_ms\":{:.2},\"reps\":{reps}}}",
+        sorted[0],
+        sorted[sorted.len() - 1]
+    );
+}
+
+/// The eval forward with one backbone call per stream (the path before the 2B batching).
+fn two_calls(model: &ponnet::PonNet, x: PonNetInput) -> Tensor<2> {
+    use burn::tensor::activation::relu;
+    use ponnet::resnet::global_avg_pool;
+    let (att_r, att_d) = (
+        model.att_rgb.as_ref().unwrap(),
+        model.att_depth.as_ref().unwrap(),
+    );
+    let a_r = att_r.forward(model.backbone.forward_pre(x.x_r));
+    let a_d = att_d.forward(model.backbone.forward_pre(x.x_d));
+    let o_r = model
+        .fc_rgb
+        .forward(global_avg_pool(model.backbone.forward_post(a_r.weighted)));
+    let o_d = model
+        .fc_depth
+        .as_ref()
+        .unwrap()
+        .forward(global_avg_pool(model.backbone.forward_post(a_d.weighted)));
+    let m = model.fusion.as_ref().unwrap().forward(o_r, o_d).fused;
+    let z = relu(model.head[0].forward(Tensor::cat(vec![m, x.x_h], 1)));
+    model.head[2].forward(relu(model.head[1].forward(z)))
+}
