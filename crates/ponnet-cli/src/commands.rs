@@ -102,8 +102,9 @@ pub fn evaluate(
     let run = || -> Result<(), String> {
         let split: Split = split.parse()?;
         let device = device(device_name)?;
-        let model =
-            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let model = PonNet::from_checkpoint(checkpoint, None, &device)
+            .map_err(|e| e.to_string())?
+            .fold_batch_norm();
         let size = model.config().input_size;
         let ds = open_split(data, split, size, None, false).map_err(|e| e.to_string())?;
         let bar = ponnet_train::bar(
@@ -170,8 +171,9 @@ pub fn predict(
         let [x, y, w, h] = floats::<4>(roi, "roi")?;
         let [tw, th, tl] = floats::<3>(target, "target")?;
         let device = Device::flex();
-        let model =
-            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let model = PonNet::from_checkpoint(checkpoint, None, &device)
+            .map_err(|e| e.to_string())?
+            .fold_batch_norm();
         let rgb = load_rgb(rgb).map_err(|e| e.to_string())?;
         let depth = load_depth(depth, DepthEncoding::Png16, 0.001, (rgb.width, rgb.height))
             .map_err(|e| e.to_string())?;
@@ -236,8 +238,9 @@ pub fn predict(
 pub fn visualize(data: &Path, checkpoint: &Path, out: &Path, per_case: usize) -> ExitCode {
     let run = || -> Result<usize, String> {
         let device = Device::flex();
-        let model =
-            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let model = PonNet::from_checkpoint(checkpoint, None, &device)
+            .map_err(|e| e.to_string())?
+            .fold_batch_norm();
         let ds = open_split(data, Split::Test, model.config().input_size, None, false)
             .map_err(|e| e.to_string())?;
         let (_, preds) =

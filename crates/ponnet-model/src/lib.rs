@@ -4,7 +4,8 @@
 //! - [`PonNetConfig`]: every option of the paper's ablations, with [presets](PonNetConfig::preset).
 //! - [`PonNet`]: the network; [`PonNet::forward`] gives a [`PonNetOutput`],
 //!   [`PonNet::predict`] p(DC) and overlay-ready attention maps, [`PonNet::loss`] the
-//!   weighted loss.
+//!   weighted loss; [`PonNet::fold_batch_norm`] the inference-only model for robots (BatchNorm
+//!   folded, convolutions on the project's CPU kernel).
 //! - Checkpoints in the reference layout: [`PonNet::save_reference`],
 //!   [`PonNet::from_checkpoint`].
 //!
@@ -13,7 +14,8 @@
 //! use ponnet_model::{PonNetConfig, PonNetInput};
 //!
 //! let device = Device::flex();
-//! let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+//! // Folding BatchNorm into the convolutions keeps the outputs and enables the CPU kernel.
+//! let model = PonNetConfig::preset("tiny").unwrap().init(&device).fold_batch_norm();
 //! let input = PonNetInput {
 //!     x_r: Tensor::zeros([1, 3, 32, 32], &device),
 //!     x_d: Tensor::zeros([1, 3, 32, 32], &device),

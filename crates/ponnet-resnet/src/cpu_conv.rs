@@ -102,37 +102,54 @@ impl CpuConv {
         let mut out = vec![0f32; b * self.c_out * p];
         let threads = rayon::current_num_threads();
         let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
+            // dst starts as bias (+ residual); the GEMM accumulates onto it.
+            let res = residual.map(|r| &r[i * self.c_out * p..(i + 1) * self.c_out * p]);
+            for (c, plane) in dst.chunks_mut(p).enumerate() {
+                match res {
+                    Some(r) => plane
+                        .iter_mut()
+                        .zip(&r[c * p..(c + 1) * p])
+                        .for_each(|(v, r)| *v = self.bias[c] + r),
+                    None => plane.fill(self.bias[c]),
+                }
+            }
             let src = &x[i * self.c_in * h * w..(i + 1) * self.c_in * h * w];
-            let col_buf;
-            let col: &[f32] = if direct {
-                src
-            } else {
-                col_buf = self.im2col(src, [h, w], [oh, ow], matches!(par, Parallelism::Rayon(_)));
-                &col_buf
-            };
-            // dst[C_out, P] = W[C_out, K] · col[K, P]
-            unsafe {
-                gemm::gemm(
-                    self.c_out,
-                    p,
-                    k,
-                    dst.as_mut_ptr(),
-                    1,
-                    p as isize,
-                    false,
-                    self.weight.as_ptr(),
-                    1,
-                    k as isize,
-                    col.as_ptr(),
-                    1,
-                    p as isize,
-                    0.0,
-                    1.0,
-                    false,
-                    false,
-                    false,
-                    par,
-                );
+            SCRATCH.with_borrow_mut(|scratch| {
+                let col: &[f32] = if direct {
+                    src
+                } else {
+                    scratch.resize(k * p, 0.0);
+                    let parallel = matches!(par, Parallelism::Rayon(_));
+                    self.im2col(src, [h, w], [oh, ow], &mut scratch[..k * p], parallel);
+                    &scratch[..k * p]
+                };
+                // dst[C_out, P] += W[C_out, K] · col[K, P]
+                unsafe {
+                    gemm::gemm(
+                        self.c_out,
+                        p,
+                        k,
+                        dst.as_mut_ptr(),
+                        1,
+                        p as isize,
+                        true,
+                        self.weight.as_ptr(),
+                        1,
+                        k as isize,
+                        col.as_ptr(),
+                        1,
+                        p as isize,
+                        1.0,
+                        1.0,
+                        false,
+                        false,
+                        false,
+                        par,
+                    );
+                }
+            });
+            if relu {
+                dst.iter_mut().for_each(|v| *v = v.max(0.0));
             }
         };
         let chunks = out.chunks_mut(self.c_out * p).enumerate();
@@ -149,43 +166,38 @@ impl CpuConv {
             };
             chunks.for_each(|c| per_image(c, par));
         }
-        // Epilogue: bias, residual, ReLU in one pass over each output plane.
-        out.par_chunks_mut(p).enumerate().for_each(|(row, plane)| {
-            let bias = self.bias[row % self.c_out];
-            let res = residual.map(|r| &r[row * p..(row + 1) * p]);
-            match (res, relu) {
-                (Some(r), true) => plane
-                    .iter_mut()
-                    .zip(r)
-                    .for_each(|(v, r)| *v = (*v + bias + r).max(0.0)),
-                (Some(r), false) => plane.iter_mut().zip(r).for_each(|(v, r)| *v += bias + r),
-                (None, true) => plane.iter_mut().for_each(|v| *v = (*v + bias).max(0.0)),
-                (None, false) => plane.iter_mut().for_each(|v| *v += bias),
-            }
-        });
         (out, [oh, ow])
     }
 
-    /// `col[(c, ki, kj), (oy, ox)] = x[c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside).
-    fn im2col(&self, x: &[f32], [h, w]: [usize; 2], [oh, ow]: [usize; 2], par: bool) -> Vec<f32> {
+    /// `col[(c, ki, kj), (oy, ox)] = x[c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside),
+    /// written in full into `col` (a reused buffer: every element is set).
+    fn im2col(
+        &self,
+        x: &[f32],
+        [h, w]: [usize; 2],
+        [oh, ow]: [usize; 2],
+        col: &mut [f32],
+        par: bool,
+    ) {
         let [kh, kw] = self.kernel;
         let [sh, sw] = self.stride;
         let [pt, pl, ..] = self.padding;
         let p = oh * ow;
-        let mut col = vec![0f32; self.c_in * kh * kw * p];
         let fill = |(r, row): (usize, &mut [f32])| {
             let (c, ki, kj) = (r / (kh * kw), (r / kw) % kh, r % kw);
             let plane = &x[c * h * w..(c + 1) * h * w];
             // Output columns whose input column ox·sw + kj − pl lies inside [0, w).
-            let ox_lo = pl.saturating_sub(kj).div_ceil(sw);
-            let ox_hi = ((w + pl).saturating_sub(kj)).div_ceil(sw).min(ow);
-            for oy in 0..oh {
+            let ox_lo = pl.saturating_sub(kj).div_ceil(sw).min(ow);
+            let ox_hi = ((w + pl).saturating_sub(kj)).div_ceil(sw).clamp(ox_lo, ow);
+            for (oy, dst) in row.chunks_mut(ow).enumerate() {
                 let iy = oy * sh + ki;
-                if iy < pt || iy - pt >= h || ox_lo >= ox_hi {
+                if iy < pt || iy - pt >= h || ox_lo == ox_hi {
+                    dst.fill(0.0);
                     continue;
                 }
+                dst[..ox_lo].fill(0.0);
+                dst[ox_hi..].fill(0.0);
                 let src = &plane[(iy - pt) * w..(iy - pt + 1) * w];
-                let dst = &mut row[oy * ow..(oy + 1) * ow];
                 let ix0 = ox_lo * sw + kj - pl;
                 if sw == 1 {
                     dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
@@ -201,12 +213,16 @@ impl CpuConv {
         } else {
             col.chunks_mut(p).enumerate().for_each(fill);
         }
-        col
     }
 }
 
+thread_local! {
+    /// Per-thread im2col buffer, reused across calls (no allocation, no page faults).
+    static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Whether `x` lives where the CPU kernel may run: a Flex or NdArray device, no autodiff.
-fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
+pub(crate) fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
     let device = x.device();
     !device.is_autodiff()
         && matches!(
@@ -215,7 +231,7 @@ fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
         )
 }
 
-fn host(t: Tensor<4>) -> Option<Vec<f32>> {
+pub(crate) fn host(t: Tensor<4>) -> Option<Vec<f32>> {
     t.into_data().convert::<f32>().try_into_vec::<f32>().ok()
 }
 

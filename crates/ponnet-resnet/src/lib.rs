@@ -22,6 +22,7 @@
 mod batch_norm;
 mod block;
 pub mod cpu_conv;
+pub mod cpu_pool;
 pub mod fold;
 mod resnet;
 pub mod torch_io;

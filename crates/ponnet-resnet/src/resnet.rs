@@ -12,6 +12,7 @@ use burn::tensor::{Device, Tensor};
 use crate::batch_norm::BatchNorm;
 use crate::block::{BasicBlock, Bottleneck, ResidualBlock, bn, conv};
 use crate::cpu_conv::{Packed, conv_forward};
+use crate::cpu_pool::max_pool_relu;
 
 /// Which torchvision ResNet.
 #[derive(Config, Debug, Copy, PartialEq, Eq)]
@@ -161,11 +162,13 @@ impl ResNet {
     /// `pre`: conv1 … layer3. `[B, C_in, H, W]` → `[B, 256, H/16, W/16]` (ResNet-18).
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
         let x = if self.bn1.folded {
-            conv_forward(&self.conv1, self.packed.as_deref(), x, None, true)
+            // conv1 + bias, then ReLU and max-pool in one pass on the CPU path.
+            let x = conv_forward(&self.conv1, self.packed.as_deref(), x, None, false);
+            max_pool_relu(&self.maxpool, x).unwrap_or_else(|x| self.maxpool.forward(relu(x)))
         } else {
-            relu(self.bn1.forward(self.conv1.forward(x)))
-        }; // [B, 64, H/2, W/2]
-        let x = self.maxpool.forward(x); // [B, 64, H/4, W/4]
+            let x = relu(self.bn1.forward(self.conv1.forward(x))); // [B, 64, H/2, W/2]
+            self.maxpool.forward(x)
+        }; // [B, 64, H/4, W/4]
         let x = run(&self.layer1, x);
         let x = run(&self.layer2, x); // [B, 128, H/8, W/8]
         run(&self.layer3, x) // [B, 256, H/16, W/16]

@@ -106,7 +106,8 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
     device: &Device,
 ) -> Result<(TestReport, PonNet, Vec<SamplePrediction>), TrainError> {
     let best = PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)
-        .map_err(|e| TrainError::Other(e.to_string()))?;
+        .map_err(|e| TrainError::Other(e.to_string()))?
+        .fold_batch_norm();
     let (m, preds) = evaluate(&best, test, state.config.batch_size, device, |_| {})?;
     let report = TestReport {
         best_epoch: state.best_epoch,

@@ -371,7 +371,7 @@ pub fn train(
                 finished: false,
             });
         }
-        let eval_model = model.valid();
+        let eval_model = model.valid().fold_batch_norm();
         let (valid_m, _) = evaluate(&eval_model, &valid_set, cfg.batch_size, device, |_| {})?;
         let record = EpochRecord {
             epoch,

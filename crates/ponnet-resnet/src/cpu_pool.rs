@@ -1,0 +1,100 @@
+//! The stem's `maxpool(relu(·))` on the CPU inference path: one pass, vectorisable rows.
+//!
+//! Flex's max-pool is scalar with NaN checks on every comparison; after BN folding the stem
+//! is `maxpool(relu(conv1 x))`, and since `relu(max(window)) = max(0, window)` the ReLU
+//! comes free as the initial value of the running maximum.
+
+use burn::nn::PaddingConfig2d;
+use burn::nn::pool::MaxPool2d;
+use burn::tensor::{Tensor, TensorData};
+use rayon::prelude::*;
+
+use crate::cpu_conv::{host, on_cpu_for_inference};
+
+/// `maxpool(relu(x))` through the CPU kernel when `x` is on a CPU inference device and the
+/// pool is one it covers (symmetric explicit padding, no dilation, floor mode); otherwise
+/// `x` comes back as the error, for the caller to use Burn's ops.
+pub fn max_pool_relu(pool: &MaxPool2d, x: Tensor<4>) -> Result<Tensor<4>, Tensor<4>> {
+    let pad = match &pool.padding {
+        PaddingConfig2d::Explicit(t, l, b, r) if t == b && l == r => [*t, *l],
+        PaddingConfig2d::Valid => [0, 0],
+        _ => return Err(x),
+    };
+    if pool.dilation != [1, 1] || pool.ceil_mode || !on_cpu_for_inference(&x) {
+        return Err(x);
+    }
+    let [b, c, h, w] = x.dims();
+    let [kh, kw] = pool.kernel_size;
+    let [sh, sw] = pool.stride;
+    if h + 2 * pad[0] < kh || w + 2 * pad[1] < kw {
+        return Err(x);
+    }
+    let oh = (h + 2 * pad[0] - kh) / sh + 1;
+    let ow = (w + 2 * pad[1] - kw) / sw + 1;
+    let device = x.device();
+    let data = host(x).expect("a float tensor converts to f32");
+    let mut out = vec![0f32; b * c * oh * ow];
+    out.par_chunks_mut(oh * ow)
+        .zip(data.par_chunks(h * w))
+        .for_each_init(
+            || vec![0f32; w],
+            |rowmax, (dst, src)| {
+                for (oy, drow) in dst.chunks_mut(ow).enumerate() {
+                    // Vertical maximum of the window's rows (with 0 = the ReLU) …
+                    rowmax.fill(0.0);
+                    let y0 = (oy * sh) as isize - pad[0] as isize;
+                    for y in y0.max(0)..(y0 + kh as isize).min(h as isize) {
+                        let srow = &src[y as usize * w..(y as usize + 1) * w];
+                        rowmax
+                            .iter_mut()
+                            .zip(srow)
+                            .for_each(|(m, v)| *m = m.max(*v));
+                    }
+                    // … then the horizontal maximum of each window.
+                    for (ox, d) in drow.iter_mut().enumerate() {
+                        let x0 = (ox * sw) as isize - pad[1] as isize;
+                        let lo = x0.max(0) as usize;
+                        let hi = ((x0 + kw as isize).min(w as isize)) as usize;
+                        *d = rowmax[lo..hi].iter().fold(0f32, |m, v| m.max(*v));
+                    }
+                }
+            },
+        );
+    Ok(Tensor::from_data(
+        TensorData::new(out, [b, c, oh, ow]),
+        &device,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::nn::pool::MaxPool2dConfig;
+    use burn::tensor::activation::relu;
+    use burn::tensor::{Device, Distribution};
+
+    use super::*;
+
+    #[test]
+    fn matches_burn_max_pool_of_relu() {
+        let device = Device::flex();
+        let pool = MaxPool2dConfig::new([3, 3])
+            .with_strides([2, 2])
+            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+            .init();
+        for hw in [[112, 112], [9, 7], [2, 2]] {
+            let x = Tensor::<4>::random(
+                [2, 3, hw[0], hw[1]],
+                Distribution::Normal(0.0, 1.0),
+                &device,
+            );
+            let want = pool.forward(relu(x.clone()));
+            let got = max_pool_relu(&pool, x).expect("the ResNet stem pool is covered");
+            assert_eq!(got.dims(), want.dims());
+            let diff: f32 = (got - want).abs().max().into_scalar();
+            assert_eq!(diff, 0.0, "{hw:?}");
+        }
+        let ad = Device::flex().autodiff();
+        let x = Tensor::<4>::zeros([1, 1, 4, 4], &ad);
+        assert!(max_pool_relu(&pool, x).is_err());
+    }
+}
