@@ -97,7 +97,27 @@ impl CpuConv {
         relu: bool,
     ) -> (Vec<f32>, [usize; 2]) {
         let [oh, ow] = self.out_size(h, w).expect("checked by the caller");
-        let (p, k) = (oh * ow, self.c_in * self.kernel[0] * self.kernel[1]);
+        let out = self.run_per_image(x, [b, h, w], [oh, ow], residual, relu);
+        (out, [oh, ow])
+    }
+
+    fn k(&self) -> usize {
+        self.c_in * self.kernel[0] * self.kernel[1]
+    }
+
+    /// One GEMM per image; with at least as many images as threads the images are spread
+    /// over the threads (single-threaded GEMMs), else each GEMM uses all threads. (One GEMM
+    /// over the whole batch, packing the weights once, measured slower: 870–950 vs 820–910 ms
+    /// for PonNet b8.)
+    fn run_per_image(
+        &self,
+        x: &[f32],
+        [b, h, w]: [usize; 3],
+        [oh, ow]: [usize; 2],
+        residual: Option<&[f32]>,
+        relu: bool,
+    ) -> Vec<f32> {
+        let (p, k) = (oh * ow, self.k());
         let direct = self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4];
         let mut out = vec![0f32; b * self.c_out * p];
         let threads = rayon::current_num_threads();
@@ -120,7 +140,7 @@ impl CpuConv {
                 } else {
                     scratch.resize(k * p, 0.0);
                     let parallel = matches!(par, Parallelism::Rayon(_));
-                    self.im2col(src, [h, w], [oh, ow], &mut scratch[..k * p], parallel);
+                    self.im2col(src, 1, [h, w], [oh, ow], &mut scratch[..k * p], parallel);
                     &scratch[..k * p]
                 };
                 // dst[C_out, P] += W[C_out, K] · col[K, P]
@@ -159,21 +179,19 @@ impl CpuConv {
                 .into_par_iter()
                 .for_each(|c| per_image(c, Parallelism::None));
         } else {
-            let par = if threads > 1 {
-                Parallelism::Rayon(threads)
-            } else {
-                Parallelism::None
-            };
+            let par = gemm_parallelism();
             chunks.for_each(|c| per_image(c, par));
         }
-        (out, [oh, ow])
+        out
     }
 
-    /// `col[(c, ki, kj), (oy, ox)] = x[c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside),
-    /// written in full into `col` (a reused buffer: every element is set).
+    /// `col[(c, ki, kj), (i, oy, ox)] = x[i, c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside)
+    /// for the `b` images of `x`, image `i` in columns `i·P … (i+1)·P` of each row; every
+    /// element of `col` is written (it is a reused buffer).
     fn im2col(
         &self,
         x: &[f32],
+        b: usize,
         [h, w]: [usize; 2],
         [oh, ow]: [usize; 2],
         col: &mut [f32],
@@ -183,36 +201,46 @@ impl CpuConv {
         let [sh, sw] = self.stride;
         let [pt, pl, ..] = self.padding;
         let p = oh * ow;
+        let c_in = self.c_in;
         let fill = |(r, row): (usize, &mut [f32])| {
             let (c, ki, kj) = (r / (kh * kw), (r / kw) % kh, r % kw);
-            let plane = &x[c * h * w..(c + 1) * h * w];
             // Output columns whose input column ox·sw + kj − pl lies inside [0, w).
             let ox_lo = pl.saturating_sub(kj).div_ceil(sw).min(ow);
             let ox_hi = ((w + pl).saturating_sub(kj)).div_ceil(sw).clamp(ox_lo, ow);
-            for (oy, dst) in row.chunks_mut(ow).enumerate() {
-                let iy = oy * sh + ki;
-                if iy < pt || iy - pt >= h || ox_lo == ox_hi {
-                    dst.fill(0.0);
-                    continue;
-                }
-                dst[..ox_lo].fill(0.0);
-                dst[ox_hi..].fill(0.0);
-                let src = &plane[(iy - pt) * w..(iy - pt + 1) * w];
-                let ix0 = ox_lo * sw + kj - pl;
-                if sw == 1 {
-                    dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
-                } else {
-                    for (j, d) in dst[ox_lo..ox_hi].iter_mut().enumerate() {
-                        *d = src[ix0 + j * sw];
+            for (i, seg) in row.chunks_mut(p).enumerate() {
+                let plane = &x[(i * c_in + c) * h * w..(i * c_in + c + 1) * h * w];
+                for (oy, dst) in seg.chunks_mut(ow).enumerate() {
+                    let iy = oy * sh + ki;
+                    if iy < pt || iy - pt >= h || ox_lo == ox_hi {
+                        dst.fill(0.0);
+                        continue;
+                    }
+                    dst[..ox_lo].fill(0.0);
+                    dst[ox_hi..].fill(0.0);
+                    let src = &plane[(iy - pt) * w..(iy - pt + 1) * w];
+                    let ix0 = ox_lo * sw + kj - pl;
+                    if sw == 1 {
+                        dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
+                    } else {
+                        for (j, d) in dst[ox_lo..ox_hi].iter_mut().enumerate() {
+                            *d = src[ix0 + j * sw];
+                        }
                     }
                 }
             }
         };
         if par {
-            col.par_chunks_mut(p).enumerate().for_each(fill);
+            col.par_chunks_mut(b * p).enumerate().for_each(fill);
         } else {
-            col.chunks_mut(p).enumerate().for_each(fill);
+            col.chunks_mut(b * p).enumerate().for_each(fill);
         }
+    }
+}
+
+fn gemm_parallelism() -> Parallelism {
+    match rayon::current_num_threads() {
+        0 | 1 => Parallelism::None,
+        n => Parallelism::Rayon(n),
     }
 }
 
