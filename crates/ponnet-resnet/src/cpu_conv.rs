@@ -134,14 +134,13 @@ impl CpuConv {
                 }
             }
             let src = &x[i * self.c_in * h * w..(i + 1) * self.c_in * h * w];
-            SCRATCH.with_borrow_mut(|scratch| {
+            with_scratch(if direct { 0 } else { k * p }, |scratch| {
                 let col: &[f32] = if direct {
                     src
                 } else {
-                    scratch.resize(k * p, 0.0);
                     let parallel = matches!(par, Parallelism::Rayon(_));
-                    self.im2col(src, 1, [h, w], [oh, ow], &mut scratch[..k * p], parallel);
-                    &scratch[..k * p]
+                    self.im2col(src, 1, [h, w], [oh, ow], scratch, parallel);
+                    scratch
                 };
                 // dst[C_out, P] += W[C_out, K] · col[K, P]
                 unsafe {
@@ -202,6 +201,9 @@ impl CpuConv {
         let [pt, pl, ..] = self.padding;
         let p = oh * ow;
         let c_in = self.c_in;
+        // Stride 1 with "same" output size: each row of `col` is the input plane shifted by
+        // one offset, so one contiguous copy plus zeroed border columns builds it.
+        let same = [sh, sw] == [1, 1] && [oh, ow] == [h, w];
         let fill = |(r, row): (usize, &mut [f32])| {
             let (c, ki, kj) = (r / (kh * kw), (r / kw) % kh, r % kw);
             // Output columns whose input column ox·sw + kj − pl lies inside [0, w).
@@ -209,6 +211,24 @@ impl CpuConv {
             let ox_hi = ((w + pl).saturating_sub(kj)).div_ceil(sw).clamp(ox_lo, ow);
             for (i, seg) in row.chunks_mut(p).enumerate() {
                 let plane = &x[(i * c_in + c) * h * w..(i * c_in + c + 1) * h * w];
+                if same {
+                    let d = (ki as isize - pt as isize) * w as isize + kj as isize - pl as isize;
+                    let lo = (-d).clamp(0, p as isize) as usize;
+                    let hi = (p as isize - d).clamp(lo as isize, p as isize) as usize;
+                    seg[..lo].fill(0.0);
+                    seg[hi..].fill(0.0);
+                    if hi > lo {
+                        let s0 = (lo as isize + d) as usize;
+                        seg[lo..hi].copy_from_slice(&plane[s0..s0 + (hi - lo)]);
+                    }
+                    if ox_lo > 0 || ox_hi < ow {
+                        for dst in seg.chunks_mut(ow) {
+                            dst[..ox_lo].fill(0.0);
+                            dst[ox_hi..].fill(0.0);
+                        }
+                    }
+                    continue;
+                }
                 for (oy, dst) in seg.chunks_mut(ow).enumerate() {
                     let iy = oy * sh + ki;
                     if iy < pt || iy - pt >= h || ox_lo == ox_hi {
@@ -247,6 +267,20 @@ fn gemm_parallelism() -> Parallelism {
 thread_local! {
     /// Per-thread im2col buffer, reused across calls (no allocation, no page faults).
     static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on `len` floats of this thread's scratch buffer, or on a fresh buffer when the
+/// thread's is in use (a rayon worker that stole a second convolution while waiting).
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buf) => {
+            if buf.len() < len {
+                buf.resize(len, 0.0);
+            }
+            f(&mut buf[..len])
+        }
+        Err(_) => f(&mut vec![0f32; len]),
+    })
 }
 
 /// Whether `x` lives where the CPU kernel may run: a Flex or NdArray device, no autodiff.
@@ -352,6 +386,27 @@ mod tests {
         check([16, 2], 1, 1, [0; 4], [5, 5]); // att_conv (direct GEMM path)
         check([2, 1], 3, 1, [1, 1, 1, 1], [1, 1]); // att_conv3 on a 1×1 map
         check([4, 5], 3, 1, [2, 0, 1, 2], [6, 7]); // asymmetric padding
+    }
+
+    #[test]
+    fn runs_from_inside_rayon_tasks() {
+        // Robot code may call the model from its own rayon pool: a worker that steals a second
+        // convolution while its own waits must not trip over its scratch buffer.
+        let device = Device::flex();
+        let conv = Conv2dConfig::new([4, 6], [3, 3])
+            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+            .init(&device);
+        let packed = CpuConv::pack(&conv).unwrap();
+        let x = Tensor::<4>::random([1, 4, 30, 30], Distribution::Normal(0.0, 1.0), &device);
+        let want = conv.forward(x.clone());
+        let outs: Vec<Tensor<4>> = (0..8)
+            .into_par_iter()
+            .map(|_| conv_forward(&conv, Some(&packed), x.clone(), None, false))
+            .collect();
+        for got in outs {
+            let diff: f32 = (got - want.clone()).abs().max().into_scalar();
+            assert!(diff < 1e-4, "{diff}");
+        }
     }
 
     #[test]
