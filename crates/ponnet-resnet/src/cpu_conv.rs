@@ -143,16 +143,16 @@ impl CpuConv {
                     scratch
                 };
                 // dst[C_out, P] += W[C_out, K] · col[K, P]
-                unsafe {
+                let gemm_rows = |rows: usize, dst: &mut [f32], weight: &[f32]| unsafe {
                     gemm::gemm(
-                        self.c_out,
+                        rows,
                         p,
                         k,
                         dst.as_mut_ptr(),
                         1,
                         p as isize,
                         true,
-                        self.weight.as_ptr(),
+                        weight.as_ptr(),
                         1,
                         k as isize,
                         col.as_ptr(),
@@ -163,8 +163,18 @@ impl CpuConv {
                         false,
                         false,
                         false,
-                        par,
+                        Parallelism::None,
                     );
+                };
+                if let Parallelism::Rayon(n) = par {
+                    // Output-channel parallelism: each thread one block of rows of W (and dst);
+                    // better than gemm's own split on the small maps of layer3/4 and branches.
+                    let rows = self.c_out.div_ceil(n);
+                    dst.par_chunks_mut(rows * p)
+                        .zip(self.weight.par_chunks(rows * k))
+                        .for_each(|(d, wt)| gemm_rows(d.len() / p, d, wt));
+                } else {
+                    gemm_rows(self.c_out, dst, &self.weight);
                 }
             });
             if relu {
