@@ -371,8 +371,11 @@ pub fn train(
                 finished: false,
             });
         }
-        let eval_model = model.valid().fold_batch_norm();
-        let (valid_m, _) = evaluate(&eval_model, &valid_set, cfg.batch_size, device, |_| {})?;
+        let eval_model = model.valid();
+        // Validation on the folded copy (same outputs, the CPU inference kernel); the best
+        // model is saved from the unfolded one.
+        let folded = eval_model.clone().fold_batch_norm();
+        let (valid_m, _) = evaluate(&folded, &valid_set, cfg.batch_size, device, |_| {})?;
         let record = EpochRecord {
             epoch,
             train: train_m,
