@@ -252,9 +252,11 @@ impl CpuConv {
                     if sw == 1 {
                         dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
                     } else {
-                        for (j, d) in dst[ox_lo..ox_hi].iter_mut().enumerate() {
-                            *d = src[ix0 + j * sw];
-                        }
+                        let taps = src[ix0..].iter().step_by(sw);
+                        dst[ox_lo..ox_hi]
+                            .iter_mut()
+                            .zip(taps)
+                            .for_each(|(d, s)| *d = *s);
                     }
                 }
             }
