@@ -108,6 +108,23 @@ impl PonNetConfig {
     }
 }
 
+/// `(rgb(a), depth(b))`; when `batched` (both closures the same function), as one call
+/// `rgb([a; b])` split back into its halves.
+fn streams<const I: usize, const O: usize>(
+    batched: bool,
+    (a, b): (Tensor<I>, Tensor<I>),
+    rgb: impl Fn(Tensor<I>) -> Tensor<O>,
+    depth: impl Fn(Tensor<I>) -> Tensor<O>,
+) -> (Tensor<O>, Tensor<O>) {
+    if batched {
+        let n = a.dims()[0];
+        let both = rgb(Tensor::cat(vec![a, b], 0)); // [2B, ...]
+        (both.clone().narrow(0, 0, n), both.narrow(0, n, n))
+    } else {
+        (rgb(a), depth(b))
+    }
+}
+
 impl PonNet {
     /// The forward pass: logits, branch logits, attention maps and fusion weights.
     pub fn forward(&self, input: PonNetInput) -> PonNetOutput {
@@ -133,27 +150,20 @@ impl PonNet {
         // Evaluation (running statistics) with a shared backbone: one call on [x_r; x_d],
         // the same numbers with twice the work per convolution call.
         let batched = self.backbone_depth.is_none() && !self.uses_batch_statistics(&x_r);
-        let b = x_r.dims()[0];
-        let (f_r, f_d) = if batched {
-            let f = self.backbone.forward_pre(Tensor::cat(vec![x_r, x_d], 0)); // [2B, 256, 14, 14]
-            (f.clone().narrow(0, 0, b), f.narrow(0, b, b))
-        } else {
-            (self.backbone.forward_pre(x_r), backbone_d.forward_pre(x_d)) // [B, 256, 14, 14]
-        };
+        let (f_r, f_d) = streams(
+            batched,
+            (x_r, x_d),
+            |x| self.backbone.forward_pre(x),
+            |x| backbone_d.forward_pre(x),
+        ); // [B, 256, 14, 14]
         let a_r = att_rgb.forward(f_r);
         let a_d = att_depth.forward(f_d);
-        let (g_r, g_d) = if batched {
-            let g = global_avg_pool(
-                self.backbone
-                    .forward_post(Tensor::cat(vec![a_r.weighted, a_d.weighted], 0)),
-            ); // [2B, 512]
-            (g.clone().narrow(0, 0, b), g.narrow(0, b, b))
-        } else {
-            (
-                global_avg_pool(self.backbone.forward_post(a_r.weighted)),
-                global_avg_pool(backbone_d.forward_post(a_d.weighted)),
-            ) // [B, 512]
-        };
+        let (g_r, g_d) = streams(
+            batched,
+            (a_r.weighted, a_d.weighted),
+            |w| global_avg_pool(self.backbone.forward_post(w)),
+            |w| global_avg_pool(backbone_d.forward_post(w)),
+        ); // [B, 512]
         let o_r = self.fc_rgb.forward(g_r); // [B, 256]
         let o_d = fc_depth.forward(g_d); // [B, 256]
         let (m, alpha) = match &self.fusion {

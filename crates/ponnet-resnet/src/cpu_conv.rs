@@ -3,9 +3,10 @@
 //! Burn's Flex convolution re-arranges the weights and the input on every call, parallelises
 //! over tiles of 512 output pixels (one tile for a 14×14 map, so one core) and scatters the
 //! result back. This kernel keeps the weights in PyTorch's `[C_out, C_in·k·k]` layout, which is
-//! already the left matrix of `Y = W · im2col(X)`, builds `im2col(X)` straight from NCHW in
-//! parallel, lets `gemm` split the product over all threads and writes `Y` in NCHW in place,
-//! with the bias, an optional residual and ReLU applied in the same pass.
+//! already the left matrix of `Y = W · im2col(X)`, builds `im2col(X)` straight from NCHW,
+//! spreads the images (or, for one image, blocks of output channels) over the threads and
+//! writes `Y` in NCHW in place, starting from the bias (and residual) and applying ReLU
+//! right after.
 //!
 //! It runs only for evaluation on a CPU device (Flex or NdArray, no autodiff) and only after
 //! [`crate::ResNet::fold_batch_norm`] packed the weights; everywhere else the layer uses
@@ -86,30 +87,18 @@ impl CpuConv {
         })
     }
 
-    /// `act(conv(x) + residual)` with `act` = ReLU when `relu`, on host memory.
-    ///
-    /// `x`: `[B, C_in, H, W]`; `residual`: `[B, C_out, H', W']` like the output.
-    fn run(
-        &self,
-        x: &[f32],
-        [b, h, w]: [usize; 3],
-        residual: Option<&[f32]>,
-        relu: bool,
-    ) -> (Vec<f32>, [usize; 2]) {
-        let [oh, ow] = self.out_size(h, w).expect("checked by the caller");
-        let out = self.run_per_image(x, [b, h, w], [oh, ow], residual, relu);
-        (out, [oh, ow])
-    }
-
     fn k(&self) -> usize {
         self.c_in * self.kernel[0] * self.kernel[1]
     }
 
+    /// `act(conv(x) + residual)` with `act` = ReLU when `relu`, on host memory: `x`
+    /// `[B, C_in, H, W]`, `residual` and the result `[B, C_out, OH, OW]`.
+    ///
     /// One GEMM per image; with at least as many images as threads the images are spread
     /// over the threads (single-threaded GEMMs), else each GEMM uses all threads. (One GEMM
     /// over the whole batch, packing the weights once, measured slower: 870–950 vs 820–910 ms
     /// for PonNet b8.)
-    fn run_per_image(
+    fn run(
         &self,
         x: &[f32],
         [b, h, w]: [usize; 3],
@@ -305,8 +294,12 @@ pub(crate) fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
         )
 }
 
-pub(crate) fn host(t: Tensor<4>) -> Option<Vec<f32>> {
-    t.into_data().convert::<f32>().try_into_vec::<f32>().ok()
+/// The tensor's values on the host (no copy when the tensor is not shared).
+pub(crate) fn host(t: Tensor<4>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("a float tensor converted to f32 holds f32 values")
 }
 
 /// `act(conv(x) [+ residual])`, through the packed CPU kernel when there is one and `x` is
@@ -323,15 +316,12 @@ pub fn conv_forward(
         && let Some([oh, ow]) = k.out_size(h, w)
     {
         let device = x.device();
-        let res = residual.and_then(|r| {
+        let res = residual.map(|r| {
             debug_assert_eq!(r.dims(), [b, k.c_out, oh, ow]);
             host(r)
         });
-        if let Some(data) = host(x) {
-            let (out, [oh, ow]) = k.run(&data, [b, h, w], res.as_deref(), act);
-            return Tensor::from_data(TensorData::new(out, [b, k.c_out, oh, ow]), &device);
-        }
-        unreachable!("f32 conversion of a float tensor cannot fail");
+        let out = k.run(&host(x), [b, h, w], [oh, ow], res.as_deref(), act);
+        return Tensor::from_data(TensorData::new(out, [b, k.c_out, oh, ow]), &device);
     }
     let y = conv.forward(x);
     let y = match residual {

@@ -32,7 +32,7 @@ pub fn max_pool_relu(pool: &MaxPool2d, x: Tensor<4>) -> Result<Tensor<4>, Tensor
     let oh = (h + 2 * pad[0] - kh) / sh + 1;
     let ow = (w + 2 * pad[1] - kw) / sw + 1;
     let device = x.device();
-    let data = host(x).expect("a float tensor converts to f32");
+    let data = host(x);
     let mut out = vec![0f32; b * c * oh * ow];
     out.par_chunks_mut(oh * ow)
         .zip(data.par_chunks(h * w))

@@ -35,7 +35,7 @@ pub fn fold_conv_bn(conv: &mut Conv2d, bn: &mut BatchNorm) {
     };
     conv.weight = Param::from_tensor(weight);
     conv.bias = Some(Param::from_tensor(bias));
-    mark_identity(bn);
+    bn.folded = true;
 }
 
 /// Folds `conv(bn(x))` into `conv` when `conv` is 1×1, stride-independent and unpadded
@@ -66,12 +66,8 @@ pub fn fold_bn_conv(bn: &mut BatchNorm, conv: &mut Conv2d) -> bool {
     };
     conv.weight = Param::from_tensor(weight);
     conv.bias = Some(Param::from_tensor(bias));
-    mark_identity(bn);
-    true
-}
-
-fn mark_identity(bn: &mut BatchNorm) {
     bn.folded = true;
+    true
 }
 
 /// The error of saving a folded (inference-only) network.

@@ -16,6 +16,12 @@ fn tiny_dataset(dir: &Path) {
     ponnet_sim::generate(dir, 48, 21, (0, 1), &cfg, |_| {}).unwrap();
 }
 
+/// The train and valid metrics of each epoch (what two equivalent runs must share; the
+/// wall-clock seconds differ).
+fn metrics(history: &[EpochRecord]) -> Vec<(&SplitMetrics, &SplitMetrics)> {
+    history.iter().map(|r| (&r.train, &r.valid)).collect()
+}
+
 fn tiny_config() -> TrainConfig {
     TrainConfig {
         model: PonNetConfig::preset("tiny").unwrap(),
@@ -71,13 +77,8 @@ fn training_resume_and_determinism() {
     let b = tempfile::tempdir().unwrap();
     let again = train(data.path(), b.path(), &cfg, &device, &opts).unwrap();
     assert_eq!(
-        again
-            .state
-            .history
-            .iter()
-            .map(|r| (&r.train, &r.valid))
-            .collect::<Vec<_>>(),
-        h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
+        metrics(&again.state.history),
+        metrics(h),
         "same seed, different metrics"
     );
 
@@ -120,13 +121,8 @@ fn training_resume_and_determinism() {
     .unwrap();
     assert!(resumed.finished);
     assert_eq!(
-        resumed
-            .state
-            .history
-            .iter()
-            .map(|r| (&r.train, &r.valid))
-            .collect::<Vec<_>>(),
-        h.iter().map(|r| (&r.train, &r.valid)).collect::<Vec<_>>(),
+        metrics(&resumed.state.history),
+        metrics(h),
         "resume changed the run"
     );
 
