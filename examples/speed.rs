@@ -1,4 +1,4 @@
-//! Times one PonNet case on the CPU and prints one JSON line: the Burn half of the
+//! Times one PonNet case on a device (Flex by default) and prints one JSON line: the Burn half of the
 //! side-by-side comparison with PyTorch (`benches/pytorch/compare.py`).
 //!
 //! ```text
@@ -17,12 +17,13 @@ use std::time::Instant;
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Distribution, Int};
+use ponnet::device::DeviceChoice;
 use ponnet::{Device, PonNetConfig, PonNetInput, Tensor};
 use ponnet_model::PonNetTargets;
 
 fn usage() -> ! {
     eprintln!(
-        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded] [--device flex|ndarray]"
+        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded] [--device flex|ndarray|wgpu[:N]]"
     );
     std::process::exit(2)
 }
@@ -53,12 +54,21 @@ fn main() {
     };
     let reps: usize = flag("--reps").map_or(10, |v| v.parse().unwrap_or_else(|_| usage()));
     let variant = flag("--variant").unwrap_or_else(|| "plain".into());
-    let device_name = flag("--device").unwrap_or_else(|| "flex".into());
-    let device = match device_name.as_str() {
-        "flex" => Device::flex(),
-        #[allow(deprecated)] // NdArray only for comparison.
-        "ndarray" => Device::ndarray(),
-        _ => usage(),
+    let choice: DeviceChoice = flag("--device")
+        .map_or(Ok(DeviceChoice::Flex), |v| v.parse())
+        .unwrap_or_else(|e| {
+            eprintln!("{e}");
+            usage()
+        });
+    let device = match ponnet::device::open(&choice) {
+        Ok(open) => {
+            eprintln!("device: {}", open.describe());
+            open.device
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::exit(1)
+        }
     };
     let config = PonNetConfig::new();
     let mut times = Vec::with_capacity(reps);
@@ -120,7 +130,7 @@ fn main() {
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     println!(
-        "{{\"impl\":\"burn-{device_name}\",\"case\":\"{case}\",\"batch\":{b},\"size\":{s},\"variant\":\"{variant}\",\"median_ms\":{median:.2},\"min_ms\":{:.2},\"max_ms\":{:.2},\"reps\":{reps}}}",
+        "{{\"impl\":\"burn-{choice}\",\"case\":\"{case}\",\"batch\":{b},\"size\":{s},\"variant\":\"{variant}\",\"median_ms\":{median:.2},\"min_ms\":{:.2},\"max_ms\":{:.2},\"reps\":{reps}}}",
         sorted[0],
         sorted[sorted.len() - 1]
     );

@@ -10,6 +10,7 @@
 //! - [`model`]: PonNet, its configuration and presets, loss, prediction and checkpoints;
 //! - [`data`]: dataset format, RGB-D preprocessing, batching, cache and validation;
 //! - [`baseline`]: the paper's plane-detection baseline;
+//! - [`device`]: the `--device` choice (flex, ndarray, wgpu[:N]) and the wgpu adapter's name;
 //! - `sim` (feature `sim`): the physics simulator that makes BILA-12K-like datasets;
 //! - `train` (feature `train`): training, evaluation, checkpoints, reports.
 //!
@@ -31,6 +32,7 @@
 pub use ponnet_attention as attention;
 pub use ponnet_baseline as baseline;
 pub use ponnet_data as data;
+pub use ponnet_device as device;
 pub use ponnet_model as model;
 pub use ponnet_resnet as resnet;
 #[cfg(feature = "sim")]

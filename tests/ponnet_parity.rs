@@ -5,7 +5,9 @@ mod common;
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
-use common::{Fixture, assert_close, cpu_devices, fixture_path, grads_by_torch_name, values};
+use common::{
+    Fixture, assert_close, cpu_devices, fixture_path, grads_by_torch_name, values, wgpu_device,
+};
 use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, reference_key_map};
 use ponnet_resnet::LoadOptions;
 
@@ -32,37 +34,48 @@ fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
     )
 }
 
+/// Eval outputs on `device`: the shared backbone runs both streams as one batch of 2B; the
+/// folded model (BatchNorm folded into its convolutions) must give the same numbers.
+fn check_eval(name: &str, device: &Device) {
+    let io = Fixture::open("ponnet_io.safetensors");
+    let plain = reference_model(device);
+    let folded = plain.clone().fold_batch_norm();
+    assert!(folded.is_folded() && !plain.is_folded());
+    for (variant, model) in [("plain", plain), ("folded", folded)] {
+        let (x, y) = input(&io, device);
+        let out = model.forward(x);
+        let loss = model.loss(&out, &y);
+        let check = |label: &str, got: Option<Vec<f32>>| {
+            let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
+            assert_close(
+                &format!("{name} {variant} {label}"),
+                &got,
+                &io.f32(label).1,
+                1e-3,
+                1e-3,
+            );
+        };
+        check("logits_p", Some(values(out.logits_p.clone())));
+        check("logits_r", out.logits_r.clone().map(values));
+        check("logits_d", out.logits_d.clone().map(values));
+        check("att_r", out.att_r.clone().map(values));
+        check("att_d", out.att_d.clone().map(values));
+        check("alpha", out.alpha.clone().map(values));
+        check("loss_total", Some(values(loss.total)));
+    }
+}
+
 #[test]
 fn eval_outputs_match_the_reference_on_every_cpu_device() {
-    // The shared backbone runs both streams as one batch of 2B in eval; the folded model
-    // (BatchNorm folded into its convolutions) must give the same numbers.
-    let io = Fixture::open("ponnet_io.safetensors");
     for (name, device) in cpu_devices() {
-        let plain = reference_model(&device);
-        let folded = plain.clone().fold_batch_norm();
-        assert!(folded.is_folded() && !plain.is_folded());
-        for (variant, model) in [("plain", plain), ("folded", folded)] {
-            let (x, y) = input(&io, &device);
-            let out = model.forward(x);
-            let loss = model.loss(&out, &y);
-            let check = |label: &str, got: Option<Vec<f32>>| {
-                let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
-                assert_close(
-                    &format!("{name} {variant} {label}"),
-                    &got,
-                    &io.f32(label).1,
-                    1e-3,
-                    1e-3,
-                );
-            };
-            check("logits_p", Some(values(out.logits_p.clone())));
-            check("logits_r", out.logits_r.clone().map(values));
-            check("logits_d", out.logits_d.clone().map(values));
-            check("att_r", out.att_r.clone().map(values));
-            check("att_d", out.att_d.clone().map(values));
-            check("alpha", out.alpha.clone().map(values));
-            check("loss_total", Some(values(loss.total)));
-        }
+        check_eval(name, &device);
+    }
+}
+
+#[test]
+fn eval_outputs_match_the_reference_on_wgpu() {
+    if let Some(wgpu) = wgpu_device("ponnet eval parity") {
+        check_eval("wgpu", &wgpu.device);
     }
 }
 
@@ -86,57 +99,70 @@ fn a_folded_model_refuses_to_be_saved() {
     assert!(err.contains("folded"), "{err}");
 }
 
+/// One train-mode forward + backward on `device` (autodiff added here): the loss, the 10
+/// stored gradients and the 5 running statistics after the step.
+fn check_train_step(name: &str, device: &Device) {
+    let io = Fixture::open("ponnet_train_io.safetensors");
+    let device = device.clone().autodiff();
+    let model = reference_model(&device);
+    let (x, y) = input(&io, &device);
+    let out = model.forward(x);
+    let loss = model.loss(&out, &y);
+    assert_close(
+        &format!("{name} train loss_total"),
+        &values(loss.total.clone()),
+        &io.f32("loss_total").1,
+        1e-3,
+        1e-3,
+    );
+    let grads = loss.total.backward();
+    let map = reference_key_map(model.config());
+    let got = grads_by_torch_name(&model, &grads, &map);
+    let mut checked = 0;
+    for key in io.keys() {
+        if let Some(param) = key.strip_prefix("grad.") {
+            let (shape, g) = got
+                .get(param)
+                .unwrap_or_else(|| panic!("no gradient for {param}"));
+            assert_eq!(shape, &io.f32(&key).0, "{param} shape");
+            // Fixture README: rtol 1e-2 is acceptable for gradients through batch-stat BN.
+            assert_close(&format!("{name} {key}"), g, &io.f32(&key).1, 1e-2, 1e-3);
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 10, "every stored gradient compared");
+    // Running statistics after the forward, read back through the checkpoint writer.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("after.safetensors");
+    model.valid().save_reference(&path).unwrap(); // valid() syncs the running states
+    let after = Fixture::open_path(&path);
+    let mut checked = 0;
+    for key in io.keys() {
+        if let Some(buffer) = key.strip_prefix("after.") {
+            assert_close(
+                &format!("{name} {key}"),
+                &after.f32(buffer).1,
+                &io.f32(&key).1,
+                1e-3,
+                1e-3,
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 5, "every stored buffer compared");
+}
+
 #[test]
 fn train_step_matches_the_reference_loss_gradients_and_running_stats() {
-    let io = Fixture::open("ponnet_train_io.safetensors");
     for (name, device) in cpu_devices() {
-        let device = device.autodiff();
-        let model = reference_model(&device);
-        let (x, y) = input(&io, &device);
-        let out = model.forward(x);
-        let loss = model.loss(&out, &y);
-        assert_close(
-            &format!("{name} train loss_total"),
-            &values(loss.total.clone()),
-            &io.f32("loss_total").1,
-            1e-3,
-            1e-3,
-        );
-        let grads = loss.total.backward();
-        let map = reference_key_map(model.config());
-        let got = grads_by_torch_name(&model, &grads, &map);
-        let mut checked = 0;
-        for key in io.keys() {
-            if let Some(param) = key.strip_prefix("grad.") {
-                let (shape, g) = got
-                    .get(param)
-                    .unwrap_or_else(|| panic!("no gradient for {param}"));
-                assert_eq!(shape, &io.f32(&key).0, "{param} shape");
-                // Fixture README: rtol 1e-2 is acceptable for gradients through batch-stat BN.
-                assert_close(&format!("{name} {key}"), g, &io.f32(&key).1, 1e-2, 1e-3);
-                checked += 1;
-            }
-        }
-        assert_eq!(checked, 10, "every stored gradient compared");
-        // Running statistics after the forward, read back through the checkpoint writer.
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("after.safetensors");
-        model.valid().save_reference(&path).unwrap(); // valid() syncs the running states
-        let after = Fixture::open_path(&path);
-        let mut checked = 0;
-        for key in io.keys() {
-            if let Some(buffer) = key.strip_prefix("after.") {
-                assert_close(
-                    &format!("{name} {key}"),
-                    &after.f32(buffer).1,
-                    &io.f32(&key).1,
-                    1e-3,
-                    1e-3,
-                );
-                checked += 1;
-            }
-        }
-        assert_eq!(checked, 5, "every stored buffer compared");
+        check_train_step(name, &device);
+    }
+}
+
+#[test]
+fn train_step_matches_the_reference_on_wgpu() {
+    if let Some(wgpu) = wgpu_device("ponnet train-mode parity") {
+        check_train_step("wgpu", &wgpu.device);
     }
 }
 

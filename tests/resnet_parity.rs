@@ -1,48 +1,61 @@
-//! ResNet-18 against torchvision (fixtures `resnet18*.safetensors`), on Flex and NdArray,
+//! ResNet-18 against torchvision (fixtures `resnet18*.safetensors`), on Flex, NdArray and
+//! wgpu (when the machine has an adapter),
 //! plus torchvision checkpoint round trips and loader errors.
 
 mod common;
 
-use burn::tensor::Tensor;
-use common::{Fixture, assert_close, cpu_devices, fixture_path, values};
+use burn::tensor::{Device, Tensor};
+use common::{Fixture, assert_close, cpu_devices, fixture_path, values, wgpu_device};
 use ponnet_resnet::{ResNetConfig, TorchvisionLoad, WeightsError};
+
+/// ResNet-18 in eval mode on `device`, plain and with BatchNorm folded into the convolutions
+/// (the CPU inference kernel on Flex/NdArray, Burn's convolution elsewhere).
+fn check_resnet18_eval(name: &str, device: &Device) {
+    let io = Fixture::open("resnet18_io.safetensors");
+    let model = ResNetConfig::resnet18()
+        .init(device)
+        .load_torchvision(
+            &fixture_path("resnet18.safetensors"),
+            &TorchvisionLoad::strict(),
+        )
+        .expect("torchvision checkpoint loads strictly");
+    for (variant, model) in [
+        ("plain", model.clone()),
+        ("folded", model.fold_batch_norm()),
+    ] {
+        let input: Tensor<4> = io.tensor("input", device);
+        let layer3 = model.forward_pre(input.clone());
+        let logits = model.forward(input);
+        assert_eq!(layer3.dims(), [2, 256, 14, 14]);
+        assert_eq!(logits.dims(), [2, 1000]);
+        assert_close(
+            &format!("{name} {variant} layer3"),
+            &values(layer3),
+            &io.f32("layer3").1,
+            1e-3,
+            1e-3,
+        );
+        assert_close(
+            &format!("{name} {variant} logits"),
+            &values(logits),
+            &io.f32("logits").1,
+            1e-3,
+            1e-3,
+        );
+    }
+}
 
 #[test]
 fn resnet18_eval_matches_torchvision_on_every_cpu_device() {
-    let io = Fixture::open("resnet18_io.safetensors");
     for (name, device) in cpu_devices() {
-        let model = ResNetConfig::resnet18()
-            .init(&device)
-            .load_torchvision(
-                &fixture_path("resnet18.safetensors"),
-                &TorchvisionLoad::strict(),
-            )
-            .expect("torchvision checkpoint loads strictly");
-        // Plain, and with BatchNorm folded into the convolutions (the CPU inference kernel).
-        for (variant, model) in [
-            ("plain", model.clone()),
-            ("folded", model.fold_batch_norm()),
-        ] {
-            let input: Tensor<4> = io.tensor("input", &device);
-            let layer3 = model.forward_pre(input.clone());
-            let logits = model.forward(input);
-            assert_eq!(layer3.dims(), [2, 256, 14, 14]);
-            assert_eq!(logits.dims(), [2, 1000]);
-            assert_close(
-                &format!("{name} {variant} layer3"),
-                &values(layer3),
-                &io.f32("layer3").1,
-                1e-3,
-                1e-3,
-            );
-            assert_close(
-                &format!("{name} {variant} logits"),
-                &values(logits),
-                &io.f32("logits").1,
-                1e-3,
-                1e-3,
-            );
-        }
+        check_resnet18_eval(name, &device);
+    }
+}
+
+#[test]
+fn resnet18_eval_matches_torchvision_on_wgpu() {
+    if let Some(wgpu) = wgpu_device("resnet18 eval parity") {
+        check_resnet18_eval("wgpu", &wgpu.device);
     }
 }
 

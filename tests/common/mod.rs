@@ -34,6 +34,17 @@ pub fn cpu_devices() -> Vec<(&'static str, Device)> {
     vec![("flex", Device::flex()), ("ndarray", ndarray)]
 }
 
+/// The wgpu device for the test `test`, or `None` with a `SKIPPED` line in the test output
+/// when the machine has no adapter (`PONNET_REQUIRE_WGPU=1` makes that a failure).
+pub fn wgpu_device(test: &str) -> Option<ponnet::device::OpenDevice> {
+    ponnet::device::testing::wgpu_or_skip(test)
+}
+
+/// A line in the test output even when the harness captures it.
+pub fn notice(line: &str) {
+    ponnet::device::testing::notice(line);
+}
+
 /// The tensors of one fixture file, as f32 / i64 host data.
 pub struct Fixture {
     tensors: HashMap<String, (Vec<usize>, Vec<f32>, Vec<i64>)>,

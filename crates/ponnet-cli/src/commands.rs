@@ -7,6 +7,7 @@ use burn::tensor::Device;
 use ponnet_data::{
     DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, live_input, load_depth, load_rgb,
 };
+use ponnet_device::DeviceChoice;
 use ponnet_model::{PonNet, PonNetConfig};
 use ponnet_train::{TrainConfig, TrainOptions, open_split, report};
 
@@ -15,14 +16,32 @@ fn fail(msg: impl std::fmt::Display) -> ExitCode {
     ExitCode::FAILURE
 }
 
-/// `flex` (default CPU), `ndarray`, or `wgpu`.
-pub fn device(name: &str) -> Result<Device, String> {
-    match name {
-        "flex" | "cpu" => Ok(Device::flex()),
-        "ndarray" => Ok(Device::ndarray()),
-        "wgpu" | "gpu" => Ok(Device::wgpu(Default::default())),
-        other => Err(format!("unknown device '{other}' (flex, ndarray, wgpu)")),
+/// Opens `choice` and says on stderr what it runs on (the wgpu adapter's name, API and
+/// kind), with a warning for a software rasterizer.
+pub fn device(choice: &DeviceChoice) -> Result<Device, String> {
+    let open = ponnet_device::open(choice).map_err(|e| e.to_string())?;
+    eprintln!("device: {}", open.describe());
+    if let Some(warning) = open.warning() {
+        eprintln!("warning: {warning}");
     }
+    Ok(open.device)
+}
+
+/// `ponnet devices`: every wgpu adapter with the index `--device wgpu:N` takes.
+pub fn devices() -> ExitCode {
+    let adapters = ponnet_device::list_adapters();
+    println!("flex      CPU (pure Rust), the default");
+    println!("ndarray   CPU (NdArray)");
+    println!(
+        "wgpu      Burn's pick among the adapters below (CUBECL_WGPU_DEFAULT_DEVICE overrides)"
+    );
+    if adapters.is_empty() {
+        println!("(no wgpu adapter on this machine)");
+    }
+    for (i, adapter) in adapters.iter().enumerate() {
+        println!("{:<9} {adapter}", format!("wgpu:{i}"));
+    }
+    ExitCode::SUCCESS
 }
 
 fn floats<const N: usize>(s: &str, what: &str) -> Result<[f32; N], String> {
@@ -44,7 +63,7 @@ pub fn train(
     batch: Option<usize>,
     size: Option<usize>,
     lr: Option<f64>,
-    device_name: &str,
+    device_choice: &DeviceChoice,
     seed: u64,
     backbone_weights: Option<PathBuf>,
     resume: bool,
@@ -59,7 +78,7 @@ pub fn train(
     if let Some(s) = size {
         model.input_size = s;
     }
-    let device = match device(device_name) {
+    let device = match device(device_choice) {
         Ok(d) => d,
         Err(e) => return fail(e),
     };
@@ -96,12 +115,12 @@ pub fn evaluate(
     data: &Path,
     checkpoint: &Path,
     split: &str,
-    device_name: &str,
+    device_choice: &DeviceChoice,
     json: bool,
 ) -> ExitCode {
     let run = || -> Result<(), String> {
         let split: Split = split.parse()?;
-        let device = device(device_name)?;
+        let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
             .fold_batch_norm();
@@ -165,12 +184,13 @@ pub fn predict(
     target: &str,
     camera_height: f32,
     out: Option<&Path>,
+    device_choice: &DeviceChoice,
 ) -> ExitCode {
     let run = || -> Result<serde_json::Value, String> {
         let [fx, fy, cx, cy] = floats::<4>(intrinsics, "intrinsics")?;
         let [x, y, w, h] = floats::<4>(roi, "roi")?;
         let [tw, th, tl] = floats::<3>(target, "target")?;
-        let device = Device::flex();
+        let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
             .fold_batch_norm();
@@ -235,9 +255,15 @@ pub fn predict(
     }
 }
 
-pub fn visualize(data: &Path, checkpoint: &Path, out: &Path, per_case: usize) -> ExitCode {
+pub fn visualize(
+    data: &Path,
+    checkpoint: &Path,
+    out: &Path,
+    per_case: usize,
+    device_choice: &DeviceChoice,
+) -> ExitCode {
     let run = || -> Result<usize, String> {
-        let device = Device::flex();
+        let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
             .fold_batch_norm();
@@ -332,10 +358,10 @@ pub fn ablate(
     scale: &str,
     epochs: Option<usize>,
     rows: Option<&str>,
-    device_name: &str,
+    device_choice: &DeviceChoice,
 ) -> ExitCode {
     let run = || -> Result<(), String> {
-        let device = device(device_name)?;
+        let device = device(device_choice)?;
         let (size, default_epochs, batch) = match scale {
             "small" => (64, 4, 16),
             "paper" => (224, 150, 48),

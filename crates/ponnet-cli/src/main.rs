@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use ponnet_device::DeviceChoice;
 
 mod commands;
 
@@ -40,9 +41,10 @@ enum Command {
         /// Learning rate (paper: 5e-4).
         #[arg(long)]
         lr: Option<f64>,
-        /// Device: flex (default CPU), ndarray, wgpu.
+        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
         #[arg(long, default_value = "flex")]
-        device: String,
+        device: DeviceChoice,
         /// Seed of initialisation, data order and augmentation.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -67,9 +69,10 @@ enum Command {
         /// Split: train, valid, test.
         #[arg(long, default_value = "test")]
         split: String,
-        /// Device: flex, ndarray, wgpu.
+        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
         #[arg(long, default_value = "flex")]
-        device: String,
+        device: DeviceChoice,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -100,6 +103,10 @@ enum Command {
         /// Folder for the overlay PNGs.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
+        #[arg(long, default_value = "flex")]
+        device: DeviceChoice,
     },
     /// The paper's plane-detection baseline: tuned on valid, evaluated on a split.
     Baseline {
@@ -136,9 +143,10 @@ enum Command {
         /// Rows to run (comma-separated presets); default: every row of the paper's table.
         #[arg(long)]
         rows: Option<String>,
-        /// Device: flex, ndarray, wgpu.
+        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
         #[arg(long, default_value = "flex")]
-        device: String,
+        device: DeviceChoice,
     },
     /// Attention overlays for true/false positives/negatives of the test split.
     Visualize {
@@ -154,7 +162,13 @@ enum Command {
         /// Examples per case.
         #[arg(long, default_value_t = 3)]
         per_case: usize,
+        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
+        #[arg(long, default_value = "flex")]
+        device: DeviceChoice,
     },
+    /// List the devices `--device` accepts, with every wgpu adapter (name, API, kind).
+    Devices,
     /// Generate a BILA-12K-like dataset with the physics simulator.
     Simulate {
         /// Output dataset folder (created; shards append to its manifest).
@@ -246,6 +260,7 @@ fn main() -> ExitCode {
             target,
             camera_height,
             out,
+            device,
         } => commands::predict(
             &checkpoint,
             &rgb,
@@ -255,6 +270,7 @@ fn main() -> ExitCode {
             &target,
             camera_height,
             out.as_deref(),
+            &device,
         ),
         Command::Ablate {
             data,
@@ -284,7 +300,9 @@ fn main() -> ExitCode {
             checkpoint,
             out,
             per_case,
-        } => commands::visualize(&data, &checkpoint, &out, per_case),
+            device,
+        } => commands::visualize(&data, &checkpoint, &out, per_case, &device),
+        Command::Devices => commands::devices(),
         Command::Simulate {
             out,
             samples,

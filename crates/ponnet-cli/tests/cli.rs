@@ -12,6 +12,7 @@ fn help_works_for_every_command() {
         vec!["--help"],
         vec!["validate", "--help"],
         vec!["simulate", "--help"],
+        vec!["devices", "--help"],
     ] {
         let out = ponnet().args(&args).output().unwrap();
         assert!(out.status.success(), "{args:?}");
@@ -108,20 +109,19 @@ fn simulate_then_validate_a_small_dataset() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-#[test]
-fn train_evaluate_json_and_predict_end_to_end() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    let run = dir.path().join("run");
-    let ok = |out: std::process::Output| {
-        assert!(
-            out.status.success(),
-            "{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8(out.stdout).unwrap()
-    };
+/// The stdout of a run that must succeed (both streams shown when it did not).
+fn ok(out: std::process::Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// 36 small simulated frames (seed 4) into `data`.
+fn simulate_small(data: &std::path::Path) {
     ok(ponnet()
         .args([
             "simulate",
@@ -135,9 +135,46 @@ fn train_evaluate_json_and_predict_end_to_end() {
             "72",
             "--out",
         ])
-        .arg(&data)
+        .arg(data)
         .output()
         .unwrap());
+}
+
+/// `ponnet predict` on the first frame of `data`, as the dataset records it.
+fn predict_first_frame(data: &std::path::Path, checkpoint: &std::path::Path) -> Command {
+    let manifest = std::fs::read_to_string(data.join("manifest.jsonl")).unwrap();
+    let r: serde_json::Value = serde_json::from_str(manifest.lines().next().unwrap()).unwrap();
+    let k = &r["intrinsics"];
+    let roi = &r["roi"];
+    let t = &r["target"];
+    let mut cmd = ponnet();
+    cmd.arg("predict")
+        .arg("--checkpoint")
+        .arg(checkpoint)
+        .arg("--rgb")
+        .arg(data.join(r["rgb"].as_str().unwrap()))
+        .arg("--depth")
+        .arg(data.join(r["depth"].as_str().unwrap()))
+        .arg("--intrinsics")
+        .arg(format!("{},{},{},{}", k["fx"], k["fy"], k["cx"], k["cy"]))
+        .arg("--roi")
+        .arg(format!(
+            "{},{},{},{}",
+            roi["x"], roi["y"], roi["w"], roi["h"]
+        ))
+        .arg("--target")
+        .arg(format!("{},{},{}", t["w"], t["h"], t["l"]))
+        .arg("--camera-height")
+        .arg(r["camera_height"].to_string());
+    cmd
+}
+
+#[test]
+fn train_evaluate_json_and_predict_end_to_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let run = dir.path().join("run");
+    simulate_small(&data);
     let text = ok(ponnet()
         .args([
             "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--data",
@@ -169,31 +206,8 @@ fn train_evaluate_json_and_predict_end_to_end() {
     assert_eq!(cm, 3, "36 samples → 3 test samples");
 
     // One frame of the dataset through `predict`.
-    let manifest = std::fs::read_to_string(data.join("manifest.jsonl")).unwrap();
-    let r: serde_json::Value = serde_json::from_str(manifest.lines().next().unwrap()).unwrap();
-    let k = &r["intrinsics"];
-    let roi = &r["roi"];
-    let t = &r["target"];
     let overlays = dir.path().join("overlays");
-    let json = ok(ponnet()
-        .arg("predict")
-        .arg("--checkpoint")
-        .arg(run.join("best.safetensors"))
-        .arg("--rgb")
-        .arg(data.join(r["rgb"].as_str().unwrap()))
-        .arg("--depth")
-        .arg(data.join(r["depth"].as_str().unwrap()))
-        .arg("--intrinsics")
-        .arg(format!("{},{},{},{}", k["fx"], k["fy"], k["cx"], k["cy"]))
-        .arg("--roi")
-        .arg(format!(
-            "{},{},{},{}",
-            roi["x"], roi["y"], roi["w"], roi["h"]
-        ))
-        .arg("--target")
-        .arg(format!("{},{},{}", t["w"], t["h"], t["l"]))
-        .arg("--camera-height")
-        .arg(r["camera_height"].to_string())
+    let json = ok(predict_first_frame(&data, &run.join("best.safetensors"))
         .arg("--out")
         .arg(&overlays)
         .output()
@@ -231,5 +245,141 @@ fn train_evaluate_json_and_predict_end_to_end() {
         String::from_utf8_lossy(&out.stderr).contains("--intrinsics"),
         "{}",
         String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The number at `key` of a JSON value printed by `ponnet`.
+fn number(v: &serde_json::Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no number '{key}' in {v}"))
+}
+
+#[test]
+fn train_evaluate_and_predict_on_wgpu_name_the_adapter_and_match_flex() {
+    if ponnet_device::testing::wgpu_or_skip("ponnet --device wgpu (CLI)").is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let run = dir.path().join("run");
+    simulate_small(&data);
+    let out = ponnet()
+        .args([
+            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--device", "wgpu",
+            "--data",
+        ])
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let text = ok(out);
+    assert!(text.contains("test accuracy"), "{text}");
+    // The adapter is named at start, and a software rasterizer is called one.
+    let line = stderr
+        .lines()
+        .find(|l| l.starts_with("device: wgpu → wgpu adapter '"))
+        .unwrap_or_else(|| panic!("no adapter line in:\n{stderr}"));
+    ponnet_device::testing::notice(&format!("ponnet train printed: {line}"));
+    if line.contains("software rasterizer") {
+        assert!(stderr.contains("warning: wgpu adapter"), "{stderr}");
+    }
+
+    // The checkpoint trained on wgpu, evaluated and predicted on wgpu and on Flex.
+    let best = run.join("best.safetensors");
+    let evaluate = |device: &str| -> serde_json::Value {
+        let json = ok(ponnet()
+            .args([
+                "evaluate", "--json", "--split", "valid", "--device", device, "--data",
+            ])
+            .arg(&data)
+            .arg("--checkpoint")
+            .arg(&best)
+            .output()
+            .unwrap());
+        serde_json::from_str(json.trim()).unwrap()
+    };
+    let (gpu, cpu) = (evaluate("wgpu"), evaluate("flex"));
+    assert_eq!(
+        gpu["confusion"], cpu["confusion"],
+        "wgpu {gpu} vs flex {cpu}"
+    );
+    assert_eq!(gpu["samples"], cpu["samples"]);
+    let (lg, lc) = (number(&gpu, "loss"), number(&cpu, "loss"));
+    assert!(
+        (lg - lc).abs() <= 1e-3 * lc.abs(),
+        "loss: wgpu {lg} vs flex {lc}"
+    );
+
+    let predict = |device: &str| -> serde_json::Value {
+        let json = ok(predict_first_frame(&data, &best)
+            .args(["--device", device])
+            .output()
+            .unwrap());
+        serde_json::from_str(json.trim()).unwrap()
+    };
+    let (pg, pc) = (
+        number(&predict("wgpu"), "p_dc"),
+        number(&predict("flex"), "p_dc"),
+    );
+    assert!((pg - pc).abs() <= 1e-3, "p_dc: wgpu {pg} vs flex {pc}");
+    ponnet_device::testing::notice(&format!(
+        "CLI: valid loss wgpu {lg} / flex {lc}, p_dc wgpu {pg} / flex {pc}"
+    ));
+}
+
+#[test]
+fn devices_lists_the_choices_and_bad_device_values_are_clear_errors() {
+    let text = ok(ponnet().arg("devices").output().unwrap());
+    assert!(text.contains("flex") && text.contains("wgpu"), "{text}");
+    let adapters = ponnet_device::list_adapters();
+    for (i, adapter) in adapters.iter().enumerate() {
+        assert!(
+            text.contains(&format!("wgpu:{i}")) && text.contains(&adapter.name),
+            "{text}"
+        );
+    }
+    // A value that names no device, and an index past the list: errors naming the value.
+    let out = ponnet()
+        .args([
+            "evaluate",
+            "--data",
+            "x",
+            "--checkpoint",
+            "y",
+            "--device",
+            "cuda",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("'cuda'") && stderr.contains("wgpu:N"),
+        "{stderr}"
+    );
+    let past = format!("wgpu:{}", adapters.len());
+    let dir = tempfile::tempdir().unwrap();
+    let out = ponnet()
+        .args(["predict", "--checkpoint", "c", "--rgb", "r", "--depth", "d"])
+        .args([
+            "--intrinsics",
+            "1,1,0,0",
+            "--roi",
+            "0,0,1,1",
+            "--target",
+            "1,1,1",
+        ])
+        .args(["--camera-height", "1", "--device", &past, "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!("wgpu adapter {} does not exist", adapters.len())),
+        "{stderr}"
     );
 }
