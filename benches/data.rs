@@ -11,11 +11,20 @@ use ponnet::sim::{SimConfig, generate, make_sample};
 fn data_path(c: &mut Criterion) {
     let dir = tempfile::tempdir().expect("temp dir");
     let n = 96;
-    generate(dir.path(), n, 9, (0, 1), &SimConfig::default(), |_| {}).expect("simulate");
+    generate(
+        dir.path(),
+        n,
+        9,
+        (0, 1),
+        &SimConfig::default(),
+        ponnet::sim::WriteMode::New,
+        |_| {},
+    )
+    .expect("simulate");
     let files = PonNetDataset::open(dir.path(), Split::Train, 224, 0).expect("dataset");
     let idx: Vec<usize> = (0..files.len()).collect();
     let cache = dir.path().join("train.cache");
-    build_cache(&files, 224, &cache, 32, |_| {}).expect("cache");
+    build_cache(&files, 224, &cache, 32, 0, |_| {}).expect("cache");
     let cached = CachedDataset::open(&cache).expect("open cache");
     let device = burn::tensor::Device::flex();
 

@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use ponnet::Device;
 use ponnet::PonNetConfig;
-use ponnet::sim::{SimConfig, generate};
+use ponnet::sim::{SimConfig, WriteMode, generate};
 use ponnet::train::{TrainConfig, TrainOptions, report, train};
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -33,18 +33,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let data = out.join("data");
     let run = out.join("run");
 
-    if data.join("manifest.jsonl").is_file() {
-        println!("[1/3] reusing the simulated dataset in {}", data.display());
+    // An interrupted simulation continues where it stopped; a complete one is reused.
+    println!(
+        "[1/3] simulating {samples} placing scenes at 640x480 into {} …",
+        data.display()
+    );
+    let bar = ponnet::train::bar(true, samples, "simulate");
+    let summary = generate(
+        &data,
+        samples,
+        2026,
+        (0, 1),
+        &SimConfig::default(),
+        WriteMode::Resume,
+        |_| bar.inc(1),
+    )?;
+    bar.finish_and_clear();
+    if summary.samples == 0 {
+        println!("      reusing the complete dataset");
     } else {
-        println!(
-            "[1/3] simulating {samples} placing scenes at 640x480 into {} …",
-            data.display()
-        );
-        let bar = ponnet::train::bar(true, samples, "simulate");
-        let summary = generate(&data, samples, 2026, (0, 1), &SimConfig::default(), |_| {
-            bar.inc(1)
-        })?;
-        bar.finish_and_clear();
         println!("{}", summary.report());
     }
 

@@ -156,19 +156,19 @@ fn dataset_round_trip_split_batch_and_cache() {
         written
     );
 
-    let splits = split_records(&manifest.records, 7);
+    let splits = split_records(&manifest.records, 7, &root.join("manifest.jsonl")).unwrap();
     let sizes: Vec<usize> = [Split::Train, Split::Valid, Split::Test]
         .iter()
         .map(|s| splits[s].len())
         .collect();
     assert_eq!(sizes, vec![20, 2, 2], "10:1:1");
     assert_eq!(
-        split_records(&manifest.records, 7)[&Split::Test],
+        split_records(&manifest.records, 7, &root.join("manifest.jsonl")).unwrap()[&Split::Test],
         splits[&Split::Test],
         "seeded split is deterministic"
     );
     assert_ne!(
-        split_records(&manifest.records, 8)[&Split::Train],
+        split_records(&manifest.records, 8, &root.join("manifest.jsonl")).unwrap()[&Split::Train],
         splits[&Split::Train]
     );
 
@@ -211,7 +211,7 @@ fn dataset_round_trip_split_batch_and_cache() {
 
     // Cache: same samples within the u8 quantisation step.
     let cache = root.join("train.cache");
-    build_cache(&ds, 16, &cache, 5, |_| {}).unwrap();
+    build_cache(&ds, 16, &cache, 5, 7, |_| {}).unwrap();
     let cached = CachedDataset::open(&cache).unwrap();
     assert_eq!(cached.len(), ds.len());
     for i in [0, 7, 19] {
@@ -388,6 +388,7 @@ fn each_kind_of_bad_data_is_a_named_error() {
     bad_label["labels"]["any"] = serde_json::json!(2);
     manifest.push_str(&(bad_label.to_string() + "\n"));
     let mut missing = recs[2].clone();
+    missing.id = "missing-file".into(); // its own id: a repeated one is its own error
     missing.rgb = "rgb/absent.png".into();
     manifest.push_str(&(serde_json::to_string(&missing).unwrap() + "\n"));
     std::fs::write(root.join("manifest.jsonl"), manifest).unwrap();

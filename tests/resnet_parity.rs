@@ -172,6 +172,33 @@ fn loader_names_missing_unexpected_and_mis_shaped_keys() {
 }
 
 #[test]
+fn a_conv1_weight_of_the_wrong_rank_is_an_error_not_a_panic() {
+    // The RGB → 6-channel filter copy only touches a [C, 3, k, k] tensor; anything else is
+    // left to the strict loader, which names the key.
+    let dir = tempfile::tempdir().unwrap();
+    let device = burn::tensor::Device::flex();
+    for shape in [vec![9408], vec![]] {
+        let p = edited_checkpoint(dir.path(), |t| {
+            let (_, s, data, _) = t.iter_mut().find(|(k, ..)| k == "conv1.weight").unwrap();
+            if shape.is_empty() {
+                data.truncate(4);
+            }
+            *s = shape.clone();
+        });
+        let err = ResNetConfig::resnet18()
+            .with_in_channels(6)
+            .init(&device)
+            .load_torchvision(&p, &TorchvisionLoad::strict().with_conv1_from_rgb())
+            .unwrap_err();
+        let (_, _, shaped, _) = mismatch(err);
+        assert!(
+            shaped.iter().any(|k| k.starts_with("conv1.weight")),
+            "{shaped:?}"
+        );
+    }
+}
+
+#[test]
 fn partial_loading_is_an_explicit_opt_in() {
     let device = burn::tensor::Device::flex();
     let src = fixture_path("resnet18.safetensors");

@@ -23,6 +23,13 @@ pub fn frame_scores(
         r.depth_scale,
         (rgb.width, rgb.height),
     )?;
+    // The placement is scored inside the ROI: one outside the frame is the record's error.
+    ponnet_data::preprocess::check_roi(r.roi, depth.width, depth.height).map_err(|reason| {
+        DataError::Invalid {
+            path: root.join(&r.rgb),
+            reason,
+        }
+    })?;
     let (w, h) = (depth.width as usize, depth.height as usize);
     let mut params = PlaneParams::default();
     // minSupport is 3000 points at 640×480; keep the same fraction of the frame.
@@ -68,12 +75,27 @@ pub fn run_baseline(
     mut progress: impl FnMut(usize) + Send,
 ) -> Result<BaselineReport, DataError> {
     let manifest = Manifest::read_strict(root)?;
-    let splits = split_records(&manifest.records, ponnet_data::DEFAULT_SPLIT_SEED);
-    let get = |s: Split| splits.get(&s).cloned().unwrap_or_default();
+    let splits = split_records(
+        &manifest.records,
+        ponnet_data::DEFAULT_SPLIT_SEED,
+        &root.join(ponnet_data::format::MANIFEST),
+    )?;
+    let manifest_path = root.join(ponnet_data::format::MANIFEST);
+    let get = |s: Split| -> Result<Vec<(usize, SampleRecord)>, DataError> {
+        match splits.get(&s) {
+            Some(records) if !records.is_empty() => Ok(records.clone()),
+            _ => Err(DataError::Invalid {
+                path: manifest_path.clone(),
+                reason: ponnet_data::InvalidReason::Value(format!(
+                    "the {s} split has no samples: the baseline is tuned on valid and scored on {split}"
+                )),
+            }),
+        }
+    };
     let score_all = |recs: &[(usize, SampleRecord)]| -> Result<Vec<([f32; MARGINS.len()], u8, f64)>, DataError> {
         recs.par_iter().map(|(_, r)| frame_scores(root, r).map(|(s, _, ms)| (s, r.labels.any, ms))).collect()
     };
-    let valid = score_all(&get(Split::Valid))?;
+    let valid = score_all(&get(Split::Valid)?)?;
     progress(valid.len());
     let rule = FreeAreaRule::tune(
         &valid.iter().map(|v| v.0).collect::<Vec<_>>(),
@@ -82,7 +104,7 @@ pub fn run_baseline(
     let eval = if split == Split::Valid {
         valid.clone()
     } else {
-        score_all(&get(split))?
+        score_all(&get(split)?)?
     };
     progress(eval.len());
     let mut confusion = [[0u64; 2]; 2];

@@ -44,14 +44,31 @@ pub fn devices() -> ExitCode {
     ExitCode::SUCCESS
 }
 
+/// `N` comma-separated finite numbers of `--what`.
 fn floats<const N: usize>(s: &str, what: &str) -> Result<[f32; N], String> {
     let v: Vec<f32> = s
         .split(',')
         .map(|x| x.trim().parse::<f32>())
         .collect::<Result<_, _>>()
         .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))?;
+    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
+        return Err(format!("--{what} '{s}': {bad} is not a finite number"));
+    }
     v.try_into()
         .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))
+}
+
+/// `N` comma-separated whole pixel counts of `--what` (no sign, no fraction).
+fn pixels<const N: usize>(s: &str, what: &str) -> Result<[u32; N], String> {
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0")
+        })?;
+    v.try_into()
+        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0"))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -67,6 +84,7 @@ pub fn train(
     seed: u64,
     backbone_weights: Option<PathBuf>,
     resume: bool,
+    force: bool,
     flip: bool,
 ) -> ExitCode {
     let Some(mut model) = PonNetConfig::preset(preset) else {
@@ -88,8 +106,12 @@ pub fn train(
     cfg.epochs = epochs.unwrap_or(cfg.epochs);
     cfg.batch_size = batch.unwrap_or(cfg.batch_size);
     cfg.learning_rate = lr.unwrap_or(cfg.learning_rate);
+    if let Err(e) = cfg.check() {
+        return fail(e);
+    }
     let opts = TrainOptions {
         resume,
+        force,
         backbone_weights,
         progress: true,
         ..Default::default()
@@ -188,37 +210,46 @@ pub fn predict(
 ) -> ExitCode {
     let run = || -> Result<serde_json::Value, String> {
         let [fx, fy, cx, cy] = floats::<4>(intrinsics, "intrinsics")?;
-        let [x, y, w, h] = floats::<4>(roi, "roi")?;
+        let [x, y, w, h] = pixels::<4>(roi, "roi")?;
         let [tw, th, tl] = floats::<3>(target, "target")?;
+        let intrinsics = Intrinsics { fx, fy, cx, cy };
+        let target = TargetSize {
+            w: tw,
+            h: th,
+            l: tl,
+        };
+        ponnet_data::preprocess::check_intrinsics(intrinsics)
+            .map_err(|e| format!("--intrinsics: {e}"))?;
+        ponnet_data::preprocess::check_target(target).map_err(|e| format!("--target: {e}"))?;
+        ponnet_data::preprocess::check_camera_height(camera_height)
+            .map_err(|e| format!("--camera-height: {e}"))?;
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
             .fold_batch_norm();
-        let rgb = load_rgb(rgb).map_err(|e| e.to_string())?;
+        let rgb_path = rgb;
+        let rgb = load_rgb(rgb_path).map_err(|e| e.to_string())?;
         let depth = load_depth(depth, DepthEncoding::Png16, 0.001, (rgb.width, rgb.height))
             .map_err(|e| e.to_string())?;
         let frame = Frame {
             rgb: &rgb,
             depth: &depth,
-            intrinsics: Intrinsics { fx, fy, cx, cy },
-            roi: Roi {
-                x: x as u32,
-                y: y as u32,
-                w: w as u32,
-                h: h as u32,
-            },
-            target: TargetSize {
-                w: tw,
-                h: th,
-                l: tl,
-            },
+            intrinsics,
+            roi: Roi { x, y, w, h },
+            target,
             camera_height,
         };
         let size = model.config().input_size;
-        let prepared = ponnet_data::prepare_frame(&frame, size).map_err(|e| e.to_string())?;
+        let prepared = ponnet_data::prepare_frame(&frame, size)
+            .map_err(|e| format!("{}: {e}", rgb_path.display()))?;
         let input = live_input(&frame, size, &device).map_err(|e| e.to_string())?;
         let pred = model.predict(input);
         let p: f32 = pred.p_dc.clone().into_scalar();
+        if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
+            return Err(format!(
+                "the model gave p(DC) = {p} for this frame: no decision from a broken checkpoint or input"
+            ));
+        }
         let mut files = vec![];
         if let Some(dir) = out {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -309,7 +340,12 @@ pub fn baseline(data: &Path, split: &str, json: bool, debug: Option<&Path>) -> E
         if let Some(dir) = debug {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
             let manifest = ponnet_data::Manifest::read_strict(data).map_err(|e| e.to_string())?;
-            let recs = ponnet_data::split_records(&manifest.records, ponnet_train::SPLIT_SEED);
+            let recs = ponnet_data::split_records(
+                &manifest.records,
+                ponnet_train::SPLIT_SEED,
+                &data.join(ponnet_data::format::MANIFEST),
+            )
+            .map_err(|e| e.to_string())?;
             for (_, r) in recs.get(&split).into_iter().flatten().take(8) {
                 let (_, seg, _) =
                     ponnet_baseline::frame_scores(data, r).map_err(|e| e.to_string())?;

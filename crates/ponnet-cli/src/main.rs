@@ -38,8 +38,8 @@ enum Command {
         /// Input side (overrides the preset's).
         #[arg(long)]
         size: Option<usize>,
-        /// Learning rate (paper: 5e-4).
-        #[arg(long)]
+        /// Learning rate (paper: 5e-4; > 0 and ≤ 1).
+        #[arg(long, allow_negative_numbers = true)]
         lr: Option<f64>,
         /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
         /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
@@ -51,9 +51,12 @@ enum Command {
         /// torchvision ResNet weights (.pth or .safetensors) for the backbone.
         #[arg(long)]
         backbone_weights: Option<PathBuf>,
-        /// Continue from OUT/checkpoint.ponnet.
-        #[arg(long)]
+        /// Continue from OUT/checkpoint.ponnet (same options and dataset).
+        #[arg(long, conflicts_with = "force")]
         resume: bool,
+        /// Start afresh in an OUT that already holds a run (its checkpoint is replaced).
+        #[arg(long)]
+        force: bool,
         /// Random horizontal flips (normals mirrored with them).
         #[arg(long)]
         flip: bool,
@@ -89,16 +92,16 @@ enum Command {
         #[arg(long)]
         depth: PathBuf,
         /// fx,fy,cx,cy in pixels.
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         intrinsics: String,
-        /// Placing area x,y,w,h in pixels.
-        #[arg(long)]
+        /// Placing area x,y,w,h in whole pixels, inside the frame.
+        #[arg(long, allow_hyphen_values = true)]
         roi: String,
-        /// Target w,h,l in metres.
-        #[arg(long)]
+        /// Target w,h,l in metres (each > 0 and ≤ 10).
+        #[arg(long, allow_hyphen_values = true)]
         target: String,
-        /// Camera height in metres.
-        #[arg(long)]
+        /// Camera height in metres (> 0 and ≤ 10).
+        #[arg(long, allow_negative_numbers = true)]
         camera_height: f32,
         /// Folder for the overlay PNGs.
         #[arg(long)]
@@ -171,7 +174,7 @@ enum Command {
     Devices,
     /// Generate a BILA-12K-like dataset with the physics simulator.
     Simulate {
-        /// Output dataset folder (created; shards append to its manifest).
+        /// Output dataset folder (created; one that holds a dataset needs --resume or --force).
         #[arg(long)]
         out: PathBuf,
         /// Total samples of the dataset (all shards together).
@@ -183,7 +186,8 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// Make only part i of n (0-based), e.g. `--shard 0/4`; parts concatenate.
+        /// Make only part i of n (0-based), e.g. `--shard 0/4`; add later parts to the same
+        /// folder with --resume.
         #[arg(long, default_value = "0/1")]
         shard: String,
         /// Frame width.
@@ -192,12 +196,19 @@ enum Command {
         /// Frame height.
         #[arg(long, default_value_t = 480)]
         height: u32,
-        /// Damaging-collision speed threshold, m/s.
-        #[arg(long, default_value_t = 0.1)]
+        /// Damaging-collision speed threshold, m/s (> 0 and ≤ 10).
+        #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
         v_dc: f32,
         /// Add Kinect-like depth noise.
         #[arg(long)]
         depth_noise: bool,
+        /// Continue the dataset in OUT (same options): an interrupted run, or the next
+        /// `--shard`; samples already there are skipped, a torn last line is repaired.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        /// Replace the dataset in OUT.
+        #[arg(long)]
+        force: bool,
     },
     /// Decode every sample of a dataset and report the invalid ones (exit 1 if any).
     Validate {
@@ -229,6 +240,7 @@ fn main() -> ExitCode {
             seed,
             backbone_weights,
             resume,
+            force,
             flip,
         } => commands::train(
             &data,
@@ -242,6 +254,7 @@ fn main() -> ExitCode {
             seed,
             backbone_weights,
             resume,
+            force,
             flip,
         ),
         Command::Evaluate {
@@ -313,6 +326,8 @@ fn main() -> ExitCode {
             height,
             v_dc,
             depth_noise,
+            resume,
+            force,
         } => simulate(
             &out,
             samples,
@@ -323,6 +338,11 @@ fn main() -> ExitCode {
             height,
             v_dc,
             depth_noise,
+            match (resume, force) {
+                (true, _) => ponnet_sim::WriteMode::Resume,
+                (_, true) => ponnet_sim::WriteMode::Overwrite,
+                _ => ponnet_sim::WriteMode::New,
+            },
         ),
     }
 }
@@ -338,6 +358,7 @@ fn simulate(
     height: u32,
     v_dc: f32,
     depth_noise: bool,
+    mode: ponnet_sim::WriteMode,
 ) -> ExitCode {
     let shard = match ponnet_sim::parse_shard(shard) {
         Ok(s) => s,
@@ -353,9 +374,23 @@ fn simulate(
         ..Default::default()
     };
     cfg.physics.v_dc = v_dc;
-    let (i, n) = shard;
-    let count = (i + 1) * samples / n - i * samples / n;
-    let bar = indicatif::ProgressBar::new(count);
+    if let Err(e) = cfg.check() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    if !(1..=ponnet_sim::MAX_SAMPLES).contains(&samples) {
+        eprintln!(
+            "error: --samples {samples} is outside 1..={}",
+            ponnet_sim::MAX_SAMPLES
+        );
+        return ExitCode::from(2);
+    }
+    if threads.is_some_and(|t| !(1..=1024).contains(&t)) {
+        eprintln!("error: --threads must be within 1..=1024");
+        return ExitCode::from(2);
+    }
+    let range = ponnet_sim::shard_range(samples, shard);
+    let bar = indicatif::ProgressBar::new(range.end - range.start);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{spinner} simulate [{bar:40}] {pos}/{len} {per_sec} ETA {eta} {msg}",
@@ -364,12 +399,12 @@ fn simulate(
     );
     let run = || {
         let mut dc = 0u64;
-        ponnet_sim::generate(out, samples, seed, shard, &cfg, |s| {
+        ponnet_sim::generate(out, samples, seed, shard, &cfg, mode, |s| {
             dc += s.record.labels.any as u64;
             bar.inc(1);
             bar.set_message(format!(
                 "DC {:.0} %",
-                100.0 * dc as f64 / bar.position() as f64
+                100.0 * dc as f64 / bar.position().max(1) as f64
             ));
         })
     };
@@ -398,6 +433,10 @@ fn simulate(
 }
 
 fn validate(data: &std::path::Path, size: usize, json: bool) -> ExitCode {
+    if let Err(e) = ponnet_data::preprocess::check_input_size(size) {
+        eprintln!("error: --size: {e}");
+        return ExitCode::from(2);
+    }
     let report = match ponnet_data::validate(data, size) {
         Ok(r) => r,
         Err(e) => {

@@ -142,30 +142,49 @@ fn simulate_small(data: &std::path::Path) {
 
 /// `ponnet predict` on the first frame of `data`, as the dataset records it.
 fn predict_first_frame(data: &std::path::Path, checkpoint: &std::path::Path) -> Command {
+    predict_with(data, checkpoint, &[])
+}
+
+/// [`predict_first_frame`] with some flags replaced by `overrides` (flag, value).
+fn predict_with(
+    data: &std::path::Path,
+    checkpoint: &std::path::Path,
+    overrides: &[(&str, &str)],
+) -> Command {
     let manifest = std::fs::read_to_string(data.join("manifest.jsonl")).unwrap();
     let r: serde_json::Value = serde_json::from_str(manifest.lines().next().unwrap()).unwrap();
-    let k = &r["intrinsics"];
-    let roi = &r["roi"];
-    let t = &r["target"];
+    let (k, roi, t) = (&r["intrinsics"], &r["roi"], &r["target"]);
+    let flags = [
+        (
+            "--rgb",
+            data.join(r["rgb"].as_str().unwrap()).display().to_string(),
+        ),
+        (
+            "--depth",
+            data.join(r["depth"].as_str().unwrap())
+                .display()
+                .to_string(),
+        ),
+        (
+            "--intrinsics",
+            format!("{},{},{},{}", k["fx"], k["fy"], k["cx"], k["cy"]),
+        ),
+        (
+            "--roi",
+            format!("{},{},{},{}", roi["x"], roi["y"], roi["w"], roi["h"]),
+        ),
+        ("--target", format!("{},{},{}", t["w"], t["h"], t["l"])),
+        ("--camera-height", r["camera_height"].to_string()),
+    ];
     let mut cmd = ponnet();
-    cmd.arg("predict")
-        .arg("--checkpoint")
-        .arg(checkpoint)
-        .arg("--rgb")
-        .arg(data.join(r["rgb"].as_str().unwrap()))
-        .arg("--depth")
-        .arg(data.join(r["depth"].as_str().unwrap()))
-        .arg("--intrinsics")
-        .arg(format!("{},{},{},{}", k["fx"], k["fy"], k["cx"], k["cy"]))
-        .arg("--roi")
-        .arg(format!(
-            "{},{},{},{}",
-            roi["x"], roi["y"], roi["w"], roi["h"]
-        ))
-        .arg("--target")
-        .arg(format!("{},{},{}", t["w"], t["h"], t["l"]))
-        .arg("--camera-height")
-        .arg(r["camera_height"].to_string());
+    cmd.arg("predict").arg("--checkpoint").arg(checkpoint);
+    for (flag, value) in flags {
+        let value = overrides
+            .iter()
+            .find(|(f, _)| *f == flag)
+            .map_or(value, |(_, v)| v.to_string());
+        cmd.arg(flag).arg(value);
+    }
     cmd
 }
 
@@ -382,4 +401,291 @@ fn devices_lists_the_choices_and_bad_device_values_are_clear_errors() {
         stderr.contains(&format!("wgpu adapter {} does not exist", adapters.len())),
         "{stderr}"
     );
+}
+
+/// Runs `ponnet ARGS` and returns (exit code, stderr).
+fn fails(args: &[&str]) -> (Option<i32>, String) {
+    let out = ponnet().args(args).output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    simulate_small(&data);
+    let run = dir.path().join("run");
+    let ok_run = ok(ponnet()
+        .args([
+            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--data",
+        ])
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    assert!(ok_run.contains("test accuracy"));
+    let best = run.join("best.safetensors");
+    let d = data.to_str().unwrap();
+    // predict: NaN, negative, infinite and fractional values never reach the model.
+    for (flag, value, rule) in [
+        ("--camera-height", "NaN", "camera height NaN"),
+        ("--camera-height", "-1", "camera height -1"),
+        ("--target", "inf,0.1,0.1", "not a finite number"),
+        ("--target", "0,0.1,0.1", "target width 0"),
+        (
+            "--intrinsics",
+            "-5,500,40,30",
+            "focal lengths must be finite and positive",
+        ),
+        ("--roi", "1.5,2,10,10", "whole pixel counts"),
+        ("--roi", "-3,2,10,10", "whole pixel counts"),
+        ("--roi", "90,60,50,50", "outside the 96x72 frame"),
+    ] {
+        let out = predict_with(&data, &best, &[(flag, value)])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flag} {value}: {stderr}");
+        assert!(stderr.contains(rule), "{flag} {value}: {stderr}");
+    }
+    // train: sizes, rates and overwriting.
+    for (args, rule) in [
+        (vec!["--batch", "0"], "--batch"),
+        (vec!["--size", "0"], "--size"),
+        (vec!["--size", "100000"], "--size"),
+        (vec!["--lr", "-1"], "--lr"),
+        (vec!["--lr", "NaN"], "--lr"),
+        (vec!["--epochs", "0"], "--epochs"),
+        (vec![], "already holds a run"),
+    ] {
+        let mut all = vec![
+            "train",
+            "--preset",
+            "tiny",
+            "--data",
+            d,
+            "--out",
+            run.to_str().unwrap(),
+        ];
+        all.extend(args.iter());
+        let (code, stderr) = fails(&all);
+        assert_eq!(code, Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(rule), "{args:?}: {stderr}");
+    }
+    // simulate: an existing dataset, absurd counts, overflowing shards, bad sizes.
+    for (args, code, rule) in [
+        (
+            vec![
+                "--samples",
+                "36",
+                "--seed",
+                "4",
+                "--width",
+                "96",
+                "--height",
+                "72",
+            ],
+            1,
+            "already holds a dataset",
+        ),
+        (
+            vec!["--samples", "18446744073709551615", "--shard", "3/4"],
+            2,
+            "--samples",
+        ),
+        (vec!["--samples", "0"], 2, "--samples"),
+        (vec!["--width", "0"], 2, "--width"),
+        (vec!["--height", "100000"], 2, "--height"),
+        (vec!["--v-dc", "NaN"], 2, "--v-dc"),
+        (vec!["--threads", "0"], 2, "--threads"),
+    ] {
+        let mut all = vec!["simulate", "--out", d];
+        all.extend(args.iter());
+        let (got, stderr) = fails(&all);
+        assert_eq!(got, Some(code), "{args:?}: {stderr}");
+        assert!(stderr.contains(rule), "{args:?}: {stderr}");
+    }
+    // A checkpoint whose threshold is out of range gives no decision.
+    let meta_bad = dir.path().join("bad.safetensors");
+    let bytes = std::fs::read(&best).unwrap();
+    // The config sits in the header as escaped JSON: `\"threshold\": 0.5`; 0.5 → 2.0.
+    let find = |from: usize, needle: &[u8]| {
+        from + bytes[from..]
+            .windows(needle.len())
+            .position(|w| w == needle)
+            .expect("in the header")
+    };
+    let value_at = find(find(0, b"threshold"), b"0.5");
+    let mut edited = bytes.clone();
+    edited[value_at..value_at + 3].copy_from_slice(b"2.0");
+    std::fs::write(&meta_bad, edited).unwrap();
+    let out = predict_first_frame(&data, &meta_bad).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("threshold 2 must be within [0, 1]"),
+        "{stderr}"
+    );
+    let (code, stderr) = fails(&[
+        "evaluate",
+        "--data",
+        d,
+        "--checkpoint",
+        meta_bad.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(1));
+    assert!(stderr.contains("threshold"), "{stderr}");
+    let (code, _) = fails(&["validate", "--data", d, "--size", "0"]);
+    assert_eq!(code, Some(2));
+}
+
+/// Starts `ponnet ARGS`, waits until `ready` holds (polling), then kills it with SIGKILL.
+/// Returns whether it was still running when killed.
+fn kill_when(args: &[std::ffi::OsString], ready: impl Fn() -> bool) -> bool {
+    let mut child = ponnet()
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while !ready() && start.elapsed() < std::time::Duration::from_secs(120) {
+        if child.try_wait().unwrap().is_some() {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let running = child.try_wait().unwrap().is_none();
+    child.kill().unwrap(); // SIGKILL on Unix: no destructor, no flush
+    child.wait().unwrap();
+    running
+}
+
+fn files_under(root: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().unwrap() != ".lock" {
+                out.push((
+                    p.strip_prefix(root).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn simulate_killed_with_sigkill_resumes_to_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (reference, killed) = (dir.path().join("reference"), dir.path().join("killed"));
+    let args = |out: &std::path::Path| -> Vec<std::ffi::OsString> {
+        [
+            "simulate",
+            "--samples",
+            "120",
+            "--seed",
+            "9",
+            "--width",
+            "96",
+            "--height",
+            "72",
+            "--threads",
+            "1",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.into())
+        .chain([out.as_os_str().to_owned()])
+        .collect()
+    };
+    ok(ponnet().args(args(&reference)).output().unwrap());
+    let manifest = killed.join("manifest.jsonl");
+    let lines =
+        || std::fs::read(&manifest).map_or(0, |b| b.iter().filter(|c| **c == b'\n').count());
+    assert!(
+        kill_when(&args(&killed), || lines() >= 10),
+        "simulate ended before the kill"
+    );
+    let left = lines();
+    assert!((10..120).contains(&left), "{left} lines after the kill");
+    // A rerun refuses; --resume completes it, byte for byte the uninterrupted dataset.
+    let out = ponnet().args(args(&killed)).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let mut resume = args(&killed);
+    resume.push("--resume".into());
+    ok(ponnet().args(resume).output().unwrap());
+    assert_eq!(lines(), 120);
+    assert!(
+        files_under(&killed) == files_under(&reference),
+        "resumed dataset differs"
+    );
+    ponnet_device::testing::notice(&format!(
+        "simulate: killed at {left}/120 manifest lines, resumed to identical bytes"
+    ));
+}
+
+#[test]
+fn train_killed_with_sigkill_resumes_to_the_same_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    simulate_small(&data);
+    let args = |out: &std::path::Path| -> Vec<std::ffi::OsString> {
+        [
+            "train", "--preset", "tiny", "--epochs", "4", "--batch", "8", "--seed", "2", "--data",
+        ]
+        .iter()
+        .map(|s| s.into())
+        .chain([
+            data.as_os_str().to_owned(),
+            "--out".into(),
+            out.as_os_str().to_owned(),
+        ])
+        .collect()
+    };
+    let (reference, killed) = (dir.path().join("reference"), dir.path().join("killed"));
+    ok(ponnet().args(args(&reference)).output().unwrap());
+    let metrics = killed.join("metrics.jsonl");
+    let epochs = || std::fs::read_to_string(&metrics).map_or(0, |t| t.lines().count());
+    assert!(
+        kill_when(&args(&killed), || epochs() >= 1),
+        "train ended before the kill"
+    );
+    let done = epochs();
+    assert!((1..4).contains(&done), "{done} epochs before the kill");
+    let mut resume = args(&killed);
+    resume.push("--resume".into());
+    ok(ponnet().args(resume).output().unwrap());
+    // Same epochs, same numbers (the wall-clock seconds aside), nothing left behind.
+    let strip = |p: &std::path::Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(p.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("seconds");
+                v
+            })
+            .collect()
+    };
+    assert_eq!(strip(&killed), strip(&reference));
+    let temps: Vec<_> = std::fs::read_dir(&killed)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
+    assert!(temps.is_empty(), "temporary files left: {temps:?}");
+    ponnet_device::testing::notice(&format!(
+        "train: killed after {done}/4 epochs, resumed to identical metrics"
+    ));
 }

@@ -1,10 +1,10 @@
 //! A preprocessed cache: one contiguous, memory-mapped file per split, so later epochs do
 //! not decode PNGs again.
 //!
-//! Layout: a 64-byte header (`PONNETC1`, size, count, record bytes) then fixed-size
-//! records: RGB `[3, S, S]` u8, normals `[3, S, S]` u8 (both = round(255·value), error
-//! ≤ 0.5/255), `x_h` 4 × f32, labels 5 × u8 (any, AO, TO, OO, OD; 255 = unknown), id 32
-//! bytes (UTF-8, zero-padded).
+//! Layout: a 64-byte header (`PONNETC2`, size, count, record bytes, the dataset's
+//! [`fingerprint`](crate::fingerprint)) then fixed-size records: RGB `[3, S, S]` u8, normals
+//! `[3, S, S]` u8 (both = round(255·value), error ≤ 0.5/255), `x_h` 4 × f32, labels 5 × u8
+//! (any, AO, TO, OO, OD; 255 = unknown), id [`MAX_ID_BYTES`] bytes (UTF-8, zero-padded).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,12 +15,12 @@ use rayon::prelude::*;
 
 use crate::dataset::PonNetSample;
 use crate::error::{DataError, InvalidReason};
-use crate::format::Labels;
+use crate::format::{Labels, MAX_ID_BYTES};
 use crate::preprocess::PreparedFrame;
 
-const MAGIC: &[u8; 8] = b"PONNETC1";
+const MAGIC: &[u8; 8] = b"PONNETC2";
 const HEADER: usize = 64;
-const ID_BYTES: usize = 32;
+const ID_BYTES: usize = MAX_ID_BYTES;
 
 fn record_bytes(size: usize) -> usize {
     2 * 3 * size * size + 16 + 5 + ID_BYTES
@@ -30,26 +30,51 @@ fn quantize(v: f32) -> u8 {
     (v * 255.0).round().clamp(0.0, 255.0) as u8
 }
 
-/// Writes the cache of `dataset` to `path` (atomically), decoding in parallel chunks of
-/// `chunk` samples so memory stays bounded. Stops at the first invalid sample.
+/// Writes the cache of `dataset` to `path` (atomically, through a temporary file of this
+/// process), decoding in parallel chunks of `chunk` samples so memory stays bounded, with
+/// `fingerprint` (see [`crate::dataset_fingerprint`]) in its header. Stops at the first
+/// invalid sample.
 pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
     dataset: &D,
     size: usize,
     path: &Path,
     chunk: usize,
+    fingerprint: u64,
     mut progress: impl FnMut(usize),
 ) -> Result<(), DataError> {
     let io = |e: std::io::Error| DataError::Missing {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    let tmp = path.with_extension("tmp");
-    let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(io)?);
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("cache");
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    let result = write_cache(dataset, size, &tmp, chunk, fingerprint, &mut progress)
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(io));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn write_cache<D: Dataset<PonNetSample, DataError>>(
+    dataset: &D,
+    size: usize,
+    tmp: &Path,
+    chunk: usize,
+    fingerprint: u64,
+    progress: &mut impl FnMut(usize),
+) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::Missing {
+        path: tmp.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mut out = std::io::BufWriter::new(std::fs::File::create(tmp).map_err(io)?);
     let mut header = [0u8; HEADER];
     header[..8].copy_from_slice(MAGIC);
     header[8..16].copy_from_slice(&(size as u64).to_le_bytes());
     header[16..24].copy_from_slice(&(dataset.len() as u64).to_le_bytes());
     header[24..32].copy_from_slice(&(record_bytes(size) as u64).to_le_bytes());
+    header[32..40].copy_from_slice(&fingerprint.to_le_bytes());
     out.write_all(&header).map_err(io)?;
     let indices: Vec<usize> = (0..dataset.len()).collect();
     for block in indices.chunks(chunk.max(1)) {
@@ -59,7 +84,7 @@ pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
             let s = s?;
             if s.frame.size != size {
                 return Err(DataError::Invalid {
-                    path: path.to_path_buf(),
+                    path: tmp.to_path_buf(),
                     reason: InvalidReason::Value(format!(
                         "sample of size {} in a cache of size {size}",
                         s.frame.size
@@ -85,8 +110,7 @@ pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
     out.into_inner()
         .map_err(|e| io(e.into_error()))?
         .sync_all()
-        .map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+        .map_err(io)
 }
 
 /// A memory-mapped cache written by [`build_cache`].
@@ -96,6 +120,7 @@ pub struct CachedDataset {
     map: Mmap,
     size: usize,
     len: usize,
+    fingerprint: u64,
 }
 
 impl CachedDataset {
@@ -114,10 +139,17 @@ impl CachedDataset {
         if map.len() < HEADER || &map[..8] != MAGIC {
             return Err(bad("not a ponnet cache file".into()));
         }
-        let word =
-            |i: usize| u64::from_le_bytes(map[i..i + 8].try_into().expect("8 bytes")) as usize;
-        let (size, len, rec) = (word(8), word(16), word(24));
-        if rec != record_bytes(size) || map.len() != HEADER + len * rec {
+        let word = |i: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&map[i..i + 8]);
+            u64::from_le_bytes(b)
+        };
+        let (size, len, rec) = (word(8) as usize, word(16) as usize, word(24) as usize);
+        let fingerprint = word(32);
+        let expected = crate::preprocess::check_input_size(size)
+            .ok()
+            .and_then(|()| len.checked_mul(rec)?.checked_add(HEADER));
+        if rec != record_bytes(size) || expected != Some(map.len()) {
             return Err(bad(format!(
                 "truncated or inconsistent cache ({} bytes for {len} records of {rec})",
                 map.len()
@@ -128,7 +160,13 @@ impl CachedDataset {
             map,
             size,
             len,
+            fingerprint,
         })
+    }
+
+    /// The dataset fingerprint the cache was built from.
+    pub fn fingerprint(&self) -> u64 {
+        self.fingerprint
     }
 
     /// Input side of the cached images.
@@ -144,22 +182,24 @@ impl CachedDataset {
 
 impl Dataset<PonNetSample, DataError> for CachedDataset {
     fn get(&self, index: usize) -> Result<PonNetSample, DataError> {
-        assert!(
-            index < self.len,
-            "index {index} out of {} cached samples",
-            self.len
-        );
+        if index >= self.len {
+            return Err(DataError::Invalid {
+                path: self.path.clone(),
+                reason: InvalidReason::Value(format!(
+                    "sample {index} asked of a cache of {}",
+                    self.len
+                )),
+            });
+        }
         let s = self.size;
         let n = 3 * s * s;
         let rec = record_bytes(s);
         let r = &self.map[HEADER + index * rec..HEADER + (index + 1) * rec];
         let unq = |b: &[u8]| b.iter().map(|v| *v as f32 / 255.0).collect::<Vec<f32>>();
         let f = |i: usize| {
-            f32::from_le_bytes(
-                r[2 * n + 4 * i..2 * n + 4 * i + 4]
-                    .try_into()
-                    .expect("4 bytes"),
-            )
+            let mut b = [0u8; 4];
+            b.copy_from_slice(&r[2 * n + 4 * i..2 * n + 4 * i + 4]);
+            f32::from_le_bytes(b)
         };
         let lab = &r[2 * n + 16..2 * n + 21];
         let opt = |v: u8| (v != 255).then_some(v);

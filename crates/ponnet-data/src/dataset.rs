@@ -11,7 +11,7 @@ use ponnet_model::{PonNetInput, PonNetTargets};
 use rayon::prelude::*;
 
 use crate::decode::{load_depth, load_rgb};
-use crate::error::DataError;
+use crate::error::{DataError, InvalidReason};
 use crate::format::{Labels, Manifest, SampleRecord, Split};
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
 
@@ -68,19 +68,35 @@ pub fn load_record(
 pub const DEFAULT_SPLIT_SEED: u64 = 0;
 
 /// Splits records: by their `split` field when every record has one, else a seeded shuffle
-/// into train / valid / test in the paper's 10,000 : 1,000 : 1,000 proportions.
+/// into train / valid / test in the paper's 10,000 : 1,000 : 1,000 proportions. Some
+/// records with a `split` and some without is an error naming the first odd one out (it
+/// would silently re-split the whole dataset); `manifest` is the file named in it.
 pub fn split_records(
     records: &[(usize, SampleRecord)],
     seed: u64,
-) -> BTreeMap<Split, Vec<(usize, SampleRecord)>> {
+    manifest: &Path,
+) -> Result<BTreeMap<Split, Vec<(usize, SampleRecord)>>, DataError> {
     let mut out: BTreeMap<Split, Vec<(usize, SampleRecord)>> = BTreeMap::new();
-    if !records.is_empty() && records.iter().all(|(_, r)| r.split.is_some()) {
+    let with_split = records.iter().filter(|(_, r)| r.split.is_some()).count();
+    let first_without = records.iter().find(|(_, r)| r.split.is_none());
+    if let Some((line, r)) = first_without.filter(|_| with_split > 0) {
+        return Err(DataError::Malformed {
+            path: manifest.to_path_buf(),
+            line: *line,
+            message: format!(
+                "record '{}' has no split field while {with_split} of {} records have one: give every record a split, or none",
+                r.id,
+                records.len()
+            ),
+        });
+    }
+    if with_split > 0 {
         for rec in records {
-            out.entry(rec.1.split.expect("checked"))
-                .or_default()
-                .push(rec.clone());
+            if let Some(split) = rec.1.split {
+                out.entry(split).or_default().push(rec.clone());
+            }
         }
-        return out;
+        return Ok(out);
     }
     let mut order: Vec<usize> = (0..records.len()).collect();
     shuffle(&mut order, seed);
@@ -101,7 +117,7 @@ pub fn split_records(
     for v in out.values_mut() {
         v.sort_by_key(|(line, _)| *line);
     }
-    out
+    Ok(out)
 }
 
 /// SplitMix64: a small, portable, seeded generator, so splits and data order are the same
@@ -145,12 +161,27 @@ pub struct PonNetDataset {
 
 impl PonNetDataset {
     /// The records of `split` (seeded split when the manifest has none) at input `size`.
-    /// Malformed manifest lines are an error: run [`crate::validate`] to find them.
+    /// Malformed manifest lines and an empty split are errors: run [`crate::validate`] to
+    /// find the former.
     pub fn open(root: &Path, split: Split, size: usize, seed: u64) -> Result<Self, DataError> {
+        crate::preprocess::check_input_size(size).map_err(|reason| DataError::Invalid {
+            path: root.to_path_buf(),
+            reason,
+        })?;
         let manifest = Manifest::read_strict(root)?;
-        let records = split_records(&manifest.records, seed)
+        let manifest_path = root.join(crate::format::MANIFEST);
+        let records = split_records(&manifest.records, seed, &manifest_path)?
             .remove(&split)
             .unwrap_or_default();
+        if records.is_empty() {
+            return Err(DataError::Invalid {
+                path: manifest_path,
+                reason: InvalidReason::Value(format!(
+                    "the {split} split has no samples ({} records in the dataset)",
+                    manifest.records.len()
+                )),
+            });
+        }
         Ok(Self::from_records(root, records, size))
     }
 

@@ -16,6 +16,152 @@ pub struct RgbFrame {
     pub data: Vec<u8>,
 }
 
+impl RgbFrame {
+    /// A frame from `width × height × 3` interleaved bytes, checked: size within the limits,
+    /// buffer length exact.
+    pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self, InvalidReason> {
+        check_frame_size(width, height)?;
+        let expected = width as usize * height as usize * 3;
+        if data.len() != expected {
+            return Err(InvalidReason::Value(format!(
+                "RGB buffer has {} bytes, expected {expected} for {width}x{height}x3",
+                data.len()
+            )));
+        }
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// A frame from rows `stride` bytes apart (≥ `width × 3`; camera drivers pad rows).
+    pub fn from_strided(
+        width: u32,
+        height: u32,
+        stride: usize,
+        data: &[u8],
+    ) -> Result<Self, InvalidReason> {
+        let rows = strided_rows(
+            width as usize * 3,
+            height as usize,
+            stride,
+            data.len(),
+            "RGB",
+        )?;
+        Self::new(
+            width,
+            height,
+            rows.flat_map(|r| &data[r]).copied().collect(),
+        )
+    }
+
+    /// Checks that `data` holds exactly `width × height × 3` bytes.
+    pub fn check(&self) -> Result<(), InvalidReason> {
+        check_frame_size(self.width, self.height)?;
+        check_len("RGB", self.data.len(), self.width, self.height, 3)
+    }
+}
+
+impl DepthFrame {
+    /// A frame from `width × height` distances in metres, checked: size within the limits,
+    /// buffer length exact, every value finite and ≥ 0 (0 = no depth).
+    pub fn new(width: u32, height: u32, data: Vec<f32>) -> Result<Self, InvalidReason> {
+        let frame = Self {
+            width,
+            height,
+            data,
+        };
+        frame.check()?;
+        Ok(frame)
+    }
+
+    /// A frame from rows `stride` values apart (≥ `width`).
+    pub fn from_strided(
+        width: u32,
+        height: u32,
+        stride: usize,
+        data: &[f32],
+    ) -> Result<Self, InvalidReason> {
+        let rows = strided_rows(width as usize, height as usize, stride, data.len(), "depth")?;
+        Self::new(
+            width,
+            height,
+            rows.flat_map(|r| &data[r]).copied().collect(),
+        )
+    }
+
+    /// A frame from 16-bit values (e.g. a `16UC1` image in millimetres) times `scale` metres.
+    pub fn from_u16(
+        width: u32,
+        height: u32,
+        data: &[u16],
+        scale: f32,
+    ) -> Result<Self, InvalidReason> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(InvalidReason::Value(format!(
+                "depth scale {scale} must be finite and positive"
+            )));
+        }
+        Self::new(
+            width,
+            height,
+            data.iter().map(|v| *v as f32 * scale).collect(),
+        )
+    }
+
+    /// Checks the size, the buffer length and that every value is finite and ≥ 0.
+    pub fn check(&self) -> Result<(), InvalidReason> {
+        check_frame_size(self.width, self.height)?;
+        check_len("depth", self.data.len(), self.width, self.height, 1)?;
+        let non_finite = self.data.iter().filter(|v| !v.is_finite()).count();
+        if non_finite > 0 {
+            return Err(InvalidReason::NonFiniteDepth { count: non_finite });
+        }
+        let negative = self.data.iter().filter(|v| **v < 0.0).count();
+        if negative > 0 {
+            return Err(InvalidReason::NegativeDepth { count: negative });
+        }
+        Ok(())
+    }
+}
+
+fn check_len(
+    what: &str,
+    len: usize,
+    width: u32,
+    height: u32,
+    channels: usize,
+) -> Result<(), InvalidReason> {
+    let expected = width as usize * height as usize * channels;
+    if len == expected {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "{what} buffer has {len} values, expected {expected} for {width}x{height}x{channels}"
+        )))
+    }
+}
+
+/// The index ranges of `height` rows of `row` values, `stride` apart, in a buffer of `len`.
+fn strided_rows(
+    row: usize,
+    height: usize,
+    stride: usize,
+    len: usize,
+    what: &str,
+) -> Result<impl Iterator<Item = std::ops::Range<usize>>, InvalidReason> {
+    let needed = height
+        .checked_sub(1)
+        .map_or(Some(0), |h| h.checked_mul(stride)?.checked_add(row));
+    if stride < row || needed.is_none_or(|n| n > len) {
+        return Err(InvalidReason::Value(format!(
+            "{what} buffer of {len} values cannot hold {height} rows of {row} values {stride} apart"
+        )));
+    }
+    Ok((0..height).map(move |y| y * stride..y * stride + row))
+}
+
 /// A depth frame in metres, row-major; 0 = no depth.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthFrame {
@@ -27,26 +173,86 @@ pub struct DepthFrame {
     pub data: Vec<f32>,
 }
 
-fn read_bytes(path: &Path) -> Result<Vec<u8>, DataError> {
-    std::fs::read(path).map_err(|e| DataError::Missing {
+/// The largest frame side accepted (pixels): above any RGB-D sensor. Checked from the
+/// image header, before decoding.
+pub const MAX_FRAME_SIDE: u32 = 8192;
+/// The largest frame accepted (pixels, 4096 × 4096). Preprocessing holds ≈ 35 bytes per
+/// pixel (decoded images, f32 planes, normals), so one frame stays under 600 MB.
+pub const MAX_FRAME_PIXELS: u64 = 1 << 24;
+/// The largest file read (bytes): a raw f32 depth of [`MAX_FRAME_PIXELS`].
+pub const MAX_FILE_BYTES: u64 = 4 * MAX_FRAME_PIXELS;
+
+/// Reads a regular file of at most [`MAX_FILE_BYTES`] (a FIFO, a device such as
+/// `/dev/zero` or a folder is an error, not a hang or an out-of-memory abort).
+pub fn read_file_bounded(path: &Path) -> Result<Vec<u8>, DataError> {
+    use std::io::Read;
+    let missing = |message: String| DataError::Missing {
         path: path.to_path_buf(),
-        message: e.to_string(),
-    })
+        message,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| missing(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(missing("not a regular file".into()));
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(missing(format!(
+            "{} bytes, more than the {MAX_FILE_BYTES} bytes a frame file may have",
+            meta.len()
+        )));
+    }
+    let file = std::fs::File::open(path).map_err(|e| missing(e.to_string()))?;
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| missing(e.to_string()))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(missing(format!(
+            "grew past {MAX_FILE_BYTES} bytes while read"
+        )));
+    }
+    Ok(bytes)
+}
+
+/// Checks a frame size against [`MAX_FRAME_SIDE`] and [`MAX_FRAME_PIXELS`].
+pub fn check_frame_size(width: u32, height: u32) -> Result<(), InvalidReason> {
+    let pixels = width as u64 * height as u64;
+    if width == 0
+        || height == 0
+        || width > MAX_FRAME_SIDE
+        || height > MAX_FRAME_SIDE
+        || pixels > MAX_FRAME_PIXELS
+    {
+        return Err(InvalidReason::Value(format!(
+            "frame size {width}x{height} is outside 1..={MAX_FRAME_SIDE} per side and {MAX_FRAME_PIXELS} pixels"
+        )));
+    }
+    Ok(())
 }
 
 fn decode_image(path: &Path) -> Result<image::DynamicImage, DataError> {
-    let bytes = read_bytes(path)?;
-    image::ImageReader::new(std::io::Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| DataError::Decode {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?
-        .decode()
-        .map_err(|e| DataError::Decode {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })
+    let bytes = read_file_bounded(path)?;
+    let decode_error = |e: &dyn std::fmt::Display| DataError::Decode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes))
+            .with_guessed_format()
+            .map_err(|e| decode_error(&e))
+    };
+    // The header first: a frame too large to hold is refused before any allocation.
+    let (width, height) = reader()?.into_dimensions().map_err(|e| decode_error(&e))?;
+    check_frame_size(width, height).map_err(|reason| DataError::Invalid {
+        path: path.to_path_buf(),
+        reason,
+    })?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_FRAME_SIDE);
+    limits.max_image_height = Some(MAX_FRAME_SIDE);
+    limits.max_alloc = Some(8 * MAX_FRAME_PIXELS);
+    let mut reader = reader()?;
+    reader.limits(limits);
+    reader.decode().map_err(|e| decode_error(&e))
 }
 
 /// Reads a PNG or JPEG as 8-bit RGB (grayscale and alpha are converted).
@@ -102,8 +308,9 @@ pub fn load_depth(
             }
         }
         DepthEncoding::F32 => {
-            let bytes = read_bytes(path)?;
-            let expected = size.0 as usize * size.1 as usize * 4;
+            check_frame_size(size.0, size.1).map_err(invalid)?;
+            let bytes = read_file_bounded(path)?;
+            let expected = size.0 as usize * size.1 as usize * 4; // bounded by the check above
             if bytes.len() != expected {
                 return Err(invalid(InvalidReason::Value(format!(
                     "raw f32 depth has {} bytes, expected {expected} for {}x{}",
@@ -149,7 +356,14 @@ pub fn save_depth_png16(path: &Path, depth: &DepthFrame, scale: f32) -> image::I
         .iter()
         .map(|m| (m / scale).round().clamp(0.0, 65535.0) as u16)
         .collect();
-    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(depth.width, depth.height, raw)
-        .expect("buffer size matches the frame");
+    let Some(img) =
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(depth.width, depth.height, raw)
+    else {
+        return Err(image::ImageError::Parameter(
+            image::error::ParameterError::from_kind(
+                image::error::ParameterErrorKind::DimensionMismatch,
+            ),
+        ));
+    };
     img.save(path)
 }

@@ -3,7 +3,7 @@
 //! `docs/dataset-format.md` for the full description.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -16,6 +16,8 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const MANIFEST: &str = "manifest.jsonl";
 /// Name of the dataset description file.
 pub const DATASET_JSON: &str = "dataset.json";
+/// The longest manifest line accepted (bytes).
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
 /// `dataset.json`: what the folder is.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -203,6 +205,62 @@ fn default_depth_scale() -> f32 {
     0.001
 }
 
+/// The longest sample id accepted (bytes; ids are names, not payloads).
+pub const MAX_ID_BYTES: usize = 128;
+
+impl SampleRecord {
+    /// Checks what a record says before any file is opened: a non-empty id of at most
+    /// [`MAX_ID_BYTES`], file paths that stay inside the dataset folder, finite positive
+    /// sizes, camera height, intrinsics and depth scale, a non-empty ROI, labels 0 or 1.
+    pub fn check(&self) -> Result<(), InvalidReason> {
+        if self.id.is_empty()
+            || self.id.len() > MAX_ID_BYTES
+            || self.id.chars().any(char::is_control)
+        {
+            return Err(InvalidReason::Value(format!(
+                "id {:?} must be 1..={MAX_ID_BYTES} bytes without control characters",
+                self.id
+            )));
+        }
+        check_inside("rgb", &self.rgb)?;
+        check_inside("depth", &self.depth)?;
+        if !(self.depth_scale.is_finite() && self.depth_scale > 0.0) {
+            return Err(InvalidReason::Value(format!(
+                "depth_scale {} must be finite and positive",
+                self.depth_scale
+            )));
+        }
+        crate::preprocess::check_intrinsics(self.intrinsics)?;
+        crate::preprocess::check_camera_height(self.camera_height)?;
+        crate::preprocess::check_target(self.target)?;
+        if self.roi.w == 0 || self.roi.h == 0 {
+            return Err(InvalidReason::Roi {
+                roi: [self.roi.x, self.roi.y, self.roi.w, self.roi.h],
+                width: 0,
+                height: 0,
+            });
+        }
+        self.labels.check()
+    }
+}
+
+/// A path in a record must be relative and stay inside the dataset folder.
+fn check_inside(field: &str, path: &Path) -> Result<(), InvalidReason> {
+    use std::path::Component;
+    let inside = !path.as_os_str().is_empty()
+        && path
+            .components()
+            .all(|c| matches!(c, Component::Normal(_) | Component::CurDir));
+    if inside {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "{field} path '{}' must be relative and inside the dataset folder (no '..', no root)",
+            path.display()
+        )))
+    }
+}
+
 /// A parsed dataset folder: its info and every manifest line that parsed.
 #[derive(Debug, Clone)]
 pub struct Manifest {
@@ -221,12 +279,9 @@ impl Manifest {
     /// [`Manifest::errors`] (use [`Manifest::read_strict`] to fail on the first one).
     pub fn read(root: &Path) -> Result<Self, DataError> {
         let info_path = root.join(DATASET_JSON);
-        let info_text = std::fs::read_to_string(&info_path).map_err(|e| DataError::Missing {
-            path: info_path.clone(),
-            message: e.to_string(),
-        })?;
+        let info_bytes = crate::decode::read_file_bounded(&info_path)?;
         let info: DatasetInfo =
-            serde_json::from_str(&info_text).map_err(|e| DataError::Malformed {
+            serde_json::from_slice(&info_bytes).map_err(|e| DataError::Malformed {
                 path: info_path.clone(),
                 line: e.line(),
                 message: e.to_string(),
@@ -242,36 +297,86 @@ impl Manifest {
             });
         }
         let path = root.join(MANIFEST);
+        // The type first: opening a FIFO would block until something writes to it.
+        let kind = std::fs::metadata(&path).map_err(|e| DataError::Missing {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        if !kind.is_file() {
+            return Err(DataError::Missing {
+                path: path.clone(),
+                message: "not a regular file".into(),
+            });
+        }
         let file = std::fs::File::open(&path).map_err(|e| DataError::Missing {
             path: path.clone(),
             message: e.to_string(),
         })?;
+        let malformed = |line: usize, message: String| DataError::Malformed {
+            path: path.clone(),
+            line,
+            message,
+        };
+        let meta = file.metadata().map_err(|e| DataError::Missing {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        if !meta.is_file() {
+            return Err(DataError::Missing {
+                path: path.clone(),
+                message: "not a regular file".into(),
+            });
+        }
         let mut records = Vec::new();
         let mut errors = Vec::new();
-        for (i, line) in BufReader::new(file).lines().enumerate() {
-            let line_no = i + 1;
-            let line = line.map_err(|e| DataError::Malformed {
-                path: path.clone(),
-                line: line_no,
-                message: e.to_string(),
-            })?;
+        let mut first_line_of: std::collections::HashMap<String, usize> = Default::default();
+        let mut reader = BufReader::new(file);
+        let mut buf = Vec::new();
+        let mut line_no = 0;
+        loop {
+            buf.clear();
+            // One line at a time, each bounded: a manifest of one endless line is an error.
+            let n = (&mut reader)
+                .take(MAX_LINE_BYTES as u64 + 1)
+                .read_until(b'\n', &mut buf)
+                .map_err(|e| malformed(line_no + 1, e.to_string()))?;
+            if n == 0 {
+                break;
+            }
+            line_no += 1;
+            let complete = buf.last() == Some(&b'\n');
+            if !complete && buf.len() > MAX_LINE_BYTES {
+                return Err(malformed(
+                    line_no,
+                    format!("line longer than {MAX_LINE_BYTES} bytes"),
+                ));
+            }
+            let Ok(line) = std::str::from_utf8(&buf) else {
+                errors.push(malformed(line_no, "not UTF-8".into()));
+                continue;
+            };
             if line.trim().is_empty() {
                 continue;
             }
-            match serde_json::from_str::<SampleRecord>(&line) {
-                Ok(r) => match r.labels.check() {
-                    Ok(()) => records.push((line_no, r)),
-                    Err(reason) => errors.push(DataError::Malformed {
-                        path: path.clone(),
-                        line: line_no,
-                        message: reason.to_string(),
-                    }),
+            let parsed = serde_json::from_str::<SampleRecord>(line)
+                .map_err(|e| e.to_string())
+                .and_then(|r| r.check().map(|()| r).map_err(|e| e.to_string()));
+            match parsed {
+                Ok(r) => match first_line_of.get(&r.id) {
+                    Some(first) => errors.push(malformed(
+                        line_no,
+                        format!("duplicate id '{}' (first at line {first})", r.id),
+                    )),
+                    None => {
+                        first_line_of.insert(r.id.clone(), line_no);
+                        records.push((line_no, r));
+                    }
                 },
-                Err(e) => errors.push(DataError::Malformed {
-                    path: path.clone(),
-                    line: line_no,
-                    message: e.to_string(),
-                }),
+                Err(message) if !complete => errors.push(malformed(
+                    line_no,
+                    format!("truncated last line, an interrupted write ({message}); `ponnet simulate --resume` repairs it"),
+                )),
+                Err(message) => errors.push(malformed(line_no, message)),
             }
         }
         Ok(Self {
@@ -292,28 +397,113 @@ impl Manifest {
     }
 }
 
-/// Writes a dataset folder: `dataset.json` at creation, one manifest line per sample.
+/// What [`DatasetWriter::open`] does with a folder that already holds samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WriteMode {
+    /// Refuse: nothing is overwritten or duplicated by accident.
+    New,
+    /// Continue the same dataset (same `dataset.json`): a torn last line left by a killed
+    /// writer is cut off, and the ids already written are returned so they can be skipped.
+    Resume,
+    /// Start the manifest afresh (the old samples are forgotten).
+    Overwrite,
+}
+
+/// Writes a dataset folder: `dataset.json` at creation, one whole manifest line per sample.
+/// Holds an advisory lock on the folder (`.lock`) while it lives, so two writers never
+/// interleave records.
 pub struct DatasetWriter {
     root: PathBuf,
-    manifest: std::io::BufWriter<std::fs::File>,
+    manifest: std::fs::File,
+    _lock: FolderLock,
 }
 
 impl DatasetWriter {
-    /// Creates (or appends to) the dataset folder `root`.
-    pub fn create(root: &Path, info: &DatasetInfo) -> std::io::Result<Self> {
-        std::fs::create_dir_all(root)?;
-        std::fs::write(
-            root.join(DATASET_JSON),
-            serde_json::to_string_pretty(info)? + "\n",
-        )?;
+    /// Opens the dataset folder `root` for writing in `mode`; returns the writer and the ids
+    /// the manifest already has (empty unless [`WriteMode::Resume`]).
+    pub fn open(
+        root: &Path,
+        info: &DatasetInfo,
+        mode: WriteMode,
+    ) -> Result<(Self, std::collections::HashSet<String>), DataError> {
+        let io = |path: &Path, e: std::io::Error| DataError::Missing {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        std::fs::create_dir_all(root).map_err(|e| io(root, e))?;
+        let lock = FolderLock::acquire(root)?;
+        let manifest_path = root.join(MANIFEST);
+        let info_path = root.join(DATASET_JSON);
+        let has_samples = std::fs::read(&manifest_path)
+            .map(|b| b.iter().any(|c| !c.is_ascii_whitespace()))
+            .unwrap_or(false);
+        let mut existing = std::collections::HashSet::new();
+        match mode {
+            WriteMode::New if has_samples => {
+                return Err(DataError::Invalid {
+                    path: root.to_path_buf(),
+                    reason: InvalidReason::Value(
+                        "the folder already holds a dataset: resume it (same options), overwrite it, or choose another folder".into(),
+                    ),
+                });
+            }
+            WriteMode::Resume if has_samples => {
+                let old: DatasetInfo =
+                    crate::decode::read_file_bounded(&info_path).and_then(|b| {
+                        serde_json::from_slice(&b).map_err(|e| DataError::Malformed {
+                            path: info_path.clone(),
+                            line: e.line(),
+                            message: e.to_string(),
+                        })
+                    })?;
+                if &old != info {
+                    return Err(DataError::Invalid {
+                        path: info_path,
+                        reason: InvalidReason::Value(format!(
+                            "made as '{}', this run would make '{}': resume with the same options",
+                            old.description, info.description
+                        )),
+                    });
+                }
+                repair_torn_tail(&manifest_path)?;
+                let manifest = Manifest::read(root)?;
+                if let Some(e) = manifest.errors.first() {
+                    return Err(e.clone());
+                }
+                existing = manifest.records.into_iter().map(|(_, r)| r.id).collect();
+            }
+            WriteMode::Overwrite => {
+                let _ = std::fs::remove_file(&manifest_path);
+            }
+            _ => {}
+        }
+        if !(mode == WriteMode::Resume && has_samples) {
+            let text = serde_json::to_string_pretty(info).map_err(|e| DataError::Malformed {
+                path: info_path.clone(),
+                line: 0,
+                message: e.to_string(),
+            })? + "\n";
+            std::fs::write(&info_path, text).map_err(|e| io(&info_path, e))?;
+        }
         let manifest = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
-            .open(root.join(MANIFEST))?;
-        Ok(Self {
-            root: root.to_path_buf(),
-            manifest: std::io::BufWriter::new(manifest),
-        })
+            .open(&manifest_path)
+            .map_err(|e| io(&manifest_path, e))?;
+        Ok((
+            Self {
+                root: root.to_path_buf(),
+                manifest,
+                _lock: lock,
+            },
+            existing,
+        ))
+    }
+
+    /// Creates the dataset folder `root`, refusing one that already holds samples
+    /// ([`WriteMode::New`]).
+    pub fn create(root: &Path, info: &DatasetInfo) -> Result<Self, DataError> {
+        Self::open(root, info, WriteMode::New).map(|(w, _)| w)
     }
 
     /// The dataset folder.
@@ -321,14 +511,72 @@ impl DatasetWriter {
         &self.root
     }
 
-    /// Appends one record (its files must already be written under the folder).
+    /// Appends one record as one whole line (one `write` call: a kill leaves either the
+    /// line or a torn tail that [`WriteMode::Resume`] cuts off). Its files must already be
+    /// written under the folder.
     pub fn push(&mut self, record: &SampleRecord) -> std::io::Result<()> {
-        serde_json::to_writer(&mut self.manifest, record)?;
-        self.manifest.write_all(b"\n")
+        let mut line = serde_json::to_vec(record)?;
+        line.push(b'\n');
+        self.manifest.write_all(&line)
     }
 
-    /// Flushes the manifest.
-    pub fn finish(mut self) -> std::io::Result<()> {
-        self.manifest.flush()
+    /// Flushes the manifest to disk.
+    pub fn finish(self) -> std::io::Result<()> {
+        self.manifest.sync_all()
+    }
+}
+
+/// Cuts a manifest back to its last complete line (what a killed writer leaves).
+fn repair_torn_tail(path: &Path) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::Missing {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let bytes = std::fs::read(path).map_err(io)?;
+    let keep = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+    if keep < bytes.len() {
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(io)?;
+        file.set_len(keep as u64).map_err(io)?;
+        file.sync_all().map_err(io)?;
+    }
+    Ok(())
+}
+
+/// An advisory lock on a folder (`FOLDER/.lock`), released when dropped: two processes
+/// writing one dataset or run folder get an error instead of interleaved files.
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: std::fs::File,
+}
+
+impl FolderLock {
+    /// Takes the lock without waiting; an error names the folder when another process holds it.
+    pub fn acquire(folder: &Path) -> Result<Self, DataError> {
+        let path = folder.join(".lock");
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| DataError::Missing {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+        match file.try_lock() {
+            Ok(()) => Ok(Self { _file: file }),
+            Err(std::fs::TryLockError::WouldBlock) => Err(DataError::Invalid {
+                path: folder.to_path_buf(),
+                reason: InvalidReason::Value(
+                    "in use by another ponnet process (its .lock is held)".into(),
+                ),
+            }),
+            Err(std::fs::TryLockError::Error(e)) => Err(DataError::Missing {
+                path,
+                message: e.to_string(),
+            }),
+        }
     }
 }

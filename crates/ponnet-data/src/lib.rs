@@ -7,7 +7,7 @@
 //! - [`preprocess`]: ROI crop, resize, ImageNet normalisation, `x_h`; [`live_input`] for
 //!   robot code.
 //! - [`dataset`]: Burn `Dataset` / `Batcher`, the seeded 10:1:1 split, augmentation.
-//! - [`cache`]: a memory-mapped preprocessed cache.
+//! - [`cache`]: a memory-mapped preprocessed cache, keyed on [`fingerprint`] of the dataset.
 //! - [`lab`]: the authors' lab release layout.
 //! - [`validate()`]: the validation pass behind `ponnet validate`.
 //!
@@ -17,6 +17,7 @@ pub mod cache;
 pub mod dataset;
 pub mod decode;
 mod error;
+pub mod fingerprint;
 pub mod format;
 pub mod lab;
 pub mod normals;
@@ -30,9 +31,10 @@ pub use dataset::{
 };
 pub use decode::{DepthFrame, RgbFrame, load_depth, load_rgb};
 pub use error::{DataError, InvalidReason};
+pub use fingerprint::dataset_fingerprint;
 pub use format::{
-    DatasetInfo, DatasetWriter, DepthEncoding, Intrinsics, Labels, Manifest, Roi, SampleRecord,
-    Split, TargetSize,
+    DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
+    SampleRecord, Split, TargetSize, WriteMode,
 };
 pub use lab::{LabDataset, LabRecord};
 pub use normals::surface_normals;

@@ -45,6 +45,63 @@ pub struct PreparedFrame {
     pub x_h: [f32; 4],
 }
 
+/// The largest model input side accepted (pixels; the paper uses 224).
+pub const MAX_INPUT_SIZE: usize = 1024;
+/// The largest target side and camera height accepted (metres): a household scene.
+pub const MAX_METRES: f32 = 10.0;
+
+/// Checks a model input side: 1..=[`MAX_INPUT_SIZE`].
+pub fn check_input_size(size: usize) -> Result<(), InvalidReason> {
+    if (1..=MAX_INPUT_SIZE).contains(&size) {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "input size {size} is outside 1..={MAX_INPUT_SIZE}"
+        )))
+    }
+}
+
+/// Checks a length in metres: finite, > 0 and ≤ [`MAX_METRES`] (`what` names it).
+pub fn check_metres(what: &str, value: f32) -> Result<(), InvalidReason> {
+    if value.is_finite() && value > 0.0 && value <= MAX_METRES {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "{what} {value} m must be finite, > 0 and ≤ {MAX_METRES} m"
+        )))
+    }
+}
+
+/// Checks the camera height (metres above the floor).
+pub fn check_camera_height(height: f32) -> Result<(), InvalidReason> {
+    check_metres("camera height", height)
+}
+
+/// Checks the target's width, height and length.
+pub fn check_target(t: TargetSize) -> Result<(), InvalidReason> {
+    check_metres("target width", t.w)?;
+    check_metres("target height", t.h)?;
+    check_metres("target length", t.l)
+}
+
+/// Checks intrinsics: positive finite focal lengths, a finite principal point.
+pub fn check_intrinsics(k: Intrinsics) -> Result<(), InvalidReason> {
+    if k.fx > 0.0
+        && k.fy > 0.0
+        && k.fx.is_finite()
+        && k.fy.is_finite()
+        && k.cx.is_finite()
+        && k.cy.is_finite()
+    {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "intrinsics fx {} fy {} cx {} cy {}: focal lengths must be finite and positive, the principal point finite",
+            k.fx, k.fy, k.cx, k.cy
+        )))
+    }
+}
+
 /// Checks that the ROI is non-empty and inside a `width × height` frame.
 pub fn check_roi(roi: Roi, width: u32, height: u32) -> Result<(), InvalidReason> {
     let inside = roi.w > 0
@@ -65,6 +122,9 @@ pub fn check_roi(roi: Roi, width: u32, height: u32) -> Result<(), InvalidReason>
 /// Preprocesses one frame to `size × size` (see the module docs). Fails on mismatched
 /// sizes, a bad ROI, bad intrinsics or a ROI without any depth.
 pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, InvalidReason> {
+    check_input_size(size)?;
+    frame.rgb.check()?;
+    frame.depth.check()?;
     let (w, h) = (frame.rgb.width, frame.rgb.height);
     if (frame.depth.width, frame.depth.height) != (w, h) {
         return Err(InvalidReason::SizeMismatch {
@@ -73,13 +133,9 @@ pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, In
         });
     }
     check_roi(frame.roi, w, h)?;
-    let k = frame.intrinsics;
-    if !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
-        return Err(InvalidReason::Value(format!(
-            "focal lengths fx {} fy {} must be positive",
-            k.fx, k.fy
-        )));
-    }
+    check_intrinsics(frame.intrinsics)?;
+    check_target(frame.target)?;
+    check_camera_height(frame.camera_height)?;
     let roi = frame.roi;
     let roi_has_depth = (roi.y..roi.y + roi.h)
         .any(|v| (roi.x..roi.x + roi.w).any(|u| frame.depth.data[(v * w + u) as usize] > 0.0));
@@ -87,6 +143,7 @@ pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, In
         return Err(InvalidReason::EmptyDepth);
     }
     let (wu, hu) = (w as usize, h as usize);
+    let k = frame.intrinsics;
     let normals = surface_normals(&frame.depth.data, wu, hu, k.fx, k.fy);
     let plane = wu * hu;
     let mut rgb = vec![0f32; 3 * plane];

@@ -35,5 +35,5 @@ fn required() -> bool {
 
 /// Writes straight to stderr: libtest captures `eprintln!`, not the stream itself.
 pub fn notice(line: &str) {
-    let _ = writeln!(std::io::stderr().lock(), "[wgpu] {line}");
+    let _ = writeln!(std::io::stderr().lock(), "[test] {line}");
 }

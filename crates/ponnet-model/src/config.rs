@@ -97,6 +97,47 @@ pub struct PonNetConfig {
 }
 
 impl PonNetConfig {
+    /// Checks the numbers a configuration (from a checkpoint's metadata or flags) carries:
+    /// input side 16..=1024, feature width 1..=4096, `heuristic_dim` 4 (target w, h, l and
+    /// camera height), finite non-negative loss weights, a finite threshold in [0, 1].
+    pub fn check(&self) -> Result<(), String> {
+        if !(16..=1024).contains(&self.input_size) {
+            return Err(format!(
+                "input_size {} is outside 16..=1024",
+                self.input_size
+            ));
+        }
+        if !(1..=4096).contains(&self.feature_dim) {
+            return Err(format!(
+                "feature_dim {} is outside 1..=4096",
+                self.feature_dim
+            ));
+        }
+        if self.heuristic_dim != 4 {
+            return Err(format!(
+                "heuristic_dim {} is not 4 (x_h is target w, h, l and camera height)",
+                self.heuristic_dim
+            ));
+        }
+        for (name, v) in [
+            ("lambda_r", self.lambda_r),
+            ("lambda_d", self.lambda_d),
+            ("lambda_p", self.lambda_p),
+            ("lambda_type", self.lambda_type),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} {v} must be finite and ≥ 0"));
+            }
+        }
+        if !(self.threshold.is_finite() && (0.0..=1.0).contains(&self.threshold)) {
+            return Err(format!(
+                "threshold {} must be within [0, 1]",
+                self.threshold
+            ));
+        }
+        Ok(())
+    }
+
     /// Whether the model has two streams (RGB and depth, each with its own branch).
     pub fn two_stream(&self) -> bool {
         self.attention == AttentionKind::Multi

@@ -89,13 +89,26 @@ impl KeyMap {
     }
 
     /// Adds a rule in both directions from two regexes with replacement templates
-    /// (`$1` … refer to capture groups).
-    pub fn rename_regex(mut self, torch: &str, to_burn: &str, burn: &str, to_torch: &str) -> Self {
-        self.to_burn
-            .push((Regex::new(torch).expect("valid regex"), to_burn.into()));
-        self.to_torch
-            .push((Regex::new(burn).expect("valid regex"), to_torch.into()));
-        self
+    /// (`$1` … refer to capture groups); an invalid regex is an error.
+    pub fn try_rename_regex(
+        mut self,
+        torch: &str,
+        to_burn: &str,
+        burn: &str,
+        to_torch: &str,
+    ) -> Result<Self, regex::Error> {
+        self.to_burn.push((Regex::new(torch)?, to_burn.into()));
+        self.to_torch.push((Regex::new(burn)?, to_torch.into()));
+        Ok(self)
+    }
+
+    /// [`KeyMap::try_rename_regex`] for the program's own constant patterns.
+    ///
+    /// # Panics
+    /// On an invalid regex: use [`KeyMap::try_rename_regex`] for patterns from users.
+    pub fn rename_regex(self, torch: &str, to_burn: &str, burn: &str, to_torch: &str) -> Self {
+        self.try_rename_regex(torch, to_burn, burn, to_torch)
+            .expect("a constant, valid regex")
     }
 
     /// PyTorch key → Burn path.
@@ -136,11 +149,11 @@ impl LoadOptions {
         Self::default()
     }
 
-    /// Also tolerate the keys matching `pattern` (a regex over PyTorch keys).
-    pub fn ignoring(mut self, pattern: &str) -> Self {
-        self.ignore
-            .push(Regex::new(pattern).expect("valid ignore regex"));
-        self
+    /// Also tolerate the keys matching `pattern` (a regex over PyTorch keys); an invalid
+    /// regex is an error.
+    pub fn ignoring(mut self, pattern: &str) -> Result<Self, regex::Error> {
+        self.ignore.push(Regex::new(pattern)?);
+        Ok(self)
     }
 
     fn ignores(&self, key: &str) -> bool {
@@ -331,7 +344,8 @@ pub fn save_file_with_metadata<M: Module>(
     .map_err(write_err)
 }
 
-/// Runs `write` on a temporary sibling of `path`, then renames it over `path`.
+/// Runs `write` on a temporary sibling of `path` (`.NAME.tmp-PID`), syncs it, renames it
+/// over `path` and syncs the folder: a crash leaves the old file or the new one, never half.
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&Path) -> Result<(), String>,
@@ -346,7 +360,17 @@ pub fn write_atomic(
         .and_then(|n| n.to_str())
         .unwrap_or("weights");
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    match write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string())) {
+    // The data reaches the disk before the rename, and the rename before we return.
+    let sync = |p: &Path| {
+        std::fs::File::open(p)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| format!("cannot sync {}: {e}", p.display()))
+    };
+    let done = write(&tmp)
+        .and_then(|()| sync(&tmp))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()))
+        .and_then(|()| sync(dir));
+    match done {
         Ok(()) => Ok(()),
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);

@@ -37,7 +37,9 @@ impl TorchvisionLoad {
     /// For a backbone: the `fc.*` keys are neither required nor loaded.
     pub fn backbone() -> Self {
         Self {
-            options: LoadOptions::strict().ignoring(r"^fc\."),
+            options: LoadOptions::strict()
+                .ignoring(r"^fc\.")
+                .expect("a constant, valid regex"),
             conv1_from_rgb: false,
         }
     }
@@ -60,7 +62,7 @@ impl ResNet {
         if how.conv1_from_rgb && self.in_channels() == 6 {
             if let Some(w) = tensors
                 .get("conv1.weight")
-                .filter(|t| t.shape.as_slice()[1] == 3)
+                .filter(|t| t.shape.as_slice().len() == 4 && t.shape.as_slice()[1] == 3)
             {
                 let expanded =
                     repeat_rgb_filters(w, &self.conv1.weight.device()).map_err(|message| {

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use ponnet_data::{
     DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi, SampleRecord,
-    SplitMix64, TargetSize,
+    SplitMix64, TargetSize, WriteMode,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -125,7 +125,7 @@ fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> S
         .collect();
     extras.insert("max_speed".into(), serde_json::json!(speeds));
     extras.insert("v_dc".into(), serde_json::json!(v));
-    let id = format!("{index:06}");
+    let id = sample_id(index);
     SampleRecord {
         rgb: PathBuf::from(format!("rgb/{id}.png")),
         depth: PathBuf::from(format!("depth/{id}.png")),
@@ -197,6 +197,47 @@ pub enum SimError {
     /// Bad shard specification.
     #[error("shard {0}: expected i/n with 0 ≤ i < n")]
     Shard(String),
+    /// A setting out of its range (the message names it).
+    #[error("{0}")]
+    Config(String),
+    /// The output folder: already a dataset, another writer, an unreadable manifest.
+    #[error(transparent)]
+    Data(#[from] ponnet_data::DataError),
+}
+
+/// The most samples one dataset may have.
+pub const MAX_SAMPLES: u64 = 10_000_000;
+
+/// The id (and file stem) of sample `index`.
+pub fn sample_id(index: u64) -> String {
+    format!("{index:06}")
+}
+
+impl SimConfig {
+    /// Checks the frame size (16..=4096 per side) and the damaging-collision speed.
+    pub fn check(&self) -> Result<(), SimError> {
+        for (name, v) in [("width", self.width), ("height", self.height)] {
+            if !(16..=4096).contains(&v) {
+                return Err(SimError::Config(format!(
+                    "frame {name} {v} is outside 16..=4096 (--{name})"
+                )));
+            }
+        }
+        let v = self.physics.v_dc;
+        if !(v.is_finite() && v > 0.0 && v <= 10.0) {
+            return Err(SimError::Config(format!(
+                "v_dc {v} m/s must be finite, > 0 and ≤ 10 (--v-dc)"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The index range `[i·N/n, (i+1)·N/n)` of shard `(i, n)` of `total` samples, without
+/// overflow for any `total` and `n`.
+pub fn shard_range(total: u64, (i, n): (u64, u64)) -> std::ops::Range<u64> {
+    let at = |k: u64| (k as u128 * total as u128 / n.max(1) as u128) as u64;
+    at(i)..at(i + 1)
 }
 
 /// Counts and rates of a generated set.
@@ -273,17 +314,31 @@ pub fn parse_shard(s: &str) -> Result<(u64, u64), SimError> {
     Ok((i, n))
 }
 
-/// Generates samples `[i·N/n, (i+1)·N/n)` of an `N`-sample dataset into `out` (appending
-/// to its manifest), in parallel chunks; `progress` is called after each sample.
+/// Generates samples `[i·N/n, (i+1)·N/n)` of an `N`-sample dataset into `out`, in
+/// parallel chunks; `progress` is called after each sample. `mode` says what to do with a
+/// folder that already holds samples: [`WriteMode::New`] refuses, [`WriteMode::Resume`]
+/// continues the same dataset (same seed and options: an interrupted run, or the next
+/// shard), skipping the samples it already has, [`WriteMode::Overwrite`] starts afresh.
+/// Each sample's files are written before its manifest line, one whole line at a time.
 pub fn generate(
     out: &Path,
     total: u64,
     seed: u64,
     shard: (u64, u64),
     cfg: &SimConfig,
+    mode: WriteMode,
     mut progress: impl FnMut(&SimSample),
 ) -> Result<Summary, SimError> {
     let start = Instant::now();
+    cfg.check()?;
+    if !(1..=MAX_SAMPLES).contains(&total) {
+        return Err(SimError::Config(format!(
+            "{total} samples is outside 1..={MAX_SAMPLES} (--samples)"
+        )));
+    }
+    if shard.1 == 0 || shard.0 >= shard.1 {
+        return Err(SimError::Shard(format!("{}/{}", shard.0, shard.1)));
+    }
     let info = DatasetInfo {
         description: format!(
             "ponnet-sim: {total} samples, seed {seed}, {}x{}, v_dc {} m/s",
@@ -291,14 +346,11 @@ pub fn generate(
         ),
         ..DatasetInfo::default()
     };
-    let mut writer = DatasetWriter::create(out, &info).map_err(|e| SimError::Io {
-        path: out.into(),
-        message: e.to_string(),
-    })?;
-    let (i, n) = shard;
-    let (lo, hi) = (i * total / n, (i + 1) * total / n);
+    let (mut writer, existing) = DatasetWriter::open(out, &info, mode)?;
+    let indices: Vec<u64> = shard_range(total, shard)
+        .filter(|&i| !existing.contains(&sample_id(i)))
+        .collect();
     let mut summary = Summary::default();
-    let indices: Vec<u64> = (lo..hi).collect();
     let chunk = (rayon::current_num_threads() * 4).max(4);
     for block in indices.chunks(chunk) {
         let samples: Vec<SimSample> = block

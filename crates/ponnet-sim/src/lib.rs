@@ -14,6 +14,10 @@ pub mod physics;
 pub mod render;
 pub mod scene;
 
-pub use generate::{SimConfig, SimError, SimSample, Summary, generate, make_sample, parse_shard};
+pub use generate::{
+    MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, generate, make_sample, parse_shard,
+    sample_id, shard_range,
+};
 pub use physics::{CollisionType, Outcome, PhysicsConfig, simulate};
+pub use ponnet_data::WriteMode;
 pub use scene::{PlacingMode, Scene};

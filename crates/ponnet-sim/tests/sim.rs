@@ -114,7 +114,7 @@ fn generate_in_pool(threads: usize, dir: &std::path::Path, cfg: &SimConfig) -> S
         .num_threads(threads)
         .build()
         .unwrap()
-        .install(|| generate(dir, 6, 5, (0, 1), cfg, |_| {}).unwrap())
+        .install(|| generate(dir, 6, 5, (0, 1), cfg, WriteMode::New, |_| {}).unwrap())
 }
 
 #[test]
@@ -132,8 +132,8 @@ fn same_seed_gives_the_same_bytes_across_thread_counts_and_shards() {
     let sa = generate_in_pool(1, a.path(), &cfg);
     generate_in_pool(2, b.path(), &cfg);
     // Two shards into one folder concatenate to the same dataset.
-    generate(c.path(), 6, 5, (0, 2), &cfg, |_| {}).unwrap();
-    generate(c.path(), 6, 5, (1, 2), &cfg, |_| {}).unwrap();
+    generate(c.path(), 6, 5, (0, 2), &cfg, WriteMode::New, |_| {}).unwrap();
+    generate(c.path(), 6, 5, (1, 2), &cfg, WriteMode::Resume, |_| {}).unwrap();
     assert_eq!(sa.samples, 6);
     for rel in [
         "manifest.jsonl",
@@ -166,7 +166,7 @@ fn the_data_pipeline_reads_and_batches_a_generated_set() {
         height: 96,
         ..SimConfig::default()
     };
-    generate(dir.path(), 12, 3, (0, 1), &cfg, |_| {}).unwrap();
+    generate(dir.path(), 12, 3, (0, 1), &cfg, WriteMode::New, |_| {}).unwrap();
     let report = ponnet_data::validate(dir.path(), 32).unwrap();
     assert_eq!(
         (report.total, report.valid),

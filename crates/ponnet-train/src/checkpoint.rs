@@ -29,6 +29,10 @@ pub struct TrainState {
     pub history: Vec<EpochRecord>,
     /// The configuration of the run.
     pub config: TrainConfig,
+    /// [`ponnet_data::dataset_fingerprint`] of the data it trains on: `--resume` on
+    /// another dataset is an error (absent in checkpoints of older versions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset_fingerprint: Option<u64>,
 }
 
 /// A checkpoint that cannot be read: the message says which file and what is wrong.
@@ -70,6 +74,10 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
         path: path.into(),
         message,
     };
+    let meta = std::fs::metadata(path).map_err(|e| err(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(err("not a regular file".into()));
+    }
     let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
         return Err(err("not a ponnet training checkpoint (bad magic)".into()));
@@ -86,7 +94,7 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
             .get(at..at.saturating_add(len))
             .ok_or_else(|| err(format!("truncated {name} block ({len} bytes announced)")))?;
         blocks.push(block.to_vec());
-        at += len;
+        at = at.saturating_add(len);
     }
     if at != bytes.len() {
         return Err(err(format!("{} trailing bytes", bytes.len() - at)));

@@ -46,6 +46,40 @@ impl TrainConfig {
 }
 
 impl TrainConfig {
+    /// Checks every number before a run starts; the message names the setting and its flag.
+    pub fn check(&self) -> Result<(), String> {
+        self.model
+            .check()
+            .map_err(|e| format!("model: {e} (--size, --preset)"))?;
+        if !(1..=1_000_000).contains(&self.epochs) {
+            return Err(format!(
+                "epochs {} is outside 1..=1000000 (--epochs)",
+                self.epochs
+            ));
+        }
+        if !(1..=4096).contains(&self.batch_size) {
+            return Err(format!(
+                "batch size {} is outside 1..=4096 (--batch)",
+                self.batch_size
+            ));
+        }
+        if !(self.learning_rate.is_finite()
+            && self.learning_rate > 0.0
+            && self.learning_rate <= 1.0)
+        {
+            return Err(format!(
+                "learning rate {} must be finite, > 0 and ≤ 1 (--lr)",
+                self.learning_rate
+            ));
+        }
+        for (name, b) in [("beta_1", self.beta_1), ("beta_2", self.beta_2)] {
+            if !(b.is_finite() && (0.0..1.0).contains(&b)) {
+                return Err(format!("Adam {name} {b} must be within [0, 1)"));
+            }
+        }
+        Ok(())
+    }
+
     /// Whether two configurations describe the same run (compared through their JSON, as
     /// Burn configs do not implement `PartialEq`).
     pub fn same_as(&self, other: &TrainConfig) -> bool {

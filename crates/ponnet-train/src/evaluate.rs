@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::metrics::{Confusion, SplitMetrics};
+use crate::trainer::TrainError;
 
 /// One sample's prediction.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -84,14 +85,15 @@ pub fn load_batch<D: Dataset<PonNetSample, DataError>>(
 }
 
 /// Evaluates `model` (in eval mode: call it with `model.valid()` or on a plain device) on
-/// every sample of `dataset`.
+/// every sample of `dataset`. A non-finite loss or probability is an error naming the
+/// sample: a broken checkpoint or input never turns into a silent "no collision".
 pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
     model: &PonNet,
     dataset: &D,
     batch_size: usize,
     device: &Device,
     mut on_batch: impl FnMut(usize),
-) -> Result<(SplitMetrics, Vec<SamplePrediction>), DataError> {
+) -> Result<(SplitMetrics, Vec<SamplePrediction>), TrainError> {
     let mut m = SplitMetrics::default();
     let mut preds = Vec::with_capacity(dataset.len());
     let indices: Vec<usize> = (0..dataset.len()).collect();
@@ -99,13 +101,23 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
         let batch = load_batch(dataset, chunk, device)?;
         let out = model.forward(batch.input.clone());
         let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
-        accumulate(&mut m, &out, &batch, loss);
         let p: Vec<f32> = burn::tensor::activation::softmax(out.logits_p.clone(), 1)
             .narrow(1, 1, 1)
             .into_data()
             .convert::<f32>()
             .try_into_vec()
-            .expect("f32");
+            .map_err(|e| TrainError::Other(format!("model output: {e:?}")))?;
+        if let Some(k) = p
+            .iter()
+            .position(|v| !v.is_finite())
+            .or((!loss.is_finite()).then_some(0))
+        {
+            return Err(TrainError::Other(format!(
+                "sample '{}': the model output is not finite (p(DC) {}, batch loss {loss}): the checkpoint or the input is broken",
+                batch.ids[k], p[k]
+            )));
+        }
+        accumulate(&mut m, &out, &batch, loss);
         let truth = host_i64(batch.targets.any.clone());
         for (k, &i) in chunk.iter().enumerate() {
             preds.push(SamplePrediction {

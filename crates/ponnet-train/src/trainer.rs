@@ -89,6 +89,9 @@ pub struct TrainOptions {
     pub backbone_weights: Option<PathBuf>,
     /// Show progress bars.
     pub progress: bool,
+    /// Start afresh in a run folder that already holds a run (without it, that is an error:
+    /// a run is never overwritten by accident).
+    pub force: bool,
 }
 
 /// How a [`train`] call ended.
@@ -139,15 +142,32 @@ pub fn open_split(
     std::fs::create_dir_all(dir)
         .map_err(|e| TrainError::Other(format!("cannot create {}: {e}", dir.display())))?;
     let path = dir.join(format!("{split}-{size}.cache"));
+    // Reused only when built from this very dataset (files, labels, preprocessing).
+    let fingerprint = ponnet_data::dataset_fingerprint(data)?;
     if let Ok(c) = CachedDataset::open(&path) {
-        if c.len() == files.len() && c.size() == size {
+        if c.len() == files.len() && c.size() == size && c.fingerprint() == fingerprint {
             return Ok(SplitData::Cached(c));
         }
     }
     let bar = bar(progress, files.len() as u64, &format!("cache {split}"));
-    build_cache(&files, size, &path, 64, |n| bar.inc(n as u64))?;
+    build_cache(&files, size, &path, 64, fingerprint, |n| bar.inc(n as u64))?;
     bar.finish_and_clear();
     Ok(SplitData::Cached(CachedDataset::open(&path)?))
+}
+
+/// Removes `.NAME.tmp-PID` files (what [`ponnet_resnet::torch_io::write_atomic`] and the
+/// cache builder leave when killed) from `dir`; the caller holds the folder's lock.
+fn remove_stale_temps(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with('.') && name.contains(".tmp-") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// A progress bar with ETA (hidden when `show` is false).
@@ -217,12 +237,29 @@ pub fn train(
     device: &Device,
     opts: &TrainOptions,
 ) -> Result<TrainOutcome, TrainError> {
+    cfg.check().map_err(TrainError::Other)?;
     let paths = RunPaths {
         root: run.to_path_buf(),
     };
     std::fs::create_dir_all(run).map_err(|e| {
         TrainError::Other(format!("cannot create run folder {}: {e}", run.display()))
     })?;
+    let _lock = ponnet_data::FolderLock::acquire(run)?;
+    // Holding the lock, any temporary file here is what a killed process left.
+    remove_stale_temps(run);
+    remove_stale_temps(&paths.cache());
+    let resuming = opts.resume && paths.checkpoint().is_file();
+    // A checkpoint is at least one finished epoch: never thrown away by accident.
+    if !resuming && !opts.force && paths.checkpoint().is_file() {
+        return Err(TrainError::Other(format!(
+            "{} already holds a run: --resume to continue it, --force to start it afresh, or another --out",
+            run.display()
+        )));
+    }
+    if !resuming {
+        let _ = std::fs::remove_file(paths.checkpoint());
+    }
+    let fingerprint = ponnet_data::dataset_fingerprint(data)?;
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;
     let cache = cfg.cache.then(|| paths.cache());
@@ -238,8 +275,15 @@ pub fn train(
     let adam = AdamConfig::new()
         .with_beta_1(cfg.beta_1)
         .with_beta_2(cfg.beta_2);
-    let (mut model, mut optim, mut state) = if opts.resume && paths.checkpoint().is_file() {
+    let (mut model, mut optim, mut state) = if resuming {
         let (mut state, model_bytes, optim_bytes) = read_checkpoint(&paths.checkpoint())?;
+        if state.dataset_fingerprint.is_some_and(|f| f != fingerprint) {
+            return Err(TrainError::Other(format!(
+                "{}: the run was trained on another dataset (or {} changed since); resume it on the same data",
+                paths.checkpoint().display(),
+                data.display()
+            )));
+        }
         if !(TrainConfig {
             epochs: cfg.epochs,
             ..state.config.clone()
@@ -288,6 +332,7 @@ pub fn train(
             best_epoch: 0,
             history: vec![],
             config: cfg.clone(),
+            dataset_fingerprint: Some(fingerprint),
         };
         (model, adam.init(), state)
     };

@@ -13,7 +13,16 @@ fn tiny_dataset(dir: &Path) {
         height: 72,
         ..Default::default()
     };
-    ponnet_sim::generate(dir, 48, 21, (0, 1), &cfg, |_| {}).unwrap();
+    ponnet_sim::generate(
+        dir,
+        48,
+        21,
+        (0, 1),
+        &cfg,
+        ponnet_sim::WriteMode::New,
+        |_| {},
+    )
+    .unwrap();
 }
 
 /// The train and valid metrics of each epoch (what two equivalent runs must share; the

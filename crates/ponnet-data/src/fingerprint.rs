@@ -1,0 +1,60 @@
+//! A dataset's fingerprint: what the training cache and `--resume` are keyed on, so that
+//! changed images, labels or preprocessing are never mistaken for the old ones.
+
+use std::path::Path;
+
+use crate::error::DataError;
+use crate::format::{DATASET_JSON, MANIFEST, Manifest};
+
+/// Bumped whenever preprocessing changes what a sample turns into.
+pub const PREPROCESS_VERSION: u64 = 1;
+
+/// FNV-1a (64 bit): small, and the same on every platform and Rust version.
+#[derive(Debug, Clone, Copy)]
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 ^= *b as u64;
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
+    }
+}
+
+/// The fingerprint of the dataset at `root`: `dataset.json`, `manifest.jsonl`, and the
+/// length and modification time of every file the manifest names, with
+/// [`PREPROCESS_VERSION`].
+pub fn dataset_fingerprint(root: &Path) -> Result<u64, DataError> {
+    let mut h = Fnv::new();
+    h.u64(PREPROCESS_VERSION);
+    for name in [DATASET_JSON, MANIFEST] {
+        let path = root.join(name);
+        h.bytes(&crate::decode::read_file_bounded(&path)?);
+    }
+    let manifest = Manifest::read(root)?;
+    for (_, r) in &manifest.records {
+        for file in [&r.rgb, &r.depth] {
+            let path = root.join(file);
+            let meta = std::fs::metadata(&path).map_err(|e| DataError::Missing {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+            h.bytes(file.as_os_str().as_encoded_bytes());
+            h.u64(meta.len());
+            let mtime = meta
+                .modified()
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0, |d| d.as_nanos() as u64);
+            h.u64(mtime);
+        }
+    }
+    Ok(h.0)
+}
