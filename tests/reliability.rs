@@ -42,33 +42,22 @@ fn write_lines(root: &Path, lines: &[String]) {
     std::fs::write(root.join("manifest.jsonl"), lines.join("\n") + "\n").unwrap();
 }
 
-/// Every file under `root` (relative path → bytes), `.lock` aside.
+/// A new folder with `n` simulated samples (seed `seed`) and its manifest lines.
+fn fresh_dataset(n: u64, seed: u64) -> (tempfile::TempDir, Vec<String>) {
+    let dir = tempfile::tempdir().unwrap();
+    dataset(dir.path(), n, seed);
+    let lines = manifest_lines(dir.path());
+    (dir, lines)
+}
+
 fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.file_name().unwrap() != ".lock" {
-                out.push((
-                    p.strip_prefix(root).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                ));
-            }
-        }
-    }
-    out.sort();
-    out
+    ponnet::data::dataset_files(root).unwrap()
 }
 
 #[test]
 fn out_of_range_record_values_are_errors_naming_the_line_and_the_rule() {
-    let dir = tempfile::tempdir().unwrap();
+    let (dir, lines) = fresh_dataset(3, 1);
     let root = dir.path();
-    dataset(root, 3, 1);
-    let lines = manifest_lines(root);
     let good: serde_json::Value = serde_json::from_str(&lines[1]).unwrap();
     for (field, value, rule) in [
         ("camera_height", serde_json::json!(-1.0), "camera height -1"),
@@ -133,10 +122,8 @@ fn out_of_range_record_values_are_errors_naming_the_line_and_the_rule() {
 
 #[test]
 fn duplicate_ids_mixed_splits_and_empty_splits_are_errors() {
-    let dir = tempfile::tempdir().unwrap();
+    let (dir, lines) = fresh_dataset(12, 2);
     let root = dir.path();
-    dataset(root, 12, 2);
-    let lines = manifest_lines(root);
 
     let mut dup = lines.clone();
     dup.push(lines[0].clone());
@@ -428,6 +415,12 @@ fn robot_frames_are_checked_before_use() {
     );
 }
 
+/// A freshly initialised `tiny` model saved as a reference checkpoint at `path`.
+fn save_tiny(path: &Path) {
+    let model = PonNetConfig::preset("tiny").unwrap().init(&Device::flex());
+    model.save_reference(path).unwrap();
+}
+
 /// Rewrites a safetensors file with `edit` applied to its metadata and first float tensor.
 fn edit_checkpoint(
     src: &Path,
@@ -470,11 +463,7 @@ fn checkpoints_with_bad_metadata_or_non_finite_weights_are_refused() {
     let device = Device::flex();
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("tiny.safetensors");
-    PonNetConfig::preset("tiny")
-        .unwrap()
-        .init(&device)
-        .save_reference(&good)
-        .unwrap();
+    save_tiny(&good);
     let bad = dir.path().join("bad.safetensors");
     for (key, value, rule) in [
         (
@@ -715,11 +704,7 @@ fn fuzzed_manifests_images_and_checkpoints_give_errors_or_valid_results() {
     // Reference checkpoints (safetensors): a load either fails or gives a strict model.
     let device = Device::flex();
     let good = dir.path().join("tiny.safetensors");
-    PonNetConfig::preset("tiny")
-        .unwrap()
-        .init(&device)
-        .save_reference(&good)
-        .unwrap();
+    save_tiny(&good);
     let good_bytes = std::fs::read(&good).unwrap();
     let header = (u64::from_le_bytes(good_bytes[..8].try_into().unwrap()) + 8) as usize;
     let bad = dir.path().join("bad.safetensors");

@@ -120,24 +120,45 @@ fn ok(out: std::process::Output) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// The `simulate` options of [`simulate_small`].
+const SMALL_SIM: [&str; 8] = [
+    "--samples",
+    "36",
+    "--seed",
+    "4",
+    "--width",
+    "96",
+    "--height",
+    "72",
+];
+
 /// 36 small simulated frames (seed 4) into `data`.
 fn simulate_small(data: &std::path::Path) {
     ok(ponnet()
-        .args([
-            "simulate",
-            "--samples",
-            "36",
-            "--seed",
-            "4",
-            "--width",
-            "96",
-            "--height",
-            "72",
-            "--out",
-        ])
+        .arg("simulate")
+        .args(SMALL_SIM)
+        .arg("--out")
         .arg(data)
         .output()
         .unwrap());
+}
+
+/// `ponnet train` of the `tiny` preset for one epoch (batch 8) with `extra` flags.
+fn train_tiny(
+    data: &std::path::Path,
+    run: &std::path::Path,
+    extra: &[&str],
+) -> std::process::Output {
+    ponnet()
+        .args([
+            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--data",
+        ])
+        .arg(data)
+        .arg("--out")
+        .arg(run)
+        .args(extra)
+        .output()
+        .unwrap()
 }
 
 /// `ponnet predict` on the first frame of `data`, as the dataset records it.
@@ -194,15 +215,7 @@ fn train_evaluate_json_and_predict_end_to_end() {
     let data = dir.path().join("data");
     let run = dir.path().join("run");
     simulate_small(&data);
-    let text = ok(ponnet()
-        .args([
-            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--data",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap());
+    let text = ok(train_tiny(&data, &run, &[]));
     assert!(text.contains("test accuracy"), "{text}");
     assert!(run.join("report.md").is_file() && run.join("plots/accuracy.png").is_file());
 
@@ -283,16 +296,7 @@ fn train_evaluate_and_predict_on_wgpu_name_the_adapter_and_match_flex() {
     let data = dir.path().join("data");
     let run = dir.path().join("run");
     simulate_small(&data);
-    let out = ponnet()
-        .args([
-            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--device", "wgpu",
-            "--data",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
+    let out = train_tiny(&data, &run, &["--device", "wgpu"]);
     let stderr = String::from_utf8_lossy(&out.stderr).to_string();
     let text = ok(out);
     assert!(text.contains("test accuracy"), "{text}");
@@ -418,16 +422,7 @@ fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
     let data = dir.path().join("data");
     simulate_small(&data);
     let run = dir.path().join("run");
-    let ok_run = ok(ponnet()
-        .args([
-            "train", "--preset", "tiny", "--epochs", "1", "--batch", "8", "--data",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap());
-    assert!(ok_run.contains("test accuracy"));
+    assert!(ok(train_tiny(&data, &run, &[])).contains("test accuracy"));
     let best = run.join("best.safetensors");
     let d = data.to_str().unwrap();
     // predict: NaN, negative, infinite and fractional values never reach the model.
@@ -478,20 +473,7 @@ fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
     }
     // simulate: an existing dataset, absurd counts, overflowing shards, bad sizes.
     for (args, code, rule) in [
-        (
-            vec![
-                "--samples",
-                "36",
-                "--seed",
-                "4",
-                "--width",
-                "96",
-                "--height",
-                "72",
-            ],
-            1,
-            "already holds a dataset",
-        ),
+        (SMALL_SIM.to_vec(), 1, "already holds a dataset"),
         (
             vec!["--samples", "18446744073709551615", "--shard", "3/4"],
             2,
@@ -565,26 +547,6 @@ fn kill_when(args: &[std::ffi::OsString], ready: impl Fn() -> bool) -> bool {
     running
 }
 
-fn files_under(root: &std::path::Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for e in std::fs::read_dir(&dir).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.file_name().unwrap() != ".lock" {
-                out.push((
-                    p.strip_prefix(root).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                ));
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
 #[test]
 fn simulate_killed_with_sigkill_resumes_to_the_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
@@ -626,8 +588,9 @@ fn simulate_killed_with_sigkill_resumes_to_the_same_bytes() {
     resume.push("--resume".into());
     ok(ponnet().args(resume).output().unwrap());
     assert_eq!(lines(), 120);
+    let files = |root: &std::path::Path| ponnet_data::dataset_files(root).unwrap();
     assert!(
-        files_under(&killed) == files_under(&reference),
+        files(&killed) == files(&reference),
         "resumed dataset differs"
     );
     ponnet_device::testing::notice(&format!(

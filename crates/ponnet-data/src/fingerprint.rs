@@ -58,3 +58,28 @@ pub fn dataset_fingerprint(root: &Path) -> Result<u64, DataError> {
     }
     Ok(h.0)
 }
+
+/// Every file under the dataset folder `root` (its lock file aside) with its bytes, sorted
+/// by path: for checking that two datasets are the same byte for byte (determinism, resume).
+pub fn dataset_files(root: &Path) -> Result<Vec<(std::path::PathBuf, Vec<u8>)>, DataError> {
+    let io = |path: &Path, e: std::io::Error| DataError::Missing {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mut files = Vec::new();
+    let mut folders = vec![root.to_path_buf()];
+    while let Some(folder) = folders.pop() {
+        for entry in std::fs::read_dir(&folder).map_err(|e| io(&folder, e))? {
+            let path = entry.map_err(|e| io(&folder, e))?.path();
+            if path.is_dir() {
+                folders.push(path);
+            } else if path.file_name().is_some_and(|n| n != ".lock") {
+                let bytes = crate::decode::read_file_bounded(&path)?;
+                let relative = path.strip_prefix(root).unwrap_or(&path).to_path_buf();
+                files.push((relative, bytes));
+            }
+        }
+    }
+    files.sort();
+    Ok(files)
+}

@@ -31,7 +31,7 @@ pub use dataset::{
 };
 pub use decode::{DepthFrame, RgbFrame, load_depth, load_rgb};
 pub use error::{DataError, InvalidReason};
-pub use fingerprint::dataset_fingerprint;
+pub use fingerprint::{dataset_files, dataset_fingerprint};
 pub use format::{
     DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
     SampleRecord, Split, TargetSize, WriteMode,
