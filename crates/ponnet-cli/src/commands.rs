@@ -9,6 +9,7 @@ use ponnet_data::{
 };
 use ponnet_device::DeviceChoice;
 use ponnet_model::{PonNet, PonNetConfig};
+use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{TrainConfig, TrainOptions, open_split, report};
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
@@ -139,6 +140,7 @@ pub fn evaluate(
     split: &str,
     device_choice: &DeviceChoice,
     json: bool,
+    plots: Option<&Path>,
 ) -> ExitCode {
     let run = || -> Result<(), String> {
         let split: Split = split.parse()?;
@@ -153,9 +155,14 @@ pub fn evaluate(
             burn::data::dataset::Dataset::len(&ds) as u64,
             "evaluate",
         );
-        let (m, _) = ponnet_train::evaluate(&model, &ds, 32, &device, |n| bar.inc(n as u64))
+        let (m, preds) = ponnet_train::evaluate(&model, &ds, 32, &device, |n| bar.inc(n as u64))
             .map_err(|e| e.to_string())?;
         bar.finish_and_clear();
+        let config = model.config();
+        let calibration = CalibrationReport::of(&preds, config.temperature, config.threshold);
+        if let Some(dir) = plots {
+            calibration::write_plots(dir, &preds, &[("model", config.temperature)])?;
+        }
         let value = serde_json::json!({
             "split": split.to_string(),
             "samples": m.samples,
@@ -166,6 +173,7 @@ pub fn evaluate(
             "rgb_branch": m.rgb.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
             "depth_branch": m.depth.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
             "per_type": m.types.iter().map(|(k, c)| (k.clone(), serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m}))).collect::<serde_json::Map<_, _>>(),
+            "calibration": calibration,
         });
         if json {
             println!("{value}");
@@ -187,6 +195,11 @@ pub fn evaluate(
             for (k, c) in &m.types {
                 println!("{k}: accuracy {:.4}", c.accuracy());
             }
+            let c = &calibration;
+            println!(
+                "p(DC) at temperature {:.3}: NLL {:.4}, ECE {:.4}, ROC AUC {:.4}, PR AUC {:.4}; at threshold {:.4}: FNR {:.4}, FPR {:.4}",
+                c.temperature, c.nll, c.ece, c.roc_auc, c.pr_auc, c.threshold, c.fnr, c.fpr
+            );
         }
         Ok(())
     };
@@ -467,6 +480,83 @@ pub fn ablate(
     };
     match run() {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+/// `ponnet calibrate`: temperature scaling and the operating point, both fit on the
+/// validation split, checked on test, written into a new checkpoint's metadata.
+pub fn calibrate(
+    data: &Path,
+    checkpoint: &Path,
+    out: &Path,
+    max_fnr: f64,
+    force: bool,
+    device_choice: &DeviceChoice,
+) -> ExitCode {
+    let run = || -> Result<serde_json::Value, String> {
+        if !(max_fnr.is_finite() && (0.0..1.0).contains(&max_fnr)) {
+            return Err(format!("--max-fnr {max_fnr} must be within [0, 1)"));
+        }
+        if out.exists() && !force {
+            return Err(format!(
+                "{} exists: --force to replace it, or another --out",
+                out.display()
+            ));
+        }
+        let device = device(device_choice)?;
+        let trained =
+            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
+        let folded = trained.clone().fold_batch_norm();
+        let size = trained.config().input_size;
+        let predictions = |split: Split| -> Result<Vec<ponnet_train::SamplePrediction>, String> {
+            let ds = open_split(data, split, size, None, false).map_err(|e| e.to_string())?;
+            let bar = ponnet_train::bar(
+                true,
+                burn::data::dataset::Dataset::len(&ds) as u64,
+                &format!("{split}"),
+            );
+            let (_, preds) =
+                ponnet_train::evaluate(&folded, &ds, 32, &device, |n| bar.inc(n as u64))
+                    .map_err(|e| e.to_string())?;
+            bar.finish_and_clear();
+            Ok(preds)
+        };
+        let (valid, test) = (predictions(Split::Valid)?, predictions(Split::Test)?);
+        // The checkpoint's own probabilities are at its stored temperature: fit on margins.
+        let t = calibration::fit_temperature(&valid);
+        let threshold = calibration::operating_point(&calibration::scored(&valid, t), max_fnr)
+            .ok_or_else(|| {
+                "the valid split has no damaging collision to set a false-negative rate on"
+                    .to_string()
+            })?;
+        let old = trained.config().clone();
+        let report = serde_json::json!({
+            "checkpoint": checkpoint.display().to_string(),
+            "calibrated": out.display().to_string(),
+            "max_fnr": max_fnr,
+            "valid": {
+                "before": CalibrationReport::of(&valid, old.temperature, old.threshold),
+                "after": CalibrationReport::of(&valid, t, threshold),
+            },
+            "test": {
+                "before": CalibrationReport::of(&test, old.temperature, old.threshold),
+                "after": CalibrationReport::of(&test, t, threshold),
+            },
+        });
+        let mut calibrated = trained;
+        calibrated.config.temperature = t;
+        calibrated.config.threshold = threshold;
+        calibrated.save_reference(out).map_err(|e| e.to_string())?;
+        let plots = out.with_extension("calibration");
+        calibration::write_plots(&plots, &test, &[("before", old.temperature), ("after", t)])?;
+        Ok(report)
+    };
+    match run() {
+        Ok(v) => {
+            println!("{v}");
+            ExitCode::SUCCESS
+        }
         Err(e) => fail(e),
     }
 }

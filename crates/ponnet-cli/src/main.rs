@@ -79,6 +79,33 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// Write the reliability diagram, ROC and PR curves (PNG) into this folder.
+        #[arg(long)]
+        plots: Option<PathBuf>,
+    },
+    /// Calibrate p(DC) on the validation split (temperature scaling) and choose the decision
+    /// threshold there for a maximum false-negative rate; report both splits, write a new
+    /// checkpoint (and OUT.calibration/ with reliability, ROC and PR plots of test).
+    Calibrate {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// A PonNet checkpoint (e.g. RUN/best.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The calibrated checkpoint to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Largest share of damaging collisions allowed to be missed on valid.
+        #[arg(long, default_value_t = 0.02)]
+        max_fnr: f64,
+        /// Replace OUT if it exists.
+        #[arg(long)]
+        force: bool,
+        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
+        #[arg(long, default_value = "flex")]
+        device: DeviceChoice,
     },
     /// Predict p(DC) for one RGB-D frame, with attention overlays.
     Predict {
@@ -263,7 +290,16 @@ fn main() -> ExitCode {
             split,
             device,
             json,
-        } => commands::evaluate(&data, &checkpoint, &split, &device, json),
+            plots,
+        } => commands::evaluate(&data, &checkpoint, &split, &device, json, plots.as_deref()),
+        Command::Calibrate {
+            data,
+            checkpoint,
+            out,
+            max_fnr,
+            force,
+            device,
+        } => commands::calibrate(&data, &checkpoint, &out, max_fnr, force, &device),
         Command::Predict {
             checkpoint,
             rgb,

@@ -652,3 +652,106 @@ fn train_killed_with_sigkill_resumes_to_the_same_metrics() {
         "train: killed after {done}/4 epochs, resumed to identical metrics"
     ));
 }
+
+#[test]
+fn calibrate_fits_on_valid_and_predict_uses_the_stored_temperature_and_threshold() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, run) = (dir.path().join("data"), dir.path().join("run"));
+    ok(ponnet()
+        .args([
+            "simulate",
+            "--samples",
+            "120",
+            "--seed",
+            "5",
+            "--width",
+            "96",
+            "--height",
+            "72",
+            "--out",
+        ])
+        .arg(&data)
+        .output()
+        .unwrap());
+    ok(train_tiny(&data, &run, &[]));
+    let (best, calibrated) = (
+        run.join("best.safetensors"),
+        dir.path().join("calibrated.safetensors"),
+    );
+    let calibrate = || {
+        let mut cmd = ponnet();
+        cmd.args(["calibrate", "--max-fnr", "0.1", "--data"])
+            .arg(&data)
+            .arg("--checkpoint")
+            .arg(&best)
+            .arg("--out")
+            .arg(&calibrated);
+        cmd
+    };
+    let report: serde_json::Value =
+        serde_json::from_str(ok(calibrate().output().unwrap()).trim()).unwrap();
+    let (before, after) = (&report["valid"]["before"], &report["valid"]["after"]);
+    // The fit minimises the validation NLL: never above the uncalibrated one.
+    assert!(
+        number(after, "nll") <= number(before, "nll") + 1e-12,
+        "{report}"
+    );
+    assert!(number(after, "fnr") <= 0.1, "{report}");
+    let t = number(after, "temperature");
+    let threshold = number(after, "threshold");
+    assert!(t > 0.0 && (0.0..=1.0).contains(&threshold));
+    for side in ["before", "after"] {
+        for key in ["fnr", "fpr", "ece", "roc_auc", "pr_auc"] {
+            assert!(
+                (0.0..=1.0).contains(&number(&report["test"][side], key)),
+                "{report}"
+            );
+        }
+    }
+    for png in ["reliability.png", "roc.png", "pr.png"] {
+        assert!(
+            dir.path()
+                .join("calibrated.calibration")
+                .join(png)
+                .is_file(),
+            "{png}"
+        );
+    }
+    // Never overwritten by accident.
+    let out = calibrate().output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--force"));
+
+    // evaluate and predict read the stored temperature and threshold.
+    let json = ok(ponnet()
+        .args(["evaluate", "--json", "--split", "valid", "--data"])
+        .arg(&data)
+        .arg("--checkpoint")
+        .arg(&calibrated)
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    assert!((number(&v["calibration"], "temperature") - t).abs() < 1e-9);
+    assert!((number(&v["calibration"], "nll") - number(after, "nll")).abs() < 1e-6);
+    let p = |checkpoint: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(ok(predict_first_frame(&data, checkpoint).output().unwrap()).trim())
+            .unwrap()
+    };
+    let (raw, cal) = (p(&best), p(&calibrated));
+    let p_raw = number(&raw, "p_dc");
+    let logit = (p_raw / (1.0 - p_raw)).ln();
+    let expected = 1.0 / (1.0 + (-logit / t).exp());
+    assert!(
+        (number(&cal, "p_dc") - expected).abs() < 1e-4,
+        "{cal} vs σ(logit / {t}) = {expected}"
+    );
+    assert_eq!(
+        cal["decision"],
+        if number(&cal, "p_dc") >= threshold {
+            "DC"
+        } else {
+            "NDC"
+        }
+    );
+    assert!((number(&cal, "threshold") - threshold).abs() < 1e-9);
+}

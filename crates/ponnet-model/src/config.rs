@@ -94,12 +94,17 @@ pub struct PonNetConfig {
     /// Decision threshold on p(DC).
     #[config(default = 0.5)]
     pub threshold: f64,
+    /// Temperature of p(DC) = softmax(logits_p / T) (1 = uncalibrated; fit on validation
+    /// by `ponnet calibrate`).
+    #[config(default = 1.0)]
+    pub temperature: f64,
 }
 
 impl PonNetConfig {
     /// Checks the numbers a configuration (from a checkpoint's metadata or flags) carries:
     /// input side 16..=1024, feature width 1..=4096, `heuristic_dim` 4 (target w, h, l and
-    /// camera height), finite non-negative loss weights, a finite threshold in [0, 1].
+    /// camera height), finite non-negative loss weights, a finite threshold in [0, 1], a
+    /// temperature in (0, 100].
     pub fn check(&self) -> Result<(), String> {
         if !(16..=1024).contains(&self.input_size) {
             return Err(format!(

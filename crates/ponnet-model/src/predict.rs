@@ -11,7 +11,7 @@ use crate::ponnet::{PonNet, PonNetOutput};
 /// A prediction for each sample of a batch.
 #[derive(Debug, Clone)]
 pub struct Prediction {
-    /// p(damaging collision) in [0, 1]. `[B]`
+    /// p(damaging collision) in [0, 1], at the configuration's temperature. `[B]`
     pub p_dc: Tensor<1>,
     /// `p_dc ≥ threshold` of the configuration. `[B]`
     pub is_dc: Tensor<1, Bool>,
@@ -31,9 +31,16 @@ impl PonNet {
         let [_, _, h, w] = input.x_r.dims();
         let output = self.forward(input);
         let [b, _] = output.logits_p.dims();
-        let p_dc = softmax(output.logits_p.clone(), 1)
-            .narrow(1, 1, 1)
-            .reshape([b]);
+        // Calibrated: softmax(logits / T) with the configuration's temperature.
+        let p_dc = softmax(
+            output
+                .logits_p
+                .clone()
+                .div_scalar(self.config().temperature),
+            1,
+        )
+        .narrow(1, 1, 1)
+        .reshape([b]);
         let is_dc = p_dc.clone().greater_equal_elem(self.config().threshold);
         let up = |m: Tensor<4>| {
             interpolate(

@@ -20,8 +20,10 @@ pub struct SamplePrediction {
     pub id: String,
     /// True label (1 = DC).
     pub truth: u8,
-    /// p(DC).
+    /// p(DC) at the model's temperature.
     pub p_dc: f32,
+    /// The logit margin `z_DC − z_NDC` (what calibration rescales).
+    pub margin: f32,
 }
 
 fn host_i64(t: Tensor<1, Int>) -> Vec<i64> {
@@ -101,12 +103,19 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
         let batch = load_batch(dataset, chunk, device)?;
         let out = model.forward(batch.input.clone());
         let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
-        let p: Vec<f32> = burn::tensor::activation::softmax(out.logits_p.clone(), 1)
-            .narrow(1, 1, 1)
+        let logits: Vec<f32> = out
+            .logits_p
+            .clone()
             .into_data()
             .convert::<f32>()
             .try_into_vec()
             .map_err(|e| TrainError::Other(format!("model output: {e:?}")))?;
+        let margins: Vec<f32> = logits.chunks_exact(2).map(|z| z[1] - z[0]).collect();
+        let t = model.config().temperature;
+        let p: Vec<f32> = margins
+            .iter()
+            .map(|m| crate::calibration::probability(*m, t) as f32)
+            .collect();
         if let Some(k) = p
             .iter()
             .position(|v| !v.is_finite())
@@ -125,6 +134,7 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
                 id: batch.ids[k].clone(),
                 truth: truth[k] as u8,
                 p_dc: p[k],
+                margin: margins[k],
             });
         }
         on_batch(chunk.len());

@@ -4,7 +4,10 @@
 //! - [`train`]: the training loop with atomic checkpoints, `--resume` and the best-validation
 //!   model; [`evaluate()`]: metrics and confusion matrices.
 //! - [`report`]: curves, overlays, the test figure at the best epoch, a Markdown report.
+//! - [`calibration`]: temperature scaling, ECE, ROC / PR curves, the operating point at a
+//!   maximum false-negative rate.
 
+pub mod calibration;
 pub mod checkpoint;
 mod config;
 pub mod evaluate;

@@ -1,11 +1,11 @@
-//! Loss and accuracy curves as PNG (drawn directly, with a built-in digit font for the
-//! tick labels, so no system font is needed), and attention overlays.
+//! Loss and accuracy curves, ROC / PR curves and reliability diagrams as PNG (drawn
+//! directly, with a built-in 3×5 font, so no system font is needed), and attention overlays.
 
 use std::path::Path;
 
 use image::{Rgb, RgbImage};
 
-/// 3×5 glyphs for the tick labels.
+/// 3×5 glyphs for tick labels, titles and legends (letters drawn upper case).
 fn glyph(c: char) -> [u8; 5] {
     match c {
         '0' => [7, 5, 5, 5, 7],
@@ -20,6 +20,40 @@ fn glyph(c: char) -> [u8; 5] {
         '9' => [7, 5, 7, 1, 7],
         '.' => [0, 0, 0, 0, 2],
         '-' => [0, 0, 7, 0, 0],
+        c if c.is_ascii_lowercase() => glyph(c.to_ascii_uppercase()),
+        'A' => [2, 5, 7, 5, 5],
+        'B' => [6, 5, 6, 5, 6],
+        'C' => [3, 4, 4, 4, 3],
+        'D' => [6, 5, 5, 5, 6],
+        'E' => [7, 4, 6, 4, 7],
+        'F' => [7, 4, 6, 4, 4],
+        'G' => [3, 4, 5, 5, 3],
+        'H' => [5, 5, 7, 5, 5],
+        'I' => [7, 2, 2, 2, 7],
+        'J' => [1, 1, 1, 5, 2],
+        'K' => [5, 5, 6, 5, 5],
+        'L' => [4, 4, 4, 4, 7],
+        'M' => [5, 7, 7, 5, 5],
+        'N' => [6, 5, 5, 5, 5],
+        'O' => [2, 5, 5, 5, 2],
+        'P' => [6, 5, 6, 4, 4],
+        'Q' => [2, 5, 5, 6, 3],
+        'R' => [6, 5, 6, 5, 5],
+        'S' => [3, 4, 2, 1, 6],
+        'T' => [7, 2, 2, 2, 2],
+        'U' => [5, 5, 5, 5, 7],
+        'V' => [5, 5, 5, 5, 2],
+        'W' => [5, 5, 7, 7, 5],
+        'X' => [5, 5, 2, 5, 5],
+        'Y' => [5, 5, 2, 2, 2],
+        'Z' => [7, 1, 2, 4, 7],
+        '(' => [2, 4, 4, 4, 2],
+        ')' => [2, 1, 1, 1, 2],
+        '=' => [0, 7, 0, 7, 0],
+        '/' => [1, 1, 2, 4, 4],
+        ':' => [0, 2, 0, 2, 0],
+        '%' => [5, 1, 2, 4, 5],
+        ',' => [0, 0, 0, 2, 4],
         _ => [0; 5],
     }
 }
@@ -183,4 +217,90 @@ pub fn overlay(image: &[f32], map: Option<&[f32]>, size: usize) -> RgbImage {
         }
         Rgb(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
     })
+}
+
+/// One named series of an [`xy_plot`].
+pub struct Series<'a> {
+    /// Legend entry.
+    pub name: &'a str,
+    /// Points in drawing order.
+    pub points: &'a [(f64, f64)],
+    /// Draw the points as dots instead of a line.
+    pub dots: bool,
+}
+
+/// Draws `series` over `x_range × y_range` into a PNG with a title, axis labels, a grid,
+/// numeric ticks and a legend.
+pub fn xy_plot(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    series: &[Series<'_>],
+    (x_range, y_range): ((f64, f64), (f64, f64)),
+) -> Result<(), String> {
+    // The legend gets a row each below the axes, so it never hides a curve.
+    let legend = 16 * series.len() as u32;
+    let (w, h) = (640u32, 480u32 + legend);
+    let (l, r, t, b) = (64.0, 20.0, 40.0, 56.0 + legend as f64);
+    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
+    let axis_bottom = h as i64 - b as i64;
+    let (grey, black) = (Rgb([220, 220, 220]), Rgb([0, 0, 0]));
+    let px = |x: f64| l + (w as f64 - l - r) * (x - x_range.0) / (x_range.1 - x_range.0);
+    let py = |y: f64| t + (h as f64 - t - b) * (1.0 - (y - y_range.0) / (y_range.1 - y_range.0));
+    for k in 0..=5 {
+        let (x, y) = (
+            x_range.0 + (x_range.1 - x_range.0) * k as f64 / 5.0,
+            y_range.0 + (y_range.1 - y_range.0) * k as f64 / 5.0,
+        );
+        line(&mut img, (l, py(y)), (w as f64 - r, py(y)), grey, 1);
+        line(&mut img, (px(x), t), (px(x), h as f64 - b), grey, 1);
+        text(&mut img, 4, py(y) as i64 - 5, &format!("{y:.2}"), black);
+        text(
+            &mut img,
+            px(x) as i64 - 12,
+            h as i64 - b as i64 + 8,
+            &format!("{x:.2}"),
+            black,
+        );
+    }
+    line(&mut img, (l, t), (l, h as f64 - b), black, 1);
+    line(
+        &mut img,
+        (l, h as f64 - b),
+        (w as f64 - r, h as f64 - b),
+        black,
+        1,
+    );
+    text(&mut img, l as i64, 4, title, black);
+    text(
+        &mut img,
+        (w as i64 - 8 * x_label.len() as i64) / 2,
+        axis_bottom + 28,
+        x_label,
+        black,
+    );
+    text(&mut img, 4, t as i64 - 16, y_label, black);
+    for (k, (s, c)) in series.iter().zip(COLORS.iter().cycle()).enumerate() {
+        let c = Rgb(*c);
+        if s.dots {
+            for &(x, y) in s.points {
+                line(&mut img, (px(x) - 3.0, py(y)), (px(x) + 3.0, py(y)), c, 6);
+            }
+        } else {
+            for pair in s.points.windows(2) {
+                line(
+                    &mut img,
+                    (px(pair[0].0), py(pair[0].1)),
+                    (px(pair[1].0), py(pair[1].1)),
+                    c,
+                    3,
+                );
+            }
+        }
+        let (lx, ly) = (l, (axis_bottom + 52) as f64 + 16.0 * k as f64);
+        line(&mut img, (lx, ly), (lx + 18.0, ly), c, 4);
+        text(&mut img, lx as i64 + 24, ly as i64 - 5, s.name, black);
+    }
+    img.save(path)
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
