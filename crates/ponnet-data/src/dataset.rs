@@ -2,7 +2,6 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
@@ -155,8 +154,6 @@ pub struct PonNetDataset {
     root: PathBuf,
     records: Vec<(usize, SampleRecord)>,
     size: usize,
-    flip: Option<u64>,
-    epoch: AtomicU64,
 }
 
 impl PonNetDataset {
@@ -191,23 +188,7 @@ impl PonNetDataset {
             root: root.to_path_buf(),
             records,
             size,
-            flip: None,
-            epoch: AtomicU64::new(0),
         }
-    }
-
-    /// Random horizontal flips (p = 0.5, seeded per epoch and sample) as training
-    /// augmentation. The normal image's x channel is negated with the pixels (see
-    /// [`PreparedFrame::flipped`]). Off by default: a mirrored scene is a valid scene, but
-    /// the robot's arm comes from one side, so mirroring also moves the arm's path.
-    pub fn with_flip(mut self, seed: u64) -> Self {
-        self.flip = Some(seed);
-        self
-    }
-
-    /// Sets the epoch that seeds the augmentation.
-    pub fn set_epoch(&self, epoch: u64) {
-        self.epoch.store(epoch, Ordering::Relaxed);
     }
 
     /// The manifest records of this dataset with their line numbers.
@@ -233,18 +214,14 @@ impl PonNetDataset {
 
 impl Dataset<PonNetSample, DataError> for PonNetDataset {
     fn get(&self, index: usize) -> Result<PonNetSample, DataError> {
-        let (_, record) = &self.records[index];
-        let mut sample = load_record(&self.root, record, self.size)?;
-        if let Some(seed) = self.flip {
-            let epoch = self.epoch.load(Ordering::Relaxed);
-            let coin = SplitMix64(
-                seed ^ epoch.wrapping_mul(0x1000_0001) ^ (index as u64).wrapping_mul(0x9E37),
-            )
-            .next_u64();
-            if coin & 1 == 1 {
-                sample.frame = sample.frame.flipped();
-            }
-        }
+        let (_, record) = self.records.get(index).ok_or_else(|| DataError::Invalid {
+            path: self.root.clone(),
+            reason: InvalidReason::Value(format!(
+                "sample {index} asked of a split of {}",
+                self.records.len()
+            )),
+        })?;
+        let sample = load_record(&self.root, record, self.size)?;
         Ok(sample)
     }
 

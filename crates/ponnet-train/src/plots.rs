@@ -108,80 +108,6 @@ pub const COLORS: [[u8; 3]; 5] = [
     [148, 103, 189],
 ];
 
-/// Draws `series` (y values per epoch 1..) into a PNG with axes, grid and numeric ticks.
-pub fn line_plot(
-    path: &Path,
-    series: &[&[f64]],
-    y_range: Option<(f64, f64)>,
-) -> Result<(), String> {
-    let (w, h) = (640u32, 400u32);
-    let (l, r, t, b) = (60.0, 20.0, 20.0, 40.0);
-    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
-    let n = series.iter().map(|s| s.len()).max().unwrap_or(0).max(2);
-    let all = series
-        .iter()
-        .flat_map(|s| s.iter().copied())
-        .filter(|v| v.is_finite());
-    let (mut lo, mut hi) =
-        y_range.unwrap_or_else(|| all.fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(v), b.max(v))));
-    if !(lo < hi) {
-        lo -= 0.5;
-        hi += 0.5;
-    }
-    let px = |i: f64| l + (w as f64 - l - r) * (i - 1.0) / (n as f64 - 1.0);
-    let py = |v: f64| t + (h as f64 - t - b) * (1.0 - (v - lo) / (hi - lo));
-    let grey = Rgb([220, 220, 220]);
-    let black = Rgb([0, 0, 0]);
-    for k in 0..=5 {
-        let v = lo + (hi - lo) * k as f64 / 5.0;
-        line(&mut img, (l, py(v)), (w as f64 - r, py(v)), grey, 1);
-        text(&mut img, 4, py(v) as i64 - 5, &format!("{v:.3}"), black);
-    }
-    let ticks = (n - 1).min(10);
-    for k in 0..=ticks {
-        let e = 1.0 + (n as f64 - 1.0) * k as f64 / ticks as f64;
-        line(&mut img, (px(e), t), (px(e), h as f64 - b), grey, 1);
-        text(
-            &mut img,
-            px(e) as i64 - 4,
-            h as i64 - b as i64 + 8,
-            &format!("{}", e.round() as i64),
-            black,
-        );
-    }
-    line(&mut img, (l, t), (l, h as f64 - b), black, 1);
-    line(
-        &mut img,
-        (l, h as f64 - b),
-        (w as f64 - r, h as f64 - b),
-        black,
-        1,
-    );
-    for (s, c) in series.iter().zip(COLORS.iter().cycle()) {
-        let c = Rgb(*c);
-        for (i, pair) in s.windows(2).enumerate() {
-            line(
-                &mut img,
-                (px(i as f64 + 1.0), py(pair[0])),
-                (px(i as f64 + 2.0), py(pair[1])),
-                c,
-                3,
-            );
-        }
-        if s.len() == 1 {
-            line(
-                &mut img,
-                (px(1.0) - 3.0, py(s[0])),
-                (px(1.0) + 3.0, py(s[0])),
-                c,
-                5,
-            );
-        }
-    }
-    img.save(path)
-        .map_err(|e| format!("{}: {e}", path.display()))
-}
-
 /// The values of an attention map `[B, 1, S, S]` (batch of one) as a flat `S × S` buffer.
 pub fn map_values(map: Option<burn::tensor::Tensor<4>>) -> Option<Vec<f32>> {
     map.map(|t| {
@@ -255,11 +181,16 @@ pub fn xy_plot(
         line(&mut img, (l, py(y)), (w as f64 - r, py(y)), grey, 1);
         line(&mut img, (px(x), t), (px(x), h as f64 - b), grey, 1);
         text(&mut img, 4, py(y) as i64 - 5, &format!("{y:.2}"), black);
+        let x_text = if x_range.1 - x_range.0 >= 5.0 {
+            format!("{x:.1}")
+        } else {
+            format!("{x:.2}")
+        };
         text(
             &mut img,
             px(x) as i64 - 12,
             h as i64 - b as i64 + 8,
-            &format!("{x:.2}"),
+            &x_text,
             black,
         );
     }

@@ -12,7 +12,7 @@ use serde::Serialize;
 use crate::checkpoint::TrainState;
 use crate::evaluate::{SamplePrediction, evaluate};
 use crate::metrics::SplitMetrics;
-use crate::plots::{line_plot, map_values, overlay};
+use crate::plots::{Series, map_values, overlay, xy_plot};
 use crate::trainer::TrainError;
 
 /// Test figures of a run.
@@ -28,8 +28,8 @@ pub struct TestReport {
     pub majority_rate: f64,
 }
 
-/// `RUN/plots/loss.png` (train blue, valid orange) and `accuracy.png` (train perception
-/// blue, valid perception orange, valid RGB branch green, valid depth branch red).
+/// `RUN/plots/loss.png` (train and valid) and `accuracy.png` (train and valid perception,
+/// valid RGB and depth branches), with titles, axis labels and legends.
 pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, String> {
     let dir = run.join("plots");
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
@@ -42,8 +42,50 @@ pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, Stri
     let vd = get(&|r| r.valid.depth.map_or(f64::NAN, |c| c.accuracy()));
     let loss = dir.join("loss.png");
     let acc = dir.join("accuracy.png");
-    line_plot(&loss, &[&tl, &vl], None)?;
-    line_plot(&acc, &[&ta, &va, &vr, &vd], Some((0.0, 1.0)))?;
+    // Per epoch (1-based); undefined values (no RGB branch in a depth-only row) are left out.
+    let points = |v: &[f64]| -> Vec<(f64, f64)> {
+        v.iter()
+            .enumerate()
+            .filter(|(_, y)| y.is_finite())
+            .map(|(i, y)| (i as f64 + 1.0, *y))
+            .collect()
+    };
+    let epochs = (1.0, (h.len() as f64).max(2.0));
+    fn line<'a>(name: &'a str, points: &'a [(f64, f64)]) -> Series<'a> {
+        Series {
+            name,
+            points,
+            dots: points.len() == 1,
+        }
+    }
+    let (tl, vl) = (points(&tl), points(&vl));
+    let top = tl
+        .iter()
+        .chain(&vl)
+        .map(|p| p.1)
+        .fold(0.0, f64::max)
+        .max(1e-3)
+        * 1.1;
+    xy_plot(
+        &loss,
+        "LOSS PER EPOCH",
+        ("EPOCH", "WEIGHTED LOSS"),
+        &[line("train", &tl), line("valid", &vl)],
+        (epochs, (0.0, top)),
+    )?;
+    let (ta, va, vr, vd) = (points(&ta), points(&va), points(&vr), points(&vd));
+    xy_plot(
+        &acc,
+        "ACCURACY PER EPOCH",
+        ("EPOCH", "ACCURACY"),
+        &[
+            line("train (perception)", &ta),
+            line("valid (perception)", &va),
+            line("valid RGB branch", &vr),
+            line("valid depth branch", &vd),
+        ],
+        (epochs, (0.0, 1.0)),
+    )?;
     Ok(vec![loss, acc])
 }
 
