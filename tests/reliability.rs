@@ -482,6 +482,16 @@ fn checkpoints_with_bad_metadata_or_non_finite_weights_are_refused() {
             "input_size 1000000",
         ),
         ("heuristic_dim", serde_json::json!(7), "heuristic_dim 7"),
+        (
+            "temperature",
+            serde_json::json!(0.0),
+            "temperature 0 must be finite, > 0",
+        ),
+        (
+            "temperature",
+            serde_json::json!(1e9),
+            "temperature 1000000000",
+        ),
     ] {
         edit_checkpoint(&good, &bad, |c| c[key] = value.clone(), None);
         let err = PonNet::from_checkpoint(&bad, None, &device)

@@ -140,6 +140,12 @@ impl PonNetConfig {
                 self.threshold
             ));
         }
+        if !(self.temperature.is_finite() && self.temperature > 0.0 && self.temperature <= 100.0) {
+            return Err(format!(
+                "temperature {} must be finite, > 0 and ≤ 100",
+                self.temperature
+            ));
+        }
         Ok(())
     }
 
