@@ -8,7 +8,7 @@ use ponnet_data::{
     DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, live_input, load_depth, load_rgb,
 };
 use ponnet_device::DeviceChoice;
-use ponnet_model::{PonNet, PonNetConfig};
+use ponnet_model::{PonNet, Preset};
 use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{TrainConfig, TrainOptions, open_split, report};
 
@@ -76,7 +76,7 @@ fn pixels<const N: usize>(s: &str, what: &str) -> Result<[u32; N], String> {
 pub fn train(
     data: &Path,
     out: &Path,
-    preset: &str,
+    preset: Preset,
     epochs: Option<usize>,
     batch: Option<usize>,
     size: Option<usize>,
@@ -88,12 +88,7 @@ pub fn train(
     force: bool,
     flip: bool,
 ) -> ExitCode {
-    let Some(mut model) = PonNetConfig::preset(preset) else {
-        return fail(format!(
-            "unknown preset '{preset}'; one of {}",
-            PonNetConfig::preset_names().join(", ")
-        ));
-    };
+    let mut model = preset.config();
     if let Some(s) = size {
         model.input_size = s;
     }
@@ -137,13 +132,12 @@ pub fn train(
 pub fn evaluate(
     data: &Path,
     checkpoint: &Path,
-    split: &str,
+    split: Split,
     device_choice: &DeviceChoice,
     json: bool,
     plots: Option<&Path>,
 ) -> ExitCode {
     let run = || -> Result<(), String> {
-        let split: Split = split.parse()?;
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
@@ -346,9 +340,8 @@ pub fn visualize(
     }
 }
 
-pub fn baseline(data: &Path, split: &str, json: bool, debug: Option<&Path>) -> ExitCode {
+pub fn baseline(data: &Path, split: Split, json: bool, debug: Option<&Path>) -> ExitCode {
     let run = || -> Result<(), String> {
-        let split: Split = split.parse()?;
         let rep = ponnet_baseline::run_baseline(data, split, |_| {}).map_err(|e| e.to_string())?;
         if let Some(dir) = debug {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -406,7 +399,7 @@ pub fn ablate(
     trials: usize,
     scale: &str,
     epochs: Option<usize>,
-    rows: Option<&str>,
+    rows: &[Preset],
     device_choice: &DeviceChoice,
 ) -> ExitCode {
     let run = || -> Result<(), String> {
@@ -416,12 +409,10 @@ pub fn ablate(
             "paper" => (224, 150, 48),
             other => return Err(format!("--preset-scale '{other}': small or paper")),
         };
-        let rows: Vec<String> = match rows {
-            Some(r) => r.split(',').map(|s| s.trim().to_string()).collect(),
-            None => PonNetConfig::paper_rows()
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+        let rows: Vec<Preset> = if rows.is_empty() {
+            Preset::paper_rows().collect()
+        } else {
+            rows.to_vec()
         };
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
         let base =
@@ -434,8 +425,7 @@ pub fn ablate(
             100.0 * base.accuracy
         );
         for row in &rows {
-            let mut model =
-                PonNetConfig::preset(row).ok_or_else(|| format!("unknown row '{row}'"))?;
+            let mut model = row.config();
             model.input_size = size;
             let mut accs = Vec::new();
             for trial in 0..trials {
@@ -467,7 +457,7 @@ pub fn ablate(
                 100.0 * m,
                 100.0 * sd
             );
-            table.push(serde_json::json!({"row": row, "accuracies": accs, "mean": m, "std": sd}));
+            table.push(serde_json::json!({"row": row.name(), "accuracies": accs, "mean": m, "std": sd}));
         }
         std::fs::write(out.join("table.md"), &md).map_err(|e| e.to_string())?;
         std::fs::write(

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use ponnet_data::Split;
 use ponnet_device::DeviceChoice;
+use ponnet_model::Preset;
 
 mod commands;
 
@@ -28,7 +30,7 @@ enum Command {
         out: PathBuf,
         /// Model preset: ponnet, type1-rgb … type4, ponnet-types, small, tiny.
         #[arg(long, default_value = "small")]
-        preset: String,
+        preset: Preset,
         /// Epochs (paper: 150).
         #[arg(long)]
         epochs: Option<usize>,
@@ -71,7 +73,7 @@ enum Command {
         checkpoint: PathBuf,
         /// Split: train, valid, test.
         #[arg(long, default_value = "test")]
-        split: String,
+        split: Split,
         /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
         /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
         #[arg(long, default_value = "flex")]
@@ -145,7 +147,7 @@ enum Command {
         data: PathBuf,
         /// Split: valid or test.
         #[arg(long, default_value = "test")]
-        split: String,
+        split: Split,
         /// Print one JSON object (same shape as `evaluate --json`).
         #[arg(long)]
         json: bool,
@@ -171,8 +173,8 @@ enum Command {
         #[arg(long)]
         epochs: Option<usize>,
         /// Rows to run (comma-separated presets); default: every row of the paper's table.
-        #[arg(long)]
-        rows: Option<String>,
+        #[arg(long, value_delimiter = ',')]
+        rows: Vec<Preset>,
         /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
         /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
         #[arg(long, default_value = "flex")]
@@ -215,8 +217,8 @@ enum Command {
         threads: Option<usize>,
         /// Make only part i of n (0-based), e.g. `--shard 0/4`; add later parts to the same
         /// folder with --resume.
-        #[arg(long, default_value = "0/1")]
-        shard: String,
+        #[arg(long, default_value = "0/1", value_parser = ponnet_sim::parse_shard)]
+        shard: (u64, u64),
         /// Frame width.
         #[arg(long, default_value_t = 640)]
         width: u32,
@@ -272,7 +274,7 @@ fn main() -> ExitCode {
         } => commands::train(
             &data,
             &out,
-            &preset,
+            preset,
             epochs,
             batch,
             size,
@@ -291,7 +293,7 @@ fn main() -> ExitCode {
             device,
             json,
             plots,
-        } => commands::evaluate(&data, &checkpoint, &split, &device, json, plots.as_deref()),
+        } => commands::evaluate(&data, &checkpoint, split, &device, json, plots.as_deref()),
         Command::Calibrate {
             data,
             checkpoint,
@@ -329,21 +331,13 @@ fn main() -> ExitCode {
             epochs,
             rows,
             device,
-        } => commands::ablate(
-            &data,
-            &out,
-            trials,
-            &preset_scale,
-            epochs,
-            rows.as_deref(),
-            &device,
-        ),
+        } => commands::ablate(&data, &out, trials, &preset_scale, epochs, &rows, &device),
         Command::Baseline {
             data,
             split,
             json,
             debug,
-        } => commands::baseline(&data, &split, json, debug.as_deref()),
+        } => commands::baseline(&data, split, json, debug.as_deref()),
         Command::Visualize {
             data,
             checkpoint,
@@ -369,7 +363,7 @@ fn main() -> ExitCode {
             samples,
             seed,
             threads,
-            &shard,
+            shard,
             width,
             height,
             v_dc,
@@ -389,20 +383,13 @@ fn simulate(
     samples: u64,
     seed: u64,
     threads: Option<usize>,
-    shard: &str,
+    shard: (u64, u64),
     width: u32,
     height: u32,
     v_dc: f32,
     depth_noise: bool,
     mode: ponnet_sim::WriteMode,
 ) -> ExitCode {
-    let shard = match ponnet_sim::parse_shard(shard) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
     let mut cfg = ponnet_sim::SimConfig {
         width,
         height,

@@ -32,6 +32,7 @@ mod input;
 mod loss;
 mod ponnet;
 mod predict;
+mod preset;
 
 pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};
 pub use config::{
@@ -41,3 +42,4 @@ pub use input::{PonNetInput, PonNetTargets};
 pub use loss::{PonNetLoss, cross_entropy};
 pub use ponnet::{PonNet, PonNetOutput};
 pub use predict::Prediction;
+pub use preset::Preset;
