@@ -457,7 +457,9 @@ pub fn ablate(
                 100.0 * m,
                 100.0 * sd
             );
-            table.push(serde_json::json!({"row": row.name(), "accuracies": accs, "mean": m, "std": sd}));
+            table.push(
+                serde_json::json!({"row": row.name(), "accuracies": accs, "mean": m, "std": sd}),
+            );
         }
         std::fs::write(out.join("table.md"), &md).map_err(|e| e.to_string())?;
         std::fs::write(

@@ -413,13 +413,7 @@ fn simulate(
         return ExitCode::from(2);
     }
     let range = ponnet_sim::shard_range(samples, shard);
-    let bar = indicatif::ProgressBar::new(range.end - range.start);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} simulate [{bar:40}] {pos}/{len} {per_sec} ETA {eta} {msg}",
-        )
-        .expect("valid template"),
-    );
+    let bar = ponnet_train::bar(true, range.end - range.start, "simulate");
     let run = || {
         let mut dc = 0u64;
         ponnet_sim::generate(out, samples, seed, shard, &cfg, mode, |s| {

@@ -3,7 +3,7 @@
 //! - [`format`]: the native dataset format (`dataset.json` + `manifest.jsonl`), its reader
 //!   and writer; documented in `docs/dataset-format.md`.
 //! - [`decode`]: RGB (PNG/JPEG) and depth (16-bit PNG or raw f32) decoding.
-//! - [`normals`]: depth → surface-normal colour image (spec "Depth colorization").
+//! - [`normals`]: depth → surface-normal colour image (docs/model.md "Depth as surface normals").
 //! - [`preprocess`]: ROI crop, resize, ImageNet normalisation, `x_h`; [`live_input`] for
 //!   robot code.
 //! - [`dataset`]: Burn `Dataset` / `Batcher`, the seeded 10:1:1 split, augmentation.

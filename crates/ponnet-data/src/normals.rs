@@ -1,4 +1,4 @@
-//! Depth colourisation by surface normals (spec "Depth colorization", after Aakerberg et
+//! Depth colourisation by surface normals (docs/model.md "Depth as surface normals", after Aakerberg et
 //! al. 2017): on the full-resolution frame, with the focal lengths.
 
 /// Surface-normal colour image `[3, H, W]` (channel order x, y, z) in [0, 1] from a depth map

@@ -9,7 +9,7 @@ use crate::error::InvalidReason;
 use crate::format::{Intrinsics, Roi, TargetSize};
 use crate::normals::surface_normals;
 
-/// ImageNet channel means (RGB), applied to both images (spec "Inputs").
+/// ImageNet channel means (RGB), applied to both images (docs/model.md "Inputs").
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 /// ImageNet channel standard deviations.
 pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];

@@ -2,7 +2,7 @@
 
 use burn::tensor::{Int, Tensor};
 
-/// One batch of model input (spec "Inputs").
+/// One batch of model input (docs/model.md "Inputs").
 #[derive(Debug, Clone)]
 pub struct PonNetInput {
     /// RGB of the placing area, ImageNet-normalised. `[B, 3, S, S]`

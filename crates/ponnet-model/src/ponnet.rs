@@ -1,4 +1,4 @@
-//! The PonNet network (spec "PonNet: the model, exactly") and the ablation variants that
+//! The PonNet network (docs/model.md) and the ablation variants that
 //! are configurations of the same code.
 
 use burn::module::Module;
