@@ -4,9 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use burn::tensor::Device;
-use ponnet_data::{
-    DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, live_input, load_depth, load_rgb,
-};
+use ponnet_data::{DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, load_depth, load_rgb};
 use ponnet_device::DeviceChoice;
 use ponnet_model::{PonNet, Preset};
 use ponnet_train::calibration::{self, CalibrationReport};
@@ -102,9 +100,6 @@ pub fn train(
     cfg.epochs = epochs.unwrap_or(cfg.epochs);
     cfg.batch_size = batch.unwrap_or(cfg.batch_size);
     cfg.learning_rate = lr.unwrap_or(cfg.learning_rate);
-    if let Err(e) = cfg.check() {
-        return fail(e);
-    }
     let opts = TrainOptions {
         resume,
         force,
@@ -249,7 +244,7 @@ pub fn predict(
         let size = model.config().input_size;
         let prepared = ponnet_data::prepare_frame(&frame, size)
             .map_err(|e| format!("{}: {e}", rgb_path.display()))?;
-        let input = live_input(&frame, size, &device).map_err(|e| e.to_string())?;
+        let input = prepared.to_input(&device);
         let pred = model.predict(input);
         let p: f32 = pred.p_dc.clone().into_scalar();
         if !(p.is_finite() && (0.0..=1.0).contains(&p)) {

@@ -18,6 +18,15 @@ struct Cli {
     command: Command,
 }
 
+/// `--device`, the same for every command that runs the model.
+#[derive(clap::Args, Debug)]
+struct DeviceArg {
+    /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+    /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
+    #[arg(long = "device", default_value = "flex")]
+    choice: DeviceChoice,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Train a model (paper recipe by default) into a run folder.
@@ -43,10 +52,8 @@ enum Command {
         /// Learning rate (paper: 5e-4; > 0 and ≤ 1).
         #[arg(long, allow_negative_numbers = true)]
         lr: Option<f64>,
-        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
-        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
-        #[arg(long, default_value = "flex")]
-        device: DeviceChoice,
+        #[command(flatten)]
+        device: DeviceArg,
         /// Seed of initialisation, data order and augmentation.
         #[arg(long, default_value_t = 0)]
         seed: u64,
@@ -74,10 +81,8 @@ enum Command {
         /// Split: train, valid, test.
         #[arg(long, default_value = "test")]
         split: Split,
-        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
-        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
-        #[arg(long, default_value = "flex")]
-        device: DeviceChoice,
+        #[command(flatten)]
+        device: DeviceArg,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -104,10 +109,8 @@ enum Command {
         /// Replace OUT if it exists.
         #[arg(long)]
         force: bool,
-        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
-        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
-        #[arg(long, default_value = "flex")]
-        device: DeviceChoice,
+        #[command(flatten)]
+        device: DeviceArg,
     },
     /// Predict p(DC) for one RGB-D frame, with attention overlays.
     Predict {
@@ -135,10 +138,8 @@ enum Command {
         /// Folder for the overlay PNGs.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
-        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
-        #[arg(long, default_value = "flex")]
-        device: DeviceChoice,
+        #[command(flatten)]
+        device: DeviceArg,
     },
     /// The paper's plane-detection baseline: tuned on valid, evaluated on a split.
     Baseline {
@@ -175,10 +176,8 @@ enum Command {
         /// Rows to run (comma-separated presets); default: every row of the paper's table.
         #[arg(long, value_delimiter = ',')]
         rows: Vec<Preset>,
-        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
-        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
-        #[arg(long, default_value = "flex")]
-        device: DeviceChoice,
+        #[command(flatten)]
+        device: DeviceArg,
     },
     /// Attention overlays for true/false positives/negatives of the test split.
     Visualize {
@@ -194,10 +193,8 @@ enum Command {
         /// Examples per case.
         #[arg(long, default_value_t = 3)]
         per_case: usize,
-        /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
-        /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
-        #[arg(long, default_value = "flex")]
-        device: DeviceChoice,
+        #[command(flatten)]
+        device: DeviceArg,
     },
     /// List the devices `--device` accepts, with every wgpu adapter (name, API, kind).
     Devices,
@@ -279,7 +276,7 @@ fn main() -> ExitCode {
             batch,
             size,
             lr,
-            &device,
+            &device.choice,
             seed,
             backbone_weights,
             resume,
@@ -293,7 +290,14 @@ fn main() -> ExitCode {
             device,
             json,
             plots,
-        } => commands::evaluate(&data, &checkpoint, split, &device, json, plots.as_deref()),
+        } => commands::evaluate(
+            &data,
+            &checkpoint,
+            split,
+            &device.choice,
+            json,
+            plots.as_deref(),
+        ),
         Command::Calibrate {
             data,
             checkpoint,
@@ -301,7 +305,7 @@ fn main() -> ExitCode {
             max_fnr,
             force,
             device,
-        } => commands::calibrate(&data, &checkpoint, &out, max_fnr, force, &device),
+        } => commands::calibrate(&data, &checkpoint, &out, max_fnr, force, &device.choice),
         Command::Predict {
             checkpoint,
             rgb,
@@ -321,7 +325,7 @@ fn main() -> ExitCode {
             &target,
             camera_height,
             out.as_deref(),
-            &device,
+            &device.choice,
         ),
         Command::Ablate {
             data,
@@ -331,7 +335,15 @@ fn main() -> ExitCode {
             epochs,
             rows,
             device,
-        } => commands::ablate(&data, &out, trials, &preset_scale, epochs, &rows, &device),
+        } => commands::ablate(
+            &data,
+            &out,
+            trials,
+            &preset_scale,
+            epochs,
+            &rows,
+            &device.choice,
+        ),
         Command::Baseline {
             data,
             split,
@@ -344,7 +356,7 @@ fn main() -> ExitCode {
             out,
             per_case,
             device,
-        } => commands::visualize(&data, &checkpoint, &out, per_case, &device),
+        } => commands::visualize(&data, &checkpoint, &out, per_case, &device.choice),
         Command::Devices => commands::devices(),
         Command::Simulate {
             out,
@@ -397,17 +409,6 @@ fn simulate(
         ..Default::default()
     };
     cfg.physics.v_dc = v_dc;
-    if let Err(e) = cfg.check() {
-        eprintln!("error: {e}");
-        return ExitCode::from(2);
-    }
-    if !(1..=ponnet_sim::MAX_SAMPLES).contains(&samples) {
-        eprintln!(
-            "error: --samples {samples} is outside 1..={}",
-            ponnet_sim::MAX_SAMPLES
-        );
-        return ExitCode::from(2);
-    }
     if threads.is_some_and(|t| !(1..=1024).contains(&t)) {
         eprintln!("error: --threads must be within 1..=1024");
         return ExitCode::from(2);
@@ -444,7 +445,13 @@ fn simulate(
         }
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            // generate checks the settings first: a bad flag is a usage error.
+            match e {
+                ponnet_sim::SimError::Config(_) | ponnet_sim::SimError::Shard(_) => {
+                    ExitCode::from(2)
+                }
+                _ => ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -20,19 +20,13 @@ impl RgbFrame {
     /// A frame from `width × height × 3` interleaved bytes, checked: size within the limits,
     /// buffer length exact.
     pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self, InvalidReason> {
-        check_frame_size(width, height)?;
-        let expected = width as usize * height as usize * 3;
-        if data.len() != expected {
-            return Err(InvalidReason::Value(format!(
-                "RGB buffer has {} bytes, expected {expected} for {width}x{height}x3",
-                data.len()
-            )));
-        }
-        Ok(Self {
+        let frame = Self {
             width,
             height,
             data,
-        })
+        };
+        frame.check()?;
+        Ok(frame)
     }
 
     /// A frame from rows `stride` bytes apart (≥ `width × 3`; camera drivers pad rows).
@@ -98,11 +92,7 @@ impl DepthFrame {
         data: &[u16],
         scale: f32,
     ) -> Result<Self, InvalidReason> {
-        if !(scale.is_finite() && scale > 0.0) {
-            return Err(InvalidReason::Value(format!(
-                "depth scale {scale} must be finite and positive"
-            )));
-        }
+        check_depth_scale(scale)?;
         Self::new(
             width,
             height,
@@ -114,16 +104,32 @@ impl DepthFrame {
     pub fn check(&self) -> Result<(), InvalidReason> {
         check_frame_size(self.width, self.height)?;
         check_len("depth", self.data.len(), self.width, self.height, 1)?;
-        let non_finite = self.data.iter().filter(|v| !v.is_finite()).count();
-        if non_finite > 0 {
-            return Err(InvalidReason::NonFiniteDepth { count: non_finite });
-        }
-        let negative = self.data.iter().filter(|v| **v < 0.0).count();
-        if negative > 0 {
-            return Err(InvalidReason::NegativeDepth { count: negative });
-        }
-        Ok(())
+        check_finite_non_negative(&self.data)
     }
+}
+
+/// Checks a depth scale (metres per stored unit): finite and positive.
+pub fn check_depth_scale(scale: f32) -> Result<(), InvalidReason> {
+    if scale.is_finite() && scale > 0.0 {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "depth_scale {scale} must be finite and positive"
+        )))
+    }
+}
+
+/// Rejects NaN/∞ and negative distances (0 = no depth is fine).
+fn check_finite_non_negative(depth: &[f32]) -> Result<(), InvalidReason> {
+    let non_finite = depth.iter().filter(|v| !v.is_finite()).count();
+    if non_finite > 0 {
+        return Err(InvalidReason::NonFiniteDepth { count: non_finite });
+    }
+    let negative = depth.iter().filter(|v| **v < 0.0).count();
+    if negative > 0 {
+        return Err(InvalidReason::NegativeDepth { count: negative });
+    }
+    Ok(())
 }
 
 fn check_len(
@@ -279,11 +285,7 @@ pub fn load_depth(
     };
     let frame = match encoding {
         DepthEncoding::Png16 => {
-            if !(scale.is_finite() && scale > 0.0) {
-                return Err(invalid(InvalidReason::Value(format!(
-                    "depth_scale {scale} must be positive"
-                ))));
-            }
+            check_depth_scale(scale).map_err(invalid)?;
             let img = decode_image(path)?;
             let img = match img {
                 image::DynamicImage::ImageLuma16(i) => i,
@@ -335,14 +337,7 @@ pub fn load_depth(
 
 /// Rejects NaN/∞ and negative depth, and a frame without any valid pixel.
 pub fn check_depth_values(depth: &[f32]) -> Result<(), InvalidReason> {
-    let non_finite = depth.iter().filter(|v| !v.is_finite()).count();
-    if non_finite > 0 {
-        return Err(InvalidReason::NonFiniteDepth { count: non_finite });
-    }
-    let negative = depth.iter().filter(|v| **v < 0.0).count();
-    if negative > 0 {
-        return Err(InvalidReason::NegativeDepth { count: negative });
-    }
+    check_finite_non_negative(depth)?;
     if depth.iter().all(|v| *v == 0.0) {
         return Err(InvalidReason::EmptyDepth);
     }

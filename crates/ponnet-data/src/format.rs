@@ -224,21 +224,15 @@ impl SampleRecord {
         }
         check_inside("rgb", &self.rgb)?;
         check_inside("depth", &self.depth)?;
-        if !(self.depth_scale.is_finite() && self.depth_scale > 0.0) {
-            return Err(InvalidReason::Value(format!(
-                "depth_scale {} must be finite and positive",
-                self.depth_scale
-            )));
-        }
+        crate::decode::check_depth_scale(self.depth_scale)?;
         crate::preprocess::check_intrinsics(self.intrinsics)?;
         crate::preprocess::check_camera_height(self.camera_height)?;
         crate::preprocess::check_target(self.target)?;
         if self.roi.w == 0 || self.roi.h == 0 {
-            return Err(InvalidReason::Roi {
-                roi: [self.roi.x, self.roi.y, self.roi.w, self.roi.h],
-                width: 0,
-                height: 0,
-            });
+            return Err(InvalidReason::Value(format!(
+                "ROI {:?} (x, y, w, h) is empty",
+                [self.roi.x, self.roi.y, self.roi.w, self.roi.h]
+            )));
         }
         self.labels.check()
     }
@@ -317,16 +311,6 @@ impl Manifest {
             line,
             message,
         };
-        let meta = file.metadata().map_err(|e| DataError::Missing {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
-        if !meta.is_file() {
-            return Err(DataError::Missing {
-                path: path.clone(),
-                message: "not a regular file".into(),
-            });
-        }
         let mut records = Vec::new();
         let mut errors = Vec::new();
         let mut first_line_of: std::collections::HashMap<String, usize> = Default::default();

@@ -70,13 +70,6 @@ impl fmt::Display for GraphicsApi {
     }
 }
 
-impl DeviceChoice {
-    /// Whether this runs on a wgpu adapter.
-    pub fn is_wgpu(&self) -> bool {
-        matches!(self, Self::Wgpu(_))
-    }
-}
-
 impl FromStr for DeviceChoice {
     type Err = DeviceError;
 

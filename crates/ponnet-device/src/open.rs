@@ -41,12 +41,6 @@ impl OpenDevice {
     }
 }
 
-impl AsRef<Device> for OpenDevice {
-    fn as_ref(&self) -> &Device {
-        &self.device
-    }
-}
-
 /// Devices opened so far: a wgpu runtime can be set up once per process, so a second
 /// `open` of the same choice returns the first result (errors included).
 static OPENED: Mutex<Vec<(DeviceChoice, Result<OpenDevice, DeviceError>)>> = Mutex::new(Vec::new());

@@ -30,17 +30,6 @@ pub enum CheckpointError {
         /// What went wrong.
         message: String,
     },
-    /// A stored tensor holds NaN or infinite values (a diverged or corrupted model would
-    /// predict garbage with confidence).
-    #[error("checkpoint {path}: tensor '{key}' has {count} NaN or infinite values")]
-    NonFinite {
-        /// The file.
-        path: PathBuf,
-        /// The tensor's key.
-        key: String,
-        /// How many values.
-        count: usize,
-    },
 }
 
 /// Reference-layout names ↔ Burn paths for a model of this configuration.
@@ -97,11 +86,9 @@ impl PonNet {
             path: path.to_path_buf(),
             message,
         })?;
-        let model = config
+        Ok(config
             .init(device)
-            .load_reference(path, &LoadOptions::strict())?;
-        check_finite(path)?;
-        Ok(model)
+            .load_reference(path, &LoadOptions::strict())?)
     }
 }
 
@@ -110,44 +97,6 @@ impl PonNetConfig {
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a config always serialises")
     }
-}
-
-/// Refuses a checkpoint with a NaN or infinite value in any float tensor (read after the
-/// strict load succeeded, so the file is a well-formed safetensors file).
-fn check_finite(path: &Path) -> Result<(), CheckpointError> {
-    let err = |message: String| CheckpointError::Config {
-        path: path.to_path_buf(),
-        message,
-    };
-    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| err(e.to_string()))?;
-    for (key, view) in st.tensors() {
-        let count = match view.dtype() {
-            safetensors::Dtype::F32 => view
-                .data()
-                .chunks_exact(4)
-                .filter(|c| !f32::from_le_bytes([c[0], c[1], c[2], c[3]]).is_finite())
-                .count(),
-            safetensors::Dtype::F64 => view
-                .data()
-                .chunks_exact(8)
-                .filter(|c| {
-                    let mut b = [0u8; 8];
-                    b.copy_from_slice(c);
-                    !f64::from_le_bytes(b).is_finite()
-                })
-                .count(),
-            _ => 0,
-        };
-        if count > 0 {
-            return Err(CheckpointError::NonFinite {
-                path: path.to_path_buf(),
-                key,
-                count,
-            });
-        }
-    }
-    Ok(())
 }
 
 /// Reads the [`PonNetConfig`] stored in a checkpoint's safetensors metadata (header only).

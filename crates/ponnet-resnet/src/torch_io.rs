@@ -42,6 +42,17 @@ pub enum WeightsError {
         /// `key: expected [..], found [..]`.
         mis_shaped: Vec<String>,
     },
+    /// A float tensor holds NaN or infinite values (a diverged or corrupted model would
+    /// predict garbage with confidence).
+    #[error("weights in {path}: tensor '{key}' has {count} NaN or infinite values")]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The tensor's key (PyTorch name).
+        key: String,
+        /// How many values.
+        count: usize,
+    },
     /// The file could not be written.
     #[error("cannot write weights to {path}: {message}")]
     Write {
@@ -211,8 +222,9 @@ fn collect_torch<M: Module>(module: &M, map: &KeyMap) -> Vec<(String, PackTensor
         .collect()
 }
 
-/// Applies PyTorch-named tensors to `module`, strictly unless `options` ignores some keys.
-/// `source` names the file in error messages.
+/// Applies PyTorch-named tensors to `module`, strictly unless `options` ignores some keys;
+/// a float tensor with a NaN or infinite value is refused. `source` names the file in
+/// error messages.
 pub fn apply_tensors<M: Module>(
     mut module: M,
     tensors: BTreeMap<String, PackTensor>,
@@ -247,6 +259,24 @@ pub fn apply_tensors<M: Module>(
             unexpected,
             mis_shaped,
         });
+    }
+    // Every float tensor the model takes must be finite, whatever the file's source.
+    for (key, t) in tensors
+        .iter()
+        .filter(|(k, t)| expected.contains_key(*k) && t.dtype.is_float())
+    {
+        let data = bridge::to_data(t).map_err(|e| WeightsError::Read {
+            path: source.to_path_buf(),
+            message: format!("{key}: {e}"),
+        })?;
+        let count = data.iter::<f64>().filter(|v| !v.is_finite()).count();
+        if count > 0 {
+            return Err(WeightsError::NonFinite {
+                path: source.to_path_buf(),
+                key: key.clone(),
+                count,
+            });
+        }
     }
     let to_apply: Vec<PackTensor> = tensors
         .into_iter()

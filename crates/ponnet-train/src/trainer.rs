@@ -135,15 +135,30 @@ pub fn open_split(
     cache_dir: Option<&Path>,
     progress: bool,
 ) -> Result<SplitData, TrainError> {
+    let cache = match cache_dir {
+        Some(dir) => Some((dir, ponnet_data::dataset_fingerprint(data)?)),
+        None => None,
+    };
+    open_split_keyed(data, split, size, cache, progress)
+}
+
+/// [`open_split`] with the dataset's fingerprint already known (the trainer computes it
+/// once for the cache of both splits and its resume check).
+fn open_split_keyed(
+    data: &Path,
+    split: Split,
+    size: usize,
+    cache: Option<(&Path, u64)>,
+    progress: bool,
+) -> Result<SplitData, TrainError> {
     let files = PonNetDataset::open(data, split, size, SPLIT_SEED)?;
-    let Some(dir) = cache_dir else {
+    let Some((dir, fingerprint)) = cache else {
         return Ok(SplitData::Files(files));
     };
     std::fs::create_dir_all(dir)
         .map_err(|e| TrainError::Other(format!("cannot create {}: {e}", dir.display())))?;
     let path = dir.join(format!("{split}-{size}.cache"));
     // Reused only when built from this very dataset (files, labels, preprocessing).
-    let fingerprint = ponnet_data::dataset_fingerprint(data)?;
     if let Ok(c) = CachedDataset::open(&path) {
         if c.len() == files.len() && c.size() == size && c.fingerprint() == fingerprint {
             return Ok(SplitData::Cached(c));
@@ -263,8 +278,9 @@ pub fn train(
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;
     let cache = cfg.cache.then(|| paths.cache());
-    let train_set = open_split(data, Split::Train, size, cache.as_deref(), opts.progress)?;
-    let valid_set = open_split(data, Split::Valid, size, cache.as_deref(), opts.progress)?;
+    let keyed = cache.as_deref().map(|dir| (dir, fingerprint));
+    let train_set = open_split_keyed(data, Split::Train, size, keyed, opts.progress)?;
+    let valid_set = open_split_keyed(data, Split::Valid, size, keyed, opts.progress)?;
     if train_set.len() == 0 || valid_set.len() == 0 {
         return Err(TrainError::Other(format!(
             "{}: the train and valid splits must not be empty",
