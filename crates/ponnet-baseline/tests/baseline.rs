@@ -174,3 +174,38 @@ fn tuning_finds_the_separating_threshold() {
         .count();
     assert_eq!(acc, 20, "{rule:?}");
 }
+
+#[test]
+fn free_distance_is_the_gap_to_the_nearest_object_above_the_support() {
+    let th = 45f32.to_radians();
+    let n = [0.0, -th.cos(), -th.sin()];
+    let clear = extract_planes(&frame(2.0, &[]), W, H, K, &params());
+    let open = free_distance(&clear, &place(0.1));
+    // A 6 cm-high patch 10 cm to the right of the placing point.
+    let at = [0.10 + 0.06 * n[0], 0.06 * n[1], 1.0 + 0.06 * n[2]];
+    let seg = extract_planes(&frame(2.0, &[(at, n, 0.03)]), W, H, K, &params());
+    let near = free_distance(&seg, &place(0.1));
+    assert!(
+        (0.05..=0.09).contains(&near),
+        "gap {near} m to a patch 7–10 cm away"
+    );
+    assert!(open > near + 0.05, "clear table {open} m vs {near} m");
+}
+
+#[test]
+fn threshold_and_logistic_rules_learn_a_separable_feature() {
+    let values: Vec<f32> = (0..40).map(|i| i as f32 / 40.0).collect();
+    let truth: Vec<u8> = values.iter().map(|&v| (v < 0.3) as u8).collect();
+    let cut = Threshold::tune(&values, &truth);
+    assert!(cut.below && (0.28..=0.31).contains(&cut.value), "{cut:?}");
+    let rows: Vec<Vec<f32>> = values.iter().map(|&v| vec![v, 1.0]).collect();
+    let fit = Logistic::fit(&rows, &truth);
+    let ok = rows
+        .iter()
+        .zip(&truth)
+        .filter(|(r, y)| fit.decide(r) == (**y == 1))
+        .count();
+    assert!(ok >= 37, "logistic regression: {ok}/40 right");
+    // A constant column (zero variance) is ignored, not a division by zero.
+    assert!(fit.probability(&[0.0, 1.0]).is_finite());
+}

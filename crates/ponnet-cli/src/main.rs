@@ -225,9 +225,10 @@ enum Command {
         /// Damaging-collision speed threshold, m/s (> 0 and ≤ 10).
         #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
         v_dc: f32,
-        /// Add Kinect-like depth noise.
+        /// Write the exact z-depth instead of a structured-light sensor's (noise,
+        /// quantisation, holes on glass, shadows and edges).
         #[arg(long)]
-        depth_noise: bool,
+        exact_depth: bool,
         /// Continue the dataset in OUT (same options): an interrupted run, or the next
         /// `--shard`; samples already there are skipped, a torn last line is repaired.
         #[arg(long, conflicts_with = "force")]
@@ -235,6 +236,13 @@ enum Command {
         /// Replace the dataset in OUT.
         #[arg(long)]
         force: bool,
+    },
+    /// Write a dataset's difficulty report (`DATA/difficulty.json`): label rates, dropped
+    /// scenes, the peak-speed histogram and the test accuracy of reference rules.
+    Difficulty {
+        /// Dataset folder.
+        #[arg(long)]
+        data: PathBuf,
     },
     /// Decode every sample of a dataset and report the invalid ones (exit 1 if any).
     Validate {
@@ -254,6 +262,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Validate { data, size, json } => validate(&data, size, json),
+        Command::Difficulty { data } => match write_difficulty(&data) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Train {
             data,
             out,
@@ -367,7 +382,7 @@ fn main() -> ExitCode {
             width,
             height,
             v_dc,
-            depth_noise,
+            exact_depth,
             resume,
             force,
         } => simulate(
@@ -379,7 +394,7 @@ fn main() -> ExitCode {
             width,
             height,
             v_dc,
-            depth_noise,
+            exact_depth,
             match (resume, force) {
                 (true, _) => ponnet_sim::WriteMode::Resume,
                 (_, true) => ponnet_sim::WriteMode::Overwrite,
@@ -387,6 +402,28 @@ fn main() -> ExitCode {
             },
         ),
     }
+}
+
+/// Computes the difficulty report of `data`, writes `data/difficulty.json` atomically and
+/// prints its summary.
+fn write_difficulty(data: &std::path::Path) -> Result<(), String> {
+    let total = ponnet_data::Manifest::read_strict(data)
+        .map_err(|e| e.to_string())?
+        .records
+        .len() as u64;
+    let bar = ponnet_train::bar(true, 2 * (total / 12), "difficulty");
+    let report = ponnet_baseline::difficulty(data, || bar.inc(1)).map_err(|e| e.to_string());
+    bar.finish_and_clear();
+    let report = report?;
+    let path = data.join("difficulty.json");
+    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    ponnet_resnet::torch_io::write_atomic(&path, |tmp| {
+        std::fs::write(tmp, &json).map_err(|e| format!("cannot write {}: {e}", tmp.display()))
+    })
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    println!("{}", report.report());
+    println!("difficulty report: {}", path.display());
+    Ok(())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -399,13 +436,17 @@ fn simulate(
     width: u32,
     height: u32,
     v_dc: f32,
-    depth_noise: bool,
+    exact_depth: bool,
     mode: ponnet_sim::WriteMode,
 ) -> ExitCode {
     let mut cfg = ponnet_sim::SimConfig {
         width,
         height,
-        depth_noise,
+        sensor: if exact_depth {
+            ponnet_sim::SensorModel::Exact
+        } else {
+            ponnet_sim::SensorModel::StructuredLight
+        },
         ..Default::default()
     };
     cfg.physics.v_dc = v_dc;
@@ -440,6 +481,22 @@ fn simulate(
     match result {
         Ok(summary) => {
             println!("{}", summary.report());
+            let have = ponnet_data::Manifest::read_strict(out).map(|m| m.records.len() as u64);
+            match have {
+                Ok(n) if n == samples => {
+                    if let Err(e) = write_difficulty(out) {
+                        eprintln!("error: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                }
+                Ok(n) => println!(
+                    "difficulty report: written when all {samples} samples are in (now {n}; add the other shards with --resume)"
+                ),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::FAILURE;
+                }
+            }
             println!("dataset: {}", out.display());
             ExitCode::SUCCESS
         }

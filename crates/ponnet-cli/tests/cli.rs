@@ -143,6 +143,79 @@ fn simulate_small(data: &std::path::Path) {
         .unwrap());
 }
 
+#[test]
+fn simulate_writes_a_difficulty_report_that_matches_its_manifest() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    // One shard of two: no report until the dataset is complete.
+    let shard = |i: &str, resume: bool| {
+        let mut c = ponnet();
+        c.arg("simulate").args(SMALL_SIM).args(["--shard", i]);
+        if resume {
+            c.arg("--resume");
+        }
+        ok(c.arg("--out").arg(&data).output().unwrap())
+    };
+    let text = shard("0/2", false);
+    assert!(!data.join("difficulty.json").exists(), "{text}");
+    let text = shard("1/2", true);
+    assert!(text.contains("test accuracy of reference rules"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("difficulty.json")).unwrap())
+            .unwrap();
+    let records: Vec<serde_json::Value> = std::fs::read_to_string(data.join("manifest.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(report["samples"], 36);
+    let dc = records.iter().filter(|r| r["labels"]["any"] == 1).count();
+    assert!((number(&report, "dc_rate") - dc as f64 / 36.0).abs() < 1e-9);
+    let od = records.iter().filter(|r| r["labels"]["od"] == 1).count();
+    assert!((report["type_rates"]["OD"].as_f64().unwrap() - od as f64 / 36.0).abs() < 1e-9);
+    let dropped: u64 = records
+        .iter()
+        .flat_map(|r| r["extras"]["rejected"].as_object().unwrap().values())
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    let reported: u64 = report["rejected"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(dropped, reported);
+    let binned: u64 = report["peak_histogram"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["samples"].as_u64().unwrap())
+        .sum();
+    assert_eq!(binned, 36, "every sample is in one histogram bin");
+    let rules = report["rules"].as_array().unwrap();
+    for name in [
+        "majority class",
+        "x_h only",
+        "object kinds only",
+        "plane baseline",
+        "free distance (depth)",
+        "oracle: swept path hits an obstacle",
+    ] {
+        let rule = rules.iter().find(|r| r["rule"] == name).expect(name);
+        let a = rule["accuracy"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{name}: {rule}"));
+        assert!((0.0..=1.0).contains(&a), "{name}: {a}");
+    }
+    // The same report again from `ponnet difficulty`.
+    let again = ok(ponnet()
+        .args(["difficulty", "--data"])
+        .arg(&data)
+        .output()
+        .unwrap());
+    assert!(again.contains("majority class"), "{again}");
+}
+
 /// `ponnet train` of the `tiny` preset for one epoch (batch 8) with `extra` flags.
 fn train_tiny(
     data: &std::path::Path,

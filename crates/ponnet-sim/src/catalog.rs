@@ -1,13 +1,20 @@
 //! What scenes are made of: 12 locations, 6 destination kinds, 28 obstacle kinds and 15
-//! graspable targets (everyday-object proxies with plausible sizes, masses and colours).
+//! graspable targets (everyday-object proxies with plausible sizes and per-kind ranges of
+//! mass, friction and restitution). Colours and textures are drawn per instance
+//! ([`crate::scene::Surface`]), so a colour never gives the kind away.
 
-/// Shape of an object, with its size in metres.
+/// Shape of an object, with its size in metres; the local origin is the bounding box's
+/// centre and y is up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
-    /// Box of full extents `(x, y, z)`; y is up.
+    /// Box of full extents `(x, y, z)`.
     Box(f32, f32, f32),
-    /// Upright cylinder of radius and full height (a 16-sided prism in the physics).
+    /// Upright cylinder of radius and full height (a prism of
+    /// [`crate::geometry::RING_SEGMENTS`] sides, in physics and picture alike).
     Cylinder(f32, f32),
+    /// Surface of revolution (bottles, vases, bowls, glasses): rings `(radius, height)` from
+    /// the bottom up; the physics and the picture use its convex hull.
+    Revolved(&'static [(f32, f32)]),
 }
 
 impl Shape {
@@ -16,6 +23,7 @@ impl Shape {
         match *self {
             Shape::Box(_, h, _) => h,
             Shape::Cylinder(_, h) => h,
+            Shape::Revolved(rings) => rings.iter().map(|r| r.1).fold(0.0, f32::max),
         }
     }
 
@@ -24,16 +32,77 @@ impl Shape {
         match *self {
             Shape::Box(x, _, z) => 0.5 * (x * x + z * z).sqrt(),
             Shape::Cylinder(r, _) => r,
+            Shape::Revolved(rings) => rings.iter().map(|r| r.0).fold(0.0, f32::max),
         }
+    }
+
+    /// Radius of the bounding sphere about the local origin.
+    pub fn bounding_radius(&self) -> f32 {
+        let r = self.radius();
+        let h = self.height() / 2.0;
+        (r * r + h * h).sqrt()
     }
 
     /// Footprint extents `(x, z)`.
     pub fn footprint(&self) -> (f32, f32) {
         match *self {
             Shape::Box(x, _, z) => (x, z),
-            Shape::Cylinder(r, _) => (2.0 * r, 2.0 * r),
+            _ => (2.0 * self.radius(), 2.0 * self.radius()),
         }
     }
+}
+
+/// How a surface reflects light (and how a structured-light sensor sees it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Material {
+    /// Paper, cardboard, wood: diffuse.
+    Matte,
+    /// Fabric: diffuse, dull.
+    Fabric,
+    /// Glazed ceramic, lacquer, plastic: diffuse with a highlight.
+    Glossy,
+    /// Aluminium, steel: a tinted mirror highlight; the depth sensor loses saturated
+    /// highlights.
+    Metal,
+    /// Glass and PET: transparent, tinted; the depth sensor mostly returns holes or the
+    /// depth behind it.
+    Glass,
+}
+
+impl Material {
+    /// Friction coefficient range.
+    pub fn friction(self) -> (f32, f32) {
+        match self {
+            Self::Matte => (0.5, 0.8),
+            Self::Fabric => (0.7, 1.0),
+            Self::Glossy => (0.35, 0.6),
+            Self::Metal => (0.3, 0.5),
+            Self::Glass => (0.35, 0.55),
+        }
+    }
+
+    /// Restitution range.
+    pub fn restitution(self) -> (f32, f32) {
+        match self {
+            Self::Matte | Self::Fabric => (0.0, 0.1),
+            Self::Glossy => (0.1, 0.3),
+            Self::Metal => (0.1, 0.25),
+            Self::Glass => (0.15, 0.35),
+        }
+    }
+}
+
+/// The texture families a kind may carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Look {
+    /// Plain, or a band label, or dots (bottles, cans, jars, mugs).
+    Labelled,
+    /// A printed cover: blocks and bars in two colours (boxes, books, magazines).
+    Printed,
+    /// Wood grain.
+    Wooden,
+    /// One colour.
+    Plain,
 }
 
 /// An object kind: obstacle or target.
@@ -43,189 +112,174 @@ pub struct ObjectKind {
     pub name: &'static str,
     /// Shape and size.
     pub shape: Shape,
-    /// Mass, kg.
-    pub mass: f32,
-    /// Base colour, linear RGB in [0, 1].
-    pub color: [f32; 3],
-    /// A stripe texture (labels on bottles and cans).
-    pub striped: bool,
+    /// Mass range, kg.
+    pub mass: (f32, f32),
+    /// Surface material (sets friction and restitution ranges, and how it renders).
+    pub material: Material,
+    /// Texture family.
+    pub look: Look,
 }
 
 const fn obj(
     name: &'static str,
     shape: Shape,
-    mass: f32,
-    color: [f32; 3],
-    striped: bool,
+    mass: (f32, f32),
+    material: Material,
+    look: Look,
 ) -> ObjectKind {
     ObjectKind {
         name,
         shape,
         mass,
-        color,
-        striped,
+        material,
+        look,
     }
 }
 
-use Shape::{Box as B, Cylinder as C};
+use Look::{Labelled, Plain, Printed, Wooden};
+use Material::{Fabric, Glass, Glossy, Matte, Metal};
+use Shape::{Box as B, Cylinder as C, Revolved as R};
+
+const PET_BOTTLE: &[(f32, f32)] = &[
+    (0.032, 0.0),
+    (0.035, 0.01),
+    (0.035, 0.15),
+    (0.015, 0.20),
+    (0.013, 0.22),
+];
+const WINE_BOTTLE: &[(f32, f32)] = &[(0.037, 0.0), (0.038, 0.19), (0.016, 0.25), (0.014, 0.30)];
+const PAPER_CUP: &[(f32, f32)] = &[(0.028, 0.0), (0.04, 0.09)];
+const TUMBLER: &[(f32, f32)] = &[(0.029, 0.0), (0.036, 0.12)];
+const WINE_GLASS: &[(f32, f32)] = &[
+    (0.035, 0.0),
+    (0.035, 0.008),
+    (0.03, 0.11),
+    (0.042, 0.15),
+    (0.038, 0.19),
+];
+const TEA_POT: &[(f32, f32)] = &[(0.05, 0.0), (0.075, 0.05), (0.068, 0.11), (0.03, 0.15)];
+const VASE: &[(f32, f32)] = &[(0.04, 0.0), (0.06, 0.08), (0.045, 0.2), (0.035, 0.25)];
+const BOWL: &[(f32, f32)] = &[(0.04, 0.0), (0.075, 0.045), (0.08, 0.065)];
+const PLATE: &[(f32, f32)] = &[(0.07, 0.0), (0.11, 0.018), (0.115, 0.022)];
+const KETCHUP: &[(f32, f32)] = &[(0.028, 0.0), (0.032, 0.04), (0.03, 0.15), (0.012, 0.19)];
+const APPLE: &[(f32, f32)] = &[
+    (0.02, 0.0),
+    (0.038, 0.015),
+    (0.042, 0.04),
+    (0.034, 0.065),
+    (0.012, 0.075),
+];
+const CLOCK: &[(f32, f32)] = &[(0.05, 0.0), (0.06, 0.02), (0.06, 0.06), (0.045, 0.085)];
 
 /// The 28 obstacle kinds.
 pub const OBSTACLES: [ObjectKind; 28] = [
     obj(
         "plastic bottle",
-        C(0.035, 0.22),
-        0.35,
-        [0.55, 0.75, 0.9],
-        true,
+        R(PET_BOTTLE),
+        (0.25, 0.55),
+        Glass,
+        Labelled,
     ),
-    obj("wine bottle", C(0.038, 0.30), 1.2, [0.1, 0.3, 0.12], true),
-    obj("soda can", C(0.033, 0.12), 0.35, [0.85, 0.1, 0.1], true),
-    obj("green can", C(0.033, 0.12), 0.35, [0.2, 0.65, 0.25], true),
-    obj("white cup", C(0.04, 0.09), 0.25, [0.92, 0.92, 0.9], false),
-    obj("mug", C(0.045, 0.10), 0.35, [0.25, 0.35, 0.7], false),
-    obj("glass", C(0.035, 0.13), 0.2, [0.75, 0.8, 0.85], false),
-    obj(
-        "black tea pot",
-        C(0.075, 0.15),
-        0.9,
-        [0.08, 0.08, 0.08],
-        false,
-    ),
-    obj("vase", C(0.05, 0.25), 0.8, [0.7, 0.45, 0.3], true),
-    obj("candle", C(0.03, 0.15), 0.15, [0.95, 0.9, 0.75], false),
-    obj("spray can", C(0.03, 0.20), 0.4, [0.9, 0.8, 0.1], true),
-    obj("jar", C(0.045, 0.14), 0.5, [0.8, 0.6, 0.2], true),
+    obj("wine bottle", R(WINE_BOTTLE), (0.9, 1.4), Glass, Labelled),
+    obj("soda can", C(0.033, 0.12), (0.3, 0.38), Metal, Labelled),
+    obj("food tin", C(0.04, 0.11), (0.35, 0.5), Metal, Labelled),
+    obj("paper cup", R(PAPER_CUP), (0.01, 0.2), Matte, Labelled),
+    obj("mug", C(0.045, 0.10), (0.3, 0.45), Glossy, Labelled),
+    obj("glass", R(TUMBLER), (0.15, 0.3), Glass, Plain),
+    obj("wine glass", R(WINE_GLASS), (0.12, 0.2), Glass, Plain),
+    obj("tea pot", R(TEA_POT), (0.6, 1.1), Glossy, Plain),
+    obj("vase", R(VASE), (0.5, 1.0), Glossy, Labelled),
+    obj("candle", C(0.03, 0.15), (0.1, 0.2), Matte, Plain),
+    obj("spray can", C(0.03, 0.20), (0.25, 0.45), Metal, Labelled),
+    obj("jar", C(0.045, 0.14), (0.3, 0.6), Glass, Labelled),
     obj(
         "cereal box",
         B(0.19, 0.28, 0.07),
-        0.45,
-        [0.95, 0.7, 0.1],
-        true,
+        (0.3, 0.6),
+        Matte,
+        Printed,
     ),
     obj(
         "tissue box",
         B(0.24, 0.09, 0.12),
-        0.15,
-        [0.9, 0.95, 0.98],
-        false,
+        (0.1, 0.2),
+        Matte,
+        Printed,
     ),
-    obj("book", B(0.16, 0.03, 0.23), 0.5, [0.6, 0.15, 0.2], false),
+    obj("book", B(0.16, 0.03, 0.23), (0.3, 0.7), Matte, Printed),
     obj(
-        "standing book",
-        B(0.04, 0.24, 0.17),
-        0.5,
-        [0.2, 0.3, 0.55],
-        false,
+        "thick book",
+        B(0.17, 0.05, 0.24),
+        (0.6, 1.0),
+        Matte,
+        Printed,
     ),
     obj(
-        "shoe box",
-        B(0.30, 0.11, 0.18),
-        0.6,
-        [0.45, 0.3, 0.2],
-        false,
+        "magazine",
+        B(0.21, 0.006, 0.28),
+        (0.15, 0.3),
+        Glossy,
+        Printed,
     ),
+    obj("plate", R(PLATE), (0.3, 0.5), Glossy, Plain),
+    obj("bowl", R(BOWL), (0.2, 0.4), Glossy, Labelled),
     obj(
         "remote control",
-        B(0.05, 0.025, 0.18),
-        0.15,
-        [0.15, 0.15, 0.17],
-        false,
+        B(0.05, 0.02, 0.18),
+        (0.1, 0.18),
+        Glossy,
+        Printed,
     ),
     obj(
         "smartphone",
-        B(0.075, 0.01, 0.15),
-        0.18,
-        [0.05, 0.05, 0.06],
-        false,
+        B(0.07, 0.008, 0.15),
+        (0.14, 0.2),
+        Glossy,
+        Printed,
     ),
     obj(
         "milk carton",
-        B(0.07, 0.20, 0.07),
-        1.0,
-        [0.95, 0.95, 0.95],
-        true,
+        B(0.07, 0.2, 0.07),
+        (0.4, 1.0),
+        Matte,
+        Printed,
     ),
+    obj("toy block", B(0.05, 0.05, 0.05), (0.03, 0.08), Matte, Plain),
     obj(
-        "juice carton",
-        B(0.06, 0.16, 0.04),
-        0.5,
-        [0.95, 0.5, 0.1],
-        true,
+        "snack bag",
+        B(0.18, 0.05, 0.25),
+        (0.05, 0.15),
+        Fabric,
+        Printed,
     ),
-    obj(
-        "toy block",
-        B(0.06, 0.06, 0.06),
-        0.1,
-        [0.2, 0.7, 0.9],
-        false,
-    ),
-    obj("snack bag", B(0.18, 0.05, 0.25), 0.1, [0.9, 0.3, 0.6], true),
-    obj(
-        "photo frame",
-        B(0.15, 0.20, 0.03),
-        0.4,
-        [0.55, 0.4, 0.25],
-        false,
-    ),
-    obj("pen stand", C(0.04, 0.11), 0.2, [0.3, 0.3, 0.32], false),
-    obj(
-        "ketchup bottle",
-        C(0.03, 0.19),
-        0.45,
-        [0.75, 0.05, 0.05],
-        true,
-    ),
-    obj(
-        "shampoo bottle",
-        B(0.07, 0.21, 0.04),
-        0.45,
-        [0.4, 0.2, 0.6],
-        true,
-    ),
-    obj(
-        "alarm clock",
-        B(0.11, 0.12, 0.06),
-        0.3,
-        [0.85, 0.85, 0.2],
-        false,
-    ),
+    obj("photo frame", B(0.15, 0.2, 0.02), (0.2, 0.4), Matte, Wooden),
+    obj("ketchup bottle", R(KETCHUP), (0.3, 0.5), Glossy, Labelled),
+    obj("alarm clock", R(CLOCK), (0.2, 0.4), Glossy, Printed),
 ];
 
-/// The 15 graspable targets.
+/// The 15 targets the robot places (held upright from the side).
 pub const TARGETS: [ObjectKind; 15] = [
-    obj("cup", C(0.04, 0.09), 0.2, [0.9, 0.9, 0.88], false),
-    obj("can", C(0.033, 0.12), 0.35, [0.1, 0.4, 0.8], true),
-    obj("bottle", C(0.035, 0.22), 0.5, [0.6, 0.8, 0.95], true),
-    obj("mug", C(0.045, 0.10), 0.35, [0.8, 0.3, 0.2], false),
+    obj("cup", R(PAPER_CUP), (0.1, 0.25), Matte, Labelled),
+    obj("can", C(0.033, 0.12), (0.3, 0.38), Metal, Labelled),
+    obj("bottle", R(PET_BOTTLE), (0.3, 0.55), Glass, Labelled),
+    obj("mug", C(0.045, 0.10), (0.3, 0.45), Glossy, Labelled),
+    obj("snack box", B(0.10, 0.14, 0.04), (0.1, 0.2), Matte, Printed),
+    obj("tea box", B(0.12, 0.07, 0.07), (0.1, 0.2), Matte, Printed),
     obj(
-        "small box",
-        B(0.08, 0.08, 0.08),
-        0.2,
-        [0.6, 0.5, 0.3],
-        false,
+        "toothpaste",
+        B(0.04, 0.04, 0.18),
+        (0.1, 0.17),
+        Glossy,
+        Printed,
     ),
-    obj("tea box", B(0.12, 0.07, 0.07), 0.15, [0.2, 0.5, 0.3], true),
-    obj(
-        "cracker box",
-        B(0.16, 0.21, 0.06),
-        0.4,
-        [0.9, 0.2, 0.15],
-        true,
-    ),
-    obj("soap", B(0.09, 0.035, 0.06), 0.12, [0.9, 0.85, 0.95], false),
-    obj("apple", C(0.04, 0.075), 0.2, [0.8, 0.1, 0.1], false),
-    obj(
-        "banana box",
-        B(0.18, 0.04, 0.05),
-        0.15,
-        [0.95, 0.85, 0.2],
-        false,
-    ),
-    obj("glue stick", C(0.015, 0.10), 0.05, [0.9, 0.9, 0.3], true),
-    obj("tape roll", C(0.05, 0.05), 0.15, [0.8, 0.8, 0.75], false),
-    obj("sponge", B(0.10, 0.03, 0.07), 0.03, [0.95, 0.8, 0.2], false),
-    obj("bowl", C(0.07, 0.06), 0.3, [0.95, 0.95, 0.95], false),
-    obj("yogurt", C(0.035, 0.08), 0.15, [0.95, 0.95, 0.85], true),
+    obj("soap", B(0.09, 0.035, 0.06), (0.08, 0.15), Matte, Plain),
+    obj("apple", R(APPLE), (0.15, 0.25), Glossy, Plain),
+    obj("ketchup", R(KETCHUP), (0.3, 0.5), Glossy, Labelled),
+    obj("glue stick", C(0.015, 0.10), (0.03, 0.06), Glossy, Labelled),
+    obj("tape roll", C(0.05, 0.05), (0.1, 0.2), Matte, Plain),
+    obj("sponge", B(0.10, 0.03, 0.07), (0.01, 0.04), Fabric, Plain),
+    obj("bowl", R(BOWL), (0.2, 0.4), Glossy, Plain),
+    obj("yogurt", R(PAPER_CUP), (0.1, 0.18), Matte, Labelled),
 ];
 
 /// The furniture the target is placed on.
@@ -305,7 +359,7 @@ pub const DESTINATIONS: [DestinationKind; 6] = [
     },
 ];
 
-/// A room: floor, walls and lighting.
+/// A room: floor, walls and the usual light (each scene jitters the light).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Location {
     /// Name.

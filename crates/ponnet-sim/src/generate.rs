@@ -12,9 +12,9 @@ use ponnet_data::{
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::physics::{CollisionType, Outcome, PhysicsConfig, simulate};
-use crate::render::{Rendered, primitives, render};
-use crate::scene::{Draw, Scene};
+use crate::physics::{CollisionType, Invalid, Outcome, PhysicsConfig, simulate};
+use crate::render::{Rendered, SensorModel, render, solids};
+use crate::scene::Scene;
 
 /// Generator settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,8 +25,8 @@ pub struct SimConfig {
     pub height: u32,
     /// Physics settings (v_dc, speeds).
     pub physics: PhysicsConfig,
-    /// Add Kinect-like depth noise σ = 1.2 mm · z².
-    pub depth_noise: bool,
+    /// How depth is measured (a structured-light sensor unless exact depth is asked for).
+    pub sensor: SensorModel,
 }
 
 impl Default for SimConfig {
@@ -35,7 +35,7 @@ impl Default for SimConfig {
             width: 640,
             height: 480,
             physics: PhysicsConfig::default(),
-            depth_noise: false,
+            sensor: SensorModel::StructuredLight,
         }
     }
 }
@@ -51,6 +51,8 @@ pub struct SimSample {
     pub outcome: Outcome,
     /// The frame.
     pub frame: Rendered,
+    /// Scenes drawn for this index and dropped, per reason.
+    pub rejected: BTreeMap<Invalid, u32>,
     /// The manifest record (paths relative to the dataset folder).
     pub record: SampleRecord,
 }
@@ -60,48 +62,67 @@ pub fn sample_seed(seed: u64, index: u64) -> u64 {
     SplitMix64(seed ^ index.wrapping_mul(0xD1B5_4A32_D192_ED03)).next_u64()
 }
 
-/// Simulates and renders sample `index`.
+/// Scenes drawn per sample before the last, obstacle-free try (which is always valid).
+pub const MAX_ATTEMPTS: u32 = 40;
+
+/// Simulates and renders sample `index`: scenes are drawn from the sample's seed until one
+/// is valid (see [`Invalid`]); the dropped ones are counted in [`SimSample::rejected`].
 pub fn make_sample(seed: u64, index: u64, cfg: &SimConfig) -> SimSample {
     let mut rng = SplitMix64(sample_seed(seed, index));
-    let mut scene = Scene::random(&mut rng, cfg.width, cfg.height);
-    for _ in 0..20 {
-        if scene.roi().is_some() {
-            break;
-        }
-        scene = Scene::random(&mut rng, cfg.width, cfg.height);
-    }
-    let outcome = simulate(&scene, &cfg.physics);
-    let prims = primitives(&scene, &outcome.settled);
-    let mut frame = render(&scene, &prims, &scene.camera);
-    if cfg.depth_noise {
-        for z in frame.depth.iter_mut().filter(|z| **z > 0.0) {
-            let g: f32 = (0..4).map(|_| rng.uniform(-1.0, 1.0)).sum::<f32>() * 0.866; // ≈ N(0, 1)
-            *z = (*z + 0.0012 * *z * *z * g).max(0.0);
-        }
-    }
-    let record = record_of(index, &scene, &outcome, cfg);
+    let mut rejected = BTreeMap::new();
+    let (scene, outcome) = (0..=MAX_ATTEMPTS)
+        .find_map(|attempt| {
+            let mut scene = Scene::random(&mut rng, cfg.width, cfg.height);
+            if attempt == MAX_ATTEMPTS {
+                scene.obstacles.clear();
+            }
+            if scene.roi().is_none() {
+                return None;
+            }
+            match simulate(&scene, &cfg.physics) {
+                Ok(outcome) => Some((scene, outcome)),
+                Err(why) => {
+                    *rejected.entry(why).or_insert(0) += 1;
+                    None
+                }
+            }
+        })
+        .expect("an obstacle-free scene in view is always valid");
+    let visible = solids(&scene, &outcome.settled);
+    let frame = render(&scene, &visible, &scene.camera, cfg.sensor, &mut rng);
+    let record = record_of(index, &scene, &outcome, &rejected, cfg);
     SimSample {
         index,
         scene,
         outcome,
         frame,
+        rejected,
         record,
     }
 }
 
-fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> SampleRecord {
+fn record_of(
+    index: u64,
+    scene: &Scene,
+    outcome: &Outcome,
+    rejected: &BTreeMap<Invalid, u32>,
+    cfg: &SimConfig,
+) -> SampleRecord {
     let v = cfg.physics.v_dc;
     let bit = |t| outcome.label(t, v) as u8;
     let (x, y, w, h) = scene.roi().unwrap_or((0, 0, cfg.width, cfg.height));
     let f = scene.camera.focal();
-    let (tw, tl) = scene.target.shape.footprint();
+    let (tw, tl) = scene.target.kind.shape.footprint();
     let mut extras = BTreeMap::new();
     extras.insert("location".into(), serde_json::json!(scene.location.name));
     extras.insert(
         "destination".into(),
         serde_json::json!(scene.destination.name),
     );
-    extras.insert("target_kind".into(), serde_json::json!(scene.target.name));
+    extras.insert(
+        "target_kind".into(),
+        serde_json::json!(scene.target.kind.name),
+    );
     extras.insert(
         "obstacles".into(),
         serde_json::json!(
@@ -112,19 +133,25 @@ fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> S
                 .collect::<Vec<_>>()
         ),
     );
-    extras.insert("placing_mode".into(), serde_json::json!(scene.mode.name()));
     extras.insert("arm_result".into(), serde_json::json!(outcome.result));
+    extras.insert("arm_speed".into(), serde_json::json!(scene.arm_speed));
     let speeds: BTreeMap<String, f32> = CollisionType::ALL
         .iter()
-        .map(|t| {
-            (
-                format!("{t:?}"),
-                outcome.max_speed.get(t).copied().unwrap_or(0.0),
-            )
-        })
+        .map(|t| (format!("{t:?}"), outcome.peak(*t)))
         .collect();
     extras.insert("max_speed".into(), serde_json::json!(speeds));
     extras.insert("v_dc".into(), serde_json::json!(v));
+    extras.insert(
+        "swept_path_hit".into(),
+        serde_json::json!(outcome.swept_hit),
+    );
+    extras.insert("dc_phase".into(), serde_json::json!(outcome.dc_phase(v)));
+    extras.insert(
+        "max_displacement".into(),
+        serde_json::json!(outcome.max_displacement),
+    );
+    let dropped: BTreeMap<&str, u32> = rejected.iter().map(|(k, n)| (k.name(), *n)).collect();
+    extras.insert("rejected".into(), serde_json::json!(dropped));
     let id = sample_id(index);
     SampleRecord {
         rgb: PathBuf::from(format!("rgb/{id}.png")),
@@ -141,7 +168,7 @@ fn record_of(index: u64, scene: &Scene, outcome: &Outcome, cfg: &SimConfig) -> S
         camera_height: scene.camera.eye.y,
         target: TargetSize {
             w: tw,
-            h: scene.target.shape.height(),
+            h: scene.target.kind.shape.height(),
             l: tl,
         },
         roi: Roi { x, y, w, h },
@@ -251,6 +278,8 @@ pub struct Summary {
     pub per_type: BTreeMap<String, usize>,
     /// (samples, DC) per destination kind.
     pub per_destination: BTreeMap<String, (usize, usize)>,
+    /// Scenes drawn and dropped as invalid, per reason.
+    pub rejected: BTreeMap<String, usize>,
     /// Wall time, s.
     pub seconds: f64,
 }
@@ -270,6 +299,9 @@ impl Summary {
             .or_insert((0, 0));
         e.0 += 1;
         e.1 += l.any as usize;
+        for (why, n) in &s.rejected {
+            *self.rejected.entry(why.name().into()).or_insert(0) += *n as usize;
+        }
     }
 
     /// A few human-readable lines.
@@ -296,6 +328,11 @@ impl Summary {
         s += "\nper destination:";
         for (d, (n, dc)) in &self.per_destination {
             s += &format!(" {d} {:.0} % of {n};", pct(*dc, *n));
+        }
+        let dropped: usize = self.rejected.values().sum();
+        s += &format!("\ninvalid scenes dropped: {dropped}");
+        for (why, n) in &self.rejected {
+            s += &format!(" ({why} {n})");
         }
         s
     }
@@ -341,8 +378,8 @@ pub fn generate(
     }
     let info = DatasetInfo {
         description: format!(
-            "ponnet-sim: {total} samples, seed {seed}, {}x{}, v_dc {} m/s",
-            cfg.width, cfg.height, cfg.physics.v_dc
+            "ponnet-sim v2 (follow-through placing): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}",
+            cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
         ),
         ..DatasetInfo::default()
     };

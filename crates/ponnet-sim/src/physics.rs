@@ -1,23 +1,21 @@
 //! The placing motion in rapier3d and its collision labels.
 //!
-//! Arm behaviour: the arm is kinematic and *stops on contact*, like a force-limited robot
-//! arm: it carries the target forward at 0.25 m/s above the surface, and on any contact
-//! stops and retracts; when the target is over the placing point it lowers at 0.04 m/s and
-//! releases the target at its first contact (the surface, or whatever lies below), then
-//! retracts. An unstoppable kinematic arm would eject objects at metres per second, which
-//! no real robot does. Every contact's approach speed is measured from the velocities
-//! *before* the step (collision detection runs at its start); a pair of objects collides
-//! damagingly when that speed exceeds `v_dc` (0.1 m/s).
+//! Obstacles are dropped from 10–30 cm in random orientations and settle. The robot is a
+//! finite-mass body (forearm, palm and two fingers holding the target from the side)
+//! driven along a fixed extend-then-lower path by a force-limited velocity controller: it
+//! pushes what is in the way instead of stopping. It releases the target just above the
+//! surface (or on its first contact), lifts and retracts. A pair of objects collides
+//! damagingly when the speed of one relative to the other at a contact point exceeds
+//! `v_dc` (the paper's rule), typed AO, TO, OO or OD by the pair.
 
-use std::collections::HashMap;
-
+use rapier3d::parry::query::intersection_test;
 use rapier3d::prelude::*;
 
-use crate::catalog::{ObjectKind, Shape};
+use crate::geometry::collider_shape;
 use crate::scene::Scene;
 
 /// What a collider is, for typing contacts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[repr(u8)]
 pub enum Role {
     /// Floor or walls.
@@ -28,7 +26,7 @@ pub enum Role {
     Obstacle = 2,
     /// The held target.
     Target = 3,
-    /// The robot arm.
+    /// The robot arm and hand.
     Arm = 4,
 }
 
@@ -41,6 +39,10 @@ impl Role {
             4 => Self::Arm,
             _ => Self::Floor,
         }
+    }
+
+    fn robot(self) -> bool {
+        matches!(self, Self::Arm | Self::Target)
     }
 }
 
@@ -61,7 +63,8 @@ impl CollisionType {
     /// All four, in label order.
     pub const ALL: [CollisionType; 4] = [Self::AO, Self::TO, Self::OO, Self::OD];
 
-    fn of(a: Role, b: Role) -> Option<Self> {
+    /// The type of a contact between roles `a` and `b`, if it has one.
+    pub fn of(a: Role, b: Role) -> Option<Self> {
         use Role::*;
         match (a.min(b), a.max(b)) {
             (Obstacle, Arm) => Some(Self::AO),
@@ -71,34 +74,29 @@ impl CollisionType {
             _ => None,
         }
     }
-}
 
-impl PartialOrd for Role {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Role {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        (*self as u8).cmp(&(*other as u8))
+    fn index(self) -> usize {
+        self as usize
     }
 }
 
 /// Simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhysicsConfig {
-    /// Approach speed above which a contact is a damaging collision, m/s.
+    /// Relative speed above which a contact is a damaging collision, m/s.
     pub v_dc: f32,
     /// Time step, s.
     pub dt: f32,
-    /// Arm speed while extending and retracting, m/s.
-    pub arm_speed: f32,
     /// Lowering speed, m/s.
     pub lower_speed: f32,
     /// Gap between the target's bottom and the surface while carrying, m.
     pub clearance: f32,
-    /// Distance the arm travels to the placing point, m.
-    pub reach: f32,
+    /// Height of the target's bottom above the surface at release, m.
+    pub release_gap: f32,
+    /// The arm controller's force limit, N.
+    pub max_force: f32,
+    /// Where the hand starts, in front of the top's front edge, m.
+    pub start_gap: f32,
 }
 
 impl Default for PhysicsConfig {
@@ -106,19 +104,45 @@ impl Default for PhysicsConfig {
         Self {
             v_dc: 0.1,
             dt: 1.0 / 120.0,
-            arm_speed: 0.25,
             lower_speed: 0.04,
-            clearance: 0.06,
-            reach: 0.35,
+            clearance: 0.05,
+            release_gap: 0.005,
+            max_force: 15.0,
+            start_gap: 0.10,
         }
     }
 }
 
-/// A body's pose after the simulation, for rendering.
+/// Why a drawn scene is not a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Invalid {
+    /// Obstacles still moving when settling ended.
+    Unsettled,
+    /// An obstacle fell off the top before the motion.
+    ObstacleFell,
+    /// Two bodies interpenetrate after settling.
+    Interpenetration,
+}
+
+impl Invalid {
+    /// All reasons.
+    pub const ALL: [Invalid; 3] = [Self::Unsettled, Self::ObstacleFell, Self::Interpenetration];
+
+    /// Name used in records and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Unsettled => "unsettled",
+            Self::ObstacleFell => "obstacle_fell",
+            Self::Interpenetration => "interpenetration",
+        }
+    }
+}
+
+/// An obstacle's pose after settling, for rendering.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyPose {
-    /// Which object.
-    pub kind: ObjectKind,
+    /// Index into [`Scene::obstacles`].
+    pub index: usize,
     /// World pose.
     pub pose: Pose,
 }
@@ -126,60 +150,56 @@ pub struct BodyPose {
 /// What happened.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
-    /// Max approach speed per collision type during the motion (0 when none), m/s.
-    pub max_speed: HashMap<CollisionType, f32>,
+    /// Peak relative contact speed per collision type ([`CollisionType::ALL`] order), m/s.
+    pub peak: [f32; 4],
+    /// The same per phase of the motion ([`PHASES`] order).
+    pub phase_peak: [[f32; 4]; 5],
     /// Obstacles after settling, before the motion (what the camera sees).
     pub settled: Vec<BodyPose>,
-    /// Max obstacle speed at the end of settling (should be ~0).
+    /// Max obstacle speed at the end of settling.
     pub settle_residual: f32,
-    /// Where the arm stopped: `"placed"`, `"blocked"` (contact while extending).
+    /// `"placed"`, or `"stalled"` when the hand fell more than 5 cm behind its path.
     pub result: &'static str,
+    /// How far the most-displaced obstacle moved during the motion, m.
+    pub max_displacement: f32,
+    /// The oracle: the robot's swept path (arm, hand and target along the reference path)
+    /// intersects a settled obstacle.
+    pub swept_hit: bool,
 }
 
 impl Outcome {
-    /// Per-type label (max speed above `v_dc`).
+    /// Peak relative speed of type `t`.
+    pub fn peak(&self, t: CollisionType) -> f32 {
+        self.peak[t.index()]
+    }
+
+    /// Per-type label (peak speed above `v_dc`).
     pub fn label(&self, t: CollisionType, v_dc: f32) -> bool {
-        self.max_speed.get(&t).copied().unwrap_or(0.0) > v_dc
+        self.peak(t) > v_dc
     }
 
     /// Any damaging collision.
     pub fn any(&self, v_dc: f32) -> bool {
         CollisionType::ALL.iter().any(|t| self.label(*t, v_dc))
     }
-}
 
-fn collider_for(shape: Shape) -> ColliderBuilder {
-    match shape {
-        Shape::Box(x, y, z) => ColliderBuilder::cuboid(x / 2.0, y / 2.0, z / 2.0),
-        Shape::Cylinder(r, h) => {
-            // A 16-sided prism: round cylinders keep rolling on a settled table.
-            let pts: Vec<Vector> = (0..16)
-                .flat_map(|i| {
-                    let a = i as f32 * std::f32::consts::TAU / 16.0;
-                    [
-                        Vector::new(r * a.cos(), -h / 2.0, r * a.sin()),
-                        Vector::new(r * a.cos(), h / 2.0, r * a.sin()),
-                    ]
-                })
-                .collect();
-            ColliderBuilder::convex_hull(&pts).expect("a prism is convex")
-        }
+    /// The highest peak over all types.
+    pub fn max_peak(&self) -> f32 {
+        self.peak.iter().copied().fold(0.0, f32::max)
     }
 }
 
-struct World {
-    w: PhysicsWorld,
-    obstacles: Vec<(RigidBodyHandle, ObjectKind)>,
-}
+/// The phases of the motion: extending, lowering, holding after the release, lifting and
+/// retracting, coming to rest.
+pub const PHASES: [&str; 5] = ["extend", "lower", "release", "retract", "rest"];
 
-fn fixed_box(w: &mut PhysicsWorld, center: Vector, half: Vector, role: Role) {
-    w.insert(
-        RigidBodyBuilder::fixed().translation(center),
-        ColliderBuilder::cuboid(half.x, half.y, half.z)
-            .friction(0.6)
-            .restitution(0.05)
-            .user_data(role as u128),
-    );
+impl Outcome {
+    /// The first phase in which a damaging collision happened.
+    pub fn dc_phase(&self, v_dc: f32) -> Option<&'static str> {
+        (0..PHASES.len())
+            .find(|&i| self.phase_peak[i].iter().any(|&p| p > v_dc))
+            .map(|i| PHASES[i])
+    }
 }
 
 /// Static geometry of a destination: its top (and shelf board / sofa backrest) as boxes
@@ -206,37 +226,51 @@ pub fn destination_boxes(scene: &Scene) -> Vec<(Vector, Vector)> {
     boxes
 }
 
+/// The floor slab `(centre, half extents)`.
+pub const FLOOR: (Vector, Vector) = (Vector::new(0.0, -0.05, 0.0), Vector::new(6.0, 0.05, 6.0));
+
+fn fixed_box(w: &mut PhysicsWorld, center: Vector, half: Vector, role: Role) {
+    w.insert(
+        RigidBodyBuilder::fixed().translation(center),
+        ColliderBuilder::cuboid(half.x, half.y, half.z)
+            .friction(0.6)
+            .restitution(0.05)
+            .user_data(role as u128),
+    );
+}
+
+struct World {
+    w: PhysicsWorld,
+    obstacles: Vec<RigidBodyHandle>,
+}
+
 fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
     let mut w = PhysicsWorld::default();
     w.integration_parameters.dt = cfg.dt;
     w.integration_parameters.contact_recycling = false;
-    fixed_box(
-        &mut w,
-        Vector::new(0.0, -0.05, 0.0),
-        Vector::new(6.0, 0.05, 6.0),
-        Role::Floor,
-    );
+    fixed_box(&mut w, FLOOR.0, FLOOR.1, Role::Floor);
     for (c, h) in destination_boxes(scene) {
         fixed_box(&mut w, c, h, Role::Destination);
     }
-    let top = scene.destination.height;
-    let mut obstacles = Vec::new();
-    for o in &scene.obstacles {
-        let h = o.kind.shape.height();
-        let body = RigidBodyBuilder::dynamic()
-            .translation(Vector::new(o.x, top + h / 2.0 + 0.01, o.z))
-            .rotation(Vector::new(0.0, o.yaw, 0.0))
-            .can_sleep(false);
-        let (handle, _) = w.insert(
-            body,
-            collider_for(o.kind.shape)
-                .mass(o.kind.mass)
-                .friction(0.6)
-                .restitution(0.05)
-                .user_data(Role::Obstacle as u128),
-        );
-        obstacles.push((handle, o.kind));
-    }
+    let obstacles = scene
+        .obstacles
+        .iter()
+        .map(|o| {
+            let body = RigidBodyBuilder::dynamic()
+                .pose(o.drop)
+                .angular_damping(0.3) // stands for rolling resistance
+                .can_sleep(false);
+            w.insert(
+                body,
+                ColliderBuilder::new(collider_shape(o.kind.shape))
+                    .mass(o.mass)
+                    .friction(o.friction)
+                    .restitution(o.restitution)
+                    .user_data(Role::Obstacle as u128),
+            )
+            .0
+        })
+        .collect();
     World { w, obstacles }
 }
 
@@ -252,37 +286,34 @@ fn velocity_at(m: Option<&Motion>, p: Vector) -> Vector {
     m.map_or(Vector::ZERO, |m| m.linvel + m.angvel.cross(p - m.com))
 }
 
-/// Runs the step and records the max approach speed of every typed contact.
-fn step_and_measure(
-    w: &mut PhysicsWorld,
-    kinematic: &HashMap<RigidBodyHandle, Vector>,
-    max: &mut HashMap<CollisionType, f32>,
-) -> bool {
+/// Contacts after one step.
+#[derive(Default)]
+struct StepContacts {
+    /// The target touches something outside the robot.
+    target_touched: bool,
+}
+
+/// Runs the step and records the peak relative speed of every typed contact (velocities
+/// from before the step: collision detection runs at its start).
+fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
     let dt = w.integration_parameters.dt;
-    let mut before: HashMap<RigidBodyHandle, Motion> = HashMap::new();
-    for (h, b) in w.bodies.iter() {
-        if b.is_dynamic() {
-            before.insert(
+    let before: std::collections::HashMap<RigidBodyHandle, Motion> = w
+        .bodies
+        .iter()
+        .filter(|(_, b)| b.is_dynamic())
+        .map(|(h, b)| {
+            (
                 h,
                 Motion {
                     linvel: b.linvel(),
                     angvel: b.angvel(),
                     com: b.center_of_mass(),
                 },
-            );
-        } else if let Some(v) = kinematic.get(&h) {
-            before.insert(
-                h,
-                Motion {
-                    linvel: *v,
-                    angvel: Vector::ZERO,
-                    com: b.translation(),
-                },
-            );
-        }
-    }
+            )
+        })
+        .collect();
     w.step();
-    let mut touched_robot = false;
+    let mut out = StepContacts::default();
     for pair in w.narrow_phase.contact_pairs() {
         let (Some(c1), Some(c2)) = (
             w.colliders.get(pair.collider1),
@@ -295,8 +326,11 @@ fn step_and_measure(
             Role::from_user_data(c2.user_data),
         );
         let kind = CollisionType::of(r1, r2);
-        let robot =
-            matches!(r1, Role::Arm | Role::Target) || matches!(r2, Role::Arm | Role::Target);
+        let touches_target =
+            (r1 == Role::Target && !r2.robot()) || (r2 == Role::Target && !r1.robot());
+        if kind.is_none() && !touches_target {
+            continue;
+        }
         let (m1, m2) = (
             c1.parent().and_then(|h| before.get(&h)),
             c2.parent().and_then(|h| before.get(&h)),
@@ -305,175 +339,301 @@ fn step_and_measure(
             let n = manifold.data.normal;
             for pt in &manifold.points {
                 let p = c1.position().transform_point(pt.local_p1);
-                let approach = (velocity_at(m1, p) - velocity_at(m2, p)).dot(n);
+                let rel = velocity_at(m1, p) - velocity_at(m2, p);
                 // Speculative contacts stop bodies just before they touch.
-                if pt.dist - approach.max(0.0) * dt > 0.002 {
+                if pt.dist - rel.dot(n).max(0.0) * dt > 0.002 {
                     continue;
                 }
-                if robot
-                    && !(matches!(r1, Role::Arm | Role::Target)
-                        && matches!(r2, Role::Arm | Role::Target))
-                {
-                    touched_robot = true;
-                }
+                out.target_touched |= touches_target;
                 if let Some(k) = kind {
-                    let e = max.entry(k).or_insert(0.0);
-                    *e = e.max(approach);
+                    let e = &mut peak[k.index()];
+                    *e = e.max(rel.length());
                 }
             }
         }
     }
-    touched_robot
-}
-
-fn obstacle_poses(world: &World) -> Vec<BodyPose> {
-    world
-        .obstacles
-        .iter()
-        .map(|(h, kind)| BodyPose {
-            kind: *kind,
-            pose: *world.w.bodies[*h].position(),
-        })
-        .collect()
+    out
 }
 
 fn max_obstacle_speed(world: &World) -> f32 {
     world
         .obstacles
         .iter()
-        .map(|(h, _)| world.w.bodies[*h].linvel().length())
+        .map(|h| {
+            let b = &world.w.bodies[*h];
+            b.linvel().length().max(0.05 * b.angvel().length())
+        })
         .fold(0.0, f32::max)
 }
 
-/// Drops and settles the obstacles, then performs the placing motion.
-pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Outcome {
-    let mut world = build_world(scene, cfg);
-    // Settle: until every obstacle is still for 0.1 s (at most 3 s).
-    let mut still = 0;
-    for _ in 0..(3.0 / cfg.dt) as usize {
+/// Drops the obstacles and lets them settle; checks the scene is a valid sample.
+fn settle(world: &mut World, scene: &Scene, cfg: &PhysicsConfig) -> Result<f32, Invalid> {
+    let (mut still, need) = (0usize, (0.25 / cfg.dt) as usize);
+    for _ in 0..(4.0 / cfg.dt) as usize {
         world.w.step();
-        still = if max_obstacle_speed(&world) < 0.005 {
+        still = if max_obstacle_speed(world) < 0.01 {
             still + 1
         } else {
             0
         };
-        if still * 12 >= (1.0 / cfg.dt) as usize {
+        if still >= need {
             break;
         }
     }
-    let settled = obstacle_poses(&world);
-    let settle_residual = max_obstacle_speed(&world);
-    for (h, _) in &world.obstacles {
+    let residual = max_obstacle_speed(world);
+    if residual > 0.03 {
+        return Err(Invalid::Unsettled);
+    }
+    let top = scene.destination.height;
+    if world
+        .obstacles
+        .iter()
+        .any(|h| world.w.bodies[*h].translation().y < top - 0.01)
+    {
+        return Err(Invalid::ObstacleFell);
+    }
+    for pair in world.w.narrow_phase.contact_pairs() {
+        for m in pair.manifolds() {
+            if m.points.iter().any(|p| p.dist < -0.005) {
+                return Err(Invalid::Interpenetration);
+            }
+        }
+    }
+    for h in &world.obstacles {
         let b = &mut world.w.bodies[*h];
         b.set_linvel(Vector::ZERO, true);
         b.set_angvel(Vector::ZERO, true);
     }
+    Ok(residual)
+}
 
-    // The robot: target held at the front of a forearm pointing back toward the robot (−z).
-    let top = scene.destination.height;
+/// The robot's colliders in its body frame (origin at the held target's centre, +z
+/// forward): `(local pose, shape, role, mass)`.
+fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Role, f32)> {
     let t = scene.target;
-    let th = t.shape.height();
-    let (_, tz) = t.shape.footprint();
-    let carry_y = top + th / 2.0 + cfg.clearance;
-    let (px, pz) = scene.place;
-    let start = Vector::new(px, carry_y, pz - cfg.reach);
-    let kin_types = ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED;
-    let (target_h, _) = world.w.insert(
-        RigidBodyBuilder::kinematic_position_based()
-            .translation(start)
-            .can_sleep(false),
-        collider_for(t.shape)
-            .mass(t.mass)
-            .friction(0.6)
-            .restitution(0.05)
-            .user_data(Role::Target as u128)
-            .active_collision_types(kin_types),
-    );
-    let arm_len = 0.45;
-    // The forearm grips the target's upper part, so the target touches the surface first.
-    let arm_offset = Vector::new(0.0, th / 2.0, -(tz / 2.0 + arm_len / 2.0));
-    let (arm_h, _) = world.w.insert(
-        RigidBodyBuilder::kinematic_position_based()
-            .translation(start + arm_offset)
-            .can_sleep(false),
-        ColliderBuilder::cuboid(0.04, 0.015, arm_len / 2.0)
-            .user_data(Role::Arm as u128)
-            .active_collision_types(kin_types),
-    );
+    let th = t.kind.shape.height();
+    let (tw, tl) = t.kind.shape.footprint();
+    let grip = th * 0.15;
+    let finger = (0.008, (th * 0.3).max(0.015), (tl / 2.0).min(0.035) + 0.005);
+    let mut parts = vec![(
+        Pose::IDENTITY,
+        collider_shape(t.kind.shape),
+        Role::Target,
+        t.mass,
+    )];
+    for s in [-1.0, 1.0] {
+        parts.push((
+            Pose::from_translation(Vector::new(s * (tw / 2.0 + finger.0 + 0.001), grip, 0.0)),
+            SharedShape::cuboid(finger.0, finger.1, finger.2),
+            Role::Arm,
+            0.05,
+        ));
+    }
+    parts.push((
+        Pose::from_translation(Vector::new(0.0, grip, -(tl / 2.0 + 0.017))),
+        SharedShape::cuboid(tw / 2.0 + 0.017, 0.03, 0.015),
+        Role::Arm,
+        0.3,
+    ));
+    parts.push((
+        Pose::from_translation(Vector::new(0.0, grip + 0.01, -(tl / 2.0 + 0.032 + 0.22))),
+        SharedShape::cuboid(0.045, 0.035, 0.22),
+        Role::Arm,
+        1.6,
+    ));
+    parts
+}
 
-    let mut max = HashMap::new();
-    let dt = cfg.dt;
-    let mut pos = start;
-    let mut holding = true;
-    let mut result = "placed";
-    let move_robot = |world: &mut World,
-                      vel: Vector,
-                      holding: bool,
-                      pos: &mut Vector,
-                      max: &mut HashMap<CollisionType, f32>| {
-        *pos += vel * dt;
-        let mut kin = HashMap::from([(arm_h, vel)]);
-        world.w.bodies[arm_h].set_next_kinematic_translation(*pos + arm_offset);
-        if holding {
-            world.w.bodies[target_h].set_next_kinematic_translation(*pos);
-            kin.insert(target_h, vel);
+/// The hand's path: start in front of the top at carry height, the point above the
+/// placing point, and the release point.
+struct Path {
+    start: Vector,
+    above: Vector,
+    release: Vector,
+}
+
+fn path(scene: &Scene, cfg: &PhysicsConfig) -> Path {
+    let th = scene.target.kind.shape.height();
+    let (_, tl) = scene.target.kind.shape.footprint();
+    let top = scene.destination.height;
+    let place = scene.place_point();
+    let fwd = scene.forward();
+    let to_edge = (place.z + scene.destination.size.1 / 2.0) / fwd.z;
+    let above = Vector::new(place.x, top + th / 2.0 + cfg.clearance, place.z);
+    Path {
+        start: above - fwd * (to_edge + cfg.start_gap + tl / 2.0),
+        above,
+        release: Vector::new(place.x, top + th / 2.0 + cfg.release_gap, place.z),
+    }
+}
+
+/// Whether the robot, moved along the reference path in 1 cm steps, intersects a settled
+/// obstacle (true geometry; the oracle rule of the difficulty report).
+fn swept_path_hits(world: &World, scene: &Scene, cfg: &PhysicsConfig) -> bool {
+    let p = path(scene, cfg);
+    let rot = Rotation::from_rotation_y(scene.yaw);
+    let parts = robot_parts(scene);
+    let reach: f32 = parts
+        .iter()
+        .map(|(pose, s, _, _)| pose.translation.length() + s.compute_local_bounding_sphere().radius)
+        .fold(0.0, f32::max);
+    let mut stops = Vec::new();
+    for (a, b) in [(p.start, p.above), (p.above, p.release)] {
+        let n = ((b - a).length() / 0.01).ceil().max(1.0) as usize;
+        stops.extend((0..=n).map(|i| a + (b - a) * (i as f32 / n as f32)));
+    }
+    world.obstacles.iter().any(|h| {
+        let body = &world.w.bodies[*h];
+        body.colliders().iter().any(|ch| {
+            let c = &world.w.colliders[*ch];
+            let r = c.shape().compute_local_bounding_sphere().radius;
+            stops.iter().any(|&at| {
+                if (at - c.position().translation).length() > reach + r {
+                    return false;
+                }
+                let hand = Pose::from_parts(at, rot);
+                parts.iter().any(|(local, s, _, _)| {
+                    intersection_test(&(hand * *local), s.as_ref(), c.position(), c.shape())
+                        .is_ok_and(|i| i.intersecting)
+                })
+            })
+        })
+    })
+}
+
+/// Drops and settles the obstacles, then performs the placing motion; an invalid scene
+/// (see [`Invalid`]) is an error.
+pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> {
+    let mut world = build_world(scene, cfg);
+    let settle_residual = settle(&mut world, scene, cfg)?;
+    let settled: Vec<BodyPose> = world
+        .obstacles
+        .iter()
+        .enumerate()
+        .map(|(index, h)| BodyPose {
+            index,
+            pose: *world.w.bodies[*h].position(),
+        })
+        .collect();
+    let swept_hit = swept_path_hits(&world, scene, cfg);
+
+    // The robot: one body, rotations locked, no gravity (the controller holds it up).
+    let p = path(scene, cfg);
+    let rot = Rotation::from_rotation_y(scene.yaw);
+    let robot = world.w.insert_body(
+        RigidBodyBuilder::dynamic()
+            .pose(Pose::from_parts(p.start, rot))
+            .lock_rotations()
+            .gravity_scale(0.0)
+            .can_sleep(false),
+    );
+    let mut target_collider = None;
+    for (local, shape, role, mass) in robot_parts(scene) {
+        let h = world.w.insert_collider(
+            ColliderBuilder::new(shape)
+                .position(local)
+                .mass(mass)
+                .friction(0.6)
+                .restitution(0.05)
+                .user_data(role as u128),
+            Some(robot),
+        );
+        if role == Role::Target {
+            target_collider = Some(h);
         }
-        step_and_measure(&mut world.w, &kin, max)
+    }
+
+    let dt = cfg.dt;
+    let mut phase_peak = [[0f32; 4]; 5];
+    let mut reference = p.start;
+    let mut result = "placed";
+    // One control step: follow the reference (velocity `v`) with a force-limited impulse.
+    let drive = |world: &mut World, reference: &mut Vector, v: Vector, peak: &mut [f32; 4]| {
+        *reference += v * dt;
+        let body = &mut world.w.bodies[robot];
+        let error = *reference - body.translation();
+        let correction = (error * 4.0).clamp_length_max(0.01);
+        let wanted = v + correction;
+        let impulse = ((wanted - body.linvel()) * body.mass()).clamp_length_max(cfg.max_force * dt);
+        body.apply_impulse(impulse, true);
+        let lag = error.length();
+        (step_and_measure(&mut world.w, peak), lag)
     };
     // Extend.
-    let steps = (cfg.reach / cfg.arm_speed / dt).round() as usize;
+    let fwd = scene.forward();
+    let speed = scene.arm_speed;
+    let steps = ((p.above - p.start).length() / speed / dt).round() as usize;
     for _ in 0..steps {
-        if move_robot(
-            &mut world,
-            Vector::new(0.0, 0.0, cfg.arm_speed),
-            true,
-            &mut pos,
-            &mut max,
-        ) {
-            result = "blocked";
+        let (_, lag) = drive(&mut world, &mut reference, fwd * speed, &mut phase_peak[0]);
+        if lag > 0.05 {
+            result = "stalled";
+        }
+    }
+    // Lower until the release height, a contact of the target, or a stall.
+    let lower = Vector::new(0.0, -cfg.lower_speed, 0.0);
+    let max_lower = ((p.above.y - p.release.y + 0.05) / cfg.lower_speed / dt) as usize;
+    for _ in 0..max_lower {
+        let (contacts, lag) = drive(&mut world, &mut reference, lower, &mut phase_peak[1]);
+        let y = world.w.bodies[robot].translation().y;
+        if contacts.target_touched || y <= p.release.y || lag > 0.015 {
             break;
         }
     }
-    // Lower until the first contact, then release.
-    if result == "placed" {
-        for _ in 0..((cfg.clearance + 0.5) / cfg.lower_speed / dt) as usize {
-            if move_robot(
-                &mut world,
-                Vector::new(0.0, -cfg.lower_speed, 0.0),
-                true,
-                &mut pos,
-                &mut max,
-            ) {
-                break;
-            }
-        }
-        let b = &mut world.w.bodies[target_h];
-        b.set_body_type(RigidBodyType::Dynamic, true);
-        b.set_linvel(Vector::ZERO, true);
-        holding = false;
-        // Pause, then lift the hand a little so it does not drag the target.
-        for _ in 0..(0.2 / dt) as usize {
-            move_robot(&mut world, Vector::ZERO, holding, &mut pos, &mut max);
-        }
-    }
-    // Retract.
-    for _ in 0..(0.4 / dt) as usize {
-        move_robot(
-            &mut world,
-            Vector::new(0.0, 0.0, -cfg.arm_speed),
-            holding,
-            &mut pos,
-            &mut max,
+    // Release: the target becomes its own body, moving as the hand did.
+    let hand = world.w.bodies[robot].clone();
+    if let Some(h) = target_collider {
+        world.w.remove_collider(h);
+        let t = scene.target;
+        world.w.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(*hand.position())
+                .linvel(hand.linvel())
+                .can_sleep(false),
+            ColliderBuilder::new(collider_shape(t.kind.shape))
+                .mass(t.mass)
+                .friction(0.6)
+                .restitution(0.05)
+                .user_data(Role::Target as u128),
         );
     }
-    // Let things fall and settle.
-    for _ in 0..(1.0 / dt) as usize {
-        move_robot(&mut world, Vector::ZERO, holding, &mut pos, &mut max);
+    reference = hand.translation();
+    for _ in 0..(0.3 / dt) as usize {
+        drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[2]);
     }
-    Outcome {
-        max_speed: max,
+    // Lift, retract, and let things come to rest.
+    for _ in 0..(0.5 / dt) as usize {
+        drive(
+            &mut world,
+            &mut reference,
+            Vector::new(0.0, 0.08, 0.0),
+            &mut phase_peak[3],
+        );
+    }
+    for _ in 0..(1.0 / dt) as usize {
+        drive(&mut world, &mut reference, -fwd * speed, &mut phase_peak[3]);
+    }
+    for _ in 0..(1.0 / dt) as usize {
+        drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[4]);
+    }
+    let mut peak = [0f32; 4];
+    for p in &phase_peak {
+        for (a, b) in peak.iter_mut().zip(p) {
+            *a = a.max(*b);
+        }
+    }
+    let max_displacement = settled
+        .iter()
+        .map(|b| {
+            (world.w.bodies[world.obstacles[b.index]].translation() - b.pose.translation).length()
+        })
+        .fold(0.0, f32::max);
+    Ok(Outcome {
+        peak,
+        phase_peak,
         settled,
         settle_residual,
         result,
-    }
+        max_displacement,
+        swept_hit,
+    })
 }

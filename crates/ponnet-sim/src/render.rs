@@ -1,115 +1,47 @@
-//! A small ray caster: one ray per pixel against analytic boxes and cylinders, Lambert
-//! shading with a shadow ray, z-depth in metres. Exact intersections (no GJK), so depth
-//! edges are clean and the same scene renders to the same bytes on every run.
+//! A small ray caster over the physics' own shapes ([`crate::geometry::Convex`]): textured
+//! Lambert + Blinn-Phong shading with a shadow ray, transparent glass, supersampled edges,
+//! and the z-depth a structured-light sensor returns ([`SensorModel`]: σ ∝ z², disparity
+//! quantisation, projector shadows, edge dropouts, holes on glass and highlights).
+//! Deterministic: the same scene and seed render to the same bytes.
 
-use rapier3d::prelude::{Pose, Vector};
+use ponnet_data::SplitMix64;
+use rapier3d::prelude::{Pose, SharedShape, Vector};
 
-use crate::catalog::Shape;
-use crate::physics::{BodyPose, destination_boxes};
-use crate::scene::{CameraSpec, Scene};
+use crate::catalog::Material;
+use crate::geometry::{Convex, collider_shape};
+use crate::physics::{BodyPose, FLOOR, destination_boxes};
+use crate::scene::{CameraSpec, Draw, Pattern, Scene, Surface};
 
-/// One renderable primitive.
-#[derive(Debug, Clone, Copy)]
-pub struct Primitive {
-    /// World pose (the primitive's local y is up).
+/// One renderable solid.
+#[derive(Debug, Clone)]
+pub struct Solid {
+    /// World pose.
     pub pose: Pose,
-    /// Box half extents, or cylinder (radius, half height, —).
-    pub shape: PrimShape,
-    /// Albedo.
-    pub color: [f32; 3],
-    /// Surface pattern.
-    pub pattern: Pattern,
+    /// Geometry in the local frame.
+    pub convex: Convex,
+    /// Half height of the local bounding box (for label bands).
+    pub half_height: f32,
+    /// Look.
+    pub surface: Surface,
+    /// Can block light or the projector (the floor and walls bound the room and cannot).
+    pub occluder: bool,
 }
 
-/// Primitive geometry.
-#[derive(Debug, Clone, Copy)]
-pub enum PrimShape {
-    /// Half extents.
-    Box(Vector),
-    /// Radius, half height.
-    Cylinder(f32, f32),
-}
-
-/// Procedural texture.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Pattern {
-    /// Plain colour.
-    Plain,
-    /// Horizontal label band around the middle.
-    Stripe,
-    /// Wood grain along x.
-    Grain,
-    /// Floor tiles.
-    Checker,
-}
-
-fn intersect(p: &Primitive, o: Vector, d: Vector) -> Option<(f32, Vector)> {
-    let lo = p.pose.inverse_transform_point(o);
-    let ld = p.pose.inverse_transform_vector(d);
-    let hit = match p.shape {
-        PrimShape::Box(h) => {
-            let (mut t0, mut t1, mut axis, mut sign) = (f32::MIN, f32::MAX, 0, -1.0f32);
-            for a in 0..3 {
-                let (oa, da, ha) = (lo[a], ld[a], h[a]);
-                if da.abs() < 1e-12 {
-                    if oa.abs() > ha {
-                        return None;
-                    }
-                    continue;
-                }
-                let (mut ta, mut tb) = ((-ha - oa) / da, (ha - oa) / da);
-                let s = if ta > tb {
-                    std::mem::swap(&mut ta, &mut tb);
-                    1.0
-                } else {
-                    -1.0
-                };
-                if ta > t0 {
-                    t0 = ta;
-                    axis = a;
-                    sign = s;
-                }
-                t1 = t1.min(tb);
-            }
-            if t0 > t1 || t1 < 1e-4 || t0 < 1e-4 {
-                return None;
-            }
-            let mut n = Vector::ZERO;
-            n[axis] = sign;
-            (t0, n)
+impl Solid {
+    fn new(pose: Pose, shape: &SharedShape, surface: Surface) -> Self {
+        let aabb = shape.compute_local_aabb();
+        Self {
+            pose,
+            convex: Convex::of(shape),
+            half_height: (aabb.maxs.y - aabb.mins.y) / 2.0,
+            surface,
+            occluder: true,
         }
-        PrimShape::Cylinder(r, hh) => {
-            let mut best: Option<(f32, Vector)> = None;
-            let a = ld.x * ld.x + ld.z * ld.z;
-            if a > 1e-12 {
-                let b = 2.0 * (lo.x * ld.x + lo.z * ld.z);
-                let c = lo.x * lo.x + lo.z * lo.z - r * r;
-                let disc = b * b - 4.0 * a * c;
-                if disc >= 0.0 {
-                    let t = (-b - disc.sqrt()) / (2.0 * a);
-                    let y = lo.y + t * ld.y;
-                    if t > 1e-4 && y.abs() <= hh {
-                        let q = lo + ld * t;
-                        best = Some((t, Vector::new(q.x, 0.0, q.z) / r));
-                    }
-                }
-            }
-            if ld.y.abs() > 1e-12 {
-                for cap in [-hh, hh] {
-                    let t = (cap - lo.y) / ld.y;
-                    let q = lo + ld * t;
-                    if t > 1e-4
-                        && q.x * q.x + q.z * q.z <= r * r
-                        && best.is_none_or(|(bt, _)| t < bt)
-                    {
-                        best = Some((t, Vector::new(0.0, cap.signum(), 0.0)));
-                    }
-                }
-            }
-            best?
-        }
-    };
-    Some((hit.0, p.pose.transform_vector(hit.1)))
+    }
+
+    fn opaque(&self) -> bool {
+        self.surface.material != Material::Glass
+    }
 }
 
 /// The rendered frame.
@@ -117,171 +49,395 @@ fn intersect(p: &Primitive, o: Vector, d: Vector) -> Option<(f32, Vector)> {
 pub struct Rendered {
     /// RGB bytes, row-major.
     pub rgb: Vec<u8>,
-    /// z-depth in metres (0 = nothing hit).
+    /// z-depth in metres (0 = no reading).
     pub depth: Vec<f32>,
 }
 
 /// Everything the camera can see for a scene whose obstacles are at `obstacles`.
-pub fn primitives(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Primitive> {
+pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
     let loc = scene.location;
     let dest = scene.destination;
-    let b = |c: Vector, h: Vector, color: [f32; 3], pattern| Primitive {
-        pose: Pose::from_translation(c),
-        shape: PrimShape::Box(h),
-        color,
-        pattern,
-    };
-    let mut out = vec![
-        b(
-            Vector::new(0.0, -0.05, 0.0),
-            Vector::new(6.0, 0.05, 6.0),
-            loc.floor,
-            if loc.tiles {
-                Pattern::Checker
-            } else {
-                Pattern::Grain
-            },
-        ),
-        b(
-            Vector::new(0.0, 1.5, 2.0),
-            Vector::new(6.0, 1.5, 0.05),
-            loc.wall,
-            Pattern::Plain,
-        ),
-        b(
-            Vector::new(-3.0, 1.5, 0.0),
-            Vector::new(0.05, 1.5, 6.0),
-            loc.wall,
-            Pattern::Plain,
-        ),
-        b(
-            Vector::new(3.0, 1.5, 0.0),
-            Vector::new(0.05, 1.5, 6.0),
-            loc.wall,
-            Pattern::Plain,
-        ),
-    ];
-    let shade = |c: [f32; 3]| c.map(|v| v * dest.reflectance);
-    for (i, (c, h)) in destination_boxes(scene).into_iter().enumerate() {
-        out.push(b(
-            c,
-            h,
-            shade(dest.color),
-            if dest.grain && i == 0 {
-                Pattern::Grain
-            } else {
-                Pattern::Plain
-            },
-        ));
-    }
-    // Legs (or a solid base for the sofa), render only.
-    let (sx, sz) = dest.size;
-    let leg = |x: f32, z: f32| {
-        b(
-            Vector::new(x, dest.height / 2.0, z),
-            Vector::new(0.025, dest.height / 2.0, 0.025),
-            shade(dest.color),
-            Pattern::Plain,
+    let fixed = |c: Vector, h: Vector, surface: Surface| {
+        Solid::new(
+            Pose::from_translation(c),
+            &SharedShape::cuboid(h.x, h.y, h.z),
+            surface,
         )
     };
-    if dest.name == "sofa" {
-        out.push(b(
-            Vector::new(0.0, dest.height / 2.0, 0.0),
-            Vector::new(sx / 2.0, dest.height / 2.0 - 0.02, sz / 2.0),
-            shade(dest.color),
-            Pattern::Plain,
-        ));
+    let floor_pattern = if loc.tiles {
+        Pattern::Checker
     } else {
-        for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
-            out.push(leg(x * (sx / 2.0 - 0.04), z * (sz / 2.0 - 0.04)));
-        }
+        Pattern::Grain
+    };
+    let mut out = vec![
+        fixed(FLOOR.0, FLOOR.1, Surface::matte(loc.floor, floor_pattern)),
+        fixed(
+            Vector::new(0.0, 1.5, 2.0),
+            Vector::new(6.0, 1.5, 0.05),
+            Surface::matte(loc.wall, Pattern::Plain),
+        ),
+        fixed(
+            Vector::new(-3.0, 1.5, 0.0),
+            Vector::new(0.05, 1.5, 6.0),
+            Surface::matte(loc.wall, Pattern::Plain),
+        ),
+        fixed(
+            Vector::new(3.0, 1.5, 0.0),
+            Vector::new(0.05, 1.5, 6.0),
+            Surface::matte(loc.wall, Pattern::Plain),
+        ),
+    ];
+    for room in &mut out {
+        room.occluder = false;
     }
-    for o in obstacles {
-        let pattern = if o.kind.striped {
-            Pattern::Stripe
+    let color = dest.color.map(|v| v * dest.reflectance);
+    for (i, (c, h)) in destination_boxes(scene).into_iter().enumerate() {
+        let pattern = if dest.grain && i == 0 {
+            Pattern::Grain
         } else {
             Pattern::Plain
         };
-        let shape = match o.kind.shape {
-            Shape::Box(x, y, z) => PrimShape::Box(Vector::new(x / 2.0, y / 2.0, z / 2.0)),
-            Shape::Cylinder(r, h) => PrimShape::Cylinder(r, h / 2.0),
-        };
-        out.push(Primitive {
-            pose: o.pose,
-            shape,
-            color: o.kind.color,
-            pattern,
-        });
+        out.push(fixed(c, h, Surface::matte(color, pattern)));
+    }
+    // Legs (or a solid base for the sofa): picture only.
+    let (sx, sz) = dest.size;
+    let plain = Surface::matte(color, Pattern::Plain);
+    if dest.name == "sofa" {
+        out.push(fixed(
+            Vector::new(0.0, dest.height / 2.0, 0.0),
+            Vector::new(sx / 2.0, dest.height / 2.0 - 0.02, sz / 2.0),
+            plain,
+        ));
+    } else {
+        for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+            out.push(fixed(
+                Vector::new(
+                    x * (sx / 2.0 - 0.04),
+                    dest.height / 2.0,
+                    z * (sz / 2.0 - 0.04),
+                ),
+                Vector::new(0.025, dest.height / 2.0, 0.025),
+                plain,
+            ));
+        }
+    }
+    for b in obstacles {
+        let o = &scene.obstacles[b.index];
+        out.push(Solid::new(b.pose, &collider_shape(o.kind.shape), o.surface));
     }
     out
 }
 
-fn texture(p: &Primitive, world: Vector) -> [f32; 3] {
-    let local = p.pose.inverse_transform_point(world);
-    let f = match p.pattern {
-        Pattern::Plain => 1.0,
-        Pattern::Stripe => {
-            let h = match p.shape {
-                PrimShape::Box(h) => h.y,
-                PrimShape::Cylinder(_, hh) => hh,
-            };
-            if local.y.abs() < 0.35 * h { 0.55 } else { 1.0 }
+fn texture(s: &Solid, world: Vector) -> [f32; 3] {
+    let local = s.pose.inverse_transform_point(world);
+    let f = &s.surface;
+    let ph = f.phase;
+    let accent = |on: bool| if on { f.accent } else { f.albedo };
+    match f.pattern {
+        Pattern::Plain => f.albedo,
+        Pattern::Band => {
+            let (lo, hi) = (-0.45 + 0.4 * ph, 0.05 + 0.4 * ph);
+            let y = local.y / s.half_height.max(1e-3);
+            accent(y > lo && y < hi)
         }
-        Pattern::Grain => 0.9 + 0.1 * (world.x * 60.0 + (world.z * 7.0).sin() * 2.0).sin(),
+        Pattern::Dots => {
+            let cell = 0.015 + 0.02 * ph;
+            let (a, b) = (local.x / cell, (local.y + local.z) / cell);
+            let (da, db) = (a - a.round(), b - b.round());
+            accent(da * da + db * db < 0.12)
+        }
+        Pattern::Blocks => {
+            let v = (local.x * (60.0 + 60.0 * ph) + ph * 9.0).sin()
+                * ((local.z + local.y) * (45.0 + 50.0 * ph)).sin();
+            accent(v > 0.25)
+        }
+        Pattern::Grain => {
+            let g = 0.9 + 0.1 * (world.x * 60.0 + (world.z * 7.0).sin() * 2.0).sin();
+            f.albedo.map(|c| c * g)
+        }
         Pattern::Checker => {
             let c = ((world.x / 0.3).floor() + (world.z / 0.3).floor()) as i64;
-            if c.rem_euclid(2) == 0 { 1.0 } else { 0.8 }
+            let g = if c.rem_euclid(2) == 0 { 1.0 } else { 0.8 };
+            f.albedo.map(|c| c * g)
         }
-    };
-    p.color.map(|c| c * f)
+    }
 }
 
-fn nearest(prims: &[Primitive], o: Vector, d: Vector) -> Option<(f32, Vector, usize)> {
-    let mut best: Option<(f32, Vector, usize)> = None;
-    for (i, p) in prims.iter().enumerate() {
-        if let Some((t, n)) = intersect(p, o, d) {
-            if best.is_none_or(|(bt, _, _)| t < bt) {
-                best = Some((t, n, i));
+/// `s` against the ray `o + t·d` (`dd` = |d|²), with a world-space bounding-sphere
+/// rejection before the local transform.
+fn cast(s: &Solid, o: Vector, d: Vector, dd: f32) -> Option<crate::geometry::RayHit> {
+    let oc = o - s.pose.translation;
+    let b = oc.dot(d);
+    let c = oc.length_squared() - s.convex.radius * s.convex.radius;
+    if c > 0.0 && (b > 0.0 || b * b < dd * c) {
+        return None;
+    }
+    s.convex.cast(
+        s.pose.inverse_transform_point(o),
+        s.pose.inverse_transform_vector(d),
+    )
+}
+
+/// The nearest hit along `o + t·d`: `(t, world normal, solid, exit t)`.
+fn nearest(solids: &[Solid], o: Vector, d: Vector) -> Option<(f32, Vector, usize, f32)> {
+    let mut best: Option<(f32, Vector, usize, f32)> = None;
+    let dd = d.length_squared();
+    for (i, s) in solids.iter().enumerate() {
+        if let Some(h) = cast(s, o, d, dd) {
+            if best.is_none_or(|(bt, ..)| h.t_in < bt) {
+                best = Some((h.t_in, s.pose.transform_vector(h.normal), i, h.t_out));
             }
         }
     }
     best
 }
 
-/// Renders RGB and z-depth of `prims` from `camera`, with the light of `scene`'s location.
-pub fn render(scene: &Scene, prims: &[Primitive], camera: &CameraSpec) -> Rendered {
+/// Whether an opaque occluder lies between `from` and `to`.
+fn occluded(solids: &[Solid], from: Vector, to: Vector) -> bool {
+    let d = to - from;
+    let dd = d.length_squared();
+    solids
+        .iter()
+        .filter(|s| s.occluder && s.opaque())
+        .any(|s| cast(s, from, d, dd).is_some_and(|h| h.t_in < 1.0))
+}
+
+/// What one camera ray sees: colour, the surface depth, whether glass was in front, the
+/// hit point and solid, and the strength of a specular highlight.
+struct Sample {
+    color: [f32; 3],
+    glass_depth: Option<f32>,
+    t: f32,
+    point: Vector,
+    solid: usize,
+    highlight: f32,
+}
+
+fn trace(
+    scene: &Scene,
+    solids: &[Solid],
+    o: Vector,
+    d: Vector,
+    light: Vector,
+    bounces: u32,
+) -> Option<Sample> {
+    let (t, n, k, t_out) = nearest(solids, o, d)?;
+    let s = &solids[k];
+    let p = o + d * t;
+    let n = if n.dot(d) > 0.0 { -n } else { n };
+    let to_light = light - p;
+    let l = to_light.normalize();
+    let view = -d.normalize();
+    let lit = !occluded(solids, p + n * 1e-3, light);
+    let li = scene.light;
+    let (kd, ks, shine) = match s.surface.material {
+        Material::Matte => (1.0, 0.0, 1.0),
+        Material::Fabric => (0.9, 0.0, 1.0),
+        Material::Glossy => (1.0, 0.25, 40.0),
+        Material::Metal => (0.45, 0.9, 90.0),
+        Material::Glass => (0.0, 0.9, 120.0),
+    };
+    let spec = if lit {
+        ks * n.dot((l + view).normalize()).max(0.0).powf(shine) * li.intensity
+    } else {
+        0.0
+    };
+    let albedo = texture(s, p);
+    let diffuse = if lit {
+        n.dot(l).max(0.0) * li.intensity
+    } else {
+        0.0
+    };
+    let mut color = [0f32; 3];
+    for c in 0..3 {
+        let tint = if s.surface.material == Material::Metal {
+            albedo[c]
+        } else {
+            1.0
+        };
+        color[c] = (kd * albedo[c] * (li.ambient + diffuse) + spec * tint) * li.tint[c];
+    }
+    if s.surface.material == Material::Glass && bounces > 0 {
+        // Seen through: what lies behind, tinted, plus a faint reflection and the highlight.
+        let behind = trace(scene, solids, o + d * (t_out + 1e-4), d, light, bounces - 1);
+        let back = behind.as_ref().map_or([0.0; 3], |b| b.color);
+        for c in 0..3 {
+            color[c] = 0.8 * back[c] * albedo[c] + 0.05 + spec * li.tint[c];
+        }
+        return Some(Sample {
+            color,
+            glass_depth: Some(behind.as_ref().map_or(0.0, |b| b.t)),
+            t,
+            point: p,
+            solid: k,
+            highlight: spec,
+        });
+    }
+    Some(Sample {
+        color,
+        glass_depth: None,
+        t,
+        point: p,
+        solid: k,
+        highlight: spec,
+    })
+}
+
+/// How the depth channel is produced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorModel {
+    /// The exact z-depth of the first surface (glass included).
+    Exact,
+    /// A structured-light sensor (Xtion/Kinect-like): σ = 1.2 mm·z² before disparity
+    /// quantisation to 1/8 px (75 mm baseline), projector shadows, dropouts at depth edges,
+    /// holes on glass (or the depth behind it) and saturated highlights, random holes.
+    StructuredLight,
+}
+
+const BASELINE: f32 = 0.075;
+
+fn to_byte(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8
+}
+
+/// Renders RGB and depth of `solids` from `camera` with `scene`'s light; `rng` drives the
+/// sensor's noise (unused with [`SensorModel::Exact`]).
+pub fn render(
+    scene: &Scene,
+    solids: &[Solid],
+    camera: &CameraSpec,
+    sensor: SensorModel,
+    rng: &mut SplitMix64,
+) -> Rendered {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let (r, dn, f) = camera.axes();
     let fl = camera.focal();
-    let loc = scene.location;
-    let light = scene.place_point() + Vector::from_array(loc.light);
-    let mut rgb = vec![0u8; w * h * 3];
+    let light = scene.place_point() + scene.light.offset;
+    let projector = camera.eye + r * BASELINE;
+    let ray = |u: f32, v: f32| {
+        // Unnormalised: the hit parameter t is the z-depth.
+        r * ((u - w as f32 / 2.0) / fl) + dn * ((v - h as f32 / 2.0) / fl) + f
+    };
+    let mut color = vec![[0f32; 3]; w * h];
     let mut depth = vec![0f32; w * h];
+    let mut ids = vec![usize::MAX; w * h];
+    let structured = sensor == SensorModel::StructuredLight;
     for v in 0..h {
         for u in 0..w {
-            let x = (u as f32 + 0.5 - w as f32 / 2.0) / fl;
-            let y = (v as f32 + 0.5 - h as f32 / 2.0) / fl;
-            // Unnormalised: the hit parameter t is the z-depth.
-            let d = r * x + dn * y + f;
             let i = v * w + u;
-            let Some((t, n, k)) = nearest(prims, camera.eye, d) else {
+            let Some(s) = trace(
+                scene,
+                solids,
+                camera.eye,
+                ray(u as f32 + 0.5, v as f32 + 0.5),
+                light,
+                2,
+            ) else {
                 continue;
             };
-            depth[i] = t;
-            let p = camera.eye + d * t;
-            let n = if n.dot(d) > 0.0 { -n } else { n };
-            let to_light = light - p;
-            let dist = to_light.length();
-            let l = to_light / dist;
-            let lit = n.dot(l).max(0.0);
-            let shadow = nearest(prims, p + n * 1e-3, l).is_some_and(|(ts, _, _)| ts < dist);
-            let diffuse = if shadow { 0.0 } else { lit * loc.intensity };
-            let albedo = texture(&prims[k], p);
-            for c in 0..3 {
-                let value = albedo[c] * (loc.ambient + diffuse);
-                rgb[i * 3 + c] = (value.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8;
+            color[i] = s.color;
+            ids[i] = s.solid;
+            depth[i] = if !structured {
+                s.t
+            } else if let Some(behind) = s.glass_depth {
+                // Glass: mostly no return, else the surface behind it.
+                if rng.chance(0.7) { 0.0 } else { behind }
+            } else if s.highlight > 0.6
+                || occluded(solids, s.point + (projector - s.point) * 1e-3, projector)
+            {
+                0.0
+            } else {
+                s.t
+            };
+        }
+    }
+    // Supersample pixels on object boundaries (4 rays each).
+    let mut rgb = vec![0u8; w * h * 3];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let edge = (u + 1 < w && ids[i + 1] != ids[i]) || (v + 1 < h && ids[i + w] != ids[i]);
+            let c = if edge {
+                let mut acc = [0f32; 3];
+                for (du, dv) in [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)] {
+                    let s = trace(
+                        scene,
+                        solids,
+                        camera.eye,
+                        ray(u as f32 + du, v as f32 + dv),
+                        light,
+                        2,
+                    );
+                    let c = s.map_or([0.0; 3], |s| s.color);
+                    for k in 0..3 {
+                        acc[k] += c[k] / 4.0;
+                    }
+                }
+                acc
+            } else {
+                color[i]
+            };
+            for k in 0..3 {
+                rgb[i * 3 + k] = to_byte(c[k]);
             }
         }
     }
+    if structured {
+        sensor_noise(&mut depth, w, h, fl, rng);
+    }
     Rendered { rgb, depth }
+}
+
+/// Edge dropouts, random holes, z²-growing noise and disparity quantisation.
+fn sensor_noise(depth: &mut [f32], w: usize, h: usize, fl: f32, rng: &mut SplitMix64) {
+    let exact = depth.to_vec();
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let z = exact[i];
+            if z <= 0.0 {
+                continue;
+            }
+            let jump = [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+                .iter()
+                .any(|&(du, dv)| {
+                    let (x, y) = (u as i64 + du, v as i64 + dv);
+                    x >= 0
+                        && y >= 0
+                        && (x as usize) < w
+                        && (y as usize) < h
+                        && (exact[y as usize * w + x as usize] - z).abs() > 0.03
+                });
+            if jump && rng.chance(0.5) {
+                depth[i] = 0.0;
+            }
+        }
+    }
+    let scale = w as f32 / 640.0;
+    for _ in 0..rng.below(5) {
+        let (cu, cv) = (rng.uniform(0.0, w as f32), rng.uniform(0.0, h as f32));
+        let rad = rng.uniform(2.0, 8.0) * scale;
+        let (u0, u1) = (
+            (cu - rad).max(0.0) as usize,
+            ((cu + rad) as usize + 1).min(w),
+        );
+        let (v0, v1) = (
+            (cv - rad).max(0.0) as usize,
+            ((cv + rad) as usize + 1).min(h),
+        );
+        for v in v0..v1 {
+            for u in u0..u1 {
+                if (u as f32 - cu).powi(2) + (v as f32 - cv).powi(2) <= rad * rad {
+                    depth[v * w + u] = 0.0;
+                }
+            }
+        }
+    }
+    // Disparity in 1/8 px at the sensor's own 640 px focal length.
+    let fb = fl / scale * BASELINE;
+    for z in depth.iter_mut().filter(|z| **z > 0.0) {
+        let noisy = (*z + 0.0012 * *z * *z * rng.normal()).max(0.05);
+        let disparity = (fb / noisy * 8.0).round() / 8.0;
+        *z = if disparity > 0.0 { fb / disparity } else { 0.0 };
+    }
 }

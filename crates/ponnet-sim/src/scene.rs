@@ -1,12 +1,14 @@
-//! A scene: where the furniture, obstacles, target, placing point and camera are, and how a
-//! random one is drawn (the paper's procedure: a location, a destination, obstacles dropped
-//! and settled, a placing area, a head camera that sees it).
+//! A scene: furniture, dropped obstacles, the robot in front of the destination, the
+//! placing point fixed relative to the robot, the head camera and the light, and how a
+//! random one is drawn. Nothing steers the placing point towards or away from obstacles:
+//! the collision rate comes from how cluttered the top is.
 
 use ponnet_data::SplitMix64;
-use rapier3d::prelude::Vector;
+use rapier3d::prelude::{Pose, Rotation, Vector};
 
 use crate::catalog::{
-    DESTINATIONS, DestinationKind, LOCATIONS, Location, OBSTACLES, ObjectKind, TARGETS,
+    DESTINATIONS, DestinationKind, LOCATIONS, Location, Look, Material, OBSTACLES, ObjectKind,
+    TARGETS,
 };
 
 /// Uniform and discrete draws on top of [`SplitMix64`].
@@ -17,6 +19,14 @@ pub trait Draw {
     fn chance(&mut self, p: f32) -> bool {
         self.uniform(0.0, 1.0) < p
     }
+    /// Uniform in a `(lo, hi)` range.
+    fn within(&mut self, (a, b): (f32, f32)) -> f32 {
+        self.uniform(a, b)
+    }
+    /// Approximately standard normal (a sum of four uniforms).
+    fn normal(&mut self) -> f32 {
+        (0..4).map(|_| self.uniform(-1.0, 1.0)).sum::<f32>() * 0.866
+    }
 }
 
 impl Draw for SplitMix64 {
@@ -26,39 +36,166 @@ impl Draw for SplitMix64 {
     }
 }
 
-/// An obstacle before dropping: kind, drop position on the top, yaw.
+/// A procedural texture, in the object's local frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pattern {
+    /// One colour.
+    Plain,
+    /// A horizontal label band of the accent colour.
+    Band,
+    /// Accent dots.
+    Dots,
+    /// A printed cover: accent blocks and bars.
+    Blocks,
+    /// Wood grain.
+    Grain,
+    /// Floor tiles.
+    Checker,
+}
+
+/// How one object instance looks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Surface {
+    /// Base colour, linear RGB in [0, 1].
+    pub albedo: [f32; 3],
+    /// Second colour of the pattern.
+    pub accent: [f32; 3],
+    /// Texture.
+    pub pattern: Pattern,
+    /// Reflectance model.
+    pub material: Material,
+    /// Pattern phase and scale (so two labels of one kind differ).
+    pub phase: f32,
+}
+
+fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
+    let h6 = (h.rem_euclid(1.0)) * 6.0;
+    let c = v * s;
+    let x = c * (1.0 - (h6 % 2.0 - 1.0).abs());
+    let (r, g, b) = match h6 as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [r + m, g + m, b + m]
+}
+
+impl Surface {
+    /// A random instance look of the given family: any hue, saturation and value (glass
+    /// is a light tint), a high-contrast accent.
+    pub fn random(rng: &mut SplitMix64, look: Look, material: Material) -> Self {
+        let albedo = if material == Material::Glass {
+            hsv(
+                rng.uniform(0.0, 1.0),
+                rng.uniform(0.0, 0.5),
+                rng.uniform(0.7, 1.0),
+            )
+        } else {
+            hsv(
+                rng.uniform(0.0, 1.0),
+                rng.uniform(0.0, 0.9),
+                rng.uniform(0.08, 0.95),
+            )
+        };
+        let accent = hsv(rng.uniform(0.0, 1.0), rng.uniform(0.3, 1.0), {
+            let v: f32 = albedo.iter().sum::<f32>() / 3.0;
+            if v > 0.5 {
+                rng.uniform(0.05, 0.35)
+            } else {
+                rng.uniform(0.6, 1.0)
+            }
+        });
+        let pattern = match look {
+            Look::Labelled => {
+                [Pattern::Plain, Pattern::Band, Pattern::Band, Pattern::Dots][rng.below(4)]
+            }
+            Look::Printed => [
+                Pattern::Blocks,
+                Pattern::Blocks,
+                Pattern::Band,
+                Pattern::Plain,
+            ][rng.below(4)],
+            Look::Wooden => Pattern::Grain,
+            Look::Plain => Pattern::Plain,
+        };
+        Self {
+            albedo,
+            accent,
+            pattern,
+            material,
+            phase: rng.uniform(0.0, 1.0),
+        }
+    }
+
+    /// A plain matte surface.
+    pub fn matte(albedo: [f32; 3], pattern: Pattern) -> Self {
+        Self {
+            albedo,
+            accent: albedo.map(|c| c * 0.8),
+            pattern,
+            material: Material::Matte,
+            phase: 0.0,
+        }
+    }
+}
+
+/// One obstacle before dropping.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObstaclePlacement {
     /// Which obstacle.
     pub kind: ObjectKind,
-    /// Position `(x, z)` on the top.
-    pub x: f32,
-    /// See `x`.
-    pub z: f32,
-    /// Rotation about the vertical, radians.
-    pub yaw: f32,
+    /// Pose it is dropped from (above the top, random 3D orientation).
+    pub drop: Pose,
+    /// Mass, kg (within the kind's range).
+    pub mass: f32,
+    /// Friction coefficient (within the material's range).
+    pub friction: f32,
+    /// Restitution (within the material's range).
+    pub restitution: f32,
+    /// How it looks.
+    pub surface: Surface,
 }
 
-/// How the placing point was chosen (kept in the extras).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlacingMode {
-    /// As far from the obstacles as possible.
-    Free,
-    /// Anywhere on the top.
-    Uniform,
-    /// Close to a chosen obstacle.
-    NearObstacle,
-}
-
-impl PlacingMode {
-    /// Name used in the extras.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Free => "free",
-            Self::Uniform => "uniform",
-            Self::NearObstacle => "near_obstacle",
+impl ObstaclePlacement {
+    /// Draws the physical properties and look of `kind`, dropped from `drop`.
+    pub fn random(rng: &mut SplitMix64, kind: ObjectKind, drop: Pose) -> Self {
+        Self {
+            kind,
+            drop,
+            mass: rng.within(kind.mass),
+            friction: rng.within(kind.material.friction()),
+            restitution: rng.within(kind.material.restitution()),
+            surface: Surface::random(rng, kind.look, kind.material),
         }
     }
+}
+
+/// The held object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetObject {
+    /// Which target.
+    pub kind: ObjectKind,
+    /// Mass, kg.
+    pub mass: f32,
+    /// How it looks.
+    pub surface: Surface,
+}
+
+/// The one light of a scene (plus ambient).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lighting {
+    /// Light position relative to the placing point, m.
+    pub offset: Vector,
+    /// Diffuse intensity.
+    pub intensity: f32,
+    /// Ambient level.
+    pub ambient: f32,
+    /// Colour of the light (warm to cool).
+    pub tint: [f32; 3],
 }
 
 /// The head camera: position, point looked at, image size and field of view.
@@ -109,16 +246,20 @@ impl CameraSpec {
 pub struct Scene {
     /// Room.
     pub location: Location,
-    /// Furniture.
+    /// Furniture (the top is centred on the origin, its front edge at `z = −depth/2`).
     pub destination: DestinationKind,
     /// Obstacles to drop.
     pub obstacles: Vec<ObstaclePlacement>,
     /// What the robot holds.
-    pub target: ObjectKind,
+    pub target: TargetObject,
     /// Placing point `(x, z)` on the top.
     pub place: (f32, f32),
-    /// How it was chosen.
-    pub mode: PlacingMode,
+    /// Approach direction: rotation of the robot about the vertical, radians (0 = +z).
+    pub yaw: f32,
+    /// Hand speed while extending, m/s.
+    pub arm_speed: f32,
+    /// The light.
+    pub light: Lighting,
     /// The head camera.
     pub camera: CameraSpec,
 }
@@ -127,35 +268,108 @@ pub struct Scene {
 pub const AREA_MARGIN: f32 = 0.08;
 /// Height of the placing area's box above the top, for the ROI.
 pub const AREA_HEIGHT: f32 = 0.25;
+/// How far the placing point lies behind the top's front edge (the robot's reach), m.
+pub const PLACE_DEPTH: f32 = 0.22;
+/// Hand speeds, m/s (HSR-like).
+pub const ARM_SPEEDS: (f32, f32) = (0.05, 0.15);
+/// Obstacles per m² of the cluttered zone.
+pub const CLUTTER: (f32, f32) = (0.0, 30.0);
+/// Half-width of the cluttered zone around the placing point, m.
+pub const CLUTTER_HALF_WIDTH: f32 = 0.4;
+/// Height range above the top that obstacles are dropped from, m.
+pub const DROP_HEIGHT: (f32, f32) = (0.10, 0.30);
+
+/// A uniformly random rotation (Shoemake).
+pub fn random_rotation(rng: &mut SplitMix64) -> Rotation {
+    let (u1, u2, u3) = (
+        rng.uniform(0.0, 1.0),
+        rng.uniform(0.0, std::f32::consts::TAU),
+        rng.uniform(0.0, std::f32::consts::TAU),
+    );
+    let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+    Rotation::from_xyzw(a * u2.sin(), a * u2.cos(), b * u3.sin(), b * u3.cos()).normalize()
+}
 
 impl Scene {
     /// Draws a random scene of the given image size.
     pub fn random(rng: &mut SplitMix64, width: u32, height: u32) -> Self {
         let location = LOCATIONS[rng.below(LOCATIONS.len())];
         let destination = DESTINATIONS[rng.below(DESTINATIONS.len())];
-        let target = TARGETS[rng.below(TARGETS.len())];
+        let kind = TARGETS[rng.below(TARGETS.len())];
+        let target = TargetObject {
+            kind,
+            mass: rng.within(kind.mass),
+            surface: Surface::random(rng, kind.look, kind.material),
+        };
         let (sx, sz) = destination.size;
-        let n = rng.below(8); // 0..=7 obstacles
-        let obstacles: Vec<ObstaclePlacement> = (0..n)
-            .map(|_| {
-                let kind = OBSTACLES[rng.below(OBSTACLES.len())];
-                let m = kind.shape.radius() + 0.02;
-                ObstaclePlacement {
-                    kind,
-                    x: rng.uniform(-sx / 2.0 + m, sx / 2.0 - m),
-                    z: rng.uniform(-sz / 2.0 + m, sz / 2.0 - m),
-                    yaw: rng.uniform(0.0, std::f32::consts::TAU),
+        let top = destination.height;
+        let tr = kind.shape.radius();
+        // The robot stands in front of the top; the placing point is fixed relative to it.
+        let px = rng.uniform(-sx / 2.0 + tr + 0.08, sx / 2.0 - tr - 0.08);
+        let pz = -sz / 2.0 + PLACE_DEPTH.min(sz - tr - 0.05) + rng.uniform(-0.015, 0.015);
+        let yaw = rng.uniform(-0.07, 0.07);
+
+        // Clutter: a density, then obstacles dropped uniformly over the zone.
+        let (x0, x1) = (
+            (px - CLUTTER_HALF_WIDTH).max(-sx / 2.0),
+            (px + CLUTTER_HALF_WIDTH).min(sx / 2.0),
+        );
+        let area = (x1 - x0) * sz;
+        let n = (rng.within(CLUTTER) * area).round() as usize;
+        let mut obstacles: Vec<ObstaclePlacement> = Vec::with_capacity(n);
+        for _ in 0..n {
+            let kind = OBSTACLES[rng.below(OBSTACLES.len())];
+            let r = kind.shape.bounding_radius();
+            let m = kind.shape.radius().min(0.06) + 0.01;
+            let ceiling = destination
+                .upper
+                .filter(|_| destination.name == "shelf")
+                .map_or(f32::MAX, |u| top + u - r - 0.01);
+            for _try in 0..8 {
+                let p = Vector::new(
+                    rng.uniform(x0 + m, x1 - m),
+                    (top + r + rng.within(DROP_HEIGHT))
+                        .min(ceiling)
+                        .max(top + r + 0.005),
+                    rng.uniform(-sz / 2.0 + m, sz / 2.0 - m),
+                );
+                let clear = obstacles.iter().all(|o| {
+                    (o.drop.translation - p).length() > o.kind.shape.bounding_radius() + r + 0.005
+                });
+                if clear {
+                    let rot = random_rotation(rng);
+                    obstacles.push(ObstaclePlacement::random(
+                        rng,
+                        kind,
+                        Pose::from_parts(p, rot),
+                    ));
+                    break;
                 }
-            })
-            .collect();
-        let (mode, place) = choose_place(rng, &destination, &obstacles, &target);
+            }
+        }
+        let light = Lighting {
+            offset: Vector::from_array(location.light)
+                + Vector::new(
+                    rng.uniform(-0.8, 0.8),
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.8, 0.8),
+                ),
+            intensity: location.intensity * rng.uniform(0.6, 1.3),
+            ambient: location.ambient * rng.uniform(0.6, 1.4),
+            tint: {
+                let k = rng.uniform(-1.0, 1.0);
+                [1.0 + 0.12 * k, 1.0, 1.0 - 0.12 * k]
+            },
+        };
         let mut scene = Self {
             location,
             destination,
             obstacles,
             target,
-            place,
-            mode,
+            place: (px, pz),
+            yaw,
+            arm_speed: rng.within(ARM_SPEEDS),
+            light,
             camera: CameraSpec {
                 eye: Vector::ZERO,
                 look_at: Vector::ZERO,
@@ -164,24 +378,32 @@ impl Scene {
                 hfov_deg: 58.0,
             },
         };
-        // The head camera behind the placing point, at HSR-like heights; moved back until the
-        // whole placing area is inside the frame.
-        let top = destination.height;
-        let cam_h = rng.uniform(
-            (top + 0.35).max(0.9),
-            (top + 0.65).min(1.35).max((top + 0.35).max(0.9) + 0.05),
-        );
-        let mut back = rng.uniform(0.45, 0.75);
-        let side = rng.uniform(-0.1, 0.1);
+        // The head camera on the robot: above and behind the hand, at an HSR-like height
+        // (torso lift), with a little pose noise; moved back if the area leaves the frame.
+        let cam_h = (top + 0.55).clamp(0.95, 1.35) + rng.uniform(-0.02, 0.02);
+        let mut back = 0.75 + rng.uniform(-0.03, 0.03);
+        let side = rng.uniform(-0.03, 0.03);
+        let (fwd, right) = (scene.forward(), scene.right());
+        let place = scene.place_point();
         for _ in 0..20 {
-            scene.camera.eye = Vector::new(place.0 + side, cam_h, place.1 - back);
-            scene.camera.look_at = Vector::new(place.0, top, place.1);
+            scene.camera.eye = Vector::new(place.x, cam_h, place.z) - fwd * back + right * side;
+            scene.camera.look_at = place;
             if scene.roi().is_some() {
                 break;
             }
             back += 0.1;
         }
         scene
+    }
+
+    /// The approach direction (horizontal unit vector).
+    pub fn forward(&self) -> Vector {
+        Vector::new(self.yaw.sin(), 0.0, self.yaw.cos())
+    }
+
+    /// The robot's right (horizontal unit vector).
+    pub fn right(&self) -> Vector {
+        Vector::new(self.yaw.cos(), 0.0, -self.yaw.sin())
     }
 
     /// World-space centre of the placing point on the top.
@@ -193,7 +415,7 @@ impl Scene {
     /// placing point (so the ROI centre *is* the placing point), just large enough to hold
     /// the projected placing-area box; `None` if it is not entirely inside the frame.
     pub fn roi(&self) -> Option<(u32, u32, u32, u32)> {
-        let half = self.target.shape.radius() + AREA_MARGIN;
+        let half = self.target.kind.shape.radius() + AREA_MARGIN;
         let c = self.place_point();
         let (cu, cv, cz) = self.camera.project(c);
         if cz <= 0.05 {
@@ -216,51 +438,5 @@ impl Scene {
         let (w, h) = (self.camera.width as f32, self.camera.height as f32);
         (left >= 0.0 && top >= 0.0 && left + side <= w && top + side <= h && side >= 4.0)
             .then(|| (left as u32, top as u32, side as u32, side as u32))
-    }
-}
-
-/// Placing point: free 15 % / uniform 15 % / near an obstacle 70 % (≈ 45 % DC).
-fn choose_place(
-    rng: &mut SplitMix64,
-    dest: &DestinationKind,
-    obstacles: &[ObstaclePlacement],
-    target: &ObjectKind,
-) -> (PlacingMode, (f32, f32)) {
-    let (sx, sz) = dest.size;
-    let m = target.shape.radius() + 0.03;
-    let (hx, hz) = (sx / 2.0 - m, (sz / 2.0 - m).max(0.01));
-    let uniform = |rng: &mut SplitMix64| (rng.uniform(-hx, hx), rng.uniform(-hz, hz));
-    let roll = rng.uniform(0.0, 1.0);
-    if obstacles.is_empty() || roll < 0.15 {
-        // The candidate farthest from every obstacle.
-        let best = (0..24)
-            .map(|_| uniform(rng))
-            .map(|p| {
-                let d = obstacles
-                    .iter()
-                    .map(|o| {
-                        ((o.x - p.0).powi(2) + (o.z - p.1).powi(2)).sqrt() - o.kind.shape.radius()
-                    })
-                    .fold(f32::MAX, f32::min);
-                (d, p)
-            })
-            .fold((f32::MIN, (0.0, 0.0)), |a, b| if b.0 > a.0 { b } else { a });
-        (PlacingMode::Free, best.1)
-    } else if roll < 0.30 {
-        (PlacingMode::Uniform, uniform(rng))
-    } else {
-        let o = obstacles[rng.below(obstacles.len())];
-        let reach = o.kind.shape.radius() + target.shape.radius() + 0.06;
-        let (a, r) = (
-            rng.uniform(0.0, std::f32::consts::TAU),
-            rng.uniform(0.0, reach),
-        );
-        (
-            (PlacingMode::NearObstacle),
-            (
-                (o.x + r * a.cos()).clamp(-hx, hx),
-                (o.z + r * a.sin()).clamp(-hz, hz),
-            ),
-        )
     }
 }

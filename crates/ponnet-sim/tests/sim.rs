@@ -1,29 +1,62 @@
-//! Simulator behaviour: determinism, physically sensible labels, label balance, and the
-//! data pipeline reading what it writes.
+//! Simulator behaviour: the follow-through motion, the relative-speed label, invalid
+//! scenes, the sensor model, determinism, label balance, and the data pipeline reading
+//! what it writes.
 
 use ponnet_data::{Split, SplitMix64};
 use ponnet_sim::catalog::{DESTINATIONS, LOCATIONS, OBSTACLES, TARGETS};
-use ponnet_sim::scene::{CameraSpec, ObstaclePlacement};
+use ponnet_sim::render::{render, solids};
+use ponnet_sim::scene::{CameraSpec, Lighting, ObstaclePlacement, Pattern, Surface, TargetObject};
 use ponnet_sim::*;
-use rapier3d::prelude::Vector;
+use rapier3d::prelude::{Pose, Vector};
 
 fn obstacle(name: &str) -> ponnet_sim::catalog::ObjectKind {
     *OBSTACLES.iter().find(|o| o.name == name).unwrap()
 }
 
-fn hand_made(obstacles: Vec<ObstaclePlacement>, place: (f32, f32)) -> Scene {
+const TOP: f32 = 0.72; // the table of `hand_made`
+
+/// `name` standing upright at `(x, z)` on the table, just above it.
+fn upright(name: &str, x: f32, z: f32) -> ObstaclePlacement {
+    let kind = obstacle(name);
+    let mid = |(a, b): (f32, f32)| (a + b) / 2.0;
+    ObstaclePlacement {
+        kind,
+        drop: Pose::from_translation(Vector::new(x, TOP + kind.shape.height() / 2.0 + 0.002, z)),
+        mass: mid(kind.mass),
+        friction: mid(kind.material.friction()),
+        restitution: mid(kind.material.restitution()),
+        surface: Surface {
+            material: kind.material,
+            ..Surface::matte([0.8, 0.3, 0.2], Pattern::Plain)
+        },
+    }
+}
+
+/// A table (1.2 × 0.8 m, front edge at z = −0.4) with a cup to place at `place`.
+fn hand_made(obstacles: Vec<ObstaclePlacement>, place: (f32, f32), arm_speed: f32) -> Scene {
     Scene {
         location: LOCATIONS[0],
-        destination: DESTINATIONS[0], // table, 1.2 x 0.8 at 0.72 m
+        destination: DESTINATIONS[0],
         obstacles,
-        target: TARGETS[0], // cup
+        target: TargetObject {
+            kind: TARGETS[0],
+            mass: 0.2,
+            surface: Surface::matte([0.9, 0.9, 0.9], Pattern::Plain),
+        },
         place,
-        mode: PlacingMode::Uniform,
+        yaw: 0.0,
+        arm_speed,
+        light: Lighting {
+            offset: Vector::new(0.3, 1.5, -0.4),
+            intensity: 0.8,
+            ambient: 0.25,
+            tint: [1.0; 3],
+        },
         camera: CameraSpec {
-            eye: Vector::new(0.0, 1.2, -0.6),
-            look_at: Vector::new(0.0, 0.72, 0.0),
-            width: 64,
-            height: 48,
+            eye: Vector::new(place.0, 1.25, place.1 - 0.75),
+            look_at: Vector::new(place.0, TOP, place.1),
+            width: 160,
+            height: 120,
             hfov_deg: 58.0,
         },
     }
@@ -32,77 +65,192 @@ fn hand_made(obstacles: Vec<ObstaclePlacement>, place: (f32, f32)) -> Scene {
 #[test]
 fn a_clear_spot_without_obstacles_is_ndc() {
     let cfg = PhysicsConfig::default();
-    let out = simulate(&hand_made(vec![], (0.0, 0.1)), &cfg);
+    let out = simulate(&hand_made(vec![], (0.0, 0.1), 0.1), &cfg).unwrap();
     assert_eq!(out.result, "placed");
-    assert!(!out.any(cfg.v_dc), "{:?}", out.max_speed);
+    assert!(!out.any(cfg.v_dc), "{:?}", out.peak);
+    assert!(!out.swept_hit);
 }
 
 #[test]
-fn driving_the_target_into_an_upright_bottle_is_dc_with_to() {
+fn an_obstacle_in_the_path_is_pushed_not_stopped_at() {
     let cfg = PhysicsConfig::default();
-    let bottle = ObstaclePlacement {
-        kind: obstacle("wine bottle"),
-        x: 0.0,
-        z: 0.0,
-        yaw: 0.0,
-    };
-    let out = simulate(&hand_made(vec![bottle], (0.0, 0.15)), &cfg);
-    assert_eq!(out.result, "blocked");
+    let tin = upright("food tin", 0.0, -0.15);
+    let out = simulate(&hand_made(vec![tin], (0.0, 0.15), 0.08), &cfg).unwrap();
+    assert!(out.swept_hit, "the tin stands in the path");
+    assert_eq!(out.result, "placed", "the hand kept to its path");
     assert!(
-        out.label(CollisionType::TO, cfg.v_dc),
-        "{:?}",
-        out.max_speed
+        out.max_displacement > 0.1,
+        "the tin moved only {} m",
+        out.max_displacement
     );
-    assert!(out.any(cfg.v_dc));
+    assert!(out.peak(CollisionType::TO) > 0.0 || out.peak(CollisionType::AO) > 0.0);
+}
+
+#[test]
+fn the_label_is_the_relative_contact_speed_against_v_dc() {
+    let cfg = PhysicsConfig::default();
+    let book = || upright("thick book", 0.0, -0.1);
+    let peak = |speed: f32| {
+        let out = simulate(&hand_made(vec![book()], (0.0, 0.15), speed), &cfg).unwrap();
+        let p = out.peak(CollisionType::TO).max(out.peak(CollisionType::AO));
+        eprintln!("arm {speed} m/s: peaks {:?}", out.peak);
+        (p, out)
+    };
+    let (fast, fast_out) = peak(0.14);
+    let (slow, slow_out) = peak(0.06);
+    // The hand meets the book at about its own speed.
+    assert!(
+        (0.7 * 0.14..=1.4 * 0.14).contains(&fast),
+        "fast impact {fast}"
+    );
+    assert!(
+        (0.5 * 0.06..=1.4 * 0.06).contains(&slow),
+        "slow impact {slow}"
+    );
+    assert!(fast_out.any(cfg.v_dc), "0.14 m/s into a book is damaging");
+    assert!(
+        !slow_out.any(cfg.v_dc),
+        "0.06 m/s is not: {:?}",
+        slow_out.peak
+    );
+    // The threshold decides: the slow push is damaging under a 0.02 m/s rule.
+    assert!(slow_out.any(0.02));
 }
 
 #[test]
 fn settled_untouched_obstacles_stay_below_the_threshold() {
     let cfg = PhysicsConfig::default();
     let far = vec![
-        ObstaclePlacement {
-            kind: obstacle("mug"),
-            x: -0.45,
-            z: 0.25,
-            yaw: 0.3,
-        },
-        ObstaclePlacement {
-            kind: obstacle("cereal box"),
-            x: 0.4,
-            z: 0.25,
-            yaw: 1.0,
-        },
-        ObstaclePlacement {
-            kind: obstacle("soda can"),
-            x: 0.45,
-            z: -0.25,
-            yaw: 0.0,
-        },
+        upright("mug", -0.45, 0.25),
+        upright("cereal box", 0.4, 0.25),
+        upright("soda can", 0.45, -0.25),
     ];
-    let out = simulate(&hand_made(far, (0.0, 0.0)), &cfg);
+    let out = simulate(&hand_made(far, (0.0, 0.0), 0.1), &cfg).unwrap();
     assert!(
-        out.settle_residual < 0.01,
+        out.settle_residual < 0.03,
         "settling left {} m/s",
         out.settle_residual
     );
     assert!(
         !out.any(cfg.v_dc),
         "untouched obstacles collided: {:?}",
-        out.max_speed
+        out.peak
     );
 }
 
 #[test]
-fn two_hundred_random_scenes_are_roughly_balanced() {
+fn an_invalid_scene_is_an_error_and_is_dropped_from_the_dataset() {
     let cfg = PhysicsConfig::default();
-    let dc = (0..200u64)
-        .filter(|&i| {
-            let mut rng = SplitMix64(ponnet_sim::generate::sample_seed(11, i));
-            let scene = Scene::random(&mut rng, 64, 48);
-            simulate(&scene, &cfg).any(cfg.v_dc)
-        })
+    // Dropped beyond the table's edge: it ends on the floor before the motion.
+    let off = upright("soda can", 0.75, 0.0);
+    assert_eq!(
+        simulate(&hand_made(vec![off], (0.0, 0.1), 0.1), &cfg),
+        Err(Invalid::ObstacleFell)
+    );
+    // Generated samples are the valid draws; the dropped ones are counted.
+    let small = SimConfig {
+        width: 32,
+        height: 24,
+        ..SimConfig::default()
+    };
+    let samples: Vec<SimSample> = (0..24).map(|i| make_sample(3, i, &small)).collect();
+    let dropped: u32 = samples.iter().flat_map(|s| s.rejected.values()).sum();
+    assert!(dropped > 0, "no invalid draw among 24 samples");
+    for s in &samples {
+        let top = s.scene.destination.height;
+        assert!(
+            s.outcome
+                .settled
+                .iter()
+                .all(|b| b.pose.translation.y > top - 0.01)
+        );
+        let counted: u64 = s.record.extras["rejected"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_u64().unwrap())
+            .sum();
+        assert_eq!(counted, s.rejected.values().map(|&n| n as u64).sum::<u64>());
+    }
+}
+
+/// Pixels covered by the obstacles of `scene`, and the sensor's depth there.
+fn depth_over_obstacle(name: &str) -> (usize, usize, f64) {
+    let scene = hand_made(vec![upright(name, 0.0, 0.0)], (0.0, 0.0), 0.1);
+    let empty = hand_made(vec![], (0.0, 0.0), 0.1);
+    let out = simulate(&scene, &PhysicsConfig::default()).unwrap();
+    let cam = scene.camera;
+    let mut rng = SplitMix64(1);
+    let exact = |s: &Scene, o: &[ponnet_sim::physics::BodyPose]| {
+        render(
+            s,
+            &solids(s, o),
+            &cam,
+            SensorModel::Exact,
+            &mut SplitMix64(0),
+        )
+    };
+    let with = exact(&scene, &out.settled);
+    let without = exact(&empty, &[]);
+    let sensed = render(
+        &scene,
+        &solids(&scene, &out.settled),
+        &cam,
+        SensorModel::StructuredLight,
+        &mut rng,
+    );
+    let covered: Vec<usize> = (0..with.depth.len())
+        .filter(|&i| with.depth[i] + 0.01 < without.depth[i])
+        .collect();
+    // Sensor sees a hole, or the surface behind the object.
+    let missed = covered
+        .iter()
+        .filter(|&&i| sensed.depth[i] == 0.0 || sensed.depth[i] > with.depth[i] + 0.01)
         .count();
-    eprintln!("DC rate over 200 scenes: {:.1} %", dc as f64 / 2.0);
+    let rgb_changed = covered
+        .iter()
+        .filter(|&&i| (0..3).any(|c| with.rgb[i * 3 + c].abs_diff(without.rgb[i * 3 + c]) > 6))
+        .count();
+    (
+        covered.len(),
+        missed,
+        rgb_changed as f64 / covered.len().max(1) as f64,
+    )
+}
+
+#[test]
+fn a_transparent_object_leaves_depth_holes_but_shows_in_rgb() {
+    let (n, missed, rgb) = depth_over_obstacle("glass");
+    assert!(n > 50, "the glass covers {n} pixels");
+    // Near its base the surface behind the glass is within 1 cm of it: most, not all.
+    assert!(
+        missed as f64 > 0.8 * n as f64,
+        "depth saw {} of {n} glass pixels",
+        n - missed
+    );
+    assert!(
+        rgb > 0.5,
+        "the glass changes only {:.0} % of its pixels in RGB",
+        rgb * 100.0
+    );
+    let (n, missed, _) = depth_over_obstacle("mug");
+    assert!(
+        (missed as f64) < 0.3 * n as f64,
+        "an opaque mug lost {missed} of {n} pixels"
+    );
+}
+
+#[test]
+fn two_hundred_random_samples_are_roughly_balanced() {
+    let cfg = SimConfig {
+        width: 32,
+        height: 24,
+        ..SimConfig::default()
+    };
+    let dc = (0..200u64)
+        .filter(|&i| make_sample(11, i, &cfg).record.labels.any == 1)
+        .count();
+    eprintln!("DC rate over 200 samples: {:.1} %", dc as f64 / 2.0);
     assert!(
         (70..=130).contains(&dc),
         "DC {dc} of 200 is outside 35–65 %"

@@ -1,0 +1,333 @@
+//! The difficulty report of a dataset: label rates, dropped scenes, the peak-speed
+//! histogram, and the test-split accuracy of reference rules, from the simplest (majority
+//! class) to an oracle with the true geometry. A benchmark where a rule reading one number
+//! scores as well as PonNet cannot show what images, attention or fusion add.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use ponnet_data::{DataError, Manifest, SampleRecord, Split, split_records};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::free_area::{FreeAreaRule, MARGINS, Placement};
+use crate::rules::{Logistic, Threshold, free_distance};
+use crate::run::frame_scores;
+
+/// Width of a peak-speed histogram bin, m/s.
+pub const BIN: f32 = 0.025;
+/// Bins below the overflow bin.
+pub const BINS: usize = 20;
+/// The speed band around the paper's v_DC = 0.1 m/s where the threshold decides, m/s.
+pub const NEAR_THRESHOLD: (f32, f32) = (0.05, 0.15);
+
+/// One reference rule's result on the test split.
+#[derive(Debug, Clone, Serialize)]
+pub struct RuleResult {
+    /// The rule.
+    pub rule: &'static str,
+    /// Test accuracy; `None` when the dataset lacks what the rule reads.
+    pub accuracy: Option<f64>,
+    /// How it was fit, or why it could not be.
+    pub detail: String,
+}
+
+/// One histogram bin: samples whose highest peak contact speed lies in `[from, to)`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Bin {
+    /// Lower edge, m/s.
+    pub from: f32,
+    /// Upper edge, m/s (infinite for the overflow bin).
+    pub to: f32,
+    /// Samples.
+    pub samples: usize,
+}
+
+/// The report (`difficulty.json` beside a simulated dataset's manifest).
+#[derive(Debug, Clone, Serialize)]
+pub struct DifficultyReport {
+    /// Samples in the manifest.
+    pub samples: usize,
+    /// Samples per split.
+    pub splits: BTreeMap<String, usize>,
+    /// Fraction of DC samples.
+    pub dc_rate: f64,
+    /// Fraction of samples with each collision type (AO, TO, OO, OD).
+    pub type_rates: BTreeMap<String, f64>,
+    /// Drawn scenes dropped as invalid, per reason (from the records' `rejected` extra).
+    pub rejected: BTreeMap<String, u64>,
+    /// Highest peak contact speed per sample (from the `max_speed` extra), in bins of
+    /// [`BIN`]; empty without it.
+    pub peak_histogram: Vec<Bin>,
+    /// Fraction of samples whose highest peak lies within [`NEAR_THRESHOLD`].
+    pub near_threshold: Option<f64>,
+    /// Reference rules on the test split.
+    pub rules: Vec<RuleResult>,
+}
+
+fn accuracy(decisions: impl Iterator<Item = (bool, u8)>) -> Option<f64> {
+    let (mut ok, mut n) = (0usize, 0usize);
+    for (d, y) in decisions {
+        ok += (d == (y == 1)) as usize;
+        n += 1;
+    }
+    (n > 0).then(|| ok as f64 / n as f64)
+}
+
+fn peak_of(r: &SampleRecord) -> Option<f32> {
+    let speeds = r.extras.get("max_speed")?.as_object()?;
+    Some(
+        speeds
+            .values()
+            .filter_map(|v| v.as_f64())
+            .fold(0.0, f64::max) as f32,
+    )
+}
+
+fn kinds_of(r: &SampleRecord) -> Option<(String, Vec<String>)> {
+    let target = r.extras.get("target_kind")?.as_str()?.to_string();
+    let obstacles = r
+        .extras
+        .get("obstacles")?
+        .as_array()?
+        .iter()
+        .map(|v| v.as_str().map(str::to_string))
+        .collect::<Option<Vec<_>>>()?;
+    Some((target, obstacles))
+}
+
+/// Computes the report of the dataset in `root`; `progress` is called once per frame the
+/// depth rules read (the validation and test splits).
+pub fn difficulty(
+    root: &Path,
+    progress: impl Fn() + Send + Sync,
+) -> Result<DifficultyReport, DataError> {
+    let manifest = Manifest::read_strict(root)?;
+    let manifest_path = root.join(ponnet_data::format::MANIFEST);
+    let splits = split_records(
+        &manifest.records,
+        ponnet_data::DEFAULT_SPLIT_SEED,
+        &manifest_path,
+    )?;
+    let get = |s: Split| -> Vec<&SampleRecord> {
+        splits
+            .get(&s)
+            .map(|v| v.iter().map(|(_, r)| r).collect())
+            .unwrap_or_default()
+    };
+    let (train, valid, test) = (get(Split::Train), get(Split::Valid), get(Split::Test));
+    let all: Vec<&SampleRecord> = manifest.records.iter().map(|(_, r)| r).collect();
+    let n = all.len();
+    let rate = |f: &dyn Fn(&SampleRecord) -> bool| {
+        all.iter().filter(|r| f(r)).count() as f64 / n.max(1) as f64
+    };
+    let mut type_rates = BTreeMap::new();
+    for (name, get) in [
+        (
+            "AO",
+            (|r: &SampleRecord| r.labels.ao) as fn(&SampleRecord) -> Option<u8>,
+        ),
+        ("TO", |r| r.labels.to),
+        ("OO", |r| r.labels.oo),
+        ("OD", |r| r.labels.od),
+    ] {
+        type_rates.insert(name.to_string(), rate(&|r| get(r) == Some(1)));
+    }
+    let mut rejected = BTreeMap::new();
+    for r in &all {
+        if let Some(m) = r.extras.get("rejected").and_then(|v| v.as_object()) {
+            for (why, k) in m {
+                *rejected.entry(why.clone()).or_insert(0) += k.as_u64().unwrap_or(0);
+            }
+        }
+    }
+    let peaks: Vec<f32> = all.iter().filter_map(|r| peak_of(r)).collect();
+    let peak_histogram = if peaks.is_empty() {
+        Vec::new()
+    } else {
+        (0..=BINS)
+            .map(|b| {
+                let from = b as f32 * BIN;
+                let to = if b == BINS { f32::INFINITY } else { from + BIN };
+                Bin {
+                    from,
+                    to,
+                    samples: peaks.iter().filter(|&&p| p >= from && p < to).count(),
+                }
+            })
+            .collect()
+    };
+    let near_threshold = (!peaks.is_empty()).then(|| {
+        peaks
+            .iter()
+            .filter(|&&p| p >= NEAR_THRESHOLD.0 && p <= NEAR_THRESHOLD.1)
+            .count() as f64
+            / peaks.len() as f64
+    });
+
+    let mut rules = Vec::new();
+    let labels = |v: &[&SampleRecord]| v.iter().map(|r| r.labels.any).collect::<Vec<u8>>();
+    let (y_train, y_valid, y_test) = (labels(&train), labels(&valid), labels(&test));
+    // Majority class of train.
+    let dc_train = y_train.iter().filter(|&&y| y == 1).count();
+    let majority = 2 * dc_train > y_train.len();
+    rules.push(RuleResult {
+        rule: "majority class",
+        accuracy: accuracy(y_test.iter().map(|&y| (majority, y))),
+        detail: format!("always {}", if majority { "DC" } else { "NDC" }),
+    });
+    // x_h only.
+    let xh = |r: &&SampleRecord| vec![r.target.w, r.target.h, r.target.l, r.camera_height];
+    let fit = Logistic::fit(&train.iter().map(xh).collect::<Vec<_>>(), &y_train);
+    rules.push(RuleResult {
+        rule: "x_h only",
+        accuracy: accuracy(test.iter().map(|r| (fit.decide(&xh(r)), r.labels.any))),
+        detail: "logistic regression on target size and camera height, fit on train".into(),
+    });
+    // Object kinds only.
+    let kinds: Option<Vec<(String, Vec<String>)>> = all.iter().map(|r| kinds_of(r)).collect();
+    rules.push(match kinds {
+        None => RuleResult {
+            rule: "object kinds only",
+            accuracy: None,
+            detail: "records lack the target_kind / obstacles extras".into(),
+        },
+        Some(_) => {
+            let mut vocab = BTreeSet::new();
+            for r in &train {
+                if let Some((t, o)) = kinds_of(r) {
+                    vocab.insert(format!("target:{t}"));
+                    vocab.extend(o.into_iter().map(|k| format!("obstacle:{k}")));
+                }
+            }
+            let vocab: Vec<String> = vocab.into_iter().collect();
+            let features = |r: &&SampleRecord| {
+                let (t, o) = kinds_of(r).unwrap_or_default();
+                vocab
+                    .iter()
+                    .map(|v| {
+                        if *v == format!("target:{t}") {
+                            1.0
+                        } else {
+                            o.iter().filter(|k| *v == format!("obstacle:{k}")).count() as f32
+                        }
+                    })
+                    .collect::<Vec<f32>>()
+            };
+            let fit = Logistic::fit(&train.iter().map(features).collect::<Vec<_>>(), &y_train);
+            RuleResult {
+                rule: "object kinds only",
+                accuracy: accuracy(test.iter().map(|r| (fit.decide(&features(r)), r.labels.any))),
+                detail: format!(
+                    "logistic regression on the target kind and obstacle-kind counts ({} kinds), fit on train",
+                    vocab.len()
+                ),
+            }
+        }
+    });
+    // Depth rules: the plane baseline and the free distance, tuned on valid.
+    let depth_features =
+        |recs: &[&SampleRecord]| -> Result<Vec<([f32; MARGINS.len()], f32)>, DataError> {
+            recs.par_iter()
+                .map(|r| {
+                    let (scores, seg, _) = frame_scores(root, r)?;
+                    let place = Placement {
+                        roi: r.roi,
+                        intrinsics: r.intrinsics,
+                        footprint: (r.target.w, r.target.l),
+                    };
+                    progress();
+                    Ok((scores, free_distance(&seg, &place)))
+                })
+                .collect()
+        };
+    if valid.is_empty() || test.is_empty() {
+        for rule in ["plane baseline", "free distance (depth)"] {
+            rules.push(RuleResult {
+                rule,
+                accuracy: None,
+                detail: "needs samples in the valid and test splits".into(),
+            });
+        }
+    } else {
+        let (fv, ft) = (depth_features(&valid)?, depth_features(&test)?);
+        let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), &y_valid);
+        rules.push(RuleResult {
+            rule: "plane baseline",
+            accuracy: accuracy(
+                ft.iter()
+                    .zip(&y_test)
+                    .map(|(f, &y)| (plane.decide(&f.0), y)),
+            ),
+            detail: format!(
+                "free-area rule (margin {} m, threshold {}) tuned on valid",
+                plane.margin, plane.threshold
+            ),
+        });
+        let cut = Threshold::tune(&fv.iter().map(|f| f.1).collect::<Vec<_>>(), &y_valid);
+        rules.push(RuleResult {
+            rule: "free distance (depth)",
+            accuracy: accuracy(ft.iter().zip(&y_test).map(|(f, &y)| (cut.decide(f.1), y))),
+            detail: format!(
+                "DC when the nearest pixel {} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
+                crate::rules::ABOVE_PLANE,
+                if cut.below { "closer than" } else { "at least" },
+                cut.value
+            ),
+        });
+    }
+    // The oracle: the swept path meets an obstacle (true geometry).
+    let swept: Option<Vec<bool>> = test
+        .iter()
+        .map(|r| r.extras.get("swept_path_hit").and_then(|v| v.as_bool()))
+        .collect();
+    rules.push(RuleResult {
+        rule: "oracle: swept path hits an obstacle",
+        accuracy: swept.and_then(|s| accuracy(s.into_iter().zip(y_test.iter().copied()))),
+        detail: "DC iff the arm, hand and target moved along the reference path intersect a settled obstacle (simulator geometry)".into(),
+    });
+    Ok(DifficultyReport {
+        samples: n,
+        splits: [
+            ("train", train.len()),
+            ("valid", valid.len()),
+            ("test", test.len()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect(),
+        dc_rate: rate(&|r| r.labels.any == 1),
+        type_rates,
+        rejected,
+        peak_histogram,
+        near_threshold,
+        rules,
+    })
+}
+
+impl DifficultyReport {
+    /// A few human-readable lines.
+    pub fn report(&self) -> String {
+        let pct = |v: f64| format!("{:.1} %", 100.0 * v);
+        let mut s = format!(
+            "difficulty: {} samples ({} test); DC {}; types",
+            self.samples,
+            self.splits.get("test").copied().unwrap_or(0),
+            pct(self.dc_rate)
+        );
+        for (t, r) in &self.type_rates {
+            s += &format!(" {t} {}", pct(*r));
+        }
+        let dropped: u64 = self.rejected.values().sum();
+        s += &format!("; invalid scenes dropped {dropped}");
+        if let Some(v) = self.near_threshold {
+            s += &format!("\npeak contact speed within 0.05–0.15 m/s: {}", pct(v));
+        }
+        s += "\ntest accuracy of reference rules:";
+        for r in &self.rules {
+            let a = r.accuracy.map_or("n/a".to_string(), |a| format!("{a:.3}"));
+            s += &format!("\n  {:<38} {a}", r.rule);
+        }
+        s
+    }
+}
