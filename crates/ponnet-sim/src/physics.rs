@@ -183,6 +183,13 @@ impl Outcome {
         CollisionType::ALL.iter().any(|t| self.label(*t, v_dc))
     }
 
+    /// The first phase in which a damaging collision happened.
+    pub fn dc_phase(&self, v_dc: f32) -> Option<&'static str> {
+        (0..PHASES.len())
+            .find(|&i| self.phase_peak[i].iter().any(|&p| p > v_dc))
+            .map(|i| PHASES[i])
+    }
+
     /// The highest peak over all types.
     pub fn max_peak(&self) -> f32 {
         self.peak.iter().copied().fold(0.0, f32::max)
@@ -192,15 +199,6 @@ impl Outcome {
 /// The phases of the motion: extending, lowering, holding after the release, lifting and
 /// retracting, coming to rest.
 pub const PHASES: [&str; 5] = ["extend", "lower", "release", "retract", "rest"];
-
-impl Outcome {
-    /// The first phase in which a damaging collision happened.
-    pub fn dc_phase(&self, v_dc: f32) -> Option<&'static str> {
-        (0..PHASES.len())
-            .find(|&i| self.phase_peak[i].iter().any(|&p| p > v_dc))
-            .map(|i| PHASES[i])
-    }
-}
 
 /// Static geometry of a destination: its top (and shelf board / sofa backrest) as boxes
 /// `(centre, half extents)`; shared by physics and renderer.
@@ -580,14 +578,17 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         }
     }
     // Release: the target becomes its own body, moving as the hand did.
-    let hand = world.w.bodies[robot].clone();
+    let (hand_pose, hand_vel) = {
+        let b = &world.w.bodies[robot];
+        (*b.position(), b.linvel())
+    };
     if let Some(h) = target_collider {
         world.w.remove_collider(h);
         let t = scene.target;
         world.w.insert(
             RigidBodyBuilder::dynamic()
-                .pose(*hand.position())
-                .linvel(hand.linvel())
+                .pose(hand_pose)
+                .linvel(hand_vel)
                 .can_sleep(false),
             ColliderBuilder::new(collider_shape(t.kind.shape))
                 .mass(t.mass)
@@ -596,7 +597,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
                 .user_data(Role::Target as u128),
         );
     }
-    reference = hand.translation();
+    reference = hand_pose.translation;
     for _ in 0..(0.3 / dt) as usize {
         drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[2]);
     }
