@@ -56,14 +56,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
 
     println!("[2/3] training the `small` preset (64x64) for {epochs} epochs on Flex …");
-    let mut cfg = TrainConfig::paper(PonNetConfig::preset("small").expect("preset"));
-    cfg.epochs = epochs;
+    let mut cfg = TrainConfig::short_run(PonNetConfig::preset("small").expect("preset"), epochs);
     cfg.batch_size = 16;
-    // The paper's β1 = 0.99, β2 = 0.9 suit 150 epochs from ImageNet weights; a few epochs
-    // from random weights need Adam's usual betas.
-    cfg.beta_1 = 0.9;
-    cfg.beta_2 = 0.999;
-    cfg.learning_rate = 1e-3;
     let device = Device::flex();
     let outcome = train(
         &data,
@@ -81,7 +75,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "[3/3] evaluating the best-validation model and the plane-detection baseline on the test split …"
     );
     let rep = report::finish(&data, &run, &outcome.state, &device)?;
-    let base = ponnet::baseline::run_baseline(&data, ponnet::data::Split::Test, |_| {})?;
+    let splits = ponnet::data::Splits::open(&data, ponnet::data::DEFAULT_SPLIT_SEED)?;
+    let base = ponnet::baseline::run_baseline(&splits, ponnet::data::Split::Test, |_| {})?;
     let mut md = std::fs::read_to_string(run.join("report.md"))?;
     md += &format!(
         "\n## Plane-detection baseline (test)\n\naccuracy {:.3} on {} samples (rule tuned on valid: {:?}; {:.1} ms per frame)\n",

@@ -8,9 +8,12 @@
 //! - [`resnet`]: ResNet-18/50 in torchvision's layout, with torchvision weight I/O;
 //! - [`attention`]: the ABN attention branch and self-attention fusion;
 //! - [`model`]: PonNet, its configuration and presets, loss, prediction and checkpoints;
-//! - [`data`]: dataset format, RGB-D preprocessing, batching, cache and validation;
+//! - [`domain`]: the dataset's domain without Burn: records, labels and collision types,
+//!   the dataset format, RGB-D decoding, the seeded split;
+//! - [`data`]: RGB-D preprocessing, batching, cache and validation (re-exports `domain`);
 //! - [`baseline`]: the paper's plane-detection baseline;
-//! - [`device`]: the `--device` choice (flex, ndarray, wgpu[:N]) and the wgpu adapter's name;
+//! - `device` (feature `devices`): the `--device` choice (flex, ndarray, wgpu[:N]) and the
+//!   wgpu adapter's name;
 //! - `sim` (feature `sim`): the physics simulator that makes BILA-12K-like datasets;
 //! - `train` (feature `train`): training, evaluation, checkpoints, reports.
 //!
@@ -32,7 +35,9 @@
 pub use ponnet_attention as attention;
 pub use ponnet_baseline as baseline;
 pub use ponnet_data as data;
+#[cfg(feature = "devices")]
 pub use ponnet_device as device;
+pub use ponnet_domain as domain;
 pub use ponnet_model as model;
 pub use ponnet_resnet as resnet;
 #[cfg(feature = "sim")]

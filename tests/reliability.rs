@@ -165,7 +165,8 @@ fn duplicate_ids_mixed_splits_and_empty_splits_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("the test split has no samples"), "{err}");
-    let err = ponnet::baseline::run_baseline(root, Split::Test, |_| {})
+    let splits = ponnet::data::Splits::open(root, 0).unwrap();
+    let err = ponnet::baseline::run_baseline(&splits, Split::Test, |_| {})
         .unwrap_err()
         .to_string();
     assert!(err.contains("split has no samples"), "{err}");

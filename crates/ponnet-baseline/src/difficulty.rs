@@ -4,9 +4,8 @@
 //! scores as well as PonNet cannot show what images, attention or fusion add.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
 
-use ponnet_data::{DataError, Manifest, SampleRecord, Split, split_records};
+use ponnet_domain::{CollisionType, DataError, SampleRecord, Split, Splits};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -99,39 +98,21 @@ fn kinds_of(r: &SampleRecord) -> Option<(String, Vec<String>)> {
 /// Computes the report of the dataset in `root`; `progress` is called once per frame the
 /// depth rules read (the validation and test splits).
 pub fn difficulty(
-    root: &Path,
+    splits: &Splits,
     progress: impl Fn() + Send + Sync,
 ) -> Result<DifficultyReport, DataError> {
-    let manifest = Manifest::read_strict(root)?;
-    let manifest_path = root.join(ponnet_data::format::MANIFEST);
-    let splits = split_records(
-        &manifest.records,
-        ponnet_data::DEFAULT_SPLIT_SEED,
-        &manifest_path,
-    )?;
-    let get = |s: Split| -> Vec<&SampleRecord> {
-        splits
-            .get(&s)
-            .map(|v| v.iter().map(|(_, r)| r).collect())
-            .unwrap_or_default()
-    };
+    let root = splits.root();
+    let get =
+        |s: Split| -> Vec<&SampleRecord> { splits.records(s).iter().map(|(_, r)| r).collect() };
     let (train, valid, test) = (get(Split::Train), get(Split::Valid), get(Split::Test));
-    let all: Vec<&SampleRecord> = manifest.records.iter().map(|(_, r)| r).collect();
+    let all: Vec<&SampleRecord> = splits.manifest().records.iter().map(|(_, r)| r).collect();
     let n = all.len();
     let rate = |f: &dyn Fn(&SampleRecord) -> bool| {
         all.iter().filter(|r| f(r)).count() as f64 / n.max(1) as f64
     };
     let mut type_rates = BTreeMap::new();
-    for (name, get) in [
-        (
-            "AO",
-            (|r: &SampleRecord| r.labels.ao) as fn(&SampleRecord) -> Option<u8>,
-        ),
-        ("TO", |r| r.labels.to),
-        ("OO", |r| r.labels.oo),
-        ("OD", |r| r.labels.od),
-    ] {
-        type_rates.insert(name.to_string(), rate(&|r| get(r) == Some(1)));
+    for t in CollisionType::ALL {
+        type_rates.insert(t.name().to_string(), rate(&|r| r.labels.get(t) == Some(1)));
     }
     let mut rejected = BTreeMap::new();
     for r in &all {

@@ -2,7 +2,7 @@
 //! footprint (plus a margin) on it, and call the placing damaging when too much of the
 //! footprint is occupied or falls past the plane's edge.
 
-use ponnet_data::{Intrinsics, Roi};
+use ponnet_domain::{Intrinsics, Roi};
 use serde::{Deserialize, Serialize};
 
 use crate::planes::{Plane, Segmentation};

@@ -6,7 +6,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashSet};
 
-use ponnet_data::Intrinsics;
+use ponnet_domain::Intrinsics;
 
 /// PEAC's parameters (defaults of the public tool where it has them).
 #[derive(Debug, Clone, Copy, PartialEq)]

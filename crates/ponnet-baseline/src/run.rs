@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use ponnet_data::{DataError, Manifest, SampleRecord, Split, load_depth, load_rgb, split_records};
+use ponnet_domain::{DataError, SampleRecord, Split, Splits, load_depth, load_rgb};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -24,12 +24,12 @@ pub fn frame_scores(
         (rgb.width, rgb.height),
     )?;
     // The placement is scored inside the ROI: one outside the frame is the record's error.
-    ponnet_data::preprocess::check_roi(r.roi, depth.width, depth.height).map_err(|reason| {
-        DataError::Invalid {
+    r.roi
+        .check_inside(depth.width, depth.height)
+        .map_err(|reason| DataError::Invalid {
             path: root.join(&r.rgb),
             reason,
-        }
-    })?;
+        })?;
     let (w, h) = (depth.width as usize, depth.height as usize);
     let mut params = PlaneParams::default();
     // minSupport is 3000 points at 640×480; keep the same fraction of the frame.
@@ -68,34 +68,19 @@ pub struct BaselineReport {
     pub ms_per_frame: f64,
 }
 
-/// Tunes on `valid`, evaluates on `split`.
+/// Tunes on `valid`, evaluates on `split` of the dataset `splits` was read from.
 pub fn run_baseline(
-    root: &Path,
+    splits: &Splits,
     split: Split,
     mut progress: impl FnMut(usize) + Send,
 ) -> Result<BaselineReport, DataError> {
-    let manifest = Manifest::read_strict(root)?;
-    let splits = split_records(
-        &manifest.records,
-        ponnet_data::DEFAULT_SPLIT_SEED,
-        &root.join(ponnet_data::format::MANIFEST),
-    )?;
-    let manifest_path = root.join(ponnet_data::format::MANIFEST);
-    let get = |s: Split| -> Result<Vec<(usize, SampleRecord)>, DataError> {
-        match splits.get(&s) {
-            Some(records) if !records.is_empty() => Ok(records.clone()),
-            _ => Err(DataError::Invalid {
-                path: manifest_path.clone(),
-                reason: ponnet_data::InvalidReason::Value(format!(
-                    "the {s} split has no samples: the baseline is tuned on valid and scored on {split}"
-                )),
-            }),
-        }
-    };
+    let root = splits.root();
+    let why = format!("the baseline is tuned on valid and scored on {split}");
+    let get = |s: Split| splits.require(s, &why);
     let score_all = |recs: &[(usize, SampleRecord)]| -> Result<Vec<([f32; MARGINS.len()], u8, f64)>, DataError> {
         recs.par_iter().map(|(_, r)| frame_scores(root, r).map(|(s, _, ms)| (s, r.labels.any, ms))).collect()
     };
-    let valid = score_all(&get(Split::Valid)?)?;
+    let valid = score_all(get(Split::Valid)?)?;
     progress(valid.len());
     let rule = FreeAreaRule::tune(
         &valid.iter().map(|v| v.0).collect::<Vec<_>>(),
@@ -104,7 +89,7 @@ pub fn run_baseline(
     let eval = if split == Split::Valid {
         valid.clone()
     } else {
-        score_all(&get(split)?)?
+        score_all(get(split)?)?
     };
     progress(eval.len());
     let mut confusion = [[0u64; 2]; 2];

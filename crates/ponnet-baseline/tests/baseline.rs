@@ -1,7 +1,7 @@
 //! The baseline on synthetic organized clouds.
 
 use ponnet_baseline::*;
-use ponnet_data::{Intrinsics, Roi};
+use ponnet_domain::{Intrinsics, Roi};
 
 const W: usize = 160;
 const H: usize = 120;

@@ -1,14 +1,18 @@
 //! The model commands: train, evaluate, predict, visualize.
 
-use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use burn::tensor::Device;
-use ponnet_data::{DepthEncoding, Frame, Intrinsics, Roi, Split, TargetSize, load_depth, load_rgb};
+use ponnet_data::{DepthEncoding, Frame, Split, Splits, load_depth, load_rgb};
 use ponnet_device::DeviceChoice;
 use ponnet_model::{PonNet, Preset};
 use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{TrainConfig, TrainOptions, open_split, report};
+
+use crate::args::{
+    AblateArgs, BaselineArgs, CalibrateArgs, EvaluateArgs, ModelOnData, PredictArgs, PresetScale,
+    TrainArgs, VisualizeArgs,
+};
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
     eprintln!("error: {msg}");
@@ -43,49 +47,23 @@ pub fn devices() -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// `N` comma-separated finite numbers of `--what`.
-fn floats<const N: usize>(s: &str, what: &str) -> Result<[f32; N], String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))?;
-    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("--{what} '{s}': {bad} is not a finite number"));
-    }
-    v.try_into()
-        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))
-}
-
-/// `N` comma-separated whole pixel counts of `--what` (no sign, no fraction).
-fn pixels<const N: usize>(s: &str, what: &str) -> Result<[u32; N], String> {
-    let v: Vec<u32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<u32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| {
-            format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0")
-        })?;
-    v.try_into()
-        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0"))
-}
-
-#[allow(clippy::too_many_arguments)]
-pub fn train(
-    data: &Path,
-    out: &Path,
-    preset: Preset,
-    epochs: Option<usize>,
-    batch: Option<usize>,
-    size: Option<usize>,
-    lr: Option<f64>,
-    device_choice: &DeviceChoice,
-    seed: u64,
-    backbone_weights: Option<PathBuf>,
-    resume: bool,
-    force: bool,
-    flip: bool,
-) -> ExitCode {
+pub fn train(a: &TrainArgs) -> ExitCode {
+    let &TrainArgs {
+        ref data,
+        ref out,
+        preset,
+        epochs,
+        batch,
+        size,
+        lr,
+        device: ref device_arg,
+        seed,
+        ref backbone_weights,
+        resume,
+        force,
+        flip,
+    } = a;
+    let device_choice = &device_arg.choice;
     let mut model = preset.config();
     if let Some(s) = size {
         model.input_size = s;
@@ -103,7 +81,7 @@ pub fn train(
     let opts = TrainOptions {
         resume,
         force,
-        backbone_weights,
+        backbone_weights: backbone_weights.clone(),
         progress: true,
         ..Default::default()
     };
@@ -124,14 +102,19 @@ pub fn train(
     ExitCode::SUCCESS
 }
 
-pub fn evaluate(
-    data: &Path,
-    checkpoint: &Path,
-    split: Split,
-    device_choice: &DeviceChoice,
-    json: bool,
-    plots: Option<&Path>,
-) -> ExitCode {
+pub fn evaluate(a: &EvaluateArgs) -> ExitCode {
+    let &EvaluateArgs {
+        model: ModelOnData {
+            ref data,
+            ref checkpoint,
+        },
+        split,
+        device: ref device_arg,
+        json,
+        ref plots,
+    } = a;
+    let device_choice = &device_arg.choice;
+    let plots = plots.as_deref();
     let run = || -> Result<(), String> {
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
@@ -161,7 +144,7 @@ pub fn evaluate(
             "confusion": m.perception.m,
             "rgb_branch": m.rgb.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
             "depth_branch": m.depth.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
-            "per_type": m.types.iter().map(|(k, c)| (k.clone(), serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m}))).collect::<serde_json::Map<_, _>>(),
+            "per_type": m.types.iter().map(|(k, c)| (k.to_string(), serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m}))).collect::<serde_json::Map<_, _>>(),
             "calibration": calibration,
         });
         if json {
@@ -198,33 +181,21 @@ pub fn evaluate(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-pub fn predict(
-    checkpoint: &Path,
-    rgb: &Path,
-    depth: &Path,
-    intrinsics: &str,
-    roi: &str,
-    target: &str,
-    camera_height: f32,
-    out: Option<&Path>,
-    device_choice: &DeviceChoice,
-) -> ExitCode {
+pub fn predict(a: &PredictArgs) -> ExitCode {
+    let &PredictArgs {
+        ref checkpoint,
+        ref rgb,
+        ref depth,
+        intrinsics,
+        roi,
+        target,
+        camera_height,
+        ref out,
+        device: ref device_arg,
+    } = a;
+    let device_choice = &device_arg.choice;
+    let out = out.as_deref();
     let run = || -> Result<serde_json::Value, String> {
-        let [fx, fy, cx, cy] = floats::<4>(intrinsics, "intrinsics")?;
-        let [x, y, w, h] = pixels::<4>(roi, "roi")?;
-        let [tw, th, tl] = floats::<3>(target, "target")?;
-        let intrinsics = Intrinsics { fx, fy, cx, cy };
-        let target = TargetSize {
-            w: tw,
-            h: th,
-            l: tl,
-        };
-        ponnet_data::preprocess::check_intrinsics(intrinsics)
-            .map_err(|e| format!("--intrinsics: {e}"))?;
-        ponnet_data::preprocess::check_target(target).map_err(|e| format!("--target: {e}"))?;
-        ponnet_data::preprocess::check_camera_height(camera_height)
-            .map_err(|e| format!("--camera-height: {e}"))?;
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
@@ -237,7 +208,7 @@ pub fn predict(
             rgb: &rgb,
             depth: &depth,
             intrinsics,
-            roi: Roi { x, y, w, h },
+            roi,
             target,
             camera_height,
         };
@@ -288,13 +259,17 @@ pub fn predict(
     }
 }
 
-pub fn visualize(
-    data: &Path,
-    checkpoint: &Path,
-    out: &Path,
-    per_case: usize,
-    device_choice: &DeviceChoice,
-) -> ExitCode {
+pub fn visualize(a: &VisualizeArgs) -> ExitCode {
+    let &VisualizeArgs {
+        model: ModelOnData {
+            ref data,
+            ref checkpoint,
+        },
+        ref out,
+        per_case,
+        device: ref device_arg,
+    } = a;
+    let device_choice = &device_arg.choice;
     let run = || -> Result<usize, String> {
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
@@ -335,19 +310,21 @@ pub fn visualize(
     }
 }
 
-pub fn baseline(data: &Path, split: Split, json: bool, debug: Option<&Path>) -> ExitCode {
+pub fn baseline(a: &BaselineArgs) -> ExitCode {
+    let &BaselineArgs {
+        ref data,
+        split,
+        json,
+        ref debug,
+    } = a;
+    let debug = debug.as_deref();
     let run = || -> Result<(), String> {
-        let rep = ponnet_baseline::run_baseline(data, split, |_| {}).map_err(|e| e.to_string())?;
+        let splits = Splits::open(data, ponnet_train::SPLIT_SEED).map_err(|e| e.to_string())?;
+        let rep =
+            ponnet_baseline::run_baseline(&splits, split, |_| {}).map_err(|e| e.to_string())?;
         if let Some(dir) = debug {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            let manifest = ponnet_data::Manifest::read_strict(data).map_err(|e| e.to_string())?;
-            let recs = ponnet_data::split_records(
-                &manifest.records,
-                ponnet_train::SPLIT_SEED,
-                &data.join(ponnet_data::format::MANIFEST),
-            )
-            .map_err(|e| e.to_string())?;
-            for (_, r) in recs.get(&split).into_iter().flatten().take(8) {
+            for (_, r) in splits.records(split).iter().take(8) {
                 let (_, seg, _) =
                     ponnet_baseline::frame_scores(data, r).map_err(|e| e.to_string())?;
                 let place = ponnet_baseline::Placement {
@@ -388,21 +365,22 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
-pub fn ablate(
-    data: &Path,
-    out: &Path,
-    trials: usize,
-    scale: &str,
-    epochs: Option<usize>,
-    rows: &[Preset],
-    device_choice: &DeviceChoice,
-) -> ExitCode {
+pub fn ablate(a: &AblateArgs) -> ExitCode {
+    let &AblateArgs {
+        ref data,
+        ref out,
+        trials,
+        preset_scale: scale,
+        epochs,
+        ref rows,
+        device: ref device_arg,
+    } = a;
+    let device_choice = &device_arg.choice;
     let run = || -> Result<(), String> {
         let device = device(device_choice)?;
         let (size, default_epochs, batch) = match scale {
-            "small" => (64, 4, 16),
-            "paper" => (224, 150, 48),
-            other => return Err(format!("--preset-scale '{other}': small or paper")),
+            PresetScale::Small => (64, 4, 16),
+            PresetScale::Paper => (224, 150, 48),
         };
         let rows: Vec<Preset> = if rows.is_empty() {
             Preset::paper_rows().collect()
@@ -410,8 +388,9 @@ pub fn ablate(
             rows.to_vec()
         };
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        let base =
-            ponnet_baseline::run_baseline(data, Split::Test, |_| {}).map_err(|e| e.to_string())?;
+        let splits = Splits::open(data, ponnet_train::SPLIT_SEED).map_err(|e| e.to_string())?;
+        let base = ponnet_baseline::run_baseline(&splits, Split::Test, |_| {})
+            .map_err(|e| e.to_string())?;
         let mut table = vec![
             serde_json::json!({"row": "Plane detect.", "accuracies": [base.accuracy], "mean": base.accuracy, "std": null}),
         ];
@@ -424,15 +403,17 @@ pub fn ablate(
             model.input_size = size;
             let mut accs = Vec::new();
             for trial in 0..trials {
-                let mut cfg = TrainConfig::paper(model.clone());
-                cfg.epochs = epochs.unwrap_or(default_epochs);
+                let epochs = epochs.unwrap_or(default_epochs);
+                let mut cfg = if scale == PresetScale::Small {
+                    TrainConfig::short_run(model.clone(), epochs)
+                } else {
+                    TrainConfig {
+                        epochs,
+                        ..TrainConfig::paper(model.clone())
+                    }
+                };
                 cfg.batch_size = batch;
                 cfg.seed = trial as u64;
-                if scale == "small" {
-                    cfg.beta_1 = 0.9;
-                    cfg.beta_2 = 0.999;
-                    cfg.learning_rate = 1e-3;
-                }
                 let run_dir = out.join(format!("{row}-trial{trial}"));
                 eprintln!("{row}, trial {}/{trials}", trial + 1);
                 let opts = TrainOptions {
@@ -456,12 +437,9 @@ pub fn ablate(
                 serde_json::json!({"row": row.name(), "accuracies": accs, "mean": m, "std": sd}),
             );
         }
-        std::fs::write(out.join("table.md"), &md).map_err(|e| e.to_string())?;
-        std::fs::write(
-            out.join("table.json"),
-            serde_json::to_string_pretty(&table).expect("serialises"),
-        )
-        .map_err(|e| e.to_string())?;
+        ponnet_fs::write_bytes_atomic(&out.join("table.md"), &md)?;
+        let json = serde_json::to_string_pretty(&table).map_err(|e| e.to_string())?;
+        ponnet_fs::write_bytes_atomic(&out.join("table.json"), json)?;
         print!("{md}");
         Ok(())
     };
@@ -473,14 +451,18 @@ pub fn ablate(
 
 /// `ponnet calibrate`: temperature scaling and the operating point, both fit on the
 /// validation split, checked on test, written into a new checkpoint's metadata.
-pub fn calibrate(
-    data: &Path,
-    checkpoint: &Path,
-    out: &Path,
-    max_fnr: f64,
-    force: bool,
-    device_choice: &DeviceChoice,
-) -> ExitCode {
+pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
+    let &CalibrateArgs {
+        model: ModelOnData {
+            ref data,
+            ref checkpoint,
+        },
+        ref out,
+        max_fnr,
+        force,
+        device: ref device_arg,
+    } = a;
+    let device_choice = &device_arg.choice;
     let run = || -> Result<serde_json::Value, String> {
         if !(max_fnr.is_finite() && (0.0..1.0).contains(&max_fnr)) {
             return Err(format!("--max-fnr {max_fnr} must be within [0, 1)"));

@@ -498,26 +498,29 @@ fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
     assert!(ok(train_tiny(&data, &run, &[])).contains("test accuracy"));
     let best = run.join("best.safetensors");
     let d = data.to_str().unwrap();
-    // predict: NaN, negative, infinite and fractional values never reach the model.
-    for (flag, value, rule) in [
-        ("--camera-height", "NaN", "camera height NaN"),
-        ("--camera-height", "-1", "camera height -1"),
-        ("--target", "inf,0.1,0.1", "not a finite number"),
-        ("--target", "0,0.1,0.1", "target width 0"),
+    // predict: NaN, negative, infinite and fractional values never reach the model; a
+    // value that breaks a flag's rule is a usage error (2), a ROI outside the image read
+    // from disk a failure (1).
+    for (flag, value, rule, code) in [
+        ("--camera-height", "NaN", "camera height NaN", 2),
+        ("--camera-height", "-1", "camera height -1", 2),
+        ("--target", "inf,0.1,0.1", "not a finite number", 2),
+        ("--target", "0,0.1,0.1", "target width 0", 2),
         (
             "--intrinsics",
             "-5,500,40,30",
             "focal lengths must be finite and positive",
+            2,
         ),
-        ("--roi", "1.5,2,10,10", "whole pixel counts"),
-        ("--roi", "-3,2,10,10", "whole pixel counts"),
-        ("--roi", "90,60,50,50", "outside the 96x72 frame"),
+        ("--roi", "1.5,2,10,10", "whole pixel counts", 2),
+        ("--roi", "-3,2,10,10", "whole pixel counts", 2),
+        ("--roi", "90,60,50,50", "outside the 96x72 frame", 1),
     ] {
         let out = predict_with(&data, &best, &[(flag, value)])
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(1), "{flag} {value}: {stderr}");
+        assert_eq!(out.status.code(), Some(code), "{flag} {value}: {stderr}");
         assert!(stderr.contains(rule), "{flag} {value}: {stderr}");
     }
     // train: sizes, rates and overwriting.

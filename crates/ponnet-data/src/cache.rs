@@ -14,9 +14,9 @@ use memmap2::Mmap;
 use rayon::prelude::*;
 
 use crate::dataset::PonNetSample;
-use crate::error::{DataError, InvalidReason};
 use crate::format::{Labels, MAX_ID_BYTES};
 use crate::preprocess::PreparedFrame;
+use ponnet_domain::{DataError, InvalidReason};
 
 const MAGIC: &[u8; 8] = b"PONNETC2";
 const HEADER: usize = 64;
@@ -42,18 +42,14 @@ pub fn build_cache<D: Dataset<PonNetSample, DataError>>(
     fingerprint: u64,
     mut progress: impl FnMut(usize),
 ) -> Result<(), DataError> {
-    let io = |e: std::io::Error| DataError::Missing {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("cache");
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    let result = write_cache(dataset, size, &tmp, chunk, fingerprint, &mut progress)
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(io));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    ponnet_fs::write_atomic(
+        path,
+        |tmp| write_cache(dataset, size, tmp, chunk, fingerprint, &mut progress),
+        |p, e| DataError::Missing {
+            path: p.to_path_buf(),
+            message: e.to_string(),
+        },
+    )
 }
 
 fn write_cache<D: Dataset<PonNetSample, DataError>>(

@@ -1,6 +1,5 @@
-//! Burn `Dataset` and `Batcher` over a native dataset folder, and the seeded split.
+//! Burn `Dataset` and `Batcher` over one split of a native dataset folder.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use burn::data::dataloader::batcher::Batcher;
@@ -10,9 +9,9 @@ use ponnet_model::{PonNetInput, PonNetTargets};
 use rayon::prelude::*;
 
 use crate::decode::{load_depth, load_rgb};
-use crate::error::{DataError, InvalidReason};
-use crate::format::{Labels, Manifest, SampleRecord, Split};
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
+use ponnet_domain::{DataError, InvalidReason};
+use ponnet_domain::{Labels, SampleRecord, Split, Splits};
 
 /// One preprocessed sample with its labels.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,7 +49,7 @@ pub fn load_record(
     };
     let prepared = prepare_frame(&frame, size).map_err(|reason| {
         let path = match reason {
-            crate::error::InvalidReason::EmptyDepth => depth_path.clone(),
+            ponnet_domain::InvalidReason::EmptyDepth => depth_path.clone(),
             _ => rgb_path.clone(),
         };
         DataError::Invalid { path, reason }
@@ -60,92 +59,6 @@ pub fn load_record(
         frame: prepared,
         labels: record.labels,
     })
-}
-
-/// Seed of the split of a manifest without one, used by training, evaluation and the
-/// baseline alike (fixed, so trials with different training seeds share one test set).
-pub const DEFAULT_SPLIT_SEED: u64 = 0;
-
-/// Splits records: by their `split` field when every record has one, else a seeded shuffle
-/// into train / valid / test in the paper's 10,000 : 1,000 : 1,000 proportions. Some
-/// records with a `split` and some without is an error naming the first odd one out (it
-/// would silently re-split the whole dataset); `manifest` is the file named in it.
-pub fn split_records(
-    records: &[(usize, SampleRecord)],
-    seed: u64,
-    manifest: &Path,
-) -> Result<BTreeMap<Split, Vec<(usize, SampleRecord)>>, DataError> {
-    let mut out: BTreeMap<Split, Vec<(usize, SampleRecord)>> = BTreeMap::new();
-    let with_split = records.iter().filter(|(_, r)| r.split.is_some()).count();
-    let first_without = records.iter().find(|(_, r)| r.split.is_none());
-    if let Some((line, r)) = first_without.filter(|_| with_split > 0) {
-        return Err(DataError::Malformed {
-            path: manifest.to_path_buf(),
-            line: *line,
-            message: format!(
-                "record '{}' has no split field while {with_split} of {} records have one: give every record a split, or none",
-                r.id,
-                records.len()
-            ),
-        });
-    }
-    if with_split > 0 {
-        for rec in records {
-            if let Some(split) = rec.1.split {
-                out.entry(split).or_default().push(rec.clone());
-            }
-        }
-        return Ok(out);
-    }
-    let mut order: Vec<usize> = (0..records.len()).collect();
-    shuffle(&mut order, seed);
-    let n = records.len();
-    let n_valid = n / 12;
-    let n_test = n / 12;
-    let n_train = n - n_valid - n_test;
-    for (rank, &i) in order.iter().enumerate() {
-        let split = if rank < n_train {
-            Split::Train
-        } else if rank < n_train + n_valid {
-            Split::Valid
-        } else {
-            Split::Test
-        };
-        out.entry(split).or_default().push(records[i].clone());
-    }
-    for v in out.values_mut() {
-        v.sort_by_key(|(line, _)| *line);
-    }
-    Ok(out)
-}
-
-/// SplitMix64: a small, portable, seeded generator, so splits and data order are the same
-/// on every platform and version.
-#[derive(Debug, Clone)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n`.
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
-
-/// Fisher–Yates shuffle with [`SplitMix64`].
-pub fn shuffle<T>(items: &mut [T], seed: u64) {
-    let mut rng = SplitMix64(seed);
-    for i in (1..items.len()).rev() {
-        items.swap(i, rng.below(i + 1));
-    }
 }
 
 /// The samples of one split of a native dataset, decoded on demand.
@@ -159,27 +72,20 @@ pub struct PonNetDataset {
 impl PonNetDataset {
     /// The records of `split` (seeded split when the manifest has none) at input `size`.
     /// Malformed manifest lines and an empty split are errors: run [`crate::validate`] to
-    /// find the former.
+    /// find the former. To open several splits, read the manifest once with
+    /// [`Splits::open`] and use [`PonNetDataset::from_split`].
     pub fn open(root: &Path, split: Split, size: usize, seed: u64) -> Result<Self, DataError> {
+        Self::from_split(&Splits::open(root, seed)?, split, size)
+    }
+
+    /// The records of `split` of an already read and split manifest, at input `size`.
+    pub fn from_split(splits: &Splits, split: Split, size: usize) -> Result<Self, DataError> {
         crate::preprocess::check_input_size(size).map_err(|reason| DataError::Invalid {
-            path: root.to_path_buf(),
+            path: splits.root().to_path_buf(),
             reason,
         })?;
-        let manifest = Manifest::read_strict(root)?;
-        let manifest_path = root.join(crate::format::MANIFEST);
-        let records = split_records(&manifest.records, seed, &manifest_path)?
-            .remove(&split)
-            .unwrap_or_default();
-        if records.is_empty() {
-            return Err(DataError::Invalid {
-                path: manifest_path,
-                reason: InvalidReason::Value(format!(
-                    "the {split} split has no samples ({} records in the dataset)",
-                    manifest.records.len()
-                )),
-            });
-        }
-        Ok(Self::from_records(root, records, size))
+        let records = splits.require(split, "")?.to_vec();
+        Ok(Self::from_records(splits.root(), records, size))
     }
 
     /// A dataset over the given records.

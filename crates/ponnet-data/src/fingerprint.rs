@@ -3,8 +3,8 @@
 
 use std::path::Path;
 
-use crate::error::DataError;
-use crate::format::{DATASET_JSON, MANIFEST, Manifest};
+use ponnet_domain::format::{DATASET_JSON, MANIFEST};
+use ponnet_domain::{DataError, Splits};
 
 /// Bumped whenever preprocessing changes what a sample turns into.
 pub const PREPROCESS_VERSION: u64 = 1;
@@ -28,18 +28,18 @@ impl Fnv {
     }
 }
 
-/// The fingerprint of the dataset at `root`: `dataset.json`, `manifest.jsonl`, and the
-/// length and modification time of every file the manifest names, with
-/// [`PREPROCESS_VERSION`].
-pub fn dataset_fingerprint(root: &Path) -> Result<u64, DataError> {
+/// The fingerprint of the dataset `splits` was read from: `dataset.json`,
+/// `manifest.jsonl`, and the length and modification time of every file the manifest
+/// names, with [`PREPROCESS_VERSION`].
+pub fn dataset_fingerprint(splits: &Splits) -> Result<u64, DataError> {
+    let root = splits.root();
     let mut h = Fnv::new();
     h.u64(PREPROCESS_VERSION);
     for name in [DATASET_JSON, MANIFEST] {
         let path = root.join(name);
         h.bytes(&crate::decode::read_file_bounded(&path)?);
     }
-    let manifest = Manifest::read(root)?;
-    for (_, r) in &manifest.records {
+    for (_, r) in &splits.manifest().records {
         for file in [&r.rgb, &r.depth] {
             let path = root.join(file);
             let meta = std::fs::metadata(&path).map_err(|e| DataError::Missing {

@@ -8,9 +8,9 @@ use burn::data::dataset::Dataset;
 
 use crate::dataset::PonNetSample;
 use crate::decode::load_rgb;
-use crate::error::{DataError, InvalidReason};
 use crate::format::{Labels, Roi, Split};
-use crate::preprocess::{PreparedFrame, crop_resize};
+use crate::preprocess::{PreparedFrame, crop_resize, rgb_chw};
+use ponnet_domain::{DataError, InvalidReason};
 
 /// One sample of the lab layout, resolved to files and values.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,13 +166,7 @@ impl LabDataset {
 fn image_chw(path: &Path, size: usize) -> Result<Vec<f32>, DataError> {
     let img = load_rgb(path)?;
     let (w, h) = (img.width as usize, img.height as usize);
-    let plane = w * h;
-    let mut chw = vec![0f32; 3 * plane];
-    for (i, px) in img.data.chunks_exact(3).enumerate() {
-        for c in 0..3 {
-            chw[c * plane + i] = px[c] as f32 / 255.0;
-        }
-    }
+    let chw = rgb_chw(&img);
     Ok(crop_resize(
         &chw,
         w,

@@ -5,9 +5,9 @@ use burn::tensor::{Device, Tensor, TensorData};
 use ponnet_model::PonNetInput;
 
 use crate::decode::{DepthFrame, RgbFrame};
-use crate::error::InvalidReason;
-use crate::format::{Intrinsics, Roi, TargetSize};
+use crate::format::{Intrinsics, Roi, TargetSize, check_camera_height};
 use crate::normals::surface_normals;
+use ponnet_domain::InvalidReason;
 
 /// ImageNet channel means (RGB), applied to both images (docs/model.md "Inputs").
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -47,8 +47,6 @@ pub struct PreparedFrame {
 
 /// The largest model input side accepted (pixels; the paper uses 224).
 pub const MAX_INPUT_SIZE: usize = 1024;
-/// The largest target side and camera height accepted (metres): a household scene.
-pub const MAX_METRES: f32 = 10.0;
 
 /// Checks a model input side: 1..=[`MAX_INPUT_SIZE`].
 pub fn check_input_size(size: usize) -> Result<(), InvalidReason> {
@@ -60,65 +58,6 @@ pub fn check_input_size(size: usize) -> Result<(), InvalidReason> {
         )))
     }
 }
-
-/// Checks a length in metres: finite, > 0 and ≤ [`MAX_METRES`] (`what` names it).
-pub fn check_metres(what: &str, value: f32) -> Result<(), InvalidReason> {
-    if value.is_finite() && value > 0.0 && value <= MAX_METRES {
-        Ok(())
-    } else {
-        Err(InvalidReason::Value(format!(
-            "{what} {value} m must be finite, > 0 and ≤ {MAX_METRES} m"
-        )))
-    }
-}
-
-/// Checks the camera height (metres above the floor).
-pub fn check_camera_height(height: f32) -> Result<(), InvalidReason> {
-    check_metres("camera height", height)
-}
-
-/// Checks the target's width, height and length.
-pub fn check_target(t: TargetSize) -> Result<(), InvalidReason> {
-    check_metres("target width", t.w)?;
-    check_metres("target height", t.h)?;
-    check_metres("target length", t.l)
-}
-
-/// Checks intrinsics: positive finite focal lengths, a finite principal point.
-pub fn check_intrinsics(k: Intrinsics) -> Result<(), InvalidReason> {
-    if k.fx > 0.0
-        && k.fy > 0.0
-        && k.fx.is_finite()
-        && k.fy.is_finite()
-        && k.cx.is_finite()
-        && k.cy.is_finite()
-    {
-        Ok(())
-    } else {
-        Err(InvalidReason::Value(format!(
-            "intrinsics fx {} fy {} cx {} cy {}: focal lengths must be finite and positive, the principal point finite",
-            k.fx, k.fy, k.cx, k.cy
-        )))
-    }
-}
-
-/// Checks that the ROI is non-empty and inside a `width × height` frame.
-pub fn check_roi(roi: Roi, width: u32, height: u32) -> Result<(), InvalidReason> {
-    let inside = roi.w > 0
-        && roi.h > 0
-        && roi.x.checked_add(roi.w).is_some_and(|r| r <= width)
-        && roi.y.checked_add(roi.h).is_some_and(|b| b <= height);
-    if inside {
-        Ok(())
-    } else {
-        Err(InvalidReason::Roi {
-            roi: [roi.x, roi.y, roi.w, roi.h],
-            width,
-            height,
-        })
-    }
-}
-
 /// Preprocesses one frame to `size × size` (see the module docs). Fails on mismatched
 /// sizes, a bad ROI, bad intrinsics or a ROI without any depth.
 pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, InvalidReason> {
@@ -132,9 +71,9 @@ pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, In
             rgb: (w, h),
         });
     }
-    check_roi(frame.roi, w, h)?;
-    check_intrinsics(frame.intrinsics)?;
-    check_target(frame.target)?;
+    frame.roi.check_inside(w, h)?;
+    frame.intrinsics.check()?;
+    frame.target.check()?;
     check_camera_height(frame.camera_height)?;
     let roi = frame.roi;
     let roi_has_depth = (roi.y..roi.y + roi.h)
@@ -145,13 +84,7 @@ pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, In
     let (wu, hu) = (w as usize, h as usize);
     let k = frame.intrinsics;
     let normals = surface_normals(&frame.depth.data, wu, hu, k.fx, k.fy);
-    let plane = wu * hu;
-    let mut rgb = vec![0f32; 3 * plane];
-    for (i, px) in frame.rgb.data.chunks_exact(3).enumerate() {
-        for c in 0..3 {
-            rgb[c * plane + i] = px[c] as f32 / 255.0;
-        }
-    }
+    let rgb = rgb_chw(frame.rgb);
     let t = frame.target;
     Ok(PreparedFrame {
         size,
@@ -200,6 +133,18 @@ pub fn crop_resize(image: &[f32], width: usize, height: usize, roi: Roi, size: u
         }
     }
     out
+}
+
+/// An interleaved 8-bit RGB frame as planar `[3, H, W]` values in [0, 1].
+pub fn rgb_chw(frame: &RgbFrame) -> Vec<f32> {
+    let plane = frame.width as usize * frame.height as usize;
+    let mut chw = vec![0f32; 3 * plane];
+    for (i, px) in frame.data.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            chw[c * plane + i] = px[c] as f32 / 255.0;
+        }
+    }
+    chw
 }
 
 /// `(x − mean) / std` per channel of a `[3, S, S]` image, in place.

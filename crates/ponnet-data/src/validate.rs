@@ -8,8 +8,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::dataset::load_record;
-use crate::error::DataError;
 use crate::format::{Manifest, SampleRecord};
+use ponnet_domain::DataError;
 
 /// One invalid sample.
 #[derive(Debug, Clone, Serialize)]

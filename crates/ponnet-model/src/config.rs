@@ -46,9 +46,6 @@ pub enum CollisionHeads {
     PerType,
 }
 
-/// The collision types of the per-type heads, in output order (after `Any`).
-pub const COLLISION_TYPES: [&str; 4] = ["AO", "TO", "OO", "OD"];
-
 /// PonNet configuration; saved beside every checkpoint.
 #[derive(Config, Debug)]
 pub struct PonNetConfig {

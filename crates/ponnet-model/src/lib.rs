@@ -35,9 +35,7 @@ mod predict;
 mod preset;
 
 pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};
-pub use config::{
-    AttentionKind, COLLISION_TYPES, CollisionHeads, FusionKind, Modality, PonNetConfig,
-};
+pub use config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig};
 pub use input::{PonNetInput, PonNetTargets};
 pub use loss::{PonNetLoss, cross_entropy};
 pub use ponnet::{PonNet, PonNetOutput};

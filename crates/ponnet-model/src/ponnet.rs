@@ -8,11 +8,10 @@ use burn::tensor::{Device, Tensor};
 use ponnet_attention::{
     AttentionBranch, AttentionBranchConfig, SelfAttentionFusion, SelfAttentionFusionConfig,
 };
+use ponnet_domain::CollisionType;
 use ponnet_resnet::{ResNet, ResNetConfig, global_avg_pool};
 
-use crate::config::{
-    AttentionKind, COLLISION_TYPES, CollisionHeads, FusionKind, Modality, PonNetConfig,
-};
+use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig};
 use crate::input::PonNetInput;
 
 /// Everything a forward pass gives. Branch fields of a single-stream model are filled
@@ -31,7 +30,7 @@ pub struct PonNetOutput {
     pub att_d: Option<Tensor<4>>,
     /// Fusion weights (column 0 = α_r, 1 = α_d). `[B, 2]`
     pub alpha: Option<Tensor<2>>,
-    /// Per-type logits in [`COLLISION_TYPES`] order. `[B, 4, 2]`
+    /// Per-type logits in [`CollisionType::ALL`] order. `[B, 4, 2]`
     pub logits_types: Option<Tensor<3>>,
 }
 
@@ -102,7 +101,7 @@ impl PonNetConfig {
                 LinearConfig::new(16, 2).init(device),
             ],
             type_heads: (self.heads == CollisionHeads::PerType)
-                .then(|| LinearConfig::new(16, 2 * COLLISION_TYPES.len()).init(device)),
+                .then(|| LinearConfig::new(16, 2 * CollisionType::ALL.len()).init(device)),
             config: self.clone(),
         }
     }
@@ -230,7 +229,7 @@ impl PonNet {
         let types = self.type_heads.as_ref().map(|h| {
             let [b, _] = hidden.dims();
             h.forward(hidden.clone())
-                .reshape([b, COLLISION_TYPES.len(), 2]) // [B, 4, 2]
+                .reshape([b, CollisionType::ALL.len(), 2]) // [B, 4, 2]
         });
         (self.head[2].forward(hidden), types)
     }

@@ -287,11 +287,14 @@ fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
 /// Whether `x` lives where the CPU kernel may run: a Flex or NdArray device, no autodiff.
 pub(crate) fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
     let device = x.device();
-    !device.is_autodiff()
-        && matches!(
-            device.as_dispatch(),
-            DispatchDevice::Flex(_) | DispatchDevice::NdArray(_)
-        )
+    #[allow(unreachable_patterns)] // Flex is the only variant in a Flex-only build.
+    let cpu = match device.as_dispatch() {
+        DispatchDevice::Flex(_) => true,
+        #[cfg(feature = "ndarray")]
+        DispatchDevice::NdArray(_) => true,
+        _ => false,
+    };
+    !device.is_autodiff() && cpu
 }
 
 /// The tensor's values on the host (no copy when the tensor is not shared).

@@ -368,45 +368,10 @@ pub fn save_file_with_metadata<M: Module>(
         })
         .collect::<Result<_, _>>()?;
     metadata.insert("format".to_string(), "pt".to_string());
-    write_atomic(path, |tmp| {
+    ponnet_fs::write_atomic_str(path, |tmp| {
         safetensors::serialize_to_file(views, Some(metadata), tmp).map_err(|e| e.to_string())
     })
     .map_err(write_err)
-}
-
-/// Runs `write` on a temporary sibling of `path` (`.NAME.tmp-PID`), syncs it, renames it
-/// over `path` and syncs the folder: a crash leaves the old file or the new one, never half.
-pub fn write_atomic(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), String>,
-) -> Result<(), String> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .unwrap_or("weights");
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    // The data reaches the disk before the rename, and the rename before we return.
-    let sync = |p: &Path| {
-        std::fs::File::open(p)
-            .and_then(|f| f.sync_all())
-            .map_err(|e| format!("cannot sync {}: {e}", p.display()))
-    };
-    let done = write(&tmp)
-        .and_then(|()| sync(&tmp))
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()))
-        .and_then(|()| sync(dir));
-    match done {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
-    }
 }
 
 /// Trainable parameters of a module: every float tensor except BatchNorm running statistics

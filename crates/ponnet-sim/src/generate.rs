@@ -5,14 +5,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use ponnet_data::{
-    DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi, SampleRecord,
-    SplitMix64, TargetSize, WriteMode,
+use ponnet_domain::{
+    CollisionType, DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi,
+    SampleRecord, SplitMix64, TargetSize, WriteMode,
 };
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::physics::{CollisionType, Invalid, Outcome, PhysicsConfig, simulate};
+use crate::physics::{Invalid, Outcome, PhysicsConfig, simulate};
 use crate::render::{Rendered, SensorModel, render, solids};
 use crate::scene::Scene;
 
@@ -137,7 +137,7 @@ fn record_of(
     extras.insert("arm_speed".into(), serde_json::json!(scene.arm_speed));
     let speeds: BTreeMap<String, f32> = CollisionType::ALL
         .iter()
-        .map(|t| (format!("{t:?}"), outcome.peak(*t)))
+        .map(|t| (t.name().to_string(), outcome.peak(*t)))
         .collect();
     extras.insert("max_speed".into(), serde_json::json!(speeds));
     extras.insert("v_dc".into(), serde_json::json!(v));
@@ -172,13 +172,7 @@ fn record_of(
             l: tl,
         },
         roi: Roi { x, y, w, h },
-        labels: Labels {
-            any: outcome.any(v) as u8,
-            ao: Some(bit(CollisionType::AO)),
-            to: Some(bit(CollisionType::TO)),
-            oo: Some(bit(CollisionType::OO)),
-            od: Some(bit(CollisionType::OD)),
-        },
+        labels: Labels::with_types(outcome.any(v) as u8, CollisionType::ALL.map(bit)),
         split: None,
         extras,
     }
@@ -206,7 +200,7 @@ pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result
         height: cfg.height,
         data: s.frame.depth.clone(),
     };
-    ponnet_data::decode::save_depth_png16(&depth_path, &depth, 0.001)
+    ponnet_domain::decode::save_depth_png16(&depth_path, &depth, 0.001)
         .map_err(|e| err(&depth_path, e.to_string()))
 }
 
@@ -229,7 +223,7 @@ pub enum SimError {
     Config(String),
     /// The output folder: already a dataset, another writer, an unreadable manifest.
     #[error(transparent)]
-    Data(#[from] ponnet_data::DataError),
+    Data(#[from] ponnet_domain::DataError),
 }
 
 /// The most samples one dataset may have.
@@ -290,8 +284,8 @@ impl Summary {
         self.samples += 1;
         let l = s.record.labels;
         self.dc += l.any as usize;
-        for (name, v) in [("AO", l.ao), ("TO", l.to), ("OO", l.oo), ("OD", l.od)] {
-            *self.per_type.entry(name.into()).or_insert(0) += v.unwrap_or(0) as usize;
+        for t in CollisionType::ALL {
+            *self.per_type.entry(t.name().into()).or_insert(0) += l.get(t).unwrap_or(0) as usize;
         }
         let e = self
             .per_destination

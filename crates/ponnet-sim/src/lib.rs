@@ -22,7 +22,8 @@ pub use generate::{
     MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, generate, make_sample,
     parse_shard, sample_id, shard_range,
 };
-pub use physics::{CollisionType, Invalid, Outcome, PhysicsConfig, simulate};
-pub use ponnet_data::WriteMode;
+pub use physics::{Invalid, Outcome, PhysicsConfig, simulate};
+pub use ponnet_domain::CollisionType;
+pub use ponnet_domain::WriteMode;
 pub use render::SensorModel;
 pub use scene::Scene;

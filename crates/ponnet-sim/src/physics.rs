@@ -8,6 +8,7 @@
 //! damagingly when the speed of one relative to the other at a contact point exceeds
 //! `v_dc` (the paper's rule), typed AO, TO, OO or OD by the pair.
 
+use ponnet_domain::CollisionType;
 use rapier3d::parry::query::intersection_test;
 use rapier3d::prelude::*;
 
@@ -46,37 +47,15 @@ impl Role {
     }
 }
 
-/// The paper's collision types.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum CollisionType {
-    /// Arm–obstacle.
-    AO,
-    /// Target–obstacle.
-    TO,
-    /// Obstacle–obstacle.
-    OO,
-    /// Obstacle–destination or floor.
-    OD,
-}
-
-impl CollisionType {
-    /// All four, in label order.
-    pub const ALL: [CollisionType; 4] = [Self::AO, Self::TO, Self::OO, Self::OD];
-
-    /// The type of a contact between roles `a` and `b`, if it has one.
-    pub fn of(a: Role, b: Role) -> Option<Self> {
-        use Role::*;
-        match (a.min(b), a.max(b)) {
-            (Obstacle, Arm) => Some(Self::AO),
-            (Obstacle, Target) => Some(Self::TO),
-            (Obstacle, Obstacle) => Some(Self::OO),
-            (Floor | Destination, Obstacle) => Some(Self::OD),
-            _ => None,
-        }
-    }
-
-    fn index(self) -> usize {
-        self as usize
+/// The collision type of a contact between roles `a` and `b`, if it has one.
+fn collision_type(a: Role, b: Role) -> Option<CollisionType> {
+    use Role::*;
+    match (a.min(b), a.max(b)) {
+        (Obstacle, Arm) => Some(CollisionType::AO),
+        (Obstacle, Target) => Some(CollisionType::TO),
+        (Obstacle, Obstacle) => Some(CollisionType::OO),
+        (Floor | Destination, Obstacle) => Some(CollisionType::OD),
+        _ => None,
     }
 }
 
@@ -323,7 +302,7 @@ fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
             Role::from_user_data(c1.user_data),
             Role::from_user_data(c2.user_data),
         );
-        let kind = CollisionType::of(r1, r2);
+        let kind = collision_type(r1, r2);
         let touches_target =
             (r1 == Role::Target && !r2.robot()) || (r2 == Role::Target && !r1.robot());
         if kind.is_none() && !touches_target {

@@ -4,7 +4,7 @@
 //! quantisation, projector shadows, edge dropouts, holes on glass and highlights).
 //! Deterministic: the same scene and seed render to the same bytes.
 
-use ponnet_data::SplitMix64;
+use ponnet_domain::SplitMix64;
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use crate::catalog::Material;

@@ -3,7 +3,7 @@
 //! random one is drawn. Nothing steers the placing point towards or away from obstacles:
 //! the collision rate comes from how cluttered the top is.
 
-use ponnet_data::SplitMix64;
+use ponnet_domain::SplitMix64;
 use rapier3d::prelude::{Pose, Rotation, Vector};
 
 use crate::catalog::{

@@ -59,10 +59,7 @@ pub fn write_checkpoint(
         bytes.extend_from_slice(&(block.len() as u64).to_le_bytes());
         bytes.extend_from_slice(block);
     }
-    ponnet_resnet::torch_io::write_atomic(path, |tmp| {
-        std::fs::write(tmp, &bytes).map_err(|e| e.to_string())
-    })
-    .map_err(|message| CheckpointFileError {
+    ponnet_fs::write_bytes_atomic(path, &bytes).map_err(|message| CheckpointFileError {
         path: path.into(),
         message,
     })

@@ -43,6 +43,19 @@ impl TrainConfig {
             cache: true,
         }
     }
+
+    /// A short run from random weights (the quickstart, `ablate --scale small`): the
+    /// paper's recipe with Adam's usual betas and learning rate, since β1 = 0.99, β2 = 0.9
+    /// suit 150 epochs from ImageNet weights, not a few epochs from scratch.
+    pub fn short_run(model: PonNetConfig, epochs: usize) -> Self {
+        Self {
+            epochs,
+            beta_1: 0.9,
+            beta_2: 0.999,
+            learning_rate: 1e-3,
+            ..Self::paper(model)
+        }
+    }
 }
 
 impl TrainConfig {

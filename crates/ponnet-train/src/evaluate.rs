@@ -3,8 +3,9 @@
 
 use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor};
+use ponnet_data::CollisionType;
 use ponnet_data::{DataError, PonNetBatch, PonNetSample};
-use ponnet_model::{COLLISION_TYPES, PonNet, PonNetOutput};
+use ponnet_model::{PonNet, PonNetOutput};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -63,8 +64,8 @@ pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch,
         let [bb, t, k] = logits.dims();
         let pred = argmax(&logits.clone().reshape([bb * t, k]));
         let truth_t = host_i64(types.clone().reshape([bb * t]));
-        for (i, name) in COLLISION_TYPES.iter().enumerate() {
-            let c = m.types.entry((*name).to_string()).or_default();
+        for (i, kind) in CollisionType::ALL.into_iter().enumerate() {
+            let c = m.types.entry(kind).or_default();
             for s in 0..bb {
                 c.add(truth_t[s * t + i] as usize, pred[s * t + i]);
             }

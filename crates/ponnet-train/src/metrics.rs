@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use ponnet_data::CollisionType;
 use serde::{Deserialize, Serialize};
 
 /// A 2×2 confusion matrix: `m[true][predicted]`, 0 = NDC, 1 = DC.
@@ -66,7 +67,7 @@ pub struct SplitMetrics {
     /// Depth attention branch.
     pub depth: Option<Confusion>,
     /// Per-type heads (AO, TO, OO, OD).
-    pub types: BTreeMap<String, Confusion>,
+    pub types: BTreeMap<CollisionType, Confusion>,
 }
 
 impl SplitMetrics {

@@ -263,12 +263,8 @@ pub fn finish(
             .collect();
         extra += &format!("{case} {id}: {}\n\n", imgs.join(" "));
     }
-    std::fs::write(out.join("report.md"), markdown(state, &rep, &extra))
-        .map_err(|e| format!("{}: {e}", out.display()))?;
-    std::fs::write(
-        out.join("test.json"),
-        serde_json::to_string_pretty(&rep).expect("serialises"),
-    )
-    .map_err(|e| e.to_string())?;
+    ponnet_fs::write_bytes_atomic(&out.join("report.md"), markdown(state, &rep, &extra))?;
+    let json = serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?;
+    ponnet_fs::write_bytes_atomic(&out.join("test.json"), json)?;
     Ok(rep)
 }

@@ -15,7 +15,7 @@ use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
 use ponnet_data::{
     CachedDataset, DataError, PonNetBatcher, PonNetDataset, PonNetSample, Split, SplitMix64,
-    build_cache, shuffle,
+    Splits, build_cache, shuffle,
 };
 use ponnet_model::PonNet;
 use ponnet_resnet::TorchvisionLoad;
@@ -135,23 +135,24 @@ pub fn open_split(
     cache_dir: Option<&Path>,
     progress: bool,
 ) -> Result<SplitData, TrainError> {
+    let splits = Splits::open(data, SPLIT_SEED)?;
     let cache = match cache_dir {
-        Some(dir) => Some((dir, ponnet_data::dataset_fingerprint(data)?)),
+        Some(dir) => Some((dir, ponnet_data::dataset_fingerprint(&splits)?)),
         None => None,
     };
-    open_split_keyed(data, split, size, cache, progress)
+    open_split_keyed(&splits, split, size, cache, progress)
 }
 
 /// [`open_split`] with the dataset's fingerprint already known (the trainer computes it
 /// once for the cache of both splits and its resume check).
 fn open_split_keyed(
-    data: &Path,
+    splits: &Splits,
     split: Split,
     size: usize,
     cache: Option<(&Path, u64)>,
     progress: bool,
 ) -> Result<SplitData, TrainError> {
-    let files = PonNetDataset::open(data, split, size, SPLIT_SEED)?;
+    let files = PonNetDataset::from_split(splits, split, size)?;
     let Some((dir, fingerprint)) = cache else {
         return Ok(SplitData::Files(files));
     };
@@ -168,21 +169,6 @@ fn open_split_keyed(
     build_cache(&files, size, &path, 64, fingerprint, |n| bar.inc(n as u64))?;
     bar.finish_and_clear();
     Ok(SplitData::Cached(CachedDataset::open(&path)?))
-}
-
-/// Removes `.NAME.tmp-PID` files (what [`ponnet_resnet::torch_io::write_atomic`] and the
-/// cache builder leave when killed) from `dir`; the caller holds the folder's lock.
-fn remove_stale_temps(dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        if name.starts_with('.') && name.contains(".tmp-") {
-            let _ = std::fs::remove_file(entry.path());
-        }
-    }
 }
 
 /// A progress bar with ETA (hidden when `show` is false).
@@ -261,8 +247,8 @@ pub fn train(
     })?;
     let _lock = ponnet_data::FolderLock::acquire(run)?;
     // Holding the lock, any temporary file here is what a killed process left.
-    remove_stale_temps(run);
-    remove_stale_temps(&paths.cache());
+    ponnet_fs::remove_stale_temps(run);
+    ponnet_fs::remove_stale_temps(&paths.cache());
     let resuming = opts.resume && paths.checkpoint().is_file();
     // A checkpoint is at least one finished epoch: never thrown away by accident.
     if !resuming && !opts.force && paths.checkpoint().is_file() {
@@ -274,13 +260,14 @@ pub fn train(
     if !resuming {
         let _ = std::fs::remove_file(paths.checkpoint());
     }
-    let fingerprint = ponnet_data::dataset_fingerprint(data)?;
+    let splits = Splits::open(data, SPLIT_SEED)?;
+    let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;
     let cache = cfg.cache.then(|| paths.cache());
     let keyed = cache.as_deref().map(|dir| (dir, fingerprint));
-    let train_set = open_split_keyed(data, Split::Train, size, keyed, opts.progress)?;
-    let valid_set = open_split_keyed(data, Split::Valid, size, keyed, opts.progress)?;
+    let train_set = open_split_keyed(&splits, Split::Train, size, keyed, opts.progress)?;
+    let valid_set = open_split_keyed(&splits, Split::Valid, size, keyed, opts.progress)?;
     if train_set.len() == 0 || valid_set.len() == 0 {
         return Err(TrainError::Other(format!(
             "{}: the train and valid splits must not be empty",
@@ -352,11 +339,8 @@ pub fn train(
         };
         (model, adam.init(), state)
     };
-    std::fs::write(
-        paths.config(),
-        serde_json::to_string_pretty(cfg).expect("config serialises"),
-    )
-    .map_err(|e| TrainError::Other(format!("cannot write {}: {e}", paths.config().display())))?;
+    let json = serde_json::to_string_pretty(cfg).map_err(|e| TrainError::Other(e.to_string()))?;
+    ponnet_fs::write_bytes_atomic(&paths.config(), json).map_err(TrainError::Other)?;
 
     let mut steps = 0usize;
     let n = train_set.len();
@@ -475,10 +459,7 @@ pub fn train(
             .iter()
             .map(|r| serde_json::to_string(r).expect("serialises") + "\n")
             .collect();
-        ponnet_resnet::torch_io::write_atomic(&paths.metrics(), |tmp| {
-            std::fs::write(tmp, &lines).map_err(|e| e.to_string())
-        })
-        .map_err(|e| TrainError::Other(format!("{}: {e}", paths.metrics().display())))?;
+        ponnet_fs::write_bytes_atomic(&paths.metrics(), &lines).map_err(TrainError::Other)?;
     }
     Ok(TrainOutcome {
         state,

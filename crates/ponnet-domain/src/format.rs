@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::collision::CollisionType;
 use crate::error::{DataError, InvalidReason};
 
 /// Format version written into `dataset.json`; readers reject newer versions.
@@ -51,6 +52,25 @@ pub enum DepthEncoding {
     F32,
 }
 
+/// The largest target side and camera height accepted (metres): a household scene.
+pub const MAX_METRES: f32 = 10.0;
+
+/// Checks a length in metres: finite, > 0 and ≤ [`MAX_METRES`] (`what` names it).
+pub fn check_metres(what: &str, value: f32) -> Result<(), InvalidReason> {
+    if value.is_finite() && value > 0.0 && value <= MAX_METRES {
+        Ok(())
+    } else {
+        Err(InvalidReason::Value(format!(
+            "{what} {value} m must be finite, > 0 and ≤ {MAX_METRES} m"
+        )))
+    }
+}
+
+/// Checks the camera height (metres above the floor).
+pub fn check_camera_height(height: f32) -> Result<(), InvalidReason> {
+    check_metres("camera height", height)
+}
+
 /// Pinhole intrinsics in pixels of the full frame.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Intrinsics {
@@ -62,6 +82,27 @@ pub struct Intrinsics {
     pub cx: f32,
     /// Principal point y.
     pub cy: f32,
+}
+
+impl Intrinsics {
+    /// Checks positive finite focal lengths and a finite principal point.
+    pub fn check(&self) -> Result<(), InvalidReason> {
+        let k = self;
+        if k.fx > 0.0
+            && k.fy > 0.0
+            && k.fx.is_finite()
+            && k.fy.is_finite()
+            && k.cx.is_finite()
+            && k.cy.is_finite()
+        {
+            Ok(())
+        } else {
+            Err(InvalidReason::Value(format!(
+                "intrinsics fx {} fy {} cx {} cy {}: focal lengths must be finite and positive, the principal point finite",
+                k.fx, k.fy, k.cx, k.cy
+            )))
+        }
+    }
 }
 
 /// A rectangle in pixels: the placing area in the frame.
@@ -77,6 +118,26 @@ pub struct Roi {
     pub h: u32,
 }
 
+impl Roi {
+    /// Checks that the ROI is non-empty and inside a `width × height` frame.
+    pub fn check_inside(&self, width: u32, height: u32) -> Result<(), InvalidReason> {
+        let roi = self;
+        let inside = roi.w > 0
+            && roi.h > 0
+            && roi.x.checked_add(roi.w).is_some_and(|r| r <= width)
+            && roi.y.checked_add(roi.h).is_some_and(|b| b <= height);
+        if inside {
+            Ok(())
+        } else {
+            Err(InvalidReason::Roi {
+                roi: [roi.x, roi.y, roi.w, roi.h],
+                width,
+                height,
+            })
+        }
+    }
+}
+
 /// Target size in metres (from the grasp).
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct TargetSize {
@@ -86,6 +147,15 @@ pub struct TargetSize {
     pub h: f32,
     /// Length.
     pub l: f32,
+}
+
+impl TargetSize {
+    /// Checks the width, height and length (see [`check_metres`]).
+    pub fn check(&self) -> Result<(), InvalidReason> {
+        check_metres("target width", self.w)?;
+        check_metres("target height", self.h)?;
+        check_metres("target length", self.l)
+    }
 }
 
 /// Collision labels: `any` always, the four types where known (1 = that collision happened).
@@ -108,24 +178,40 @@ pub struct Labels {
 }
 
 impl Labels {
-    /// AO, TO, OO, OD when all four are known.
+    /// Labels with all four types known (`types` in [`CollisionType::ALL`] order).
+    pub fn with_types(any: u8, types: [u8; 4]) -> Self {
+        let [ao, to, oo, od] = types.map(Some);
+        Self {
+            any,
+            ao,
+            to,
+            oo,
+            od,
+        }
+    }
+
+    /// The label of one collision type, if known.
+    pub fn get(&self, t: CollisionType) -> Option<u8> {
+        match t {
+            CollisionType::AO => self.ao,
+            CollisionType::TO => self.to,
+            CollisionType::OO => self.oo,
+            CollisionType::OD => self.od,
+        }
+    }
+
+    /// The four type labels in [`CollisionType::ALL`] order, when all four are known.
     pub fn types(&self) -> Option<[u8; 4]> {
         Some([self.ao?, self.to?, self.oo?, self.od?])
     }
 
     /// Checks every label is 0 or 1.
     pub fn check(&self) -> Result<(), InvalidReason> {
-        let all = [
-            ("any", Some(self.any)),
-            ("ao", self.ao),
-            ("to", self.to),
-            ("oo", self.oo),
-            ("od", self.od),
-        ];
-        for (name, v) in all {
+        let types = CollisionType::ALL.map(|t| (t.name().to_ascii_lowercase(), self.get(t)));
+        for (name, v) in std::iter::once(("any".to_string(), Some(self.any))).chain(types) {
             if let Some(v) = v.filter(|v| *v > 1) {
                 return Err(InvalidReason::Label {
-                    name: name.into(),
+                    name,
                     value: v.to_string(),
                 });
             }
@@ -225,9 +311,9 @@ impl SampleRecord {
         check_inside("rgb", &self.rgb)?;
         check_inside("depth", &self.depth)?;
         crate::decode::check_depth_scale(self.depth_scale)?;
-        crate::preprocess::check_intrinsics(self.intrinsics)?;
-        crate::preprocess::check_camera_height(self.camera_height)?;
-        crate::preprocess::check_target(self.target)?;
+        self.intrinsics.check()?;
+        check_camera_height(self.camera_height)?;
+        self.target.check()?;
         if self.roi.w == 0 || self.roi.h == 0 {
             return Err(InvalidReason::Value(format!(
                 "ROI {:?} (x, y, w, h) is empty",

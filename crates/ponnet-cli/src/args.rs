@@ -1,0 +1,325 @@
+//! Each subcommand's arguments as one struct, passed whole to the command that runs it.
+
+use std::path::PathBuf;
+
+use ponnet_data::{Intrinsics, Roi, Split, TargetSize};
+use ponnet_device::DeviceChoice;
+use ponnet_model::Preset;
+
+/// `--device`, the same for every command that runs the model.
+#[derive(clap::Args, Debug)]
+pub struct DeviceArg {
+    /// Device: flex (default CPU), ndarray, wgpu (Burn's adapter choice), wgpu:N (adapter N
+    /// of `ponnet devices`), wgpu:vulkan|metal|dx12|gl.
+    #[arg(long = "device", default_value = "flex")]
+    pub choice: DeviceChoice,
+}
+
+/// `--data` and `--checkpoint`: a trained model and the dataset it runs on.
+#[derive(clap::Args, Debug)]
+pub struct ModelOnData {
+    /// Dataset folder.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// A PonNet checkpoint (e.g. RUN/best.safetensors).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+}
+
+/// `ponnet train`.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    /// Dataset folder.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Run folder (config, metrics.jsonl, checkpoint.ponnet, best.safetensors, plots, report.md).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Model preset: ponnet, type1-rgb … type4, ponnet-types, small, tiny.
+    #[arg(long, default_value = "small")]
+    pub preset: Preset,
+    /// Epochs (paper: 150).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Batch size (paper: 48).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Input side (overrides the preset's).
+    #[arg(long)]
+    pub size: Option<usize>,
+    /// Learning rate (paper: 5e-4; > 0 and ≤ 1).
+    #[arg(long, allow_negative_numbers = true)]
+    pub lr: Option<f64>,
+    #[command(flatten)]
+    pub device: DeviceArg,
+    /// Seed of initialisation, data order and augmentation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// torchvision ResNet weights (.pth or .safetensors) for the backbone.
+    #[arg(long)]
+    pub backbone_weights: Option<PathBuf>,
+    /// Continue from OUT/checkpoint.ponnet (same options and dataset).
+    #[arg(long, conflicts_with = "force")]
+    pub resume: bool,
+    /// Start afresh in an OUT that already holds a run (its checkpoint is replaced).
+    #[arg(long)]
+    pub force: bool,
+    /// Random horizontal flips (normals mirrored with them).
+    #[arg(long)]
+    pub flip: bool,
+}
+
+/// `ponnet evaluate`.
+#[derive(clap::Args, Debug)]
+pub struct EvaluateArgs {
+    #[command(flatten)]
+    pub model: ModelOnData,
+    /// Split: train, valid, test.
+    #[arg(long, default_value = "test")]
+    pub split: Split,
+    #[command(flatten)]
+    pub device: DeviceArg,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the reliability diagram, ROC and PR curves (PNG) into this folder.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+}
+
+/// `ponnet calibrate`.
+#[derive(clap::Args, Debug)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    pub model: ModelOnData,
+    /// The calibrated checkpoint to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Largest share of damaging collisions allowed to be missed on valid.
+    #[arg(long, default_value_t = 0.02)]
+    pub max_fnr: f64,
+    /// Replace OUT if it exists.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub device: DeviceArg,
+}
+
+/// `ponnet predict`.
+#[derive(clap::Args, Debug)]
+pub struct PredictArgs {
+    /// A PonNet checkpoint.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// RGB image (PNG/JPEG).
+    #[arg(long)]
+    pub rgb: PathBuf,
+    /// Depth: 16-bit PNG in millimetres.
+    #[arg(long)]
+    pub depth: PathBuf,
+    /// fx,fy,cx,cy in pixels.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_intrinsics)]
+    pub intrinsics: Intrinsics,
+    /// Placing area x,y,w,h in whole pixels, inside the frame.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_roi)]
+    pub roi: Roi,
+    /// Target w,h,l in metres (each > 0 and ≤ 10).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_target)]
+    pub target: TargetSize,
+    /// Camera height in metres (> 0 and ≤ 10).
+    #[arg(long, allow_negative_numbers = true, value_parser = parse_camera_height)]
+    pub camera_height: f32,
+    /// Folder for the overlay PNGs.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArg,
+}
+
+/// `ponnet baseline`.
+#[derive(clap::Args, Debug)]
+pub struct BaselineArgs {
+    /// Dataset folder.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Split: valid or test.
+    #[arg(long, default_value = "test")]
+    pub split: Split,
+    /// Print one JSON object (same shape as `evaluate --json`).
+    #[arg(long)]
+    pub json: bool,
+    /// Write debug images (planes coloured, footprint drawn) of the first frames here.
+    #[arg(long)]
+    pub debug: Option<PathBuf>,
+}
+
+/// `ponnet ablate`.
+#[derive(clap::Args, Debug)]
+pub struct AblateArgs {
+    /// Dataset folder.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output folder (one run per row and trial, table.md, table.json).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Trials per row (seeds 0..trials).
+    #[arg(long, default_value_t = 5)]
+    pub trials: usize,
+    /// `small`: 64² input, few epochs, CPU-sized; `paper`: 224², the paper's recipe.
+    #[arg(long, value_enum, default_value_t = PresetScale::Small)]
+    pub preset_scale: PresetScale,
+    /// Epochs per run (default: 4 for small, 150 for paper).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Rows to run (comma-separated presets); default: every row of the paper's table.
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<Preset>,
+    #[command(flatten)]
+    pub device: DeviceArg,
+}
+
+/// `ponnet visualize`.
+#[derive(clap::Args, Debug)]
+pub struct VisualizeArgs {
+    #[command(flatten)]
+    pub model: ModelOnData,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Examples per case.
+    #[arg(long, default_value_t = 3)]
+    pub per_case: usize,
+    #[command(flatten)]
+    pub device: DeviceArg,
+}
+
+/// `ponnet simulate`.
+#[derive(clap::Args, Debug)]
+pub struct SimulateArgs {
+    /// Output dataset folder (created; one that holds a dataset needs --resume or --force).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Total samples of the dataset (all shards together).
+    #[arg(long, default_value_t = 12_000)]
+    pub samples: u64,
+    /// Seed: the same seed gives the same bytes.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Make only part i of n (0-based), e.g. `--shard 0/4`; add later parts to the same
+    /// folder with --resume.
+    #[arg(long, default_value = "0/1", value_parser = ponnet_sim::parse_shard)]
+    pub shard: (u64, u64),
+    /// Frame width.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Frame height.
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Damaging-collision speed threshold, m/s (> 0 and ≤ 10).
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub v_dc: f32,
+    /// Write the exact z-depth instead of a structured-light sensor's (noise,
+    /// quantisation, holes on glass, shadows and edges).
+    #[arg(long)]
+    pub exact_depth: bool,
+    /// Continue the dataset in OUT (same options): an interrupted run, or the next
+    /// `--shard`; samples already there are skipped, a torn last line is repaired.
+    #[arg(long, conflicts_with = "force")]
+    pub resume: bool,
+    /// Replace the dataset in OUT.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `ponnet difficulty`.
+#[derive(clap::Args, Debug)]
+pub struct DifficultyArgs {
+    /// Dataset folder.
+    #[arg(long)]
+    pub data: PathBuf,
+}
+
+/// `ponnet validate`.
+#[derive(clap::Args, Debug)]
+pub struct ValidateArgs {
+    /// Dataset folder (with dataset.json and manifest.jsonl).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Input side the samples are preprocessed to while checking.
+    #[arg(long, default_value_t = 64)]
+    pub size: usize,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The scale of `ponnet ablate`'s runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PresetScale {
+    /// 64² input, 4 epochs, batch 16, Adam's usual betas: CPU-sized.
+    Small,
+    /// 224² input, the paper's recipe (150 epochs, batch 48).
+    Paper,
+}
+
+/// `--intrinsics fx,fy,cx,cy`: positive finite focal lengths, a finite principal point.
+fn parse_intrinsics(s: &str) -> Result<Intrinsics, String> {
+    let [fx, fy, cx, cy] = floats::<4>(s, "intrinsics")?;
+    let k = Intrinsics { fx, fy, cx, cy };
+    k.check().map_err(|e| e.to_string())?;
+    Ok(k)
+}
+
+/// `--roi x,y,w,h` in whole pixels (inside the frame is checked once the image is read).
+fn parse_roi(s: &str) -> Result<Roi, String> {
+    let [x, y, w, h] = pixels::<4>(s, "roi")?;
+    Ok(Roi { x, y, w, h })
+}
+
+/// `--target w,h,l` in metres.
+fn parse_target(s: &str) -> Result<TargetSize, String> {
+    let [w, h, l] = floats::<3>(s, "target")?;
+    let t = TargetSize { w, h, l };
+    t.check().map_err(|e| e.to_string())?;
+    Ok(t)
+}
+
+/// `--camera-height` in metres.
+fn parse_camera_height(s: &str) -> Result<f32, String> {
+    let h: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("--camera-height '{s}': expected a number"))?;
+    ponnet_data::format::check_camera_height(h).map_err(|e| e.to_string())?;
+    Ok(h)
+}
+
+/// `N` comma-separated finite numbers of `--what`.
+fn floats<const N: usize>(s: &str, what: &str) -> Result<[f32; N], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))?;
+    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
+        return Err(format!("--{what} '{s}': {bad} is not a finite number"));
+    }
+    v.try_into()
+        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))
+}
+
+/// `N` comma-separated whole pixel counts of `--what` (no sign, no fraction).
+fn pixels<const N: usize>(s: &str, what: &str) -> Result<[u32; N], String> {
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0")
+        })?;
+    v.try_into()
+        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0"))
+}

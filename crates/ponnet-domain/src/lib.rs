@@ -1,0 +1,25 @@
+//! PonNet's dataset domain, without Burn: what the simulator writes, the baseline reads and
+//! the data pipeline turns into tensors.
+//!
+//! - [`collision`]: the four collision types (one enum for labels, heads and reports).
+//! - [`format`]: the native dataset format (`dataset.json` + `manifest.jsonl`): records,
+//!   labels, intrinsics, ROI, its reader and writer; documented in `docs/dataset-format.md`.
+//! - [`decode`]: RGB (PNG/JPEG) and depth (16-bit PNG or raw f32) frames, checked.
+//! - [`split`]: the seeded 10:1:1 split and [`Splits`], a manifest read once and split.
+//!
+//! Every failure is a [`DataError`] naming the file (and manifest line) and the problem.
+
+pub mod collision;
+pub mod decode;
+mod error;
+pub mod format;
+pub mod split;
+
+pub use collision::CollisionType;
+pub use decode::{DepthFrame, RgbFrame, load_depth, load_rgb};
+pub use error::{DataError, InvalidReason};
+pub use format::{
+    DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
+    SampleRecord, Split, TargetSize, WriteMode,
+};
+pub use split::{DEFAULT_SPLIT_SEED, SplitMix64, Splits, shuffle, split_records};

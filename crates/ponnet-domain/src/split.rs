@@ -1,0 +1,160 @@
+//! The seeded 10:1:1 split, its generator, and [`Splits`]: a dataset's manifest read once
+//! and split, shared by training, evaluation, the baseline and the difficulty report.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::error::{DataError, InvalidReason};
+use crate::format::{MANIFEST, Manifest, SampleRecord, Split};
+
+/// Seed of the split of a manifest without one, used by training, evaluation and the
+/// baseline alike (fixed, so trials with different training seeds share one test set).
+pub const DEFAULT_SPLIT_SEED: u64 = 0;
+
+/// Splits records: by their `split` field when every record has one, else a seeded shuffle
+/// into train / valid / test in the paper's 10,000 : 1,000 : 1,000 proportions. Some
+/// records with a `split` and some without is an error naming the first odd one out (it
+/// would silently re-split the whole dataset); `manifest` is the file named in it.
+pub fn split_records(
+    records: &[(usize, SampleRecord)],
+    seed: u64,
+    manifest: &Path,
+) -> Result<BTreeMap<Split, Vec<(usize, SampleRecord)>>, DataError> {
+    let mut out: BTreeMap<Split, Vec<(usize, SampleRecord)>> = BTreeMap::new();
+    let with_split = records.iter().filter(|(_, r)| r.split.is_some()).count();
+    let first_without = records.iter().find(|(_, r)| r.split.is_none());
+    if let Some((line, r)) = first_without.filter(|_| with_split > 0) {
+        return Err(DataError::Malformed {
+            path: manifest.to_path_buf(),
+            line: *line,
+            message: format!(
+                "record '{}' has no split field while {with_split} of {} records have one: give every record a split, or none",
+                r.id,
+                records.len()
+            ),
+        });
+    }
+    if with_split > 0 {
+        for rec in records {
+            if let Some(split) = rec.1.split {
+                out.entry(split).or_default().push(rec.clone());
+            }
+        }
+        return Ok(out);
+    }
+    let mut order: Vec<usize> = (0..records.len()).collect();
+    shuffle(&mut order, seed);
+    let n = records.len();
+    let n_valid = n / 12;
+    let n_test = n / 12;
+    let n_train = n - n_valid - n_test;
+    for (rank, &i) in order.iter().enumerate() {
+        let split = if rank < n_train {
+            Split::Train
+        } else if rank < n_train + n_valid {
+            Split::Valid
+        } else {
+            Split::Test
+        };
+        out.entry(split).or_default().push(records[i].clone());
+    }
+    for v in out.values_mut() {
+        v.sort_by_key(|(line, _)| *line);
+    }
+    Ok(out)
+}
+
+/// SplitMix64: a small, portable, seeded generator, so splits and data order are the same
+/// on every platform and version.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// Next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `0..n`.
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+}
+
+/// Fisher–Yates shuffle with [`SplitMix64`].
+pub fn shuffle<T>(items: &mut [T], seed: u64) {
+    let mut rng = SplitMix64(seed);
+    for i in (1..items.len()).rev() {
+        items.swap(i, rng.below(i + 1));
+    }
+}
+
+/// A dataset's manifest, read (strictly) once, and its records by split.
+#[derive(Debug, Clone)]
+pub struct Splits {
+    root: PathBuf,
+    manifest: Manifest,
+    by_split: BTreeMap<Split, Vec<(usize, SampleRecord)>>,
+}
+
+impl Splits {
+    /// Reads the manifest of the dataset at `root` (malformed lines are errors) and splits
+    /// it with [`split_records`].
+    pub fn open(root: &Path, seed: u64) -> Result<Self, DataError> {
+        let manifest = Manifest::read_strict(root)?;
+        let by_split = split_records(&manifest.records, seed, &root.join(MANIFEST))?;
+        Ok(Self {
+            root: root.to_path_buf(),
+            manifest,
+            by_split,
+        })
+    }
+
+    /// The dataset folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// The manifest file.
+    pub fn manifest_path(&self) -> PathBuf {
+        self.root.join(MANIFEST)
+    }
+
+    /// The whole manifest (every split).
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// The records of `split` with their manifest line numbers (empty when it has none).
+    pub fn records(&self, split: Split) -> &[(usize, SampleRecord)] {
+        self.by_split
+            .get(&split)
+            .map(Vec::as_slice)
+            .unwrap_or_default()
+    }
+
+    /// The records of `split`, or an error naming the manifest when the split is empty;
+    /// `why` says what needs it (e.g. "the baseline is tuned on valid").
+    pub fn require(&self, split: Split, why: &str) -> Result<&[(usize, SampleRecord)], DataError> {
+        let records = self.records(split);
+        if records.is_empty() {
+            let why = if why.is_empty() {
+                String::new()
+            } else {
+                format!(": {why}")
+            };
+            return Err(DataError::Invalid {
+                path: self.manifest_path(),
+                reason: InvalidReason::Value(format!(
+                    "the {split} split has no samples ({} records in the dataset){why}",
+                    self.manifest.records.len()
+                )),
+            });
+        }
+        Ok(records)
+    }
+}

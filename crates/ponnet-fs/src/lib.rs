@@ -1,0 +1,114 @@
+//! Crash-safe file writes, the one mechanism every PonNet writer uses (weights, checkpoints,
+//! metrics, caches, reports): [`write_atomic`] writes a temporary sibling
+//! (`.NAME.tmp-PID`), syncs it and renames it over the target, so a crash leaves the old
+//! file or the new one, never half of one; [`remove_stale_temps`] clears what a killed
+//! process left.
+
+use std::path::{Path, PathBuf};
+
+/// The temporary sibling [`write_atomic`] writes before the rename: `.NAME.tmp-PID`.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Runs `write` on [`temp_path`]`(path)`, syncs it, renames it over `path` and syncs the
+/// folder (created if missing). On any error the temporary file is removed and `path` is
+/// untouched; `io` turns an I/O failure on a named file into the caller's error type.
+pub fn write_atomic<E>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+    io: impl Fn(&Path, std::io::Error) -> E,
+) -> Result<(), E> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let tmp = temp_path(path);
+    // The data reaches the disk before the rename, and the rename before we return.
+    let sync = |p: &Path| {
+        std::fs::File::open(p)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| io(p, e))
+    };
+    let done = write(&tmp)
+        .and_then(|()| sync(&tmp))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| io(path, e)))
+        .and_then(|()| sync(dir));
+    if done.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    done
+}
+
+/// [`write_atomic`] with errors as text naming the file.
+pub fn write_atomic_str(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), String>,
+) -> Result<(), String> {
+    write_atomic(path, write, |p, e| format!("{}: {e}", p.display()))
+}
+
+/// Writes `bytes` to `path` with [`write_atomic`]; errors as text naming the file.
+pub fn write_bytes_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), String> {
+    write_atomic_str(path, |tmp| {
+        std::fs::write(tmp, bytes.as_ref()).map_err(|e| format!("{}: {e}", tmp.display()))
+    })
+}
+
+/// Removes the temporary files [`write_atomic`] leaves when its process is killed
+/// (`.NAME.tmp-PID`) from `dir`. Only for a folder the caller holds the lock of: another
+/// live writer's temporary file would go too.
+pub fn remove_stale_temps(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with('.') && name.contains(".tmp-") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_leaves_the_old_file_and_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.json");
+        write_atomic_str(&path, |tmp| {
+            std::fs::write(tmp, "old").map_err(|e| e.to_string())
+        })
+        .unwrap();
+        let err = write_atomic_str(&path, |tmp| {
+            std::fs::write(tmp, "half").unwrap();
+            Err("disk full".to_string())
+        })
+        .unwrap_err();
+        assert_eq!(err, "disk full");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "old");
+        assert!(!temp_path(&path).exists());
+        write_atomic_str(&path, |tmp| {
+            std::fs::write(tmp, "new").map_err(|e| e.to_string())
+        })
+        .unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+    }
+
+    #[test]
+    fn stale_temporaries_are_removed_and_other_files_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let keep = dir.path().join("best.safetensors");
+        std::fs::write(&keep, "w").unwrap();
+        let stale = dir.path().join(".best.safetensors.tmp-123");
+        std::fs::write(&stale, "half").unwrap();
+        remove_stale_temps(dir.path());
+        assert!(keep.exists());
+        assert!(!stale.exists());
+    }
+}
