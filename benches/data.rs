@@ -33,10 +33,10 @@ fn data_path(c: &mut Criterion) {
     g.throughput(Throughput::Elements(idx.len() as u64));
     g.bench_function("decode_preprocess_parallel", |b| {
         b.iter(|| {
-            files
-                .get_parallel(&idx)
-                .into_iter()
-                .map(|s| s.expect("valid").frame.size)
+            ponnet::data::load_samples(&files, &idx)
+                .expect("valid")
+                .iter()
+                .map(|s| s.frame.size)
                 .sum::<usize>()
         })
     });

@@ -14,7 +14,7 @@ use std::time::Instant;
 use ponnet::Device;
 use ponnet::PonNetConfig;
 use ponnet::sim::{SimConfig, WriteMode, generate};
-use ponnet::train::{TrainConfig, TrainOptions, report, train};
+use ponnet::train::{ConsoleProgress, TrainConfig, TrainOptions, report, train};
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
@@ -59,17 +59,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = TrainConfig::short_run(PonNetConfig::preset("small").expect("preset"), epochs);
     cfg.batch_size = 16;
     let device = Device::flex();
+    let mut console = ConsoleProgress::new();
     let outcome = train(
         &data,
         &run,
         &cfg,
         &device,
         &TrainOptions {
-            progress: true,
             resume: true,
             ..Default::default()
         },
-    )?;
+        &mut |e| console.show(e),
+    );
+    console.finish();
+    let outcome = outcome?;
 
     println!(
         "[3/3] evaluating the best-validation model and the plane-detection baseline on the test split …"

@@ -9,8 +9,8 @@
 //! `forward`: eval-mode PonNet (paper configuration) on a batch of B images of S²; variants
 //! `plain` (the model as built: both streams through the shared backbone as one batch of
 //! 2B), `folded` (plus `PonNet::fold_batch_norm`, the inference path of `ponnet predict`) and
-//! `two-calls` (the backbone called once per stream, as before the 2B batching; the
-//! variant measures that lever). `train`: one step = train-mode forward, weighted loss, backward and
+//! `two-calls` (the backbone called once per stream instead of once on the 2B batch: what
+//! the batching gains). `train`: one step = train-mode forward, weighted loss, backward and
 //! an Adam update, on `device.autodiff()`. Two warm-up repetitions are not timed.
 
 use std::time::Instant;

@@ -174,11 +174,7 @@ fn dataset_round_trip_split_batch_and_cache() {
 
     let ds = PonNetDataset::open(root, Split::Train, 16, 7).unwrap();
     assert_eq!(ds.len(), 20);
-    let samples: Vec<PonNetSample> = ds
-        .get_parallel(&[0, 1, 2, 3])
-        .into_iter()
-        .map(Result::unwrap)
-        .collect();
+    let samples: Vec<PonNetSample> = ponnet::data::load_samples(&ds, &[0, 1, 2, 3]).unwrap();
     assert_eq!(
         samples[0],
         ds.get(0).unwrap(),

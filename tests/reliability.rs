@@ -527,7 +527,7 @@ fn the_cache_follows_the_data_and_refuses_out_of_range_reads() {
             .map(|i| split.get(i).unwrap().labels.any)
             .collect()
     };
-    let before = labels(&open_split(&data, Split::Train, 16, Some(&cache), false).unwrap());
+    let before = labels(&open_split(&data, Split::Train, 16, Some(&cache)).unwrap());
     // Flip every label: the cached split must follow, not serve the old ones.
     let flipped: Vec<String> = manifest_lines(&data)
         .iter()
@@ -539,7 +539,7 @@ fn the_cache_follows_the_data_and_refuses_out_of_range_reads() {
         })
         .collect();
     write_lines(&data, &flipped);
-    let after = labels(&open_split(&data, Split::Train, 16, Some(&cache), false).unwrap());
+    let after = labels(&open_split(&data, Split::Train, 16, Some(&cache)).unwrap());
     assert_eq!(after, before.iter().map(|l| 1 - l).collect::<Vec<_>>());
     let c = CachedDataset::open(&cache.join("train-16.cache")).unwrap();
     use burn::data::dataset::Dataset;
@@ -575,8 +575,8 @@ fn a_run_is_never_overwritten_and_resume_checks_the_dataset() {
     let device = Device::flex();
     let cfg = tiny_train_config();
     let opts = TrainOptions::default();
-    train(&data, &run, &cfg, &device, &opts).unwrap();
-    let err = train(&data, &run, &cfg, &device, &opts)
+    train(&data, &run, &cfg, &device, &opts, &mut |_| {}).unwrap();
+    let err = train(&data, &run, &cfg, &device, &opts, &mut |_| {})
         .unwrap_err()
         .to_string();
     assert!(
@@ -595,6 +595,7 @@ fn a_run_is_never_overwritten_and_resume_checks_the_dataset() {
             force: true,
             ..Default::default()
         },
+        &mut |_| {},
     )
     .unwrap();
     assert!(!stale.exists(), "stale temporary file kept");
@@ -602,7 +603,7 @@ fn a_run_is_never_overwritten_and_resume_checks_the_dataset() {
         resume: true,
         ..Default::default()
     };
-    let err = train(&other, &run, &cfg, &device, &resume)
+    let err = train(&other, &run, &cfg, &device, &resume, &mut |_| {})
         .unwrap_err()
         .to_string();
     assert!(err.contains("trained on another dataset"), "{err}");
@@ -622,7 +623,7 @@ fn a_run_is_never_overwritten_and_resume_checks_the_dataset() {
         let mut bad = tiny_train_config();
         edit(&mut bad);
         let fresh = dir.path().join("never");
-        let err = train(&data, &fresh, &bad, &device, &opts)
+        let err = train(&data, &fresh, &bad, &device, &opts, &mut |_| {})
             .unwrap_err()
             .to_string();
         assert!(err.contains(flag), "{flag}: {err}");

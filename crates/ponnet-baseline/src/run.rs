@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use ponnet_domain::{DataError, SampleRecord, Split, Splits, load_depth, load_rgb};
+use ponnet_domain::{Confusion, DataError, SampleRecord, Split, Splits, load_depth, load_rgb};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -92,19 +92,18 @@ pub fn run_baseline(
         score_all(get(split)?)?
     };
     progress(eval.len());
-    let mut confusion = [[0u64; 2]; 2];
+    let mut confusion = Confusion::default();
     for (s, t, _) in &eval {
-        confusion[*t as usize][rule.decide(s) as usize] += 1;
+        confusion.add(*t as usize, rule.decide(s) as usize);
     }
     let n = eval.len();
-    let dc = confusion[1][0] + confusion[1][1];
     let all: Vec<f64> = valid.iter().chain(eval.iter()).map(|v| v.2).collect();
     Ok(BaselineReport {
         split: split.to_string(),
         samples: n,
-        accuracy: (confusion[0][0] + confusion[1][1]) as f64 / n.max(1) as f64,
-        majority_rate: dc.max(n as u64 - dc) as f64 / n.max(1) as f64,
-        confusion,
+        accuracy: confusion.accuracy(),
+        majority_rate: confusion.majority_rate(),
+        confusion: confusion.m,
         rule,
         ms_per_frame: all.iter().sum::<f64>() / all.len().max(1) as f64,
     })

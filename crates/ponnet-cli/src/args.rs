@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use ponnet_data::{Intrinsics, Roi, Split, TargetSize};
 use ponnet_device::DeviceChoice;
 use ponnet_model::Preset;
+use ponnet_train::ablation::AblationScale;
 
 /// `--device`, the same for every command that runs the model.
 #[derive(clap::Args, Debug)]
@@ -166,8 +167,8 @@ pub struct AblateArgs {
     #[arg(long, default_value_t = 5)]
     pub trials: usize,
     /// `small`: 64² input, few epochs, CPU-sized; `paper`: 224², the paper's recipe.
-    #[arg(long, value_enum, default_value_t = PresetScale::Small)]
-    pub preset_scale: PresetScale,
+    #[arg(long, default_value = "small")]
+    pub preset_scale: AblationScale,
     /// Epochs per run (default: 4 for small, 150 for paper).
     #[arg(long)]
     pub epochs: Option<usize>,
@@ -254,15 +255,6 @@ pub struct ValidateArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-}
-
-/// The scale of `ponnet ablate`'s runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum PresetScale {
-    /// 64² input, 4 epochs, batch 16, Adam's usual betas: CPU-sized.
-    Small,
-    /// 224² input, the paper's recipe (150 epochs, batch 48).
-    Paper,
 }
 
 /// `--intrinsics fx,fy,cx,cy`: positive finite focal lengths, a finite principal point.

@@ -5,13 +5,14 @@ use std::process::ExitCode;
 use burn::tensor::Device;
 use ponnet_data::{DepthEncoding, Frame, Split, Splits, load_depth, load_rgb};
 use ponnet_device::DeviceChoice;
-use ponnet_model::{PonNet, Preset};
+use ponnet_model::PonNet;
+use ponnet_train::ablation::{Ablation, AblationEvent};
 use ponnet_train::calibration::{self, CalibrationReport};
-use ponnet_train::{TrainConfig, TrainOptions, open_split, report};
+use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
 
 use crate::args::{
-    AblateArgs, BaselineArgs, CalibrateArgs, EvaluateArgs, ModelOnData, PredictArgs, PresetScale,
-    TrainArgs, VisualizeArgs,
+    AblateArgs, BaselineArgs, CalibrateArgs, EvaluateArgs, ModelOnData, PredictArgs, TrainArgs,
+    VisualizeArgs,
 };
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
@@ -82,10 +83,12 @@ pub fn train(a: &TrainArgs) -> ExitCode {
         resume,
         force,
         backbone_weights: backbone_weights.clone(),
-        progress: true,
         ..Default::default()
     };
-    let outcome = match ponnet_train::train(data, out, &cfg, &device, &opts) {
+    let mut console = ConsoleProgress::new();
+    let outcome = ponnet_train::train(data, out, &cfg, &device, &opts, &mut |e| console.show(e));
+    console.finish();
+    let outcome = match outcome {
         Ok(o) => o,
         Err(e) => return fail(e),
     };
@@ -121,7 +124,7 @@ pub fn evaluate(a: &EvaluateArgs) -> ExitCode {
             .map_err(|e| e.to_string())?
             .fold_batch_norm();
         let size = model.config().input_size;
-        let ds = open_split(data, split, size, None, false).map_err(|e| e.to_string())?;
+        let ds = open_split(data, split, size, None).map_err(|e| e.to_string())?;
         let bar = ponnet_train::bar(
             !json,
             burn::data::dataset::Dataset::len(&ds) as u64,
@@ -275,8 +278,10 @@ pub fn visualize(a: &VisualizeArgs) -> ExitCode {
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
             .fold_batch_norm();
-        let ds = open_split(data, Split::Test, model.config().input_size, None, false)
-            .map_err(|e| e.to_string())?;
+        let size = model.config().input_size;
+        let ds =
+            ponnet_data::PonNetDataset::open(data, Split::Test, size, ponnet_train::SPLIT_SEED)
+                .map_err(|e| e.to_string())?;
         let (_, preds) =
             ponnet_train::evaluate(&model, &ds, 32, &device, |_| {}).map_err(|e| e.to_string())?;
         let written = report::write_overlays(
@@ -345,10 +350,8 @@ pub fn baseline(a: &BaselineArgs) -> ExitCode {
                 "plane-detection baseline on {}: {} samples, accuracy {:.4} (majority class {:.4}); rule {:?}; {:.1} ms per frame",
                 rep.split, rep.samples, rep.accuracy, rep.majority_rate, rep.rule, rep.ms_per_frame
             );
-            println!(
-                "| baseline | pred. NDC | pred. DC |\n|---|---:|---:|\n| true NDC | {} | {} |\n| true DC | {} | {} |",
-                rep.confusion[0][0], rep.confusion[0][1], rep.confusion[1][0], rep.confusion[1][1]
-            );
+            let confusion = ponnet_data::Confusion { m: rep.confusion };
+            print!("{}", confusion.markdown("baseline"));
         }
         Ok(())
     };
@@ -358,89 +361,26 @@ pub fn baseline(a: &BaselineArgs) -> ExitCode {
     }
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    (m, var.sqrt())
-}
-
 pub fn ablate(a: &AblateArgs) -> ExitCode {
-    let &AblateArgs {
-        ref data,
-        ref out,
-        trials,
-        preset_scale: scale,
-        epochs,
-        ref rows,
-        device: ref device_arg,
-    } = a;
-    let device_choice = &device_arg.choice;
     let run = || -> Result<(), String> {
-        let device = device(device_choice)?;
-        let (size, default_epochs, batch) = match scale {
-            PresetScale::Small => (64, 4, 16),
-            PresetScale::Paper => (224, 150, 48),
+        let device = device(&a.device.choice)?;
+        let plan = Ablation {
+            rows: a.rows.clone(),
+            trials: a.trials,
+            scale: a.preset_scale,
+            epochs: a.epochs,
         };
-        let rows: Vec<Preset> = if rows.is_empty() {
-            Preset::paper_rows().collect()
-        } else {
-            rows.to_vec()
-        };
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-        let splits = Splits::open(data, ponnet_train::SPLIT_SEED).map_err(|e| e.to_string())?;
-        let base = ponnet_baseline::run_baseline(&splits, Split::Test, |_| {})
-            .map_err(|e| e.to_string())?;
-        let mut table = vec![
-            serde_json::json!({"row": "Plane detect.", "accuracies": [base.accuracy], "mean": base.accuracy, "std": null}),
-        ];
-        let mut md = format!(
-            "| method | trials | test accuracy |\n|---|---:|---:|\n| Plane detect. | – | {:.2} % |\n",
-            100.0 * base.accuracy
-        );
-        for row in &rows {
-            let mut model = row.config();
-            model.input_size = size;
-            let mut accs = Vec::new();
-            for trial in 0..trials {
-                let epochs = epochs.unwrap_or(default_epochs);
-                let mut cfg = if scale == PresetScale::Small {
-                    TrainConfig::short_run(model.clone(), epochs)
-                } else {
-                    TrainConfig {
-                        epochs,
-                        ..TrainConfig::paper(model.clone())
-                    }
-                };
-                cfg.batch_size = batch;
-                cfg.seed = trial as u64;
-                let run_dir = out.join(format!("{row}-trial{trial}"));
-                eprintln!("{row}, trial {}/{trials}", trial + 1);
-                let opts = TrainOptions {
-                    resume: true,
-                    progress: true,
-                    ..Default::default()
-                };
-                let outcome = ponnet_train::train(data, &run_dir, &cfg, &device, &opts)
-                    .map_err(|e| e.to_string())?;
-                let rep = report::finish(data, &run_dir, &outcome.state, &device)?;
-                accs.push(rep.test.accuracy());
-            }
-            let (m, sd) = mean_std(&accs);
-            md += &format!(
-                "| PonNet-{row} | {} | {:.2} ± {:.2} % |\n",
-                accs.len(),
-                100.0 * m,
-                100.0 * sd
-            );
-            table.push(
-                serde_json::json!({"row": row.name(), "accuracies": accs, "mean": m, "std": sd}),
-            );
-        }
-        ponnet_fs::write_bytes_atomic(&out.join("table.md"), &md)?;
-        let json = serde_json::to_string_pretty(&table).map_err(|e| e.to_string())?;
-        ponnet_fs::write_bytes_atomic(&out.join("table.json"), json)?;
-        print!("{md}");
+        let mut console = ConsoleProgress::new();
+        let table =
+            ponnet_train::ablation::ablate(&a.data, &a.out, &plan, &device, &mut |e| match e {
+                AblationEvent::Trial { row, trial, trials } => {
+                    console.finish();
+                    eprintln!("{row}, trial {}/{trials}", trial + 1);
+                }
+                AblationEvent::Train(e) => console.show(e),
+            });
+        console.finish();
+        print!("{}", table?.markdown());
         Ok(())
     };
     match run() {
@@ -479,7 +419,7 @@ pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
         let folded = trained.clone().fold_batch_norm();
         let size = trained.config().input_size;
         let predictions = |split: Split| -> Result<Vec<ponnet_train::SamplePrediction>, String> {
-            let ds = open_split(data, split, size, None, false).map_err(|e| e.to_string())?;
+            let ds = open_split(data, split, size, None).map_err(|e| e.to_string())?;
             let bar = ponnet_train::bar(
                 true,
                 burn::data::dataset::Dataset::len(&ds) as u64,

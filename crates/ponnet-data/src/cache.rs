@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 
 use burn::data::dataset::Dataset;
 use memmap2::Mmap;
-use rayon::prelude::*;
 
 use crate::dataset::PonNetSample;
 use crate::format::{Labels, MAX_ID_BYTES};
@@ -73,40 +72,67 @@ fn write_cache<D: Dataset<PonNetSample, DataError>>(
     header[32..40].copy_from_slice(&fingerprint.to_le_bytes());
     out.write_all(&header).map_err(io)?;
     let indices: Vec<usize> = (0..dataset.len()).collect();
-    for block in indices.chunks(chunk.max(1)) {
-        let samples: Vec<Result<PonNetSample, DataError>> =
-            block.par_iter().map(|&i| dataset.get(i)).collect();
-        for s in samples {
-            let s = s?;
-            if s.frame.size != size {
-                return Err(DataError::Invalid {
-                    path: tmp.to_path_buf(),
-                    reason: InvalidReason::Value(format!(
-                        "sample of size {} in a cache of size {size}",
-                        s.frame.size
-                    )),
-                });
-            }
-            let mut rec = Vec::with_capacity(record_bytes(size));
-            rec.extend(s.frame.rgb.iter().map(|v| quantize(*v)));
-            rec.extend(s.frame.normals.iter().map(|v| quantize(*v)));
-            rec.extend(s.frame.x_h.iter().flat_map(|v| v.to_le_bytes()));
-            let l = s.labels;
-            rec.push(l.any);
-            rec.extend([l.ao, l.to, l.oo, l.od].map(|v| v.unwrap_or(255)));
-            let mut id = [0u8; ID_BYTES];
-            let bytes = s.id.as_bytes();
-            let n = bytes.len().min(ID_BYTES);
-            id[..n].copy_from_slice(&bytes[..n]);
-            rec.extend(id);
-            out.write_all(&rec).map_err(io)?;
+    let write_all = |blocks: &mut dyn Iterator<Item = Result<Vec<PonNetSample>, DataError>>| {
+        for samples in blocks {
+            let samples = samples?;
+            let n = samples.len();
+            write_block(&mut out, samples, size, tmp)?;
+            progress(n);
         }
-        progress(block.len());
-    }
+        Ok(())
+    };
+    crate::loader::prefetch(dataset, &indices, chunk, |_, s| s, write_all)?;
     out.into_inner()
         .map_err(|e| io(e.into_error()))?
         .sync_all()
         .map_err(io)
+}
+
+/// Appends one block of samples to the cache being written at `tmp`.
+fn write_block(
+    out: &mut impl Write,
+    samples: Vec<PonNetSample>,
+    size: usize,
+    tmp: &Path,
+) -> Result<(), DataError> {
+    let io = |e: std::io::Error| DataError::Missing {
+        path: tmp.to_path_buf(),
+        message: e.to_string(),
+    };
+    for s in samples {
+        if s.frame.size != size {
+            return Err(DataError::Invalid {
+                path: tmp.to_path_buf(),
+                reason: InvalidReason::Value(format!(
+                    "sample of size {} in a cache of size {size}",
+                    s.frame.size
+                )),
+            });
+        }
+        let mut rec = Vec::with_capacity(record_bytes(size));
+        rec.extend(s.frame.rgb.iter().map(|v| quantize(*v)));
+        rec.extend(s.frame.normals.iter().map(|v| quantize(*v)));
+        rec.extend(s.frame.x_h.iter().flat_map(|v| v.to_le_bytes()));
+        let l = s.labels;
+        rec.push(l.any);
+        rec.extend([l.ao, l.to, l.oo, l.od].map(|v| v.unwrap_or(255)));
+        let mut id = [0u8; ID_BYTES];
+        let bytes = s.id.as_bytes();
+        let n = bytes.len();
+        if n > ID_BYTES {
+            return Err(DataError::Invalid {
+                path: tmp.to_path_buf(),
+                reason: InvalidReason::Value(format!(
+                    "sample id '{}' is {n} bytes, more than the cache's {ID_BYTES}",
+                    s.id
+                )),
+            });
+        }
+        id[..n].copy_from_slice(&bytes[..n]);
+        rec.extend(id);
+        out.write_all(&rec).map_err(io)?;
+    }
+    Ok(())
 }
 
 /// A memory-mapped cache written by [`build_cache`].

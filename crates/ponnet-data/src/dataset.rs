@@ -6,7 +6,6 @@ use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use ponnet_model::{PonNetInput, PonNetTargets};
-use rayon::prelude::*;
 
 use crate::decode::{load_depth, load_rgb};
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
@@ -110,11 +109,6 @@ impl PonNetDataset {
     /// Input side of the prepared images.
     pub fn size(&self) -> usize {
         self.size
-    }
-
-    /// Decodes the samples at `indices` in parallel (rayon), in order.
-    pub fn get_parallel(&self, indices: &[usize]) -> Vec<Result<PonNetSample, DataError>> {
-        indices.par_iter().map(|&i| self.get(i)).collect()
     }
 }
 

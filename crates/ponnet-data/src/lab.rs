@@ -1,4 +1,5 @@
-//! Reader for the authors' lab release layout (`../shared/spec/lab-release-layout.md`):
+//! Reader for the authors' lab release layout (docs/dataset-format.md, "The authors' lab
+//! release layout"):
 //! per split, four line-aligned lists (RGB, pre-colourised depth, meta CSV, label CSV)
 //! pointing into `03preprocessed/`.
 

@@ -6,6 +6,7 @@
 //! - [`preprocess`]: ROI crop, resize, ImageNet normalisation, `x_h`; [`live_input`] for
 //!   robot code.
 //! - [`dataset`]: Burn `Dataset` / `Batcher` over a split.
+//! - [`loader`]: the one parallel, prefetching loader (training, evaluation, caching).
 //! - [`cache`]: a memory-mapped preprocessed cache, keyed on [`fingerprint`] of the dataset.
 //! - [`lab`]: the authors' lab release layout.
 //! - [`validate()`]: the validation pass behind `ponnet validate`.
@@ -16,6 +17,7 @@ pub mod cache;
 pub mod dataset;
 pub mod fingerprint;
 pub mod lab;
+pub mod loader;
 pub mod normals;
 pub mod preprocess;
 mod validate;
@@ -27,12 +29,13 @@ pub use cache::{CachedDataset, build_cache};
 pub use dataset::{PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, load_record};
 pub use fingerprint::{dataset_files, dataset_fingerprint};
 pub use lab::{LabDataset, LabRecord};
+pub use loader::{load_samples, prefetch};
 pub use normals::surface_normals;
 pub use ponnet_domain::{
-    CollisionType, DEFAULT_SPLIT_SEED, DataError, DatasetInfo, DatasetWriter, DepthEncoding,
-    DepthFrame, FolderLock, Intrinsics, InvalidReason, Labels, Manifest, RgbFrame, Roi,
-    SampleRecord, Split, SplitMix64, Splits, TargetSize, WriteMode, load_depth, load_rgb, shuffle,
-    split_records,
+    CollisionType, Confusion, DEFAULT_SPLIT_SEED, DataError, DatasetInfo, DatasetWriter,
+    DepthEncoding, DepthFrame, FolderLock, Intrinsics, InvalidReason, Labels, Manifest, RgbFrame,
+    Roi, SampleRecord, Split, SplitMix64, Splits, TargetSize, WriteMode, load_depth, load_rgb,
+    shuffle, split_records,
 };
 pub use preprocess::{Frame, PreparedFrame, frames_to_input, live_input, prepare_frame};
 pub use validate::{InvalidSample, ValidationReport, validate};

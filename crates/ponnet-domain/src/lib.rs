@@ -2,6 +2,7 @@
 //! the data pipeline turns into tensors.
 //!
 //! - [`collision`]: the four collision types (one enum for labels, heads and reports).
+//! - [`confusion`]: the 2×2 confusion matrix of every report.
 //! - [`format`]: the native dataset format (`dataset.json` + `manifest.jsonl`): records,
 //!   labels, intrinsics, ROI, its reader and writer; documented in `docs/dataset-format.md`.
 //! - [`decode`]: RGB (PNG/JPEG) and depth (16-bit PNG or raw f32) frames, checked.
@@ -10,12 +11,14 @@
 //! Every failure is a [`DataError`] naming the file (and manifest line) and the problem.
 
 pub mod collision;
+pub mod confusion;
 pub mod decode;
 mod error;
 pub mod format;
 pub mod split;
 
 pub use collision::CollisionType;
+pub use confusion::Confusion;
 pub use decode::{DepthFrame, RgbFrame, load_depth, load_rgb};
 pub use error::{DataError, InvalidReason};
 pub use format::{

@@ -35,6 +35,21 @@ pub struct TrainState {
     pub dataset_fingerprint: Option<u64>,
 }
 
+impl TrainState {
+    /// The state of a run of `config` on the dataset of `fingerprint` before its first epoch.
+    pub fn new(config: TrainConfig, fingerprint: u64) -> Self {
+        Self {
+            version: 1,
+            epochs_done: 0,
+            best_valid_accuracy: -1.0,
+            best_epoch: 0,
+            history: vec![],
+            config,
+            dataset_fingerprint: Some(fingerprint),
+        }
+    }
+}
+
 /// A checkpoint that cannot be read: the message says which file and what is wrong.
 #[derive(Debug, thiserror::Error)]
 #[error("checkpoint {path}: {message}")]

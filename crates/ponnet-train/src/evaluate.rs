@@ -1,12 +1,11 @@
 //! Evaluation of a model on a dataset: loss, accuracies, confusion matrices, and the
 //! per-sample predictions (for overlays and reports).
 
+use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor};
-use ponnet_data::CollisionType;
-use ponnet_data::{DataError, PonNetBatch, PonNetSample};
+use ponnet_data::{CollisionType, DataError, PonNetBatch, PonNetBatcher, PonNetSample, prefetch};
 use ponnet_model::{PonNet, PonNetOutput};
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::metrics::{Confusion, SplitMetrics};
@@ -73,24 +72,10 @@ pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch,
     }
 }
 
-/// Loads the samples `indices` in parallel and batches them on `device`.
-pub fn load_batch<D: Dataset<PonNetSample, DataError>>(
-    dataset: &D,
-    indices: &[usize],
-    device: &Device,
-) -> Result<PonNetBatch, DataError> {
-    use burn::data::dataloader::batcher::Batcher;
-    let samples: Vec<PonNetSample> = indices
-        .par_iter()
-        .map(|&i| dataset.get(i))
-        .collect::<Result<_, _>>()?;
-    Ok(ponnet_data::PonNetBatcher.batch(samples, device))
-}
-
 /// Evaluates `model` (in eval mode: call it with `model.valid()` or on a plain device) on
 /// every sample of `dataset`. A non-finite loss or probability is an error naming the
 /// sample: a broken checkpoint or input never turns into a silent "no collision".
-pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
+pub fn evaluate<D: Dataset<PonNetSample, DataError> + Sync>(
     model: &PonNet,
     dataset: &D,
     batch_size: usize,
@@ -100,45 +85,52 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError>>(
     let mut m = SplitMetrics::default();
     let mut preds = Vec::with_capacity(dataset.len());
     let indices: Vec<usize> = (0..dataset.len()).collect();
-    for chunk in indices.chunks(batch_size.max(1)) {
-        let batch = load_batch(dataset, chunk, device)?;
-        let out = model.forward(batch.input.clone());
-        let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
-        let logits: Vec<f32> = out
-            .logits_p
-            .clone()
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec()
-            .map_err(|e| TrainError::Other(format!("model output: {e:?}")))?;
-        let margins: Vec<f32> = logits.chunks_exact(2).map(|z| z[1] - z[0]).collect();
-        let t = model.config().temperature;
-        let p: Vec<f32> = margins
-            .iter()
-            .map(|m| crate::calibration::probability(*m, t) as f32)
-            .collect();
-        if let Some(k) = p
-            .iter()
-            .position(|v| !v.is_finite())
-            .or((!loss.is_finite()).then_some(0))
-        {
-            return Err(TrainError::Other(format!(
-                "sample '{}': the model output is not finite (p(DC) {}, batch loss {loss}): the checkpoint or the input is broken",
-                batch.ids[k], p[k]
-            )));
+    let make = |chunk: &[usize], samples: Vec<PonNetSample>| {
+        (chunk.to_vec(), PonNetBatcher.batch(samples, device))
+    };
+    let run = |batches: &mut dyn Iterator<Item = Result<(Vec<usize>, PonNetBatch), DataError>>| {
+        for batch in batches {
+            let (chunk, batch) = batch?;
+            let out = model.forward(batch.input.clone());
+            let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
+            let logits: Vec<f32> = out
+                .logits_p
+                .clone()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec()
+                .map_err(|e| TrainError::Other(format!("model output: {e:?}")))?;
+            let margins: Vec<f32> = logits.chunks_exact(2).map(|z| z[1] - z[0]).collect();
+            let t = model.config().temperature;
+            let p: Vec<f32> = margins
+                .iter()
+                .map(|m| crate::calibration::probability(*m, t) as f32)
+                .collect();
+            if let Some(k) = p
+                .iter()
+                .position(|v| !v.is_finite())
+                .or((!loss.is_finite()).then_some(0))
+            {
+                return Err(TrainError::Other(format!(
+                    "sample '{}': the model output is not finite (p(DC) {}, batch loss {loss}): the checkpoint or the input is broken",
+                    batch.ids[k], p[k]
+                )));
+            }
+            accumulate(&mut m, &out, &batch, loss);
+            let truth = host_i64(batch.targets.any.clone());
+            for (k, &i) in chunk.iter().enumerate() {
+                preds.push(SamplePrediction {
+                    index: i,
+                    id: batch.ids[k].clone(),
+                    truth: truth[k] as u8,
+                    p_dc: p[k],
+                    margin: margins[k],
+                });
+            }
+            on_batch(chunk.len());
         }
-        accumulate(&mut m, &out, &batch, loss);
-        let truth = host_i64(batch.targets.any.clone());
-        for (k, &i) in chunk.iter().enumerate() {
-            preds.push(SamplePrediction {
-                index: i,
-                id: batch.ids[k].clone(),
-                truth: truth[k] as u8,
-                p_dc: p[k],
-                margin: margins[k],
-            });
-        }
-        on_batch(chunk.len());
-    }
+        Ok(())
+    };
+    prefetch(dataset, &indices, batch_size, make, run)?;
     Ok((m, preds))
 }

@@ -2,17 +2,21 @@
 //!
 //! - [`TrainConfig`]: the paper's recipe by default.
 //! - [`train`]: the training loop with atomic checkpoints, `--resume` and the best-validation
-//!   model; [`evaluate()`]: metrics and confusion matrices.
+//!   model, reporting [`TrainEvent`]s to a callback ([`ConsoleProgress`] draws them);
+//!   [`evaluate()`]: metrics and confusion matrices.
 //! - [`report`]: curves, overlays, the test figure at the best epoch, a Markdown report.
+//! - [`ablation`]: the paper's Table "results" protocol (baseline, rows × trials).
 //! - [`calibration`]: temperature scaling, ECE, ROC / PR curves, the operating point at a
 //!   maximum false-negative rate.
 
+pub mod ablation;
 pub mod calibration;
 pub mod checkpoint;
 mod config;
 pub mod evaluate;
 pub mod metrics;
 pub mod plots;
+mod progress;
 pub mod report;
 mod trainer;
 
@@ -20,7 +24,8 @@ pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
 pub use config::TrainConfig;
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
+pub use progress::{ConsoleProgress, TrainEvent, bar};
 pub use trainer::{
-    RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, bar, epoch_order,
+    RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, epoch_order,
     init_model, open_split, train,
 };

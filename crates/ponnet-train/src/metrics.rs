@@ -4,53 +4,8 @@
 use std::collections::BTreeMap;
 
 use ponnet_data::CollisionType;
+pub use ponnet_data::Confusion;
 use serde::{Deserialize, Serialize};
-
-/// A 2×2 confusion matrix: `m[true][predicted]`, 0 = NDC, 1 = DC.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Confusion {
-    /// Counts.
-    pub m: [[u64; 2]; 2],
-}
-
-impl Confusion {
-    /// Adds one prediction.
-    pub fn add(&mut self, truth: usize, predicted: usize) {
-        self.m[truth.min(1)][predicted.min(1)] += 1;
-    }
-
-    /// Samples counted.
-    pub fn total(&self) -> u64 {
-        self.m.iter().flatten().sum()
-    }
-
-    /// Fraction correct (0 when empty).
-    pub fn accuracy(&self) -> f64 {
-        let t = self.total();
-        if t == 0 {
-            0.0
-        } else {
-            (self.m[0][0] + self.m[1][1]) as f64 / t as f64
-        }
-    }
-
-    /// Adds another matrix.
-    pub fn merge(&mut self, other: &Confusion) {
-        for i in 0..2 {
-            for j in 0..2 {
-                self.m[i][j] += other.m[i][j];
-            }
-        }
-    }
-
-    /// Markdown table.
-    pub fn markdown(&self, title: &str) -> String {
-        format!(
-            "| {title} | pred. NDC | pred. DC |\n|---|---:|---:|\n| true NDC | {} | {} |\n| true DC | {} | {} |\n",
-            self.m[0][0], self.m[0][1], self.m[1][0], self.m[1][1]
-        )
-    }
-}
 
 /// Metrics of one pass over a split.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -78,12 +33,7 @@ impl SplitMetrics {
 
     /// Accuracy of the majority class of this split (what a constant guess scores).
     pub fn majority_rate(&self) -> f64 {
-        let t = self.perception.total();
-        if t == 0 {
-            return 0.0;
-        }
-        let dc = self.perception.m[1][0] + self.perception.m[1][1];
-        dc.max(t - dc) as f64 / t as f64
+        self.perception.majority_rate()
     }
 }
 

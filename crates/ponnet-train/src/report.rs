@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use burn::data::dataset::Dataset;
 use burn::tensor::Device;
-use ponnet_data::{DataError, PonNetSample};
+use ponnet_data::preprocess::{MAX_INPUT_SIZE, crop_resize};
+use ponnet_data::{DataError, PonNetDataset, PonNetSample, Roi, load_record};
 use ponnet_model::PonNet;
 use serde::Serialize;
 
@@ -91,10 +92,12 @@ pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, Stri
 
 /// Saves input, RGB-attention and depth-attention overlays for up to `per_case` true
 /// positives, false positives, true negatives and false negatives (the paper's Fig.
-/// "qualitative") under `out`. Returns `(case, id, files)`.
-pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
+/// "qualitative") under `out`, at the ROI's own resolution (its longer side, at least the
+/// model input's): the frame is prepared again at that size and the attention map
+/// upsampled bilinearly onto it. Returns `(case, id, files)`.
+pub fn write_overlays(
     model: &PonNet,
-    dataset: &D,
+    dataset: &PonNetDataset,
     preds: &[SamplePrediction],
     threshold: f32,
     per_case: usize,
@@ -113,23 +116,37 @@ pub fn write_overlays<D: Dataset<PonNetSample, DataError>>(
     for name in ["TP", "FP", "TN", "FN"] {
         for p in preds.iter().filter(|p| case(p) == name).take(per_case) {
             let sample = dataset.get(p.index)?;
-            let input = sample.frame.to_input(device);
-            let pred = model.predict(input);
+            let pred = model.predict(sample.frame.to_input(device));
             let size = sample.frame.size;
-            let (ar, ad) = (map_values(pred.att_r), map_values(pred.att_d));
+            let (_, record) = &dataset.records()[p.index];
+            let side = (record.roi.w.max(record.roi.h) as usize).clamp(size, MAX_INPUT_SIZE);
+            let full = load_record(dataset.root(), record, side)?.frame;
+            let upsample = |m: Option<Vec<f32>>| {
+                let whole = Roi {
+                    x: 0,
+                    y: 0,
+                    w: size as u32,
+                    h: size as u32,
+                };
+                m.map(|m| crop_resize(&m, size, size, whole, side))
+            };
+            let (ar, ad) = (
+                upsample(map_values(pred.att_r)),
+                upsample(map_values(pred.att_d)),
+            );
             let stem = format!("{name}-{}", p.id);
             let mut files = Vec::new();
             for (suffix, img, m) in [
-                ("rgb", &sample.frame.rgb, None),
-                ("depth", &sample.frame.normals, None),
-                ("rgb-attention", &sample.frame.rgb, ar.as_deref()),
-                ("depth-attention", &sample.frame.normals, ad.as_deref()),
+                ("rgb", &full.rgb, None),
+                ("depth", &full.normals, None),
+                ("rgb-attention", &full.rgb, ar.as_deref()),
+                ("depth-attention", &full.normals, ad.as_deref()),
             ] {
                 if suffix.ends_with("attention") && m.is_none() {
                     continue;
                 }
                 let path = out.join(format!("{stem}-{suffix}.png"));
-                overlay(img, m, size)
+                overlay(img, m, side)
                     .save(&path)
                     .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
                 files.push(path);
@@ -235,12 +252,11 @@ pub fn finish(
     device: &Device,
 ) -> Result<TestReport, String> {
     write_curves(out, state)?;
-    let test = crate::open_split(
+    let test = PonNetDataset::open(
         data,
         ponnet_data::Split::Test,
         state.config.model.input_size,
-        None,
-        false,
+        crate::SPLIT_SEED,
     )
     .map_err(|e| e.to_string())?;
     let (rep, best, preds) = test_best(out, state, &test, device).map_err(|e| e.to_string())?;

@@ -4,18 +4,17 @@
 //! figure at the epoch of best validation accuracy) is a few lines here.
 
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
 use ponnet_data::{
-    CachedDataset, DataError, PonNetBatcher, PonNetDataset, PonNetSample, Split, SplitMix64,
-    Splits, build_cache, shuffle,
+    CachedDataset, DataError, PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, Split,
+    SplitMix64, Splits, build_cache, prefetch, shuffle,
 };
 use ponnet_model::PonNet;
 use ponnet_resnet::TorchvisionLoad;
@@ -24,7 +23,7 @@ use crate::checkpoint::{CheckpointFileError, TrainState, read_checkpoint, write_
 use crate::config::TrainConfig;
 use crate::evaluate::{accumulate, evaluate};
 use crate::metrics::{EpochRecord, SplitMetrics};
-use rayon::prelude::*;
+use crate::progress::TrainEvent;
 
 /// Seed of the train/valid/test split of a manifest without one (see
 /// [`ponnet_data::DEFAULT_SPLIT_SEED`]).
@@ -87,8 +86,6 @@ pub struct TrainOptions {
     pub max_steps: Option<usize>,
     /// A torchvision ResNet checkpoint for the backbone (ImageNet initialisation).
     pub backbone_weights: Option<PathBuf>,
-    /// Show progress bars.
-    pub progress: bool,
     /// Start afresh in a run folder that already holds a run (without it, that is an error:
     /// a run is never overwritten by accident).
     pub force: bool,
@@ -133,14 +130,13 @@ pub fn open_split(
     split: Split,
     size: usize,
     cache_dir: Option<&Path>,
-    progress: bool,
 ) -> Result<SplitData, TrainError> {
     let splits = Splits::open(data, SPLIT_SEED)?;
     let cache = match cache_dir {
         Some(dir) => Some((dir, ponnet_data::dataset_fingerprint(&splits)?)),
         None => None,
     };
-    open_split_keyed(&splits, split, size, cache, progress)
+    open_split_keyed(&splits, split, size, cache, &mut |_| {})
 }
 
 /// [`open_split`] with the dataset's fingerprint already known (the trainer computes it
@@ -150,7 +146,7 @@ fn open_split_keyed(
     split: Split,
     size: usize,
     cache: Option<(&Path, u64)>,
-    progress: bool,
+    progress: &mut dyn FnMut(&TrainEvent<'_>),
 ) -> Result<SplitData, TrainError> {
     let files = PonNetDataset::from_split(splits, split, size)?;
     let Some((dir, fingerprint)) = cache else {
@@ -165,26 +161,12 @@ fn open_split_keyed(
             return Ok(SplitData::Cached(c));
         }
     }
-    let bar = bar(progress, files.len() as u64, &format!("cache {split}"));
-    build_cache(&files, size, &path, 64, fingerprint, |n| bar.inc(n as u64))?;
-    bar.finish_and_clear();
+    let (mut done, total) = (0, files.len());
+    build_cache(&files, size, &path, 64, fingerprint, |n| {
+        done += n;
+        progress(&TrainEvent::Caching { split, done, total });
+    })?;
     Ok(SplitData::Cached(CachedDataset::open(&path)?))
-}
-
-/// A progress bar with ETA (hidden when `show` is false).
-pub fn bar(show: bool, len: u64, what: &str) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let b = indicatif::ProgressBar::new(len);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix:>14} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
-        )
-        .expect("valid template"),
-    );
-    b.set_prefix(what.to_string());
-    b
 }
 
 /// The sample order of epoch `epoch` (1-based): a function of the seed and the epoch only.
@@ -230,187 +212,69 @@ fn record_bytes(model: &PonNet) -> Result<Vec<u8>, TrainError> {
 }
 
 /// Trains on `data` into the run folder `run` (see [`RunPaths`]) on `device` (a CPU or GPU
-/// device; autodiff is added here).
+/// device; autodiff is added here), reporting to `progress` as it goes (see
+/// [`ConsoleProgress`](crate::ConsoleProgress) for bars on stderr). Each finished epoch is
+/// validated and saved (checkpoint, metrics, best model) before the next begins.
 pub fn train(
     data: &Path,
     run: &Path,
     cfg: &TrainConfig,
     device: &Device,
     opts: &TrainOptions,
+    progress: &mut dyn FnMut(&TrainEvent<'_>),
 ) -> Result<TrainOutcome, TrainError> {
     cfg.check().map_err(TrainError::Other)?;
     let paths = RunPaths {
         root: run.to_path_buf(),
     };
-    std::fs::create_dir_all(run).map_err(|e| {
-        TrainError::Other(format!("cannot create run folder {}: {e}", run.display()))
-    })?;
-    let _lock = ponnet_data::FolderLock::acquire(run)?;
-    // Holding the lock, any temporary file here is what a killed process left.
-    ponnet_fs::remove_stale_temps(run);
-    ponnet_fs::remove_stale_temps(&paths.cache());
-    let resuming = opts.resume && paths.checkpoint().is_file();
-    // A checkpoint is at least one finished epoch: never thrown away by accident.
-    if !resuming && !opts.force && paths.checkpoint().is_file() {
-        return Err(TrainError::Other(format!(
-            "{} already holds a run: --resume to continue it, --force to start it afresh, or another --out",
-            run.display()
-        )));
-    }
-    if !resuming {
-        let _ = std::fs::remove_file(paths.checkpoint());
-    }
+    let (_lock, resuming) = claim_run(&paths, opts)?;
     let splits = Splits::open(data, SPLIT_SEED)?;
     let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;
     let cache = cfg.cache.then(|| paths.cache());
     let keyed = cache.as_deref().map(|dir| (dir, fingerprint));
-    let train_set = open_split_keyed(&splits, Split::Train, size, keyed, opts.progress)?;
-    let valid_set = open_split_keyed(&splits, Split::Valid, size, keyed, opts.progress)?;
+    let train_set = open_split_keyed(&splits, Split::Train, size, keyed, progress)?;
+    let valid_set = open_split_keyed(&splits, Split::Valid, size, keyed, progress)?;
     if train_set.len() == 0 || valid_set.len() == 0 {
         return Err(TrainError::Other(format!(
             "{}: the train and valid splits must not be empty",
             data.display()
         )));
     }
-
     let adam = AdamConfig::new()
         .with_beta_1(cfg.beta_1)
         .with_beta_2(cfg.beta_2);
     let (mut model, mut optim, mut state) = if resuming {
-        let (mut state, model_bytes, optim_bytes) = read_checkpoint(&paths.checkpoint())?;
-        if state.dataset_fingerprint.is_some_and(|f| f != fingerprint) {
-            return Err(TrainError::Other(format!(
-                "{}: the run was trained on another dataset (or {} changed since); resume it on the same data",
-                paths.checkpoint().display(),
-                data.display()
-            )));
-        }
-        if !(TrainConfig {
-            epochs: cfg.epochs,
-            ..state.config.clone()
-        })
-        .same_as(cfg)
-        {
-            return Err(TrainError::Other(format!(
-                "{}: the checkpoint was made with another configuration; resume with the same options",
-                paths.checkpoint().display()
-            )));
-        }
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes)).map_err(|e| {
-            TrainError::Checkpoint(CheckpointFileError {
-                path: paths.checkpoint(),
-                message: format!("model record: {e:?}"),
-            })
-        })?;
-        let model = state
-            .config
-            .model
-            .init(&ad)
-            .try_load_record(record)
-            .map_err(|e| {
-                TrainError::Checkpoint(CheckpointFileError {
-                    path: paths.checkpoint(),
-                    message: format!("model record: {e:?}"),
-                })
-            })?;
-        let optim = adam
-            .init()
-            .from_bytes(Bytes::from_bytes_vec(optim_bytes))
-            .map_err(|e| {
-                TrainError::Checkpoint(CheckpointFileError {
-                    path: paths.checkpoint(),
-                    message: format!("optimiser record: {e:?}"),
-                })
-            })?;
+        let (model, optim, mut state) = resume(&paths, cfg, fingerprint, &ad, &adam)?;
         state.config.epochs = cfg.epochs; // a resumed run may be extended
         (model, optim, state)
     } else {
         let model = init_model(cfg, &ad, opts.backbone_weights.as_deref())?;
-        let state = TrainState {
-            version: 1,
-            epochs_done: 0,
-            best_valid_accuracy: -1.0,
-            best_epoch: 0,
-            history: vec![],
-            config: cfg.clone(),
-            dataset_fingerprint: Some(fingerprint),
-        };
-        (model, adam.init(), state)
+        (
+            model,
+            adam.init(),
+            TrainState::new(cfg.clone(), fingerprint),
+        )
     };
     let json = serde_json::to_string_pretty(cfg).map_err(|e| TrainError::Other(e.to_string()))?;
     ponnet_fs::write_bytes_atomic(&paths.config(), json).map_err(TrainError::Other)?;
 
     let mut steps = 0usize;
-    let n = train_set.len();
-    let batches_per_epoch = n.div_ceil(cfg.batch_size);
     for epoch in state.epochs_done + 1..=cfg.epochs {
         let start = Instant::now();
-        let order = epoch_order(n, cfg.seed, epoch);
-        let bar = bar(
-            opts.progress,
-            batches_per_epoch as u64,
-            &format!("epoch {epoch}/{}", cfg.epochs),
-        );
-        let mut train_m = SplitMetrics::default();
-        let (interrupted, trained) =
-            std::thread::scope(|scope| -> Result<(bool, PonNet), TrainError> {
-                let mut model = model;
-                // A loader thread decodes the next batches while this one trains.
-                let (tx, rx) = sync_channel(2);
-                let (train_set, order, ad) = (&train_set, &order, &ad);
-                scope.spawn(move || {
-                    for chunk in order.chunks(cfg.batch_size) {
-                        let batch = chunk
-                            .par_iter()
-                            .map(|&i| {
-                                let s = train_set.get(i)?;
-                                Ok(if cfg.flip && flip_coin(cfg.seed, epoch, i) {
-                                    PonNetSample {
-                                        frame: s.frame.flipped(),
-                                        ..s
-                                    }
-                                } else {
-                                    s
-                                })
-                            })
-                            .collect::<Result<Vec<PonNetSample>, DataError>>()
-                            .map(|samples| PonNetBatcher.batch(samples, ad));
-                        if tx.send(batch).is_err() {
-                            return;
-                        }
-                    }
-                });
-                for batch in rx {
-                    let batch = batch?;
-                    let out = model.forward(batch.input.clone());
-                    let loss = model.loss(&out, &batch.targets);
-                    let value: f32 = loss.total.clone().into_scalar();
-                    if !value.is_finite() {
-                        return Err(TrainError::Other(format!(
-                            "epoch {epoch}: the loss became {value}"
-                        )));
-                    }
-                    accumulate(&mut train_m, &out, &batch, value);
-                    let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                    model = optim.step(cfg.learning_rate, model, grads);
-                    steps += 1;
-                    bar.inc(1);
-                    bar.set_message(format!(
-                        "loss {:.3} acc {:.3}",
-                        train_m.loss,
-                        train_m.accuracy()
-                    ));
-                    if opts.max_steps.is_some_and(|m| steps >= m) {
-                        return Ok((true, model));
-                    }
-                }
-                Ok((false, model))
-            })?;
+        let budget = opts.max_steps.map(|m| m.saturating_sub(steps));
+        let epoch_run = EpochRun {
+            cfg,
+            epoch,
+            data: &train_set,
+            device: &ad,
+            max_steps: budget,
+        };
+        let (trained, train_m, done) = epoch_run.train(model, &mut optim, progress)?;
         model = trained;
-        bar.finish_and_clear();
-        if interrupted {
+        steps += done;
+        if opts.max_steps.is_some_and(|m| steps >= m) {
             return Ok(TrainOutcome {
                 state,
                 finished: false,
@@ -427,42 +291,202 @@ pub fn train(
             valid: valid_m,
             seconds: start.elapsed().as_secs_f64(),
         };
-        if opts.progress {
-            eprintln!(
-                "epoch {epoch}: train loss {:.4} acc {:.3} | valid loss {:.4} acc {:.3} | {:.1} s",
-                record.train.loss,
-                record.train.accuracy(),
-                record.valid.loss,
-                record.valid.accuracy(),
-                record.seconds
-            );
-        }
-        if record.valid.accuracy() > state.best_valid_accuracy {
+        let best = record.valid.accuracy() > state.best_valid_accuracy;
+        if best {
             state.best_valid_accuracy = record.valid.accuracy();
             state.best_epoch = epoch;
             eval_model.save_reference(&paths.best())?;
         }
         state.history.push(record);
         state.epochs_done = epoch;
-        let optim_bytes = optim
-            .into_bytes()
-            .map_err(|e| TrainError::Other(format!("cannot serialise the optimiser: {e:?}")))?
-            .to_vec();
-        write_checkpoint(
-            &paths.checkpoint(),
-            &state,
-            &record_bytes(&model)?,
-            &optim_bytes,
-        )?;
-        let lines: String = state
-            .history
-            .iter()
-            .map(|r| serde_json::to_string(r).expect("serialises") + "\n")
-            .collect();
-        ponnet_fs::write_bytes_atomic(&paths.metrics(), &lines).map_err(TrainError::Other)?;
+        persist(&paths, &state, &model, &optim)?;
+        if let Some(record) = state.history.last() {
+            progress(&TrainEvent::Epoch { record, best });
+        }
     }
     Ok(TrainOutcome {
         state,
         finished: true,
     })
+}
+
+/// Takes the run folder: its lock, stale temporary files removed, and whether to resume.
+/// A checkpoint is at least one finished epoch: never thrown away without `force`.
+fn claim_run(
+    paths: &RunPaths,
+    opts: &TrainOptions,
+) -> Result<(ponnet_data::FolderLock, bool), TrainError> {
+    let run = &paths.root;
+    std::fs::create_dir_all(run).map_err(|e| {
+        TrainError::Other(format!("cannot create run folder {}: {e}", run.display()))
+    })?;
+    let lock = ponnet_data::FolderLock::acquire(run)?;
+    // Holding the lock, any temporary file here is what a killed process left.
+    ponnet_fs::remove_stale_temps(run);
+    ponnet_fs::remove_stale_temps(&paths.cache());
+    let resuming = opts.resume && paths.checkpoint().is_file();
+    if !resuming && !opts.force && paths.checkpoint().is_file() {
+        return Err(TrainError::Other(format!(
+            "{} already holds a run: --resume to continue it, --force to start it afresh, or another --out",
+            run.display()
+        )));
+    }
+    if !resuming {
+        let _ = std::fs::remove_file(paths.checkpoint());
+    }
+    Ok((lock, resuming))
+}
+
+/// The model, optimiser and state of the checkpoint in `paths`, which must have been made
+/// with `cfg` (epochs aside) on the dataset of `fingerprint`.
+fn resume(
+    paths: &RunPaths,
+    cfg: &TrainConfig,
+    fingerprint: u64,
+    ad: &Device,
+    adam: &AdamConfig,
+) -> Result<(PonNet, ModuleOptimizer, TrainState), TrainError> {
+    let checkpoint = paths.checkpoint();
+    let (state, model_bytes, optim_bytes) = read_checkpoint(&checkpoint)?;
+    let broken = |what: &str, e: String| {
+        TrainError::Checkpoint(CheckpointFileError {
+            path: checkpoint.clone(),
+            message: format!("{what} record: {e}"),
+        })
+    };
+    if state.dataset_fingerprint.is_some_and(|f| f != fingerprint) {
+        return Err(TrainError::Other(format!(
+            "{}: the run was trained on another dataset (or it changed since); resume it on the same data",
+            checkpoint.display(),
+        )));
+    }
+    let same = TrainConfig {
+        epochs: cfg.epochs,
+        ..state.config.clone()
+    }
+    .same_as(cfg);
+    if !same {
+        return Err(TrainError::Other(format!(
+            "{}: the checkpoint was made with another configuration; resume with the same options",
+            checkpoint.display()
+        )));
+    }
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes))
+        .map_err(|e| broken("model", format!("{e:?}")))?;
+    let model = state
+        .config
+        .model
+        .init(ad)
+        .try_load_record(record)
+        .map_err(|e| broken("model", format!("{e:?}")))?;
+    let optim = adam
+        .init()
+        .from_bytes(Bytes::from_bytes_vec(optim_bytes))
+        .map_err(|e| broken("optimiser", format!("{e:?}")))?;
+    Ok((model, optim, state))
+}
+
+/// One epoch of training.
+struct EpochRun<'a> {
+    cfg: &'a TrainConfig,
+    /// 1-based.
+    epoch: usize,
+    data: &'a SplitData,
+    /// The autodiff device.
+    device: &'a Device,
+    /// Steps left before the run stops (simulated kill), if limited.
+    max_steps: Option<usize>,
+}
+
+impl EpochRun<'_> {
+    /// Trains `model` over the epoch's seeded order (flips seeded by epoch and sample); the
+    /// loader decodes the next batches while this thread trains. Returns the model, the
+    /// epoch's metrics and the steps taken (fewer than the epoch's when `max_steps` ran out).
+    fn train(
+        &self,
+        mut model: PonNet,
+        optim: &mut ModuleOptimizer,
+        progress: &mut dyn FnMut(&TrainEvent<'_>),
+    ) -> Result<(PonNet, SplitMetrics, usize), TrainError> {
+        let &Self {
+            cfg,
+            epoch,
+            data,
+            device,
+            max_steps,
+        } = self;
+        let order = epoch_order(data.len(), cfg.seed, epoch);
+        let steps = order.len().div_ceil(cfg.batch_size);
+        let mut train_m = SplitMetrics::default();
+        let make = |chunk: &[usize], samples: Vec<PonNetSample>| {
+            let samples = samples
+                .into_iter()
+                .zip(chunk)
+                .map(|(s, &i)| match cfg.flip && flip_coin(cfg.seed, epoch, i) {
+                    true => PonNetSample {
+                        frame: s.frame.flipped(),
+                        ..s
+                    },
+                    false => s,
+                })
+                .collect();
+            PonNetBatcher.batch(samples, device)
+        };
+        let run = move |batches: &mut dyn Iterator<Item = Result<PonNetBatch, DataError>>| {
+            let mut done = 0usize;
+            for batch in batches {
+                if max_steps.is_some_and(|m| done >= m) {
+                    break;
+                }
+                let batch = batch?;
+                let out = model.forward(batch.input.clone());
+                let loss = model.loss(&out, &batch.targets);
+                let value: f32 = loss.total.clone().into_scalar();
+                if !value.is_finite() {
+                    return Err(TrainError::Other(format!(
+                        "epoch {epoch}: the loss became {value}"
+                    )));
+                }
+                accumulate(&mut train_m, &out, &batch, value);
+                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                model = optim.step(cfg.learning_rate, model, grads);
+                done += 1;
+                progress(&TrainEvent::Step {
+                    epoch,
+                    epochs: cfg.epochs,
+                    step: done,
+                    steps,
+                    train: &train_m,
+                });
+            }
+            Ok((model, train_m, done))
+        };
+        prefetch(data, &order, cfg.batch_size, make, run)
+    }
+}
+
+/// Saves the end of an epoch: the checkpoint (model, optimiser, state) and `metrics.jsonl`,
+/// each atomically.
+fn persist(
+    paths: &RunPaths,
+    state: &TrainState,
+    model: &PonNet,
+    optim: &ModuleOptimizer,
+) -> Result<(), TrainError> {
+    let optim_bytes = optim
+        .into_bytes()
+        .map_err(|e| TrainError::Other(format!("cannot serialise the optimiser: {e:?}")))?
+        .to_vec();
+    write_checkpoint(
+        &paths.checkpoint(),
+        state,
+        &record_bytes(model)?,
+        &optim_bytes,
+    )?;
+    let mut lines = String::new();
+    for r in &state.history {
+        lines += &serde_json::to_string(r).map_err(|e| TrainError::Other(e.to_string()))?;
+        lines.push('\n');
+    }
+    ponnet_fs::write_bytes_atomic(&paths.metrics(), &lines).map_err(TrainError::Other)
 }

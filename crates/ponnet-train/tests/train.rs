@@ -55,7 +55,7 @@ fn training_resume_and_determinism() {
 
     // An uninterrupted run: every artefact, loss going down.
     let a = tempfile::tempdir().unwrap();
-    let full = train(data.path(), a.path(), &cfg, &device, &opts).unwrap();
+    let full = train(data.path(), a.path(), &cfg, &device, &opts, &mut |_| {}).unwrap();
     assert!(full.finished);
     let h = &full.state.history;
     assert_eq!(h.len(), 2);
@@ -84,7 +84,7 @@ fn training_resume_and_determinism() {
 
     // Same seed, second run: identical metrics.
     let b = tempfile::tempdir().unwrap();
-    let again = train(data.path(), b.path(), &cfg, &device, &opts).unwrap();
+    let again = train(data.path(), b.path(), &cfg, &device, &opts, &mut |_| {}).unwrap();
     assert_eq!(
         metrics(&again.state.history),
         metrics(h),
@@ -102,6 +102,7 @@ fn training_resume_and_determinism() {
             max_steps: Some(7),
             ..Default::default()
         },
+        &mut |_| {},
     )
     .unwrap();
     assert!(!killed.finished);
@@ -126,6 +127,7 @@ fn training_resume_and_determinism() {
             resume: true,
             ..Default::default()
         },
+        &mut |_| {},
     )
     .unwrap();
     assert!(resumed.finished);
@@ -136,7 +138,7 @@ fn training_resume_and_determinism() {
     );
 
     // Test evaluation at the best epoch; the confusion matrix counts every test sample.
-    let test = open_split(data.path(), ponnet_data::Split::Test, 32, None, false).unwrap();
+    let test = open_split(data.path(), ponnet_data::Split::Test, 32, None).unwrap();
     let (rep, _, preds) = report::test_best(a.path(), &full.state, &test, &device).unwrap();
     assert_eq!(rep.test.perception.total(), 4);
     assert_eq!(preds.len(), 4);
@@ -158,6 +160,7 @@ fn training_resume_and_determinism() {
             resume: true,
             ..Default::default()
         },
+        &mut |_| {},
     )
     .unwrap_err();
     assert!(
