@@ -260,9 +260,48 @@ pub fn extract_planes(
 ) -> Segmentation {
     let points = organized_cloud(depth, width, height, k);
     let bs = params.block;
-    let (bw, bh) = (width / bs, height / bs);
-    let tol = |z: f64| (params.mse_sigma as f64 * z * z + params.mse_eps as f64).powi(2);
-    // 1. Blocks: all points valid, no depth discontinuity, planar.
+    let grid = Grid {
+        bs,
+        bw: width / bs,
+        bh: height / bs,
+        width,
+    };
+    let block_stats = planar_blocks(&points, &grid, params);
+    let (node_of, finished) = merge_blocks(&block_stats, &grid, params);
+    assign_pixels(points, &block_stats, node_of, &finished, &grid, params)
+}
+
+/// The block grid: `bs`-pixel blocks, `bw × bh` of them, over rows `width` pixels long.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    bs: usize,
+    bw: usize,
+    bh: usize,
+    width: usize,
+}
+
+/// The plane-fit tolerance (squared) at depth `z`.
+fn tolerance(params: &PlaneParams, z: f64) -> f64 {
+    (params.mse_sigma as f64 * z * z + params.mse_eps as f64).powi(2)
+}
+
+/// Union-find root of `i`, with path halving.
+fn find(p: &mut [usize], mut i: usize) -> usize {
+    while p[i] != i {
+        p[i] = p[p[i]];
+        i = p[i];
+    }
+    i
+}
+
+/// Step 1: the statistics of each block whose points are all valid, without a depth
+/// discontinuity, and planar within the tolerance (`None` for the others).
+fn planar_blocks(
+    points: &[Option<[f32; 3]>],
+    g: &Grid,
+    params: &PlaneParams,
+) -> Vec<Option<Stats>> {
+    let Grid { bs, bw, bh, width } = *g;
     let mut block_stats: Vec<Option<Stats>> = vec![None; bw * bh];
     for by in 0..bh {
         for bx in 0..bw {
@@ -291,23 +330,26 @@ pub fn extract_planes(
             }
             if ok {
                 let (_, c, mse) = st.fit();
-                if mse <= tol(c[2] as f64) {
+                if mse <= tolerance(params, c[2] as f64) {
                     block_stats[by * bw + bx] = Some(st);
                 }
             }
         }
     }
-    // 2. Agglomerative merging on the block graph.
+    block_stats
+}
+
+/// Step 2: agglomerative merging on the block graph, smallest fit error first. Returns
+/// the union-find parents and the roots of the finished planes with enough support.
+fn merge_blocks(
+    block_stats: &[Option<Stats>],
+    g: &Grid,
+    params: &PlaneParams,
+) -> (Vec<usize>, Vec<usize>) {
+    let Grid { bw, bh, .. } = *g;
     let nb = bw * bh;
     let mut node_of: Vec<usize> = (0..nb).collect(); // union-find parent
-    fn find(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
-        }
-        i
-    }
-    let mut stats: Vec<Option<Stats>> = block_stats.clone();
+    let mut stats: Vec<Option<Stats>> = block_stats.to_vec();
     let mut neighbours: Vec<HashSet<usize>> = vec![HashSet::new(); nb];
     for by in 0..bh {
         for bx in 0..bw {
@@ -346,7 +388,7 @@ pub fn extract_planes(
             }
             let m = si.merged(&sj);
             let (_, c, e) = m.fit();
-            if e <= tol(c[2] as f64) && best.as_ref().is_none_or(|b| e < b.0) {
+            if e <= tolerance(params, c[2] as f64) && best.as_ref().is_none_or(|b| e < b.0) {
                 best = Some((e, j, m));
             }
         }
@@ -383,12 +425,26 @@ pub fn extract_planes(
             }
         }
     }
-    // 3. Planes and refinement: each valid pixel joins the plane of its block (or of a
-    // neighbouring block) it is closest to, if within the tolerance and not across a fold.
+    (node_of, finished)
+}
+
+/// Step 3: planes and refinement: each valid pixel joins the plane of its block (or of a
+/// neighbouring block) it is closest to, if within the tolerance and not across a fold.
+fn assign_pixels(
+    points: Vec<Option<[f32; 3]>>,
+    block_stats: &[Option<Stats>],
+    mut node_of: Vec<usize>,
+    finished: &[usize],
+    g: &Grid,
+    params: &PlaneParams,
+) -> Segmentation {
+    let Grid { bs, bw, bh, width } = *g;
+    let nb = bw * bh;
+    let height = points.len() / width.max(1);
     let mut planes: Vec<(Plane, usize, usize)> = finished
         .iter()
         .map(|&i| {
-            let s = stats_of_root(&block_stats, &mut node_of, i);
+            let s = stats_of_root(block_stats, &mut node_of, i);
             let (normal, center, mse) = s.fit();
             (
                 Plane {
@@ -438,7 +494,7 @@ pub fn extract_planes(
                 }
                 let pl = &planes[k as usize].0;
                 let d = pl.distance(p).abs();
-                let t = 3.0 * (tol(p[2] as f64).sqrt() as f32);
+                let t = 3.0 * (tolerance(params, p[2] as f64).sqrt() as f32);
                 if d <= t && best.is_none_or(|b| d < b.0) {
                     best = Some((d, k));
                 }
