@@ -4,6 +4,7 @@
 //! scores as well as PonNet cannot show what images, attention or fusion add.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
 
 use ponnet_domain::{CollisionType, DataError, SampleRecord, Split, Splits};
 use rayon::prelude::*;
@@ -123,21 +124,7 @@ pub fn difficulty(
         }
     }
     let peaks: Vec<f32> = all.iter().filter_map(|r| peak_of(r)).collect();
-    let peak_histogram = if peaks.is_empty() {
-        Vec::new()
-    } else {
-        (0..=BINS)
-            .map(|b| {
-                let from = b as f32 * BIN;
-                let to = if b == BINS { f32::INFINITY } else { from + BIN };
-                Bin {
-                    from,
-                    to,
-                    samples: peaks.iter().filter(|&&p| p >= from && p < to).count(),
-                }
-            })
-            .collect()
-    };
+    let peak_histogram = histogram(&peaks);
     let near_threshold = (!peaks.is_empty()).then(|| {
         peaks
             .iter()
@@ -165,98 +152,13 @@ pub fn difficulty(
         accuracy: accuracy(test.iter().map(|r| (fit.decide(&xh(r)), r.labels.any))),
         detail: "logistic regression on target size and camera height, fit on train".into(),
     });
-    // Object kinds only.
-    let kinds: Option<Vec<(String, Vec<String>)>> = all.iter().map(|r| kinds_of(r)).collect();
-    rules.push(match kinds {
-        None => RuleResult {
-            rule: "object kinds only",
-            accuracy: None,
-            detail: "records lack the target_kind / obstacles extras".into(),
-        },
-        Some(_) => {
-            let mut vocab = BTreeSet::new();
-            for r in &train {
-                if let Some((t, o)) = kinds_of(r) {
-                    vocab.insert(format!("target:{t}"));
-                    vocab.extend(o.into_iter().map(|k| format!("obstacle:{k}")));
-                }
-            }
-            let vocab: Vec<String> = vocab.into_iter().collect();
-            let features = |r: &&SampleRecord| {
-                let (t, o) = kinds_of(r).unwrap_or_default();
-                vocab
-                    .iter()
-                    .map(|v| {
-                        if *v == format!("target:{t}") {
-                            1.0
-                        } else {
-                            o.iter().filter(|k| *v == format!("obstacle:{k}")).count() as f32
-                        }
-                    })
-                    .collect::<Vec<f32>>()
-            };
-            let fit = Logistic::fit(&train.iter().map(features).collect::<Vec<_>>(), &y_train);
-            RuleResult {
-                rule: "object kinds only",
-                accuracy: accuracy(test.iter().map(|r| (fit.decide(&features(r)), r.labels.any))),
-                detail: format!(
-                    "logistic regression on the target kind and obstacle-kind counts ({} kinds), fit on train",
-                    vocab.len()
-                ),
-            }
-        }
-    });
-    // Depth rules: the plane baseline and the free distance, tuned on valid.
-    let depth_features =
-        |recs: &[&SampleRecord]| -> Result<Vec<([f32; MARGINS.len()], f32)>, DataError> {
-            recs.par_iter()
-                .map(|r| {
-                    let (scores, seg, _) = frame_scores(root, r)?;
-                    let place = Placement {
-                        roi: r.roi,
-                        intrinsics: r.intrinsics,
-                        footprint: (r.target.w, r.target.l),
-                    };
-                    progress();
-                    Ok((scores, free_distance(&seg, &place)))
-                })
-                .collect()
-        };
-    if valid.is_empty() || test.is_empty() {
-        for rule in ["plane baseline", "free distance (depth)"] {
-            rules.push(RuleResult {
-                rule,
-                accuracy: None,
-                detail: "needs samples in the valid and test splits".into(),
-            });
-        }
-    } else {
-        let (fv, ft) = (depth_features(&valid)?, depth_features(&test)?);
-        let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), &y_valid);
-        rules.push(RuleResult {
-            rule: "plane baseline",
-            accuracy: accuracy(
-                ft.iter()
-                    .zip(&y_test)
-                    .map(|(f, &y)| (plane.decide(&f.0), y)),
-            ),
-            detail: format!(
-                "free-area rule (margin {} m, threshold {}) tuned on valid",
-                plane.margin, plane.threshold
-            ),
-        });
-        let cut = Threshold::tune(&fv.iter().map(|f| f.1).collect::<Vec<_>>(), &y_valid);
-        rules.push(RuleResult {
-            rule: "free distance (depth)",
-            accuracy: accuracy(ft.iter().zip(&y_test).map(|(f, &y)| (cut.decide(f.1), y))),
-            detail: format!(
-                "DC when the nearest pixel {} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
-                crate::rules::ABOVE_PLANE,
-                if cut.below { "closer than" } else { "at least" },
-                cut.value
-            ),
-        });
-    }
+    rules.push(kinds_rule(&all, &train, &test, &y_train));
+    rules.extend(depth_rules(
+        root,
+        (&valid, &test),
+        (&y_valid, &y_test),
+        &progress,
+    )?);
     // The oracle: the swept path meets an obstacle (true geometry).
     let swept: Option<Vec<bool>> = test
         .iter()
@@ -284,6 +186,139 @@ pub fn difficulty(
         near_threshold,
         rules,
     })
+}
+
+/// The histogram of the peaks (empty without any): [`BINS`] bins of [`BIN`] and an
+/// overflow bin.
+fn histogram(peaks: &[f32]) -> Vec<Bin> {
+    if peaks.is_empty() {
+        Vec::new()
+    } else {
+        (0..=BINS)
+            .map(|b| {
+                let from = b as f32 * BIN;
+                let to = if b == BINS { f32::INFINITY } else { from + BIN };
+                Bin {
+                    from,
+                    to,
+                    samples: peaks.iter().filter(|&&p| p >= from && p < to).count(),
+                }
+            })
+            .collect()
+    }
+}
+
+/// Logistic regression on the target kind and obstacle-kind counts (fit on train).
+fn kinds_rule(
+    all: &[&SampleRecord],
+    train: &[&SampleRecord],
+    test: &[&SampleRecord],
+    y_train: &[u8],
+) -> RuleResult {
+    let kinds: Option<Vec<(String, Vec<String>)>> = all.iter().map(|r| kinds_of(r)).collect();
+    match kinds {
+        None => RuleResult {
+            rule: "object kinds only",
+            accuracy: None,
+            detail: "records lack the target_kind / obstacles extras".into(),
+        },
+        Some(_) => {
+            let mut vocab = BTreeSet::new();
+            for r in train {
+                if let Some((t, o)) = kinds_of(r) {
+                    vocab.insert(format!("target:{t}"));
+                    vocab.extend(o.into_iter().map(|k| format!("obstacle:{k}")));
+                }
+            }
+            let vocab: Vec<String> = vocab.into_iter().collect();
+            let features = |r: &&SampleRecord| {
+                let (t, o) = kinds_of(r).unwrap_or_default();
+                vocab
+                    .iter()
+                    .map(|v| {
+                        if *v == format!("target:{t}") {
+                            1.0
+                        } else {
+                            o.iter().filter(|k| *v == format!("obstacle:{k}")).count() as f32
+                        }
+                    })
+                    .collect::<Vec<f32>>()
+            };
+            let fit = Logistic::fit(&train.iter().map(features).collect::<Vec<_>>(), &y_train);
+            RuleResult {
+                rule: "object kinds only",
+                accuracy: accuracy(
+                    test.iter()
+                        .map(|r| (fit.decide(&features(r)), r.labels.any)),
+                ),
+                detail: format!(
+                    "logistic regression on the target kind and obstacle-kind counts ({} kinds), fit on train",
+                    vocab.len()
+                ),
+            }
+        }
+    }
+}
+
+/// The plane baseline and the free distance, both tuned on valid and scored on test.
+fn depth_rules(
+    root: &Path,
+    (valid, test): (&[&SampleRecord], &[&SampleRecord]),
+    (y_valid, y_test): (&[u8], &[u8]),
+    progress: &(impl Fn() + Send + Sync),
+) -> Result<[RuleResult; 2], DataError> {
+    let depth_features =
+        |recs: &[&SampleRecord]| -> Result<Vec<([f32; MARGINS.len()], f32)>, DataError> {
+            recs.par_iter()
+                .map(|r| {
+                    let (scores, seg, _) = frame_scores(root, r)?;
+                    let place = Placement {
+                        roi: r.roi,
+                        intrinsics: r.intrinsics,
+                        footprint: (r.target.w, r.target.l),
+                    };
+                    progress();
+                    Ok((scores, free_distance(&seg, &place)))
+                })
+                .collect()
+        };
+    if valid.is_empty() || test.is_empty() {
+        return Ok(
+            ["plane baseline", "free distance (depth)"].map(|rule| RuleResult {
+                rule,
+                accuracy: None,
+                detail: "needs samples in the valid and test splits".into(),
+            }),
+        );
+    }
+    {
+        let (fv, ft) = (depth_features(&valid)?, depth_features(&test)?);
+        let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), y_valid);
+        let plane_rule = RuleResult {
+            rule: "plane baseline",
+            accuracy: accuracy(
+                ft.iter()
+                    .zip(y_test)
+                    .map(|(f, &y)| (plane.decide(&f.0), y)),
+            ),
+            detail: format!(
+                "free-area rule (margin {} m, threshold {}) tuned on valid",
+                plane.margin, plane.threshold
+            ),
+        };
+        let cut = Threshold::tune(&fv.iter().map(|f| f.1).collect::<Vec<_>>(), y_valid);
+        let distance_rule = RuleResult {
+            rule: "free distance (depth)",
+            accuracy: accuracy(ft.iter().zip(y_test).map(|(f, &y)| (cut.decide(f.1), y))),
+            detail: format!(
+                "DC when the nearest pixel {} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
+                crate::rules::ABOVE_PLANE,
+                if cut.below { "closer than" } else { "at least" },
+                cut.value
+            ),
+        };
+        Ok([plane_rule, distance_rule])
+    }
 }
 
 impl DifficultyReport {

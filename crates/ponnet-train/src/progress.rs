@@ -103,9 +103,7 @@ impl ConsoleProgress {
                 ));
             }
             TrainEvent::Epoch { record, best } => {
-                if let Some((_, b)) = self.current.take() {
-                    b.finish_and_clear();
-                }
+                self.finish();
                 eprintln!(
                     "epoch {}: train loss {:.4} acc {:.3} | valid loss {:.4} acc {:.3} | {:.1} s{}",
                     record.epoch,
