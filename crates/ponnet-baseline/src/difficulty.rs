@@ -296,11 +296,7 @@ fn depth_rules(
         let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), y_valid);
         let plane_rule = RuleResult {
             rule: "plane baseline",
-            accuracy: accuracy(
-                ft.iter()
-                    .zip(y_test)
-                    .map(|(f, &y)| (plane.decide(&f.0), y)),
-            ),
+            accuracy: accuracy(ft.iter().zip(y_test).map(|(f, &y)| (plane.decide(&f.0), y))),
             detail: format!(
                 "free-area rule (margin {} m, threshold {}) tuned on valid",
                 plane.margin, plane.threshold

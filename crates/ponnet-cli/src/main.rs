@@ -51,13 +51,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match &cli.command {
         Command::Validate(a) => validate(a),
-        Command::Difficulty(a) => match write_difficulty(&a.data) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e}");
-                ExitCode::FAILURE
+        Command::Difficulty(a) => {
+            match ponnet_data::Splits::open(&a.data, ponnet_data::DEFAULT_SPLIT_SEED)
+                .map_err(|e| e.to_string())
+                .and_then(|splits| write_difficulty(&splits))
+            {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
             }
-        },
+        }
         Command::Train(a) => commands::train(a),
         Command::Evaluate(a) => commands::evaluate(a),
         Command::Calibrate(a) => commands::calibrate(a),
@@ -72,12 +77,11 @@ fn main() -> ExitCode {
 
 /// Computes the difficulty report of `data`, writes `data/difficulty.json` atomically and
 /// prints its summary.
-fn write_difficulty(data: &std::path::Path) -> Result<(), String> {
-    let splits = ponnet_data::Splits::open(data, ponnet_data::DEFAULT_SPLIT_SEED)
-        .map_err(|e| e.to_string())?;
+fn write_difficulty(splits: &ponnet_data::Splits) -> Result<(), String> {
+    let data = splits.root();
     let scored = splits.records(Split::Valid).len() + splits.records(Split::Test).len();
     let bar = ponnet_train::bar(true, scored as u64, "difficulty");
-    let report = ponnet_baseline::difficulty(&splits, || bar.inc(1)).map_err(|e| e.to_string());
+    let report = ponnet_baseline::difficulty(splits, || bar.inc(1)).map_err(|e| e.to_string());
     bar.finish_and_clear();
     let report = report?;
     let path = data.join("difficulty.json");
@@ -149,15 +153,16 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
     match result {
         Ok(summary) => {
             println!("{}", summary.report());
-            let have = ponnet_data::Manifest::read_strict(out).map(|m| m.records.len() as u64);
+            let splits = ponnet_data::Splits::open(out, ponnet_data::DEFAULT_SPLIT_SEED);
+            let have = splits.map(|s| (s.manifest().records.len() as u64, s));
             match have {
-                Ok(n) if n == samples => {
-                    if let Err(e) = write_difficulty(out) {
+                Ok((n, splits)) if n == samples => {
+                    if let Err(e) = write_difficulty(&splits) {
                         eprintln!("error: {e}");
                         return ExitCode::FAILURE;
                     }
                 }
-                Ok(n) => println!(
+                Ok((n, _)) => println!(
                     "difficulty report: written when all {samples} samples are in (now {n}; add the other shards with --resume)"
                 ),
                 Err(e) => {

@@ -494,31 +494,8 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         .collect();
     let swept_hit = swept_path_hits(&world, scene, cfg);
 
-    // The robot: one body, rotations locked, no gravity (the controller holds it up).
     let p = path(scene, cfg);
-    let rot = Rotation::from_rotation_y(scene.yaw);
-    let robot = world.w.insert_body(
-        RigidBodyBuilder::dynamic()
-            .pose(Pose::from_parts(p.start, rot))
-            .lock_rotations()
-            .gravity_scale(0.0)
-            .can_sleep(false),
-    );
-    let mut target_collider = None;
-    for (local, shape, role, mass) in robot_parts(scene) {
-        let h = world.w.insert_collider(
-            ColliderBuilder::new(shape)
-                .position(local)
-                .mass(mass)
-                .friction(0.6)
-                .restitution(0.05)
-                .user_data(role as u128),
-            Some(robot),
-        );
-        if role == Role::Target {
-            target_collider = Some(h);
-        }
-    }
+    let (robot, target_collider) = insert_robot(&mut world, scene, p.start);
 
     let dt = cfg.dt;
     let mut phase_peak = [[0f32; 4]; 5];
@@ -557,26 +534,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         }
     }
     // Release: the target becomes its own body, moving as the hand did.
-    let (hand_pose, hand_vel) = {
-        let b = &world.w.bodies[robot];
-        (*b.position(), b.linvel())
-    };
-    if let Some(h) = target_collider {
-        world.w.remove_collider(h);
-        let t = scene.target;
-        world.w.insert(
-            RigidBodyBuilder::dynamic()
-                .pose(hand_pose)
-                .linvel(hand_vel)
-                .can_sleep(false),
-            ColliderBuilder::new(collider_shape(t.kind.shape))
-                .mass(t.mass)
-                .friction(0.6)
-                .restitution(0.05)
-                .user_data(Role::Target as u128),
-        );
-    }
-    reference = hand_pose.translation;
+    reference = release_target(&mut world, scene, robot, target_collider).translation;
     for _ in 0..(0.3 / dt) as usize {
         drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[2]);
     }
@@ -616,4 +574,67 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         max_displacement,
         swept_hit,
     })
+}
+
+/// The robot at `start`: one body, rotations locked, no gravity (the controller holds it
+/// up), with its parts; returns it and the collider of the held target.
+fn insert_robot(
+    world: &mut World,
+    scene: &Scene,
+    start: Vector,
+) -> (RigidBodyHandle, Option<ColliderHandle>) {
+    let rot = Rotation::from_rotation_y(scene.yaw);
+    let robot = world.w.insert_body(
+        RigidBodyBuilder::dynamic()
+            .pose(Pose::from_parts(start, rot))
+            .lock_rotations()
+            .gravity_scale(0.0)
+            .can_sleep(false),
+    );
+    let mut target_collider = None;
+    for (local, shape, role, mass) in robot_parts(scene) {
+        let h = world.w.insert_collider(
+            ColliderBuilder::new(shape)
+                .position(local)
+                .mass(mass)
+                .friction(0.6)
+                .restitution(0.05)
+                .user_data(role as u128),
+            Some(robot),
+        );
+        if role == Role::Target {
+            target_collider = Some(h);
+        }
+    }
+    (robot, target_collider)
+}
+
+/// Releases the target: its collider leaves the robot and becomes a body of its own at the
+/// hand's pose, moving with the hand's velocity. Returns the hand's pose.
+fn release_target(
+    world: &mut World,
+    scene: &Scene,
+    robot: RigidBodyHandle,
+    target_collider: Option<ColliderHandle>,
+) -> Pose {
+    let (hand_pose, hand_vel) = {
+        let b = &world.w.bodies[robot];
+        (*b.position(), b.linvel())
+    };
+    if let Some(h) = target_collider {
+        world.w.remove_collider(h);
+        let t = scene.target;
+        world.w.insert(
+            RigidBodyBuilder::dynamic()
+                .pose(hand_pose)
+                .linvel(hand_vel)
+                .can_sleep(false),
+            ColliderBuilder::new(collider_shape(t.kind.shape))
+                .mass(t.mass)
+                .friction(0.6)
+                .restitution(0.05)
+                .user_data(Role::Target as u128),
+        );
+    }
+    hand_pose
 }

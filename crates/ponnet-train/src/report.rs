@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use burn::data::dataset::Dataset;
 use burn::tensor::Device;
 use ponnet_data::preprocess::{MAX_INPUT_SIZE, crop_resize};
-use ponnet_data::{DataError, PonNetDataset, PonNetSample, Roi, load_record};
+use ponnet_data::{DataError, PonNetDataset, PonNetSample, Roi, load_record, load_samples};
 use ponnet_model::PonNet;
 use serde::Serialize;
 
@@ -112,10 +112,18 @@ pub fn write_overlays(
         (false, false) => "TN",
         (true, false) => "FN",
     };
+    let chosen: Vec<(&str, &SamplePrediction)> = ["TP", "FP", "TN", "FN"]
+        .into_iter()
+        .flat_map(|name| {
+            let of_case = preds.iter().filter(move |p| case(p) == name);
+            of_case.take(per_case).map(move |p| (name, p))
+        })
+        .collect();
+    let indices: Vec<usize> = chosen.iter().map(|(_, p)| p.index).collect();
+    let samples = load_samples(dataset, &indices)?;
     let mut written = Vec::new();
-    for name in ["TP", "FP", "TN", "FN"] {
-        for p in preds.iter().filter(|p| case(p) == name).take(per_case) {
-            let sample = dataset.get(p.index)?;
+    for ((name, p), sample) in chosen.into_iter().zip(samples) {
+        {
             let pred = model.predict(sample.frame.to_input(device));
             let size = sample.frame.size;
             let (_, record) = &dataset.records()[p.index];
