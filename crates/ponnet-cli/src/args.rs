@@ -109,6 +109,20 @@ pub struct CalibrateArgs {
 /// `ponnet predict`.
 #[derive(clap::Args, Debug)]
 pub struct PredictArgs {
+    #[command(flatten)]
+    pub frame: LiveFrame,
+    /// Placing area x,y,w,h in whole pixels, inside the frame.
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_roi)]
+    pub roi: Roi,
+    /// Folder for the overlay PNGs.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// A checkpoint and one RGB-D frame with what the model needs beside it: what `predict`
+/// and `rank` read.
+#[derive(clap::Args, Debug)]
+pub struct LiveFrame {
     /// A PonNet checkpoint.
     #[arg(long)]
     pub checkpoint: PathBuf,
@@ -121,20 +135,33 @@ pub struct PredictArgs {
     /// fx,fy,cx,cy in pixels.
     #[arg(long, allow_hyphen_values = true, value_parser = parse_intrinsics)]
     pub intrinsics: Intrinsics,
-    /// Placing area x,y,w,h in whole pixels, inside the frame.
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_roi)]
-    pub roi: Roi,
     /// Target w,h,l in metres (each > 0 and ≤ 10).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_target)]
     pub target: TargetSize,
     /// Camera height in metres (> 0 and ≤ 10).
     #[arg(long, allow_negative_numbers = true, value_parser = parse_camera_height)]
     pub camera_height: f32,
-    /// Folder for the overlay PNGs.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
     #[command(flatten)]
     pub device: DeviceArg,
+}
+
+/// `ponnet rank`.
+#[derive(clap::Args, Debug)]
+pub struct RankArgs {
+    #[command(flatten)]
+    pub frame: LiveFrame,
+    /// A candidate placing area x,y,w,h (repeat for more).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_roi)]
+    pub roi: Vec<Roi>,
+    /// Candidates on a grid: squares of this side (pixels) every half side over the frame.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub grid: Option<u32>,
+    /// Write the risk heat map over the frame (PNG) here.
+    #[arg(long)]
+    pub heatmap: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `ponnet baseline`.

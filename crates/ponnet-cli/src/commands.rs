@@ -3,7 +3,9 @@
 use std::process::ExitCode;
 
 use burn::tensor::Device;
-use ponnet_data::{DepthEncoding, Frame, Split, Splits, load_depth, load_rgb};
+use ponnet_data::{
+    DepthEncoding, DepthFrame, Frame, RgbFrame, Roi, Split, Splits, load_depth, load_rgb,
+};
 use ponnet_device::DeviceChoice;
 use ponnet_model::PonNet;
 use ponnet_train::ablation::{Ablation, AblationEvent};
@@ -11,8 +13,8 @@ use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
 
 use crate::args::{
-    AblateArgs, BaselineArgs, CalibrateArgs, EvaluateArgs, ModelOnData, PredictArgs, TrainArgs,
-    VisualizeArgs,
+    AblateArgs, BaselineArgs, CalibrateArgs, EvaluateArgs, LiveFrame, ModelOnData, PredictArgs,
+    RankArgs, TrainArgs, VisualizeArgs,
 };
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
@@ -185,36 +187,16 @@ pub fn evaluate(a: &EvaluateArgs) -> ExitCode {
 }
 
 pub fn predict(a: &PredictArgs) -> ExitCode {
-    let &PredictArgs {
-        ref checkpoint,
-        ref rgb,
-        ref depth,
-        intrinsics,
+    let PredictArgs {
+        frame: live,
         roi,
-        target,
-        camera_height,
-        ref out,
-        device: ref device_arg,
+        out,
     } = a;
-    let device_choice = &device_arg.choice;
     let out = out.as_deref();
     let run = || -> Result<serde_json::Value, String> {
-        let device = device(device_choice)?;
-        let model = PonNet::from_checkpoint(checkpoint, None, &device)
-            .map_err(|e| e.to_string())?
-            .fold_batch_norm();
-        let rgb_path = rgb;
-        let rgb = load_rgb(rgb_path).map_err(|e| e.to_string())?;
-        let depth = load_depth(depth, DepthEncoding::Png16, 0.001, (rgb.width, rgb.height))
-            .map_err(|e| e.to_string())?;
-        let frame = Frame {
-            rgb: &rgb,
-            depth: &depth,
-            intrinsics,
-            roi,
-            target,
-            camera_height,
-        };
+        let (device, model, rgb, depth) = open_live(live)?;
+        let rgb_path = &live.rgb;
+        let frame = live.frame(&rgb, &depth, *roi);
         let size = model.config().input_size;
         let prepared = ponnet_data::prepare_frame(&frame, size)
             .map_err(|e| format!("{}: {e}", rgb_path.display()))?;
@@ -466,6 +448,104 @@ pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
             println!("{v}");
             ExitCode::SUCCESS
         }
+        Err(e) => fail(e),
+    }
+}
+
+/// The device, the (folded) model and the two images of a [`LiveFrame`].
+fn open_live(live: &LiveFrame) -> Result<(Device, PonNet, RgbFrame, DepthFrame), String> {
+    let device = device(&live.device.choice)?;
+    let model = PonNet::from_checkpoint(&live.checkpoint, None, &device)
+        .map_err(|e| e.to_string())?
+        .fold_batch_norm();
+    let rgb = load_rgb(&live.rgb).map_err(|e| e.to_string())?;
+    let depth = load_depth(
+        &live.depth,
+        DepthEncoding::Png16,
+        0.001,
+        (rgb.width, rgb.height),
+    )
+    .map_err(|e| e.to_string())?;
+    Ok((device, model, rgb, depth))
+}
+
+impl LiveFrame {
+    /// The frame with placing area `roi`.
+    fn frame<'a>(&self, rgb: &'a RgbFrame, depth: &'a DepthFrame, roi: Roi) -> Frame<'a> {
+        Frame {
+            rgb,
+            depth,
+            intrinsics: self.intrinsics,
+            roi,
+            target: self.target,
+            camera_height: self.camera_height,
+        }
+    }
+}
+
+/// `ponnet rank`: the candidates (given, or on a grid) ranked by p(DC), lowest first.
+pub fn rank(a: &RankArgs) -> ExitCode {
+    let run = || -> Result<(), String> {
+        if a.roi.is_empty() && a.grid.is_none() {
+            return Err("give candidates with --roi x,y,w,h (repeatable) or --grid SIDE".into());
+        }
+        let (device, model, rgb, depth) = open_live(&a.frame)?;
+        let mut rois = a.roi.clone();
+        if let Some(side) = a.grid {
+            rois.extend(ponnet_data::grid_rois(
+                rgb.width,
+                rgb.height,
+                side,
+                (side / 2).max(1),
+            ));
+        }
+        if rois.is_empty() {
+            return Err("give candidates with --roi x,y,w,h (repeatable) or --grid SIDE".into());
+        }
+        let frame = a.frame.frame(&rgb, &depth, rois[0]);
+        let ranked = ponnet_data::rank_rois(&model, &frame, &rois, &device)
+            .map_err(|e| format!("{}: {e}", a.frame.rgb.display()))?;
+        let threshold = model.config().threshold;
+        if let Some(path) = &a.heatmap {
+            ponnet_train::plots::risk_map(&rgb, &ranked)
+                .save(path)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+        }
+        if a.json {
+            let list: Vec<serde_json::Value> = ranked
+                .iter()
+                .map(|r| {
+                    serde_json::json!({
+                        "roi": [r.roi.x, r.roi.y, r.roi.w, r.roi.h],
+                        "p_dc": r.p_dc,
+                        "damaging_collision": r.p_dc as f64 >= threshold,
+                    })
+                })
+                .collect();
+            let value = serde_json::json!({"threshold": threshold, "ranked": list});
+            println!("{value}");
+        } else {
+            for (k, r) in ranked.iter().enumerate() {
+                println!(
+                    "{:>3}. roi {},{},{},{}  p(DC) {:.4}  {}",
+                    k + 1,
+                    r.roi.x,
+                    r.roi.y,
+                    r.roi.w,
+                    r.roi.h,
+                    r.p_dc,
+                    if r.p_dc as f64 >= threshold {
+                        "DC"
+                    } else {
+                        "place"
+                    }
+                );
+            }
+        }
+        Ok(())
+    };
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
         Err(e) => fail(e),
     }
 }

@@ -30,6 +30,9 @@ enum Command {
     Calibrate(CalibrateArgs),
     /// Predict p(DC) for one RGB-D frame, with attention overlays.
     Predict(PredictArgs),
+    /// Rank candidate placing areas of one frame by p(DC) (one batched forward), lowest
+    /// risk first, with a risk heat map over the frame.
+    Rank(RankArgs),
     /// The paper's plane-detection baseline: tuned on valid, evaluated on a split.
     Baseline(BaselineArgs),
     /// The paper's Table "results": plane baseline, type1–type4 and PonNet, mean ± std over trials.
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
         Command::Evaluate(a) => commands::evaluate(a),
         Command::Calibrate(a) => commands::calibrate(a),
         Command::Predict(a) => commands::predict(a),
+        Command::Rank(a) => commands::rank(a),
         Command::Ablate(a) => commands::ablate(a),
         Command::Baseline(a) => commands::baseline(a),
         Command::Visualize(a) => commands::visualize(a),

@@ -245,6 +245,17 @@ fn predict_with(
     checkpoint: &std::path::Path,
     overrides: &[(&str, &str)],
 ) -> Command {
+    first_frame_command("predict", data, checkpoint, overrides)
+}
+
+/// `ponnet COMMAND` on the first frame of `data`: its files, intrinsics, ROI, target and
+/// camera height as flags, some replaced by `overrides` (flag, value).
+fn first_frame_command(
+    command: &str,
+    data: &std::path::Path,
+    checkpoint: &std::path::Path,
+    overrides: &[(&str, &str)],
+) -> Command {
     let manifest = std::fs::read_to_string(data.join("manifest.jsonl")).unwrap();
     let r: serde_json::Value = serde_json::from_str(manifest.lines().next().unwrap()).unwrap();
     let (k, roi, t) = (&r["intrinsics"], &r["roi"], &r["target"]);
@@ -271,7 +282,7 @@ fn predict_with(
         ("--camera-height", r["camera_height"].to_string()),
     ];
     let mut cmd = ponnet();
-    cmd.arg("predict").arg("--checkpoint").arg(checkpoint);
+    cmd.arg(command).arg("--checkpoint").arg(checkpoint);
     for (flag, value) in flags {
         let value = overrides
             .iter()
@@ -324,6 +335,54 @@ fn train_evaluate_json_and_predict_end_to_end() {
     assert!(
         overlays.join("rgb-attention.png").is_file()
             && overlays.join("depth-attention.png").is_file()
+    );
+
+    // The same frame's placing areas ranked: its own ROI and a grid, with a heat map.
+    let heatmap = dir.path().join("risk.png");
+    let json = ok(
+        first_frame_command("rank", &data, &run.join("best.safetensors"), &[])
+            .args(["--grid", "32", "--json", "--heatmap"])
+            .arg(&heatmap)
+            .output()
+            .unwrap(),
+    );
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    let ranked = v["ranked"].as_array().unwrap();
+    // 1 given + 5 × 3 grid squares of 32 px every 16 px over 96×72.
+    assert_eq!(ranked.len(), 16, "{v}");
+    let ps: Vec<f64> = ranked.iter().map(|r| r["p_dc"].as_f64().unwrap()).collect();
+    assert!(
+        ps.windows(2).all(|w| w[0] <= w[1]),
+        "lowest risk first: {ps:?}"
+    );
+    assert!(ps.iter().all(|p| (0.0..=1.0).contains(p)));
+    // The given ROI scores what `predict` gave for it (one batch vs alone).
+    let manifest = std::fs::read_to_string(data.join("manifest.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(manifest.lines().next().unwrap()).unwrap();
+    let r = &first["roi"];
+    let roi = serde_json::json!([r["x"], r["y"], r["w"], r["h"]]);
+    let own = ranked.iter().find(|c| c["roi"] == roi).unwrap();
+    let own = own["p_dc"].as_f64().unwrap();
+    assert!((own - p).abs() < 1e-4, "rank {own} vs predict {p}");
+    let png = std::fs::read(&heatmap).unwrap();
+    let dims = (
+        u32::from_be_bytes(png[16..20].try_into().unwrap()),
+        u32::from_be_bytes(png[20..24].try_into().unwrap()),
+    );
+    assert_eq!(dims, (96, 72), "the heat map covers the frame");
+    // No candidates is a clear error.
+    let out = ponnet()
+        .args(["rank", "--checkpoint"])
+        .arg(run.join("best.safetensors"))
+        .args("--rgb x.png --depth y.png --intrinsics 1,1,0,0".split(' '))
+        .args("--target 0.1,0.1,0.1 --camera-height 1".split(' '))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--roi") && stderr.contains("--grid"),
+        "{stderr}"
     );
 
     let out = ponnet()

@@ -5,6 +5,7 @@
 //! - [`normals`]: depth → surface-normal colour image (docs/model.md "Depth as surface normals").
 //! - [`preprocess`]: ROI crop, resize, ImageNet normalisation, `x_h`; [`live_input`] for
 //!   robot code.
+//! - [`rank`]: candidate placing areas of one frame ranked by p(DC) in one forward.
 //! - [`dataset`]: Burn `Dataset` / `Batcher` over a split.
 //! - [`loader`]: the one parallel, prefetching loader (training, evaluation, caching).
 //! - [`cache`]: a memory-mapped preprocessed cache, keyed on [`fingerprint`] of the dataset.
@@ -20,6 +21,7 @@ pub mod lab;
 pub mod loader;
 pub mod normals;
 pub mod preprocess;
+pub mod rank;
 mod validate;
 
 // The Burn-free domain this crate builds on, under the paths the data path has always had.
@@ -37,5 +39,8 @@ pub use ponnet_domain::{
     Roi, SampleRecord, Split, SplitMix64, Splits, TargetSize, WriteMode, load_depth, load_rgb,
     shuffle, split_records,
 };
-pub use preprocess::{Frame, PreparedFrame, frames_to_input, live_input, prepare_frame};
+pub use preprocess::{
+    Frame, PreparedFrame, frames_to_input, live_input, prepare_frame, prepare_rois,
+};
+pub use rank::{RankError, RankedRoi, grid_rois, rank_rois};
 pub use validate::{InvalidSample, ValidationReport, validate};

@@ -61,6 +61,47 @@ pub fn check_input_size(size: usize) -> Result<(), InvalidReason> {
 /// Preprocesses one frame to `size × size` (see the module docs). Fails on mismatched
 /// sizes, a bad ROI, bad intrinsics or a ROI without any depth.
 pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, InvalidReason> {
+    let mut prepared = prepare_rois(frame, &[frame.roi], size).map_err(|(_, e)| e)?;
+    Ok(prepared.remove(0))
+}
+
+/// [`prepare_frame`] for several placing areas of one frame (`frame.roi` is not used): the
+/// normals and the RGB planes are computed once. A failing candidate is reported with its
+/// index in `rois`.
+pub fn prepare_rois(
+    frame: &Frame<'_>,
+    rois: &[Roi],
+    size: usize,
+) -> Result<Vec<PreparedFrame>, (usize, InvalidReason)> {
+    check_frame(frame, size).map_err(|e| (0, e))?;
+    let (w, h) = (frame.rgb.width, frame.rgb.height);
+    for (i, roi) in rois.iter().enumerate() {
+        roi.check_inside(w, h).map_err(|e| (i, e))?;
+        let roi_has_depth = (roi.y..roi.y + roi.h)
+            .any(|v| (roi.x..roi.x + roi.w).any(|u| frame.depth.data[(v * w + u) as usize] > 0.0));
+        if !roi_has_depth {
+            return Err((i, InvalidReason::EmptyDepth));
+        }
+    }
+    let (wu, hu) = (w as usize, h as usize);
+    let k = frame.intrinsics;
+    let normals = surface_normals(&frame.depth.data, wu, hu, k.fx, k.fy);
+    let rgb = rgb_chw(frame.rgb);
+    let t = frame.target;
+    Ok(rois
+        .iter()
+        .map(|&roi| PreparedFrame {
+            size,
+            rgb: crop_resize(&rgb, wu, hu, roi, size),
+            normals: crop_resize(&normals, wu, hu, roi, size),
+            x_h: [t.w, t.h, t.l, frame.camera_height],
+        })
+        .collect())
+}
+
+/// Everything about a frame except its ROI: input size, buffers, sizes, intrinsics,
+/// target and camera height.
+fn check_frame(frame: &Frame<'_>, size: usize) -> Result<(), InvalidReason> {
     check_input_size(size)?;
     frame.rgb.check()?;
     frame.depth.check()?;
@@ -71,27 +112,9 @@ pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, In
             rgb: (w, h),
         });
     }
-    frame.roi.check_inside(w, h)?;
     frame.intrinsics.check()?;
     frame.target.check()?;
-    check_camera_height(frame.camera_height)?;
-    let roi = frame.roi;
-    let roi_has_depth = (roi.y..roi.y + roi.h)
-        .any(|v| (roi.x..roi.x + roi.w).any(|u| frame.depth.data[(v * w + u) as usize] > 0.0));
-    if !roi_has_depth {
-        return Err(InvalidReason::EmptyDepth);
-    }
-    let (wu, hu) = (w as usize, h as usize);
-    let k = frame.intrinsics;
-    let normals = surface_normals(&frame.depth.data, wu, hu, k.fx, k.fy);
-    let rgb = rgb_chw(frame.rgb);
-    let t = frame.target;
-    Ok(PreparedFrame {
-        size,
-        rgb: crop_resize(&rgb, wu, hu, roi, size),
-        normals: crop_resize(&normals, wu, hu, roi, size),
-        x_h: [t.w, t.h, t.l, frame.camera_height],
-    })
+    check_camera_height(frame.camera_height)
 }
 
 /// Crops `roi` from a `[C, H, W]` image and resizes it to `[C, S, S]`, bilinear with

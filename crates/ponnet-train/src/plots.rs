@@ -145,6 +145,49 @@ pub fn overlay(image: &[f32], map: Option<&[f32]>, size: usize) -> RgbImage {
     })
 }
 
+/// The risk heat map of ranked candidates over the frame: each pixel blended 50 % with the
+/// heat colour of the mean p(DC) of the candidates covering it (uncovered pixels dimmed),
+/// the lowest-risk candidate outlined in white.
+pub fn risk_map(rgb: &ponnet_data::RgbFrame, ranked: &[ponnet_data::RankedRoi]) -> RgbImage {
+    let (w, h) = (rgb.width as usize, rgb.height as usize);
+    let mut sum = vec![0f32; w * h];
+    let mut count = vec![0u32; w * h];
+    for r in ranked {
+        for v in r.roi.y as usize..(r.roi.y + r.roi.h) as usize {
+            for u in r.roi.x as usize..(r.roi.x + r.roi.w) as usize {
+                sum[v * w + u] += r.p_dc;
+                count[v * w + u] += 1;
+            }
+        }
+    }
+    let mut img = RgbImage::from_fn(rgb.width, rgb.height, |x, y| {
+        let i = y as usize * w + x as usize;
+        let px = &rgb.data[3 * i..3 * i + 3];
+        let c = [0, 1, 2].map(|k| px[k] as f32 / 255.0);
+        let c = if count[i] == 0 {
+            c.map(|v| 0.5 * v)
+        } else {
+            let hot = heat(sum[i] / count[i] as f32);
+            [0, 1, 2].map(|k| 0.5 * c[k] + 0.5 * hot[k])
+        };
+        Rgb(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+    });
+    if let Some(best) = ranked.first() {
+        let r = best.roi;
+        let white = Rgb([255, 255, 255]);
+        let (x0, y0, x1, y1) = (r.x, r.y, r.x + r.w - 1, r.y + r.h - 1);
+        for u in x0..=x1 {
+            img.put_pixel(u, y0, white);
+            img.put_pixel(u, y1, white);
+        }
+        for v in y0..=y1 {
+            img.put_pixel(x0, v, white);
+            img.put_pixel(x1, v, white);
+        }
+    }
+    img
+}
+
 /// One named series of an [`xy_plot`].
 pub struct Series<'a> {
     /// Legend entry.
