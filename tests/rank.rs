@@ -35,13 +35,12 @@ fn candidates_of_a_simulated_frame_rank_by_their_own_predictions() {
         target: r.target,
         camera_height: r.camera_height,
     };
-    let has_depth = |roi: &ponnet::data::Roi| {
-        (roi.y..roi.y + roi.h).any(|v| {
-            (roi.x..roi.x + roi.w).any(|u| depth.data[(v * depth.width + u) as usize] > 0.0)
-        })
-    };
     let mut rois = vec![r.roi];
-    rois.extend(grid_rois(96, 72, 32, 16).into_iter().filter(has_depth));
+    rois.extend(
+        grid_rois(96, 72, 32, 16)
+            .into_iter()
+            .filter(|c| depth.has_depth_in(*c)),
+    );
     assert!(rois.len() > 4, "the grid covers the frame: {rois:?}");
 
     let device = Device::flex();

@@ -58,6 +58,7 @@ pub fn check_input_size(size: usize) -> Result<(), InvalidReason> {
         )))
     }
 }
+
 /// Preprocesses one frame to `size × size` (see the module docs). Fails on mismatched
 /// sizes, a bad ROI, bad intrinsics or a ROI without any depth.
 pub fn prepare_frame(frame: &Frame<'_>, size: usize) -> Result<PreparedFrame, InvalidReason> {
@@ -77,9 +78,7 @@ pub fn prepare_rois(
     let (w, h) = (frame.rgb.width, frame.rgb.height);
     for (i, roi) in rois.iter().enumerate() {
         roi.check_inside(w, h).map_err(|e| (i, e))?;
-        let roi_has_depth = (roi.y..roi.y + roi.h)
-            .any(|v| (roi.x..roi.x + roi.w).any(|u| frame.depth.data[(v * w + u) as usize] > 0.0));
-        if !roi_has_depth {
+        if !frame.depth.has_depth_in(*roi) {
             return Err((i, InvalidReason::EmptyDepth));
         }
     }

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use crate::error::{DataError, InvalidReason};
-use crate::format::DepthEncoding;
+use crate::format::{DepthEncoding, Roi};
 
 /// An 8-bit RGB frame, row-major, interleaved.
 #[derive(Debug, Clone, PartialEq)]
@@ -105,6 +105,17 @@ impl DepthFrame {
         check_frame_size(self.width, self.height)?;
         check_len("depth", self.data.len(), self.width, self.height, 1)?;
         check_finite_non_negative(&self.data)
+    }
+
+    /// Whether any pixel of `roi` has a depth (> 0); the part of `roi` outside the frame
+    /// has none.
+    pub fn has_depth_in(&self, roi: Roi) -> bool {
+        let rows = roi.y..roi.y.saturating_add(roi.h).min(self.height);
+        let cols = roi.x..roi.x.saturating_add(roi.w).min(self.width);
+        rows.into_iter().any(|v| {
+            cols.clone()
+                .any(|u| self.data[(v * self.width + u) as usize] > 0.0)
+        })
     }
 }
 
