@@ -492,15 +492,14 @@ pub fn rank(a: &RankArgs) -> ExitCode {
         let (device, model, rgb, depth) = open_live(&a.frame)?;
         let mut rois = a.roi.clone();
         if let Some(side) = a.grid {
-            rois.extend(ponnet_data::grid_rois(
-                rgb.width,
-                rgb.height,
-                side,
-                (side / 2).max(1),
-            ));
-        }
-        if rois.is_empty() {
-            return Err("give candidates with --roi x,y,w,h (repeatable) or --grid SIDE".into());
+            let grid = ponnet_data::grid_rois(rgb.width, rgb.height, side, (side / 2).max(1));
+            if grid.is_empty() && rois.is_empty() {
+                return Err(format!(
+                    "--grid {side}: no square of that side fits the {}x{} frame",
+                    rgb.width, rgb.height
+                ));
+            }
+            rois.extend(grid);
         }
         let frame = a.frame.frame(&rgb, &depth, rois[0]);
         let ranked = ponnet_data::rank_rois(&model, &frame, &rois, &device)

@@ -29,6 +29,17 @@ pub fn load_record(
     record: &SampleRecord,
     size: usize,
 ) -> Result<PonNetSample, DataError> {
+    let mut samples = load_record_sizes(root, record, &[size])?;
+    Ok(samples.remove(0))
+}
+
+/// [`load_record`] at each of `sizes`, the files decoded once (e.g. the model input and a
+/// larger picture of the same placing area).
+pub fn load_record_sizes(
+    root: &Path,
+    record: &SampleRecord,
+    sizes: &[usize],
+) -> Result<Vec<PonNetSample>, DataError> {
     let rgb_path = root.join(&record.rgb);
     let depth_path = root.join(&record.depth);
     let rgb = load_rgb(&rgb_path)?;
@@ -46,18 +57,21 @@ pub fn load_record(
         target: record.target,
         camera_height: record.camera_height,
     };
-    let prepared = prepare_frame(&frame, size).map_err(|reason| {
-        let path = match reason {
-            ponnet_domain::InvalidReason::EmptyDepth => depth_path.clone(),
-            _ => rgb_path.clone(),
-        };
-        DataError::Invalid { path, reason }
-    })?;
-    Ok(PonNetSample {
-        id: record.id.clone(),
-        frame: prepared,
-        labels: record.labels,
-    })
+    let prepare = |size| {
+        let prepared = prepare_frame(&frame, size).map_err(|reason| {
+            let path = match reason {
+                ponnet_domain::InvalidReason::EmptyDepth => depth_path.clone(),
+                _ => rgb_path.clone(),
+            };
+            DataError::Invalid { path, reason }
+        })?;
+        Ok(PonNetSample {
+            id: record.id.clone(),
+            frame: prepared,
+            labels: record.labels,
+        })
+    };
+    sizes.iter().map(|&size| prepare(size)).collect()
 }
 
 /// The samples of one split of a native dataset, decoded on demand.

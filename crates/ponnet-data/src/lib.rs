@@ -28,7 +28,9 @@ mod validate;
 pub use ponnet_domain::{decode, format};
 
 pub use cache::{CachedDataset, build_cache};
-pub use dataset::{PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, load_record};
+pub use dataset::{
+    PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, load_record, load_record_sizes,
+};
 pub use fingerprint::{dataset_files, dataset_fingerprint};
 pub use lab::{LabDataset, LabRecord};
 pub use loader::{load_samples, prefetch};

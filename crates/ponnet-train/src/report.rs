@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use burn::data::dataset::Dataset;
 use burn::tensor::Device;
 use ponnet_data::preprocess::{MAX_INPUT_SIZE, crop_resize};
-use ponnet_data::{DataError, PonNetDataset, PonNetSample, Roi, load_record, load_samples};
+use ponnet_data::{DataError, PonNetDataset, PonNetSample, Roi, load_record_sizes};
 use ponnet_model::PonNet;
 use serde::Serialize;
 
@@ -112,55 +112,50 @@ pub fn write_overlays(
         (false, false) => "TN",
         (true, false) => "FN",
     };
-    let chosen: Vec<(&str, &SamplePrediction)> = ["TP", "FP", "TN", "FN"]
-        .into_iter()
-        .flat_map(|name| {
-            let of_case = preds.iter().filter(move |p| case(p) == name);
-            of_case.take(per_case).map(move |p| (name, p))
-        })
-        .collect();
-    let indices: Vec<usize> = chosen.iter().map(|(_, p)| p.index).collect();
-    let samples = load_samples(dataset, &indices)?;
+    let chosen = ["TP", "FP", "TN", "FN"].into_iter().flat_map(|name| {
+        let of_case = preds.iter().filter(move |p| case(p) == name);
+        of_case.take(per_case).map(move |p| (name, p))
+    });
     let mut written = Vec::new();
-    for ((name, p), sample) in chosen.into_iter().zip(samples) {
-        {
-            let pred = model.predict(sample.frame.to_input(device));
-            let size = sample.frame.size;
-            let (_, record) = &dataset.records()[p.index];
-            let side = (record.roi.w.max(record.roi.h) as usize).clamp(size, MAX_INPUT_SIZE);
-            let full = load_record(dataset.root(), record, side)?.frame;
-            let upsample = |m: Option<Vec<f32>>| {
-                let whole = Roi {
-                    x: 0,
-                    y: 0,
-                    w: size as u32,
-                    h: size as u32,
-                };
-                m.map(|m| crop_resize(&m, size, size, whole, side))
+    for (name, p) in chosen {
+        // The model input and the ROI-resolution picture from one decode of the files.
+        let (_, record) = &dataset.records()[p.index];
+        let size = dataset.size();
+        let side = (record.roi.w.max(record.roi.h) as usize).clamp(size, MAX_INPUT_SIZE);
+        let both = load_record_sizes(dataset.root(), record, &[size, side])?;
+        let (sample, full) = (&both[0], &both[1].frame);
+        let pred = model.predict(sample.frame.to_input(device));
+        let upsample = |m: Option<Vec<f32>>| {
+            let whole = Roi {
+                x: 0,
+                y: 0,
+                w: size as u32,
+                h: size as u32,
             };
-            let (ar, ad) = (
-                upsample(map_values(pred.att_r)),
-                upsample(map_values(pred.att_d)),
-            );
-            let stem = format!("{name}-{}", p.id);
-            let mut files = Vec::new();
-            for (suffix, img, m) in [
-                ("rgb", &full.rgb, None),
-                ("depth", &full.normals, None),
-                ("rgb-attention", &full.rgb, ar.as_deref()),
-                ("depth-attention", &full.normals, ad.as_deref()),
-            ] {
-                if suffix.ends_with("attention") && m.is_none() {
-                    continue;
-                }
-                let path = out.join(format!("{stem}-{suffix}.png"));
-                overlay(img, m, side)
-                    .save(&path)
-                    .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
-                files.push(path);
+            m.map(|m| crop_resize(&m, size, size, whole, side))
+        };
+        let (ar, ad) = (
+            upsample(map_values(pred.att_r)),
+            upsample(map_values(pred.att_d)),
+        );
+        let stem = format!("{name}-{}", p.id);
+        let mut files = Vec::new();
+        for (suffix, img, m) in [
+            ("rgb", &full.rgb, None),
+            ("depth", &full.normals, None),
+            ("rgb-attention", &full.rgb, ar.as_deref()),
+            ("depth-attention", &full.normals, ad.as_deref()),
+        ] {
+            if suffix.ends_with("attention") && m.is_none() {
+                continue;
             }
-            written.push((name.to_string(), p.id.clone(), files));
+            let path = out.join(format!("{stem}-{suffix}.png"));
+            overlay(img, m, side)
+                .save(&path)
+                .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
+            files.push(path);
         }
+        written.push((name.to_string(), p.id.clone(), files));
     }
     Ok(written)
 }
