@@ -68,22 +68,21 @@ fn ponnet(c: &mut Criterion) {
 }
 
 /// One 3×3 256→256 convolution at 14² (layer3 / attention-branch shape), b1: Burn's Flex
-/// conv2d vs the project's packed CPU kernel (`ponnet::resnet::cpu_conv`).
+/// conv2d vs the project's op (`ponnet::ops::conv2d`, through `ponnet::resnet::conv_forward`).
 fn conv_kernel(c: &mut Criterion) {
-    use ponnet::resnet::{CpuConv, conv_forward};
+    use ponnet::resnet::conv_forward;
     let mut group = c.benchmark_group("conv3x3_256_14x14_b1");
     group.sample_size(20);
     let device = Device::flex();
     let conv = burn::nn::conv::Conv2dConfig::new([256, 256], [3, 3])
         .with_padding(burn::nn::PaddingConfig2d::Explicit(1, 1, 1, 1))
         .init(&device);
-    let packed = CpuConv::pack(&conv).expect("a plain 3×3 conv packs");
     let x: Tensor<4> = Tensor::zeros([1, 256, 14, 14], &device);
     group.bench_function("flex-conv2d", |b| {
         b.iter(|| conv.forward(x.clone()).into_data())
     });
-    group.bench_function("ponnet-cpu-conv", |b| {
-        b.iter(|| conv_forward(&conv, Some(&packed), x.clone(), None, false).into_data())
+    group.bench_function("ponnet-ops-conv", |b| {
+        b.iter(|| conv_forward(&conv, x.clone(), None, false).into_data())
     });
     group.finish();
 }

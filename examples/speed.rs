@@ -11,7 +11,9 @@
 //! 2B), `folded` (plus `PonNet::fold_batch_norm`, the inference path of `ponnet predict`) and
 //! `two-calls` (the backbone called once per stream instead of once on the 2B batch: what
 //! the batching gains). `train`: one step = train-mode forward, weighted loss, backward and
-//! an Adam update, on `device.autodiff()`. Two warm-up repetitions are not timed.
+//! an Adam update, on `device.autodiff()`. Variant `burn-ops` (both cases) runs every
+//! convolution and BatchNorm on Burn's own ops instead of the project's (`ponnet::ops`).
+//! Two warm-up repetitions are not timed.
 
 use std::time::Instant;
 
@@ -23,7 +25,7 @@ use ponnet_model::PonNetTargets;
 
 fn usage() -> ! {
     eprintln!(
-        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded] [--device flex|ndarray|wgpu[:N]]"
+        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded|two-calls|burn-ops] [--device flex|ndarray|wgpu[:N]]"
     );
     std::process::exit(2)
 }
@@ -71,61 +73,68 @@ fn main() {
         }
     };
     let config = PonNetConfig::new();
-    let mut times = Vec::with_capacity(reps);
-    match case {
-        "forward" => {
-            let model = config.init(&device);
-            let model = match variant.as_str() {
-                "plain" => model,
-                "folded" => model.fold_batch_norm(),
-                "two-calls" => model,
-                _ => usage(),
-            };
-            let x = input(b, s, &device);
-            for i in 0..reps + 2 {
-                let t = Instant::now();
-                let logits = if variant == "two-calls" {
-                    two_calls(&model, x.clone())
-                } else {
-                    model.forward(x.clone()).logits_p
+    let run = || {
+        let mut times = Vec::with_capacity(reps);
+        match case {
+            "forward" => {
+                let model = config.init(&device);
+                let model = match variant.as_str() {
+                    "plain" | "burn-ops" | "two-calls" => model,
+                    "folded" => model.fold_batch_norm(),
+                    _ => usage(),
                 };
-                let _ = logits.into_data();
-                if i >= 2 {
-                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                let x = input(b, s, &device);
+                for i in 0..reps + 2 {
+                    let t = Instant::now();
+                    let logits = if variant == "two-calls" {
+                        two_calls(&model, x.clone())
+                    } else {
+                        model.forward(x.clone()).logits_p
+                    };
+                    let _ = logits.into_data();
+                    if i >= 2 {
+                        times.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
                 }
             }
-        }
-        "train" => {
-            let ad = device.clone().autodiff();
-            let mut model = config.init(&ad);
-            let mut optim = AdamConfig::new()
-                // The paper's β as `TrainConfig` sets them.
-                .with_beta_1(0.99)
-                .with_beta_2(0.9)
-                .init();
-            let x = input(b, s, &ad);
-            let y = PonNetTargets {
-                any: Tensor::<1, Int>::from_ints(
-                    (0..b as i64).map(|i| i % 2).collect::<Vec<_>>().as_slice(),
-                    &ad,
-                ),
-                types: None,
-            };
-            for i in 0..reps + 2 {
-                let t = Instant::now();
-                let out = model.forward(x.clone());
-                let loss = model.loss(&out, &y);
-                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                model = optim.step(5e-4, model, grads);
-                // Force the update to finish before the clock stops.
-                let _ = model.fc_rgb.weight.val().inner().into_data();
-                if i >= 2 {
-                    times.push(t.elapsed().as_secs_f64() * 1e3);
+            "train" => {
+                let ad = device.clone().autodiff();
+                let mut model = config.init(&ad);
+                let mut optim = AdamConfig::new()
+                    // The paper's β as `TrainConfig` sets them.
+                    .with_beta_1(0.99)
+                    .with_beta_2(0.9)
+                    .init();
+                let x = input(b, s, &ad);
+                let y = PonNetTargets {
+                    any: Tensor::<1, Int>::from_ints(
+                        (0..b as i64).map(|i| i % 2).collect::<Vec<_>>().as_slice(),
+                        &ad,
+                    ),
+                    types: None,
+                };
+                for i in 0..reps + 2 {
+                    let t = Instant::now();
+                    let out = model.forward(x.clone());
+                    let loss = model.loss(&out, &y);
+                    let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                    model = optim.step(5e-4, model, grads);
+                    // Force the update to finish before the clock stops.
+                    let _ = model.fc_rgb.weight.val().inner().into_data();
+                    if i >= 2 {
+                        times.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
                 }
             }
+            _ => usage(),
         }
-        _ => usage(),
-    }
+        times
+    };
+    // `burn-ops`: every convolution and BatchNorm on Burn's own ops (what the project's ops buy).
+    let times = match variant.as_str() {
+        "burn-ops" => ponnet::ops::with_burn_ops(run),
+        _ => run(),
+    };
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];

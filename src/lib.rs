@@ -5,6 +5,8 @@
 //! where the risk is (attention maps over the RGB and depth images).
 //!
 //! This facade re-exports the member crates:
+//! - [`ops`]: convolution and BatchNorm as Burn backend-extension ops (Flex kernels with
+//!   their own backward passes, Burn's ops on other devices);
 //! - [`resnet`]: ResNet-18/50 in torchvision's layout, with torchvision weight I/O;
 //! - [`attention`]: the ABN attention branch and self-attention fusion;
 //! - [`model`]: PonNet, its configuration and presets, loss, prediction and checkpoints;
@@ -39,6 +41,7 @@ pub use ponnet_data as data;
 pub use ponnet_device as device;
 pub use ponnet_domain as domain;
 pub use ponnet_model as model;
+pub use ponnet_ops as ops;
 pub use ponnet_resnet as resnet;
 #[cfg(feature = "sim")]
 pub use ponnet_sim as sim;

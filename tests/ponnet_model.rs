@@ -4,7 +4,7 @@
 mod common;
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use common::values;
@@ -213,5 +213,62 @@ fn config_round_trips_through_json() {
         let c = PonNetConfig::preset(name).unwrap();
         let back: PonNetConfig = serde_json::from_str(&c.to_json()).unwrap();
         assert_eq!(back.to_json(), c.to_json(), "{name}");
+    }
+}
+
+/// Training on the project's ops (Flex: its own convolution and BatchNorm backward passes)
+/// follows training on Burn's own ops (`ponnet_ops::with_burn_ops`, same device): the same
+/// model and batches, a few SGD steps, the losses and the final outputs agree. (Not Adam:
+/// its first steps move every parameter by ±lr whatever its gradient's size, so float-level
+/// differences in near-zero gradients grow to lr-sized ones. Not NdArray as the reference:
+/// Flex and NdArray differ more between themselves, on Burn's ops alone, than the two paths
+/// on Flex: measured, after 3 SGD steps at 32² losses 1.65458 / 1.65460 on Flex, 1.67017 on
+/// NdArray.)
+#[test]
+fn training_on_the_fast_path_tracks_burns_path() {
+    let host = Device::flex();
+    host.seed(3);
+    let init = PonNetConfig::preset("tiny").unwrap().init(&host);
+    let batches: Vec<_> = (0..3)
+        .map(|i| batch(4, 64, &host, 0.2 * i as f64))
+        .collect();
+    let ad = host.clone().autodiff();
+    let run = || {
+        let mut model = init.clone().fork(&host).train();
+        let mut optim = SgdConfig::new().init();
+        let mut losses = Vec::new();
+        for (x, y) in &batches {
+            let x = PonNetInput {
+                x_r: x.x_r.clone().autodiff(),
+                x_d: x.x_d.clone().autodiff(),
+                x_h: x.x_h.clone().autodiff(),
+            };
+            let y = PonNetTargets {
+                any: y.any.clone().to_device(&ad),
+                types: y.types.clone().map(|t| t.to_device(&ad)),
+            };
+            let parts = model.loss(&model.forward(x), &y);
+            losses.push(parts.total.clone().into_scalar::<f32>());
+            let grads = GradientsParams::from_grads(parts.total.backward(), &model);
+            model = optim.step(0.05, model, grads);
+        }
+        let logits = values(model.valid().forward(batches[0].0.clone()).logits_p);
+        (losses, logits)
+    };
+    let (fast, fast_out) = run();
+    let (burn, burn_out) = ponnet_ops::with_burn_ops(run);
+    eprintln!("losses: ops {fast:?}, Burn's ops {burn:?}");
+    for (step, (a, b)) in fast.iter().zip(&burn).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-3 * b.abs().max(1.0),
+            "step {step}: loss {a} on the ops vs {b} on Burn's path"
+        );
+    }
+    let scale = burn_out.iter().fold(1f32, |m, v| m.max(v.abs()));
+    for (a, b) in fast_out.iter().zip(&burn_out) {
+        assert!(
+            (a - b).abs() <= 1e-2 * scale,
+            "after training: logit {a} vs {b} (scale {scale})"
+        );
     }
 }

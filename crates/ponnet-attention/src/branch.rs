@@ -7,8 +7,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::{relu, sigmoid};
 use burn::tensor::{Device, Tensor};
 use ponnet_resnet::{
-    BatchNorm, BatchNormConfig, CpuConv, Packed, conv_forward, fold_bn_conv, fold_conv_bn,
-    global_avg_pool,
+    BatchNorm, BatchNormConfig, conv_bn, conv_forward, fold_bn_conv, fold_conv_bn, global_avg_pool,
 };
 
 fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
@@ -31,9 +30,6 @@ pub struct PreActBlock {
     pub bn2: BatchNorm,
     /// Second 3×3 convolution.
     pub conv2: Conv2d,
-    /// `conv1`, `conv2` packed for the CPU kernel once `bn2` is folded.
-    #[module(skip)]
-    pub packed: [Packed; 2],
 }
 
 impl PreActBlock {
@@ -44,28 +40,20 @@ impl PreActBlock {
             conv1: conv([channels, channels], 3, device),
             bn2: BatchNormConfig::new(channels).init(device),
             conv2: conv([channels, channels], 3, device),
-            packed: [None, None],
         }
     }
 
     /// `[B, C, H, W]` → `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        if self.bn2.folded {
-            let [p1, p2] = &self.packed;
-            let h = relu(self.bn1.forward(x.clone()));
-            let h = conv_forward(&self.conv1, p1.as_deref(), h, None, true);
-            return conv_forward(&self.conv2, p2.as_deref(), h, Some(x), false);
-        }
-        let h = self.conv1.forward(relu(self.bn1.forward(x.clone())));
-        let h = self.conv2.forward(relu(self.bn2.forward(h)));
-        x + h
+        let h = relu(self.bn1.forward(x.clone()));
+        let h = conv_bn(&self.conv1, &self.bn2, h, None, true);
+        conv_forward(&self.conv2, h, Some(x), false)
     }
 
     /// Folds `bn2` into `conv1` (inference only); `bn1` follows a residual sum and a ReLU
     /// sits between it and `conv1`, so it stays.
     pub fn fold_batch_norm(&mut self) {
         fold_conv_bn(&mut self.conv1, &mut self.bn2);
-        self.packed = [CpuConv::pack(&self.conv1), CpuConv::pack(&self.conv2)];
     }
 }
 
@@ -113,9 +101,6 @@ pub struct AttentionBranch {
     pub att_conv3: Conv2d,
     /// BN of the map.
     pub bn_att3: BatchNorm,
-    /// `att_conv`, `att_conv2`, `att_conv3` packed for the CPU kernel once folded.
-    #[module(skip)]
-    pub packed: [Packed; 3],
 }
 
 impl AttentionBranchConfig {
@@ -132,7 +117,6 @@ impl AttentionBranchConfig {
             att_conv2: conv([k, k], 1, device),
             att_conv3: conv([k, 1], 3, device),
             bn_att3: BatchNormConfig::new(1).init(device),
-            packed: [None, None, None],
         }
     }
 }
@@ -148,13 +132,6 @@ impl AttentionBranch {
         fold_bn_conv(&mut self.bn_att, &mut self.att_conv);
         fold_conv_bn(&mut self.att_conv, &mut self.bn_att2);
         fold_conv_bn(&mut self.att_conv3, &mut self.bn_att3);
-        if self.bn_att.folded {
-            self.packed = [
-                CpuConv::pack(&self.att_conv),
-                CpuConv::pack(&self.att_conv2),
-                CpuConv::pack(&self.att_conv3),
-            ];
-        }
         self
     }
 
@@ -164,20 +141,15 @@ impl AttentionBranch {
         for block in &self.blocks {
             x = block.forward(x);
         }
-        let [p1, p2, p3] = &self.packed;
-        let (h, pre_map) = if self.bn_att.folded {
-            let h = conv_forward(&self.att_conv, p1.as_deref(), x, None, true); // [B, 2, H, W]
-            let m = conv_forward(&self.att_conv3, p3.as_deref(), h.clone(), None, false);
-            (h, m)
-        } else {
-            let h = relu(
-                self.bn_att2
-                    .forward(self.att_conv.forward(self.bn_att.forward(x))),
-            ); // [B, 2, H, W]
-            let m = self.bn_att3.forward(self.att_conv3.forward(h.clone()));
-            (h, m)
-        };
-        let logits = global_avg_pool(conv_forward(&self.att_conv2, p2.as_deref(), h, None, false)); // [B, 2]
+        let h = conv_bn(
+            &self.att_conv,
+            &self.bn_att2,
+            self.bn_att.forward(x),
+            None,
+            true,
+        ); // [B, 2, H, W]
+        let pre_map = conv_bn(&self.att_conv3, &self.bn_att3, h.clone(), None, false); // [B, 1, H, W]
+        let logits = global_avg_pool(conv_forward(&self.att_conv2, h, None, false)); // [B, 2]
         let map = sigmoid(pre_map); // [B, 1, H, W]
         let weighted = f * (map.clone() + 1.0); // broadcast over channels
         AttentionOutput {

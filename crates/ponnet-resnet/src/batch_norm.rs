@@ -96,12 +96,9 @@ impl BatchNorm {
             .map(|(_, d)| *d)
             .product();
         let device = input.device();
-        let result = burn::tensor::module::batch_norm_train(
-            input,
-            self.gamma.val(),
-            self.beta.val(),
-            self.epsilon,
-        );
+        // Closed-form forward and backward on Flex, Burn's op elsewhere.
+        let result =
+            ponnet_ops::batch_norm_train(input, self.gamma.val(), self.beta.val(), self.epsilon);
         // PyTorch: running_var uses the unbiased variance σ²·n/(n−1).
         let unbiased = if count > 1 {
             count as f64 / (count as f64 - 1.0)

@@ -3,11 +3,10 @@
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, PaddingConfig2d};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::batch_norm::{BatchNorm, BatchNormConfig};
-use crate::cpu_conv::{Packed, conv_forward};
+use crate::conv_bn::conv_bn;
 
 /// torchvision's conv initialisation: Kaiming normal, fan-out, ReLU gain, no bias.
 pub(crate) fn conv(
@@ -41,9 +40,6 @@ pub struct Downsample {
     pub conv: Conv2d,
     /// Its BatchNorm (`downsample.1`).
     pub bn: BatchNorm,
-    /// `conv` packed for the CPU kernel once the BN is folded into it.
-    #[module(skip)]
-    pub packed: Packed,
 }
 
 impl Downsample {
@@ -51,14 +47,12 @@ impl Downsample {
         Self {
             conv: conv(channels, 1, stride, 0, device),
             bn: bn(channels[1], device),
-            packed: None,
         }
     }
 
     /// `[B, C_in, H, W]` → `[B, C_out, H/s, W/s]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let y = conv_forward(&self.conv, self.packed.as_deref(), x, None, false);
-        self.bn.forward(y)
+        conv_bn(&self.conv, &self.bn, x, None, false)
     }
 }
 
@@ -83,9 +77,6 @@ pub struct BasicBlock {
     pub bn2: BatchNorm,
     /// Projection of the shortcut when the shape changes.
     pub downsample: Option<Downsample>,
-    /// `conv1`, `conv2` packed for the CPU kernel once the BNs are folded into them.
-    #[module(skip)]
-    pub packed: [Packed; 2],
 }
 
 impl BasicBlock {
@@ -99,22 +90,14 @@ impl BasicBlock {
             conv2: conv([out_channels, out_channels], 3, 1, 1, device),
             bn2: bn(out_channels, device),
             downsample,
-            packed: [None, None],
         }
     }
 
     /// `relu(bn2(conv2(relu(bn1(conv1 x)))) + shortcut(x))`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = shortcut(self.downsample.as_ref(), &x);
-        if self.bn2.folded {
-            // BNs folded: conv + bias + ReLU, then conv + bias + shortcut + ReLU, fused.
-            let [p1, p2] = &self.packed;
-            let out = conv_forward(&self.conv1, p1.as_deref(), x, None, true);
-            return conv_forward(&self.conv2, p2.as_deref(), out, Some(identity), true);
-        }
-        let out = relu(self.bn1.forward(self.conv1.forward(x)));
-        let out = self.bn2.forward(self.conv2.forward(out));
-        relu(out + identity)
+        let out = conv_bn(&self.conv1, &self.bn1, x, None, true);
+        conv_bn(&self.conv2, &self.bn2, out, Some(identity), true)
     }
 }
 
@@ -135,9 +118,6 @@ pub struct Bottleneck {
     pub bn3: BatchNorm,
     /// Projection of the shortcut when the shape changes.
     pub downsample: Option<Downsample>,
-    /// `conv1`…`conv3` packed for the CPU kernel once the BNs are folded into them.
-    #[module(skip)]
-    pub packed: [Packed; 3],
 }
 
 impl Bottleneck {
@@ -157,23 +137,15 @@ impl Bottleneck {
             conv3: conv([width, out], 1, 1, 0, device),
             bn3: bn(out, device),
             downsample,
-            packed: [None, None, None],
         }
     }
 
     /// The bottleneck residual function plus the shortcut, then ReLU.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = shortcut(self.downsample.as_ref(), &x);
-        if self.bn3.folded {
-            let [p1, p2, p3] = &self.packed;
-            let out = conv_forward(&self.conv1, p1.as_deref(), x, None, true);
-            let out = conv_forward(&self.conv2, p2.as_deref(), out, None, true);
-            return conv_forward(&self.conv3, p3.as_deref(), out, Some(identity), true);
-        }
-        let out = relu(self.bn1.forward(self.conv1.forward(x)));
-        let out = relu(self.bn2.forward(self.conv2.forward(out)));
-        let out = self.bn3.forward(self.conv3.forward(out));
-        relu(out + identity)
+        let out = conv_bn(&self.conv1, &self.bn1, x, None, true);
+        let out = conv_bn(&self.conv2, &self.bn2, out, None, true);
+        conv_bn(&self.conv3, &self.bn3, out, Some(identity), true)
     }
 }
 

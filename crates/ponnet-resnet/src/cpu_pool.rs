@@ -9,7 +9,28 @@ use burn::nn::pool::MaxPool2d;
 use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
 
-use crate::cpu_conv::{host, on_cpu_for_inference};
+use burn::backend::DispatchDevice;
+
+/// Whether `x` lives where the CPU kernel may run: a Flex or NdArray device, no autodiff.
+fn on_cpu_for_inference(x: &Tensor<4>) -> bool {
+    let device = x.device();
+    #[allow(unreachable_patterns)] // Flex is the only variant in a Flex-only build.
+    let cpu = match device.as_dispatch() {
+        DispatchDevice::Flex(_) => true,
+        #[cfg(feature = "ndarray")]
+        DispatchDevice::NdArray(_) => true,
+        _ => false,
+    };
+    !device.is_autodiff() && cpu
+}
+
+/// The tensor's values on the host (no copy when the tensor is not shared).
+fn host(t: Tensor<4>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("a float tensor converted to f32 holds f32 values")
+}
 
 /// `maxpool(relu(x))` through the CPU kernel when `x` is on a CPU inference device and the
 /// pool is one it covers (symmetric explicit padding, no dilation, floor mode); otherwise

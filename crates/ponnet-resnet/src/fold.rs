@@ -5,8 +5,8 @@
 //! the one after it (`W' = W·s`, `b' = b + W·t`), the network computes the same function with
 //! one pass over the activations fewer per layer. A folded model is for inference only: it
 //! cannot be trained (the BatchNorm is gone) nor saved in torchvision's layout (the
-//! convolutions carry biases torchvision's do not). Folding also packs each convolution for
-//! the CPU inference kernel ([`crate::cpu_conv`]).
+//! convolutions carry biases torchvision's do not). A folded unit is one fused pass of
+//! [`ponnet_ops::conv2d`] ([`crate::conv_bn`]).
 
 use burn::module::Param;
 use burn::nn::PaddingConfig2d;
@@ -15,7 +15,6 @@ use burn::tensor::Tensor;
 
 use crate::batch_norm::BatchNorm;
 use crate::block::{BasicBlock, Bottleneck, ResidualBlock};
-use crate::cpu_conv::CpuConv;
 use crate::resnet::ResNet;
 
 /// Folds `bn(conv(x))` into `conv` and turns `bn` into the identity.
@@ -85,7 +84,6 @@ impl BasicBlock {
     pub fn fold_batch_norm(&mut self) {
         fold_conv_bn(&mut self.conv1, &mut self.bn1);
         fold_conv_bn(&mut self.conv2, &mut self.bn2);
-        self.packed = [CpuConv::pack(&self.conv1), CpuConv::pack(&self.conv2)];
         if let Some(d) = &mut self.downsample {
             d.fold_batch_norm();
         }
@@ -96,7 +94,6 @@ impl crate::block::Downsample {
     /// Folds the BN into the 1×1 projection.
     pub fn fold_batch_norm(&mut self) {
         fold_conv_bn(&mut self.conv, &mut self.bn);
-        self.packed = CpuConv::pack(&self.conv);
     }
 }
 
@@ -106,11 +103,6 @@ impl Bottleneck {
         fold_conv_bn(&mut self.conv1, &mut self.bn1);
         fold_conv_bn(&mut self.conv2, &mut self.bn2);
         fold_conv_bn(&mut self.conv3, &mut self.bn3);
-        self.packed = [
-            CpuConv::pack(&self.conv1),
-            CpuConv::pack(&self.conv2),
-            CpuConv::pack(&self.conv3),
-        ];
         if let Some(d) = &mut self.downsample {
             d.fold_batch_norm();
         }
@@ -122,7 +114,6 @@ impl ResNet {
     /// inference only (see the module documentation).
     pub fn fold_batch_norm(mut self) -> Self {
         fold_conv_bn(&mut self.conv1, &mut self.bn1);
-        self.packed = CpuConv::pack(&self.conv1);
         for layer in [
             &mut self.layer1,
             &mut self.layer2,

@@ -21,7 +21,7 @@
 
 mod batch_norm;
 mod block;
-pub mod cpu_conv;
+mod conv_bn;
 pub mod cpu_pool;
 pub mod fold;
 mod resnet;
@@ -30,7 +30,7 @@ mod weights;
 
 pub use batch_norm::{BatchNorm, BatchNormConfig};
 pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
-pub use cpu_conv::{CpuConv, Packed, conv_forward};
+pub use conv_bn::{conv_bn, conv_forward};
 pub use fold::{fold_bn_conv, fold_conv_bn};
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
 pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};

@@ -6,12 +6,11 @@ use burn::module::Module;
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::batch_norm::BatchNorm;
 use crate::block::{BasicBlock, Bottleneck, ResidualBlock, bn, conv};
-use crate::cpu_conv::{Packed, conv_forward};
+use crate::conv_bn::conv_bn;
 use crate::cpu_pool::max_pool_relu;
 
 /// Which torchvision ResNet.
@@ -88,9 +87,6 @@ pub struct ResNet {
     pub layer4: Vec<ResidualBlock>,
     /// Classifier after global average pooling (absent in backbone-only use).
     pub fc: Option<Linear>,
-    /// `conv1` packed for the CPU kernel once `bn1` is folded into it.
-    #[module(skip)]
-    pub packed: Packed,
 }
 
 impl ResNetConfig {
@@ -146,7 +142,6 @@ impl ResNetConfig {
             fc: self
                 .num_classes
                 .map(|c| LinearConfig::new(depth.features(), c).init(device)),
-            packed: None,
         }
     }
 }
@@ -161,14 +156,10 @@ fn run(blocks: &[ResidualBlock], mut x: Tensor<4>) -> Tensor<4> {
 impl ResNet {
     /// `pre`: conv1 … layer3. `[B, C_in, H, W]` → `[B, 256, H/16, W/16]` (ResNet-18).
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = if self.bn1.folded {
-            // conv1 + bias, then ReLU and max-pool in one pass on the CPU path.
-            let x = conv_forward(&self.conv1, self.packed.as_deref(), x, None, false);
-            max_pool_relu(&self.maxpool, x).unwrap_or_else(|x| self.maxpool.forward(relu(x)))
-        } else {
-            let x = relu(self.bn1.forward(self.conv1.forward(x))); // [B, 64, H/2, W/2]
-            self.maxpool.forward(x)
-        }; // [B, 64, H/4, W/4]
+        let x = conv_bn(&self.conv1, &self.bn1, x, None, false); // [B, 64, H/2, W/2]
+        // ReLU and max-pool in one pass on the CPU inference path.
+        let x = max_pool_relu(&self.maxpool, x)
+            .unwrap_or_else(|x| self.maxpool.forward(burn::tensor::activation::relu(x))); // [B, 64, H/4, W/4]
         let x = run(&self.layer1, x);
         let x = run(&self.layer2, x); // [B, 128, H/8, W/8]
         run(&self.layer3, x) // [B, 256, H/16, W/16]

@@ -1,0 +1,211 @@
+//! The ops on Burn's autodiff decorator: the forward runs on the inner backend's op and
+//! registers a backward step that calls the inner backend's backward ops (the pattern of
+//! burn-autodiff's own `batch_norm_train`).
+//!
+//! The convolution's residual and ReLU are Burn's differentiable ops after the tracked
+//! convolution; the inner backend's fused epilogue is for inference.
+
+use burn::backend::autodiff::NodeId;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::ops::{ActivationOps, ConvOptions, FloatTensorOps};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, AutodiffBackend};
+
+use crate::backend::{OptionalTensor, PonNetOps};
+
+/// Backward of a convolution with a bias: parents `x`, `weight`, `bias`.
+#[derive(Debug)]
+struct ConvWithBias;
+
+/// Backward of a convolution without a bias: parents `x`, `weight`.
+#[derive(Debug)]
+struct ConvNoBias;
+
+/// What the convolution's backward keeps: its input, its weight and the options.
+type ConvState<B> = (
+    <B as burn::backend::BackendTypes>::FloatTensorPrimitive,
+    <B as burn::backend::BackendTypes>::FloatTensorPrimitive,
+    ConvOptions<2>,
+);
+
+/// Registers `dx` and `dW` for the parents that need them.
+fn conv_grads<B: PonNetOps>(
+    [node_x, node_weight]: [Option<NodeId>; 2],
+    (x, weight, options): ConvState<B>,
+    grad: &FloatTensor<B>,
+    grads: &mut Gradients,
+) {
+    if let Some(id) = node_x {
+        let dx = B::conv_input_backward(x.clone(), weight.clone(), grad.clone(), options.clone());
+        grads.register::<B>(id, dx);
+    }
+    if let Some(id) = node_weight {
+        let dw = B::conv_weight_backward(x, weight, grad.clone(), options);
+        grads.register::<B>(id, dw);
+    }
+}
+
+impl<B: PonNetOps> Backward<B, 3> for ConvWithBias {
+    type State = ConvState<B>;
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_weight, node_bias] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        conv_grads::<B>(
+            [node_x.map(|n| n.id), node_weight.map(|n| n.id)],
+            ops.state,
+            &grad,
+            grads,
+        );
+        if let Some(node) = node_bias {
+            grads.register::<B>(node.id, B::conv_bias_backward(grad));
+        }
+    }
+}
+
+impl<B: PonNetOps> Backward<B, 2> for ConvNoBias {
+    type State = ConvState<B>;
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_weight] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        conv_grads::<B>(
+            [node_x.map(|n| n.id), node_weight.map(|n| n.id)],
+            ops.state,
+            &grad,
+            grads,
+        );
+    }
+}
+
+/// Backward of BatchNorm with batch statistics: parents `x`, `γ`, `β`.
+#[derive(Debug)]
+struct NormTrain;
+
+impl<B: PonNetOps> Backward<B, 3> for NormTrain {
+    /// Input, γ, batch mean, batch variance, ε.
+    type State = (
+        FloatTensor<B>,
+        FloatTensor<B>,
+        FloatTensor<B>,
+        FloatTensor<B>,
+        f64,
+    );
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_gamma, node_beta] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        let (x, gamma, mean, variance, epsilon) = ops.state;
+        let (dx, dgamma, dbeta) = B::norm_train_backward(x, gamma, mean, variance, epsilon, grad);
+        for (node, g) in [(node_x, dx), (node_gamma, dgamma), (node_beta, dbeta)] {
+            if let Some(node) = node {
+                grads.register::<B>(node.id, g);
+            }
+        }
+    }
+}
+
+impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
+    fn conv_forward(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: OptionalTensor<Self>,
+        residual: OptionalTensor<Self>,
+        options: ConvOptions<2>,
+        relu: bool,
+    ) -> FloatTensor<Self> {
+        let y = match bias.into_option() {
+            Some(bias) => {
+                match ConvWithBias
+                    .prepare::<C>([x.node(), weight.node(), bias.node()])
+                    .compute_bound()
+                    .stateful()
+                {
+                    OpsKind::Tracked(prep) => {
+                        let (x, w) = (x.into_primitive(), weight.into_primitive());
+                        let state = (x.clone(), w.clone(), options.clone());
+                        let y = B::conv_forward(
+                            x,
+                            w,
+                            OptionalTensor::Present(bias.into_primitive()),
+                            OptionalTensor::Absent,
+                            options,
+                            false,
+                        );
+                        prep.finish(state, y)
+                    }
+                    OpsKind::UnTracked(prep) => prep.finish(B::conv_forward(
+                        x.into_primitive(),
+                        weight.into_primitive(),
+                        OptionalTensor::Present(bias.into_primitive()),
+                        OptionalTensor::Absent,
+                        options,
+                        false,
+                    )),
+                }
+            }
+            None => match ConvNoBias
+                .prepare::<C>([x.node(), weight.node()])
+                .compute_bound()
+                .stateful()
+            {
+                OpsKind::Tracked(prep) => {
+                    let (x, w) = (x.into_primitive(), weight.into_primitive());
+                    let state = (x.clone(), w.clone(), options.clone());
+                    prep.finish(
+                        state,
+                        B::conv_forward(
+                            x,
+                            w,
+                            OptionalTensor::Absent,
+                            OptionalTensor::Absent,
+                            options,
+                            false,
+                        ),
+                    )
+                }
+                OpsKind::UnTracked(prep) => prep.finish(B::conv_forward(
+                    x.into_primitive(),
+                    weight.into_primitive(),
+                    OptionalTensor::Absent,
+                    OptionalTensor::Absent,
+                    options,
+                    false,
+                )),
+            },
+        };
+        let y = match residual.into_option() {
+            Some(r) => Self::float_add(y, r),
+            None => y,
+        };
+        if relu { Self::relu(y) } else { y }
+    }
+
+    fn norm_train(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        epsilon: f64,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let prep = NormTrain
+            .prepare::<C>([x.node(), gamma.node(), beta.node()])
+            .compute_bound()
+            .stateful();
+        let (x, gamma, beta) = (
+            x.into_primitive(),
+            gamma.into_primitive(),
+            beta.into_primitive(),
+        );
+        let (y, mean, variance) = B::norm_train(x.clone(), gamma.clone(), beta, epsilon);
+        let output = match prep {
+            OpsKind::Tracked(prep) => {
+                prep.finish((x, gamma, mean.clone(), variance.clone(), epsilon), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        };
+        (output, Self::from_inner(mean), Self::from_inner(variance))
+    }
+}

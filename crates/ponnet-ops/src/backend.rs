@@ -1,0 +1,319 @@
+//! The ops as a Burn backend extension: declared once, implemented on Flex's host storage
+//! and, for training, on Burn's autodiff decorator with hand-written backward passes.
+//!
+//! Each method's default body is Burn's own op, so the trait also states what the op
+//! computes; Flex overrides every method with the host kernels of [`crate::conv`] and
+//! [`crate::norm`] (falling back to the default for what they do not cover: other dtypes,
+//! groups, dilation).
+
+use burn::backend::flex::FlexTensor;
+use burn::backend::ops::{ActivationOps, ConvOptions, FloatTensorOps, ModuleOps};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, DType, ExtensionType, Flex, TensorMetadata, backend_extension};
+use burn::tensor::{Shape, TensorData};
+
+use crate::conv::{self, ConvGeometry, Epilogue};
+use crate::norm::{self, NormGeometry};
+
+/// A tensor argument that may be absent (the extension macro takes no `Option` of a tensor).
+#[derive(ExtensionType, Debug)]
+pub enum OptionalTensor<B: Backend> {
+    /// The tensor.
+    Present(FloatTensor<B>),
+    /// No tensor.
+    Absent,
+}
+
+impl<B: Backend> OptionalTensor<B> {
+    /// `Some` when present.
+    pub fn into_option(self) -> Option<FloatTensor<B>> {
+        match self {
+            Self::Present(t) => Some(t),
+            Self::Absent => None,
+        }
+    }
+
+    /// The tensor when it is present.
+    pub fn as_option(&self) -> Option<&FloatTensor<B>> {
+        match self {
+            Self::Present(t) => Some(t),
+            Self::Absent => None,
+        }
+    }
+}
+
+impl<B: Backend> From<Option<FloatTensor<B>>> for OptionalTensor<B> {
+    fn from(t: Option<FloatTensor<B>>) -> Self {
+        t.map_or(Self::Absent, Self::Present)
+    }
+}
+
+/// Convolution and BatchNorm with their backward passes, per backend.
+#[backend_extension(Flex, Autodiff: cfg(feature = "autodiff"))]
+pub trait PonNetOps: Backend {
+    /// `act(conv2d(x, weight) + bias + residual)`, `act` = ReLU when `relu`.
+    fn conv_forward(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        #[extension_type] bias: OptionalTensor<Self>,
+        #[extension_type] residual: OptionalTensor<Self>,
+        options: ConvOptions<2>,
+        relu: bool,
+    ) -> FloatTensor<Self> {
+        let y = Self::conv2d(x, weight, bias.into_option(), options);
+        let y = match residual.into_option() {
+            Some(r) => Self::float_add(y, r),
+            None => y,
+        };
+        if relu { Self::relu(y) } else { y }
+    }
+
+    /// The gradient of `conv2d(x, weight)` with respect to `x`, given the output's `grad`.
+    fn conv_input_backward(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        Self::conv2d_x_backward(x, weight, grad, options)
+    }
+
+    /// The gradient of `conv2d(x, weight)` with respect to `weight`, given the output's `grad`.
+    fn conv_weight_backward(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        Self::conv2d_weight_backward(x, weight, grad, options)
+    }
+
+    /// The gradient of the bias (`[C_out]`), the output's `grad` summed over all but dim 1.
+    fn conv_bias_backward(grad: FloatTensor<Self>) -> FloatTensor<Self> {
+        let dims = grad.shape();
+        let c = dims[1];
+        let g = Self::float_swap_dims(grad, 0, 1);
+        let g = Self::float_reshape(g, Shape::new([c, dims.num_elements() / c]));
+        let g = Self::float_sum_dim(g, 1);
+        Self::float_reshape(g, Shape::new([c]))
+    }
+
+    /// BatchNorm with batch statistics: `(output, mean, biased variance)`.
+    fn norm_train(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        beta: FloatTensor<Self>,
+        epsilon: f64,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let r = Self::batch_norm_train(x, gamma, beta, epsilon);
+        (r.output, r.mean, r.variance)
+    }
+
+    /// The gradients `(dx, dγ, dβ)` of [`PonNetOps::norm_train`] given the output's `grad`.
+    fn norm_train_backward(
+        x: FloatTensor<Self>,
+        gamma: FloatTensor<Self>,
+        mean: FloatTensor<Self>,
+        variance: FloatTensor<Self>,
+        epsilon: f64,
+        grad: FloatTensor<Self>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, grad);
+        (r.x_grad, r.gamma_grad, r.beta_grad)
+    }
+}
+
+/// The tensor's `f32` values, contiguous (a copy only when the layout is strided).
+fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
+    match t.as_slice::<f32>() {
+        Some(s) => s.into(),
+        None => t
+            .to_contiguous()
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("an f32 tensor holds f32 values")
+            .into(),
+    }
+}
+
+fn tensor(values: Vec<f32>, shape: impl Into<Shape>) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, shape.into()))
+}
+
+fn all_f32(tensors: &[Option<&FlexTensor>]) -> bool {
+    tensors.iter().flatten().all(|t| t.dtype() == DType::F32)
+}
+
+/// The kernels' geometry for `x` `[B, C_in, H, W]` and `weight` `[C_out, C_in, kh, kw]`;
+/// `None` for what they do not cover (groups, dilation, mismatched channels, empty output).
+fn geometry(x: &FlexTensor, weight: &FlexTensor, options: &ConvOptions<2>) -> Option<ConvGeometry> {
+    let (xs, ws) = (x.shape(), weight.shape());
+    if xs.num_dims() != 4 || ws.num_dims() != 4 || options.groups != 1 {
+        return None;
+    }
+    if options.dilation != [1, 1] || xs[1] != ws[1] {
+        return None;
+    }
+    let [(pt, pb), (pl, pr)] = options.padding;
+    let g = ConvGeometry {
+        batch: xs[0],
+        c_in: xs[1],
+        c_out: ws[0],
+        input: [xs[2], xs[3]],
+        kernel: [ws[2], ws[3]],
+        stride: options.stride,
+        padding: [pt, pl, pb, pr],
+    };
+    g.output().map(|_| g)
+}
+
+fn norm_geometry(x: &FlexTensor) -> Option<NormGeometry> {
+    let s = x.shape();
+    (s.num_dims() >= 2 && s[1] > 0).then(|| NormGeometry {
+        batch: s[0],
+        channels: s[1],
+        plane: s.num_elements() / (s[0] * s[1]).max(1),
+    })
+}
+
+impl PonNetOps for Flex {
+    fn conv_forward(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: OptionalTensor<Self>,
+        residual: OptionalTensor<Self>,
+        options: ConvOptions<2>,
+        relu: bool,
+    ) -> FlexTensor {
+        let (bias, residual) = (bias.into_option(), residual.into_option());
+        let g = geometry(&x, &weight, &options);
+        let tensors = [Some(&x), Some(&weight), bias.as_ref(), residual.as_ref()];
+        let Some(g) = g.filter(|_| all_f32(&tensors)) else {
+            let y = Self::conv2d(x, weight, bias, options);
+            let y = match residual {
+                Some(r) => Self::float_add(y, r),
+                None => y,
+            };
+            return if relu { Self::relu(y) } else { y };
+        };
+        let [oh, ow] = g.output().expect("checked by geometry");
+        let shape = [g.batch, g.c_out, oh, ow];
+        let (b, r) = (bias.as_ref().map(values), residual.as_ref().map(values));
+        if let Some(r) = &r {
+            assert_eq!(r.len(), shape.iter().product::<usize>(), "residual shape");
+        }
+        let epilogue = Epilogue {
+            bias: b.as_deref(),
+            residual: r.as_deref(),
+            relu,
+        };
+        tensor(
+            conv::forward(&g, &values(&x), &values(&weight), epilogue),
+            shape,
+        )
+    }
+
+    fn conv_input_backward(
+        x: FlexTensor,
+        weight: FlexTensor,
+        grad: FlexTensor,
+        options: ConvOptions<2>,
+    ) -> FlexTensor {
+        match geometry(&x, &weight, &options).filter(|_| all_f32(&[Some(&x), Some(&grad)])) {
+            Some(g) => {
+                let dx = conv::input_grad(&g, &values(&weight), &values(&grad));
+                tensor(dx, x.shape())
+            }
+            None => Self::conv2d_x_backward(x, weight, grad, options),
+        }
+    }
+
+    fn conv_weight_backward(
+        x: FlexTensor,
+        weight: FlexTensor,
+        grad: FlexTensor,
+        options: ConvOptions<2>,
+    ) -> FlexTensor {
+        match geometry(&x, &weight, &options).filter(|_| all_f32(&[Some(&x), Some(&grad)])) {
+            Some(g) => {
+                let dw = conv::weight_grad(&g, &values(&x), &values(&grad));
+                tensor(dw, weight.shape())
+            }
+            None => Self::conv2d_weight_backward(x, weight, grad, options),
+        }
+    }
+
+    fn conv_bias_backward(grad: FlexTensor) -> FlexTensor {
+        let s = grad.shape();
+        if s.num_dims() != 4 || grad.dtype() != DType::F32 {
+            let c = s[1];
+            let g = Self::float_swap_dims(grad, 0, 1);
+            let g = Self::float_reshape(g, Shape::new([c, s.num_elements() / c]));
+            return Self::float_reshape(Self::float_sum_dim(g, 1), Shape::new([c]));
+        }
+        let g = ConvGeometry {
+            batch: s[0],
+            c_in: s[1],
+            c_out: s[1],
+            input: [s[2], s[3]],
+            kernel: [1, 1],
+            stride: [1, 1],
+            padding: [0; 4],
+        };
+        tensor(conv::bias_grad(&g, &values(&grad)), [s[1]])
+    }
+
+    fn norm_train(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        beta: FlexTensor,
+        epsilon: f64,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        let g = norm_geometry(&x).filter(|_| all_f32(&[Some(&x), Some(&gamma), Some(&beta)]));
+        let Some(g) = g else {
+            let r = Self::batch_norm_train(x, gamma, beta, epsilon);
+            return (r.output, r.mean, r.variance);
+        };
+        let r = norm::forward(&g, &values(&x), &values(&gamma), &values(&beta), epsilon);
+        (
+            tensor(r.output, x.shape()),
+            tensor(r.mean, [g.channels]),
+            tensor(r.variance, [g.channels]),
+        )
+    }
+
+    fn norm_train_backward(
+        x: FlexTensor,
+        gamma: FlexTensor,
+        mean: FlexTensor,
+        variance: FlexTensor,
+        epsilon: f64,
+        grad: FlexTensor,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        let inputs = [
+            Some(&x),
+            Some(&gamma),
+            Some(&mean),
+            Some(&variance),
+            Some(&grad),
+        ];
+        let Some(g) = norm_geometry(&x).filter(|_| all_f32(&inputs)) else {
+            let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, grad);
+            return (r.x_grad, r.gamma_grad, r.beta_grad);
+        };
+        let r = norm::backward(
+            &g,
+            &values(&x),
+            &values(&gamma),
+            &values(&mean),
+            &values(&variance),
+            epsilon,
+            &values(&grad),
+        );
+        (
+            tensor(r.x, x.shape()),
+            tensor(r.gamma, [g.channels]),
+            tensor(r.beta, [g.channels]),
+        )
+    }
+}

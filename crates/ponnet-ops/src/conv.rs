@@ -1,0 +1,610 @@
+//! Host kernels of the 2-D convolution (groups 1, dilation 1) on `f32` NCHW buffers.
+//!
+//! With `W` in PyTorch's `[C_out, C_in·kh·kw]` layout and `col = im2col(x)` (`[K, P]`,
+//! `K = C_in·kh·kw`, `P = OH·OW`), every pass is a GEMM:
+//!
+//! - forward: `y = W · col (+ bias, + residual, ReLU)` per image, written in NCHW in place;
+//! - input gradient: `dcol = Wᵀ · dy`, then `col2im` (the adjoint of `im2col`) adds it into
+//!   `dx`; per image on large maps, over the whole batch on small ones;
+//! - weight gradient: one GEMM over the batch, `dW = dy[C_out, B·P] · col[K, B·P]ᵀ`, instead
+//!   of Burn's generic fallback (a convolution with the output gradient as kernel).
+//!
+//! Per-image passes spread the images over the threads when there are at least as many
+//! as threads (single-threaded GEMMs); with fewer, each GEMM uses all threads.
+
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+/// The shape of one convolution: input and output maps, kernel, stride and padding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvGeometry {
+    /// Images in the batch.
+    pub batch: usize,
+    /// Input channels.
+    pub c_in: usize,
+    /// Output channels.
+    pub c_out: usize,
+    /// Input height and width.
+    pub input: [usize; 2],
+    /// Kernel height and width.
+    pub kernel: [usize; 2],
+    /// Stride (rows, columns).
+    pub stride: [usize; 2],
+    /// Padding: top, left, bottom, right.
+    pub padding: [usize; 4],
+}
+
+impl ConvGeometry {
+    /// Output height and width; `None` when the padded input is smaller than the kernel or
+    /// a stride is 0.
+    pub fn output(&self) -> Option<[usize; 2]> {
+        let [pt, pl, pb, pr] = self.padding;
+        let [h, w] = self.input;
+        let (hp, wp) = (h + pt + pb, w + pl + pr);
+        let [kh, kw] = self.kernel;
+        let [sh, sw] = self.stride;
+        (hp >= kh && wp >= kw && sh > 0 && sw > 0).then(|| [(hp - kh) / sh + 1, (wp - kw) / sw + 1])
+    }
+
+    fn out(&self) -> [usize; 2] {
+        self.output().expect("geometry checked by the caller")
+    }
+
+    /// `K = C_in·kh·kw`, the columns of the weight matrix.
+    fn k(&self) -> usize {
+        self.c_in * self.kernel[0] * self.kernel[1]
+    }
+
+    /// Pixels per input plane.
+    fn hw(&self) -> usize {
+        self.input[0] * self.input[1]
+    }
+
+    /// Pixels per output plane.
+    fn p(&self) -> usize {
+        let [oh, ow] = self.out();
+        oh * ow
+    }
+
+    /// A 1×1 stride-1 unpadded convolution: `col` is the input itself.
+    fn direct(&self) -> bool {
+        self.kernel == [1, 1] && self.stride == [1, 1] && self.padding == [0; 4]
+    }
+}
+
+/// What the forward pass adds after the convolution.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Epilogue<'a> {
+    /// `[C_out]`, added per channel.
+    pub bias: Option<&'a [f32]>,
+    /// `[B, C_out, OH, OW]`, added element-wise.
+    pub residual: Option<&'a [f32]>,
+    /// Whether ReLU follows.
+    pub relu: bool,
+}
+
+/// `act(conv(x, w) + bias + residual)`: `x` `[B, C_in, H, W]`, `w` `[C_out, K]`, the result
+/// `[B, C_out, OH, OW]`.
+pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    let (p, k, c_out, hw) = (g.p(), g.k(), g.c_out, g.hw());
+    let mut out = vec![0f32; g.batch * c_out * p];
+    let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
+        // dst starts as bias (+ residual); the GEMM accumulates onto it.
+        let res = epilogue
+            .residual
+            .map(|r| &r[i * c_out * p..(i + 1) * c_out * p]);
+        for (c, plane) in dst.chunks_mut(p).enumerate() {
+            let b = epilogue.bias.map_or(0.0, |b| b[c]);
+            match res {
+                Some(r) => plane
+                    .iter_mut()
+                    .zip(&r[c * p..(c + 1) * p])
+                    .for_each(|(v, r)| *v = b + r),
+                None => plane.fill(b),
+            }
+        }
+        let src = &x[i * g.c_in * hw..(i + 1) * g.c_in * hw];
+        with_col(g, src, par, |col| {
+            // dst[C_out, P] += W[C_out, K] · col[K, P]
+            let rows = |n: usize, dst: &mut [f32], w: &[f32]| {
+                // SAFETY: dst is n×p, w n×k and col k×p, all row-major and in bounds.
+                unsafe {
+                    matmul(
+                        n,
+                        p,
+                        k,
+                        dst,
+                        (1, p),
+                        true,
+                        w,
+                        (1, k),
+                        col,
+                        (1, p),
+                        Parallelism::None,
+                    )
+                }
+            };
+            match par {
+                // Output-channel parallelism: each thread one block of rows of W (and dst);
+                // better than gemm's own split on the small maps of layer3/4 and the branches.
+                Parallelism::Rayon(n) => {
+                    let block = c_out.div_ceil(n);
+                    dst.par_chunks_mut(block * p)
+                        .zip(w.par_chunks(block * k))
+                        .for_each(|(d, wt)| rows(d.len() / p, d, wt));
+                }
+                _ => rows(c_out, dst, w),
+            }
+        });
+        if epilogue.relu {
+            dst.iter_mut().for_each(|v| *v = v.max(0.0));
+        }
+    };
+    over_images(out.chunks_mut(c_out * p), g.batch, per_image);
+    out
+}
+
+/// The input gradient `dx` `[B, C_in, H, W]` from `dy` `[B, C_out, OH, OW]` and `w`.
+pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
+    if batched(g) {
+        return input_grad_batched(g, w, dy);
+    }
+    let (p, k, c_out, hw) = (g.p(), g.k(), g.c_out, g.hw());
+    let mut dx = vec![0f32; g.batch * g.c_in * hw];
+    let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
+        let dyi = &dy[i * c_out * p..(i + 1) * c_out * p];
+        // dcol[K, P] = Wᵀ[K, C_out] · dy[C_out, P]; for a direct 1×1 dcol is dx itself.
+        // SAFETY: Wᵀ is read through strides (row 1, column k) of the k-wide rows of w.
+        let gemm_into = |dcol: &mut [f32]| unsafe {
+            matmul(
+                k,
+                p,
+                c_out,
+                dcol,
+                (1, p),
+                false,
+                w,
+                (k, 1),
+                dyi,
+                (1, p),
+                Parallelism::None,
+            )
+        };
+        if g.direct() {
+            gemm_into_par(dst, par, k, p, c_out, w, dyi);
+            return;
+        }
+        with_scratch(k * p, |dcol| {
+            if matches!(par, Parallelism::Rayon(_)) {
+                gemm_into_par(dcol, par, k, p, c_out, w, dyi);
+            } else {
+                gemm_into(dcol);
+            }
+            col2im(g, dcol, dst, matches!(par, Parallelism::Rayon(_)));
+        });
+    };
+    over_images(dx.chunks_mut(g.c_in * hw), g.batch, per_image);
+    dx
+}
+
+/// In the input gradient, maps of fewer pixels than this go through one GEMM over the whole
+/// batch: per image their GEMMs are too thin to keep the vector units busy (layer3/4 at 64²
+/// input have 16 and 4). The forward keeps one GEMM per image spread over the threads: one
+/// over the batch measured slower (PonNet eval b8 224²: 500–534 vs 433–437 ms).
+const BATCHED_BELOW: usize = 1024;
+
+fn batched(g: &ConvGeometry) -> bool {
+    g.batch > 1 && g.p() < BATCHED_BELOW
+}
+
+/// [`input_grad`] as one GEMM `dcol[K, B·P] = Wᵀ · dy[C_out, B·P]`, then `col2im`.
+fn input_grad_batched(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (p, k, c_out) = (g.p(), g.k(), g.c_out);
+    let n = g.batch * p;
+    let dy_t = channels_first(dy, [g.batch, c_out, p]); // [C_out, B·P]
+    // SAFETY: dcol is k×n, Wᵀ read through strides (k, 1) of w, dy_t c_out×n.
+    let gemm_into = |dcol: &mut [f32]| unsafe {
+        matmul(
+            k,
+            n,
+            c_out,
+            dcol,
+            (1, n),
+            false,
+            w,
+            (k, 1),
+            &dy_t,
+            (1, n),
+            gemm_parallelism(),
+        )
+    };
+    if g.direct() {
+        let mut dx_t = vec![0f32; k * n];
+        gemm_into(&mut dx_t);
+        return batch_first(&dx_t, [g.batch, g.c_in, p]);
+    }
+    let mut dx = vec![0f32; g.batch * g.c_in * g.hw()];
+    with_scratch(k * n, |dcol| {
+        gemm_into(dcol);
+        col2im_batch(g, dcol, &mut dx);
+    });
+    dx
+}
+
+/// `[C, B·P]` → `[B, C, P]`, the inverse of [`channels_first`].
+fn batch_first(v: &[f32], [b, c, p]: [usize; 3]) -> Vec<f32> {
+    let mut out = vec![0f32; v.len()];
+    out.par_chunks_mut(p).enumerate().for_each(|(j, seg)| {
+        let (i, ch) = (j / c, j % c);
+        seg.copy_from_slice(&v[ch * b * p + i * p..ch * b * p + (i + 1) * p]);
+    });
+    out
+}
+
+/// `dcol = Wᵀ · dy` with the rows of `dcol` (the `K` taps) split over the threads.
+fn gemm_into_par(
+    dcol: &mut [f32],
+    par: Parallelism,
+    k: usize,
+    p: usize,
+    c_out: usize,
+    w: &[f32],
+    dy: &[f32],
+) {
+    let n = match par {
+        Parallelism::Rayon(n) => n,
+        _ => 1,
+    };
+    let block = k.div_ceil(n);
+    dcol.par_chunks_mut(block * p)
+        .enumerate()
+        .for_each(|(j, d)| {
+            let rows = d.len() / p;
+            // SAFETY: rows j·block… of Wᵀ are columns j·block… of w (stride k per output
+            // channel); d is rows×p and dy c_out×p.
+            unsafe {
+                matmul(
+                    rows,
+                    p,
+                    c_out,
+                    d,
+                    (1, p),
+                    false,
+                    &w[j * block..],
+                    (k, 1),
+                    dy,
+                    (1, p),
+                    Parallelism::None,
+                )
+            }
+        });
+}
+
+/// The weight gradient `dW` `[C_out, K]` from `x` and `dy`: one GEMM over the batch,
+/// `dW = dy[C_out, B·P] · im2col(x)[K, B·P]ᵀ`, threaded by gemm.
+pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    let (p, k, c_out) = (g.p(), g.k(), g.c_out);
+    let n = g.batch * p;
+    let dy_t = channels_first(dy, [g.batch, c_out, p]); // [C_out, B·P]
+    let mut dw = vec![0f32; c_out * k];
+    let mut gemm_with = |col: &[f32]| {
+        // SAFETY: dw is c_out×k, dy_t c_out×n, colᵀ n×k read with strides (n, 1).
+        unsafe {
+            matmul(
+                c_out,
+                k,
+                n,
+                &mut dw,
+                (1, k),
+                false,
+                &dy_t,
+                (1, n),
+                col,
+                (n, 1),
+                gemm_parallelism(),
+            )
+        }
+    };
+    if g.direct() && g.batch == 1 {
+        gemm_with(x);
+    } else if g.direct() {
+        gemm_with(&channels_first(x, [g.batch, g.c_in, p]));
+    } else {
+        with_scratch(k * n, |col| {
+            im2col_batch(g, x, col);
+            gemm_with(col);
+        });
+    }
+    dw
+}
+
+/// `Σ_{b, y, x} dy[b, c, y, x]` per output channel.
+pub fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
+    let (p, c_out) = (g.p(), g.c_out);
+    (0..c_out)
+        .into_par_iter()
+        .map(|c| {
+            (0..g.batch)
+                .map(|i| {
+                    let o = (i * c_out + c) * p;
+                    dy[o..o + p].iter().map(|v| *v as f64).sum::<f64>()
+                })
+                .sum::<f64>() as f32
+        })
+        .collect()
+}
+
+/// Runs `per_image` on each image's output chunk: images spread over the threads when
+/// there are at least as many as threads, else one after the other with threaded GEMMs.
+fn over_images<'a, I, F>(chunks: I, batch: usize, per_image: F)
+where
+    I: Iterator<Item = &'a mut [f32]>,
+    F: Fn((usize, &'a mut [f32]), Parallelism) + Sync,
+{
+    let threads = rayon::current_num_threads();
+    let chunks = chunks.enumerate();
+    if batch >= threads && threads > 1 {
+        chunks
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .for_each(|c| per_image(c, Parallelism::None));
+    } else {
+        let par = gemm_parallelism();
+        chunks.for_each(|c| per_image(c, par));
+    }
+}
+
+/// Runs `f` on `im2col(src)` of one image (`src` itself for a direct 1×1 convolution).
+fn with_col<R>(g: &ConvGeometry, src: &[f32], par: Parallelism, f: impl FnOnce(&[f32]) -> R) -> R {
+    if g.direct() {
+        return f(src);
+    }
+    with_scratch(g.k() * g.p(), |col| {
+        im2col(g, src, col, matches!(par, Parallelism::Rayon(_)));
+        f(col)
+    })
+}
+
+/// Output columns `ox` whose input column `ox·sw + kj − pl` lies inside `[0, w)`.
+fn inside_columns(g: &ConvGeometry, kj: usize, ow: usize) -> (usize, usize) {
+    let [_, pl, ..] = g.padding;
+    let sw = g.stride[1];
+    let w = g.input[1];
+    let lo = pl.saturating_sub(kj).div_ceil(sw).min(ow);
+    let hi = ((w + pl).saturating_sub(kj)).div_ceil(sw).clamp(lo, ow);
+    (lo, hi)
+}
+
+/// `col[(c, ki, kj), (oy, ox)] = x[c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside) for one
+/// image; every element of `col` is written (it is a reused buffer).
+fn im2col(g: &ConvGeometry, x: &[f32], col: &mut [f32], par: bool) {
+    let p = g.p();
+    if par {
+        col.par_chunks_mut(p)
+            .enumerate()
+            .for_each(|(r, row)| fill_row(g, r, x, row));
+    } else {
+        col.chunks_mut(p)
+            .enumerate()
+            .for_each(|(r, row)| fill_row(g, r, x, row));
+    }
+}
+
+/// [`im2col`] of the whole batch: `col` `[K, B·P]`, image `i` in columns `i·P … (i+1)·P` of
+/// every row; rows in parallel.
+fn im2col_batch(g: &ConvGeometry, x: &[f32], col: &mut [f32]) {
+    let (p, n, img) = (g.p(), g.batch * g.p(), g.c_in * g.hw());
+    col.par_chunks_mut(n).enumerate().for_each(|(r, row)| {
+        for (i, seg) in row.chunks_mut(p).enumerate() {
+            fill_row(g, r, &x[i * img..(i + 1) * img], seg);
+        }
+    });
+}
+
+/// Row `r = (c, ki, kj)` of one image's `im2col`: `P` values, every one written.
+fn fill_row(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
+    let [kh, kw] = g.kernel;
+    let [sh, sw] = g.stride;
+    let [pt, pl, ..] = g.padding;
+    let [h, w] = g.input;
+    let [oh, ow] = g.out();
+    let p = oh * ow;
+    let (c, ki, kj) = (r / (kh * kw), (r / kw) % kh, r % kw);
+    let (ox_lo, ox_hi) = inside_columns(g, kj, ow);
+    let plane = &x[c * h * w..(c + 1) * h * w];
+    // Stride 1 with "same" output size: the row is the input plane shifted by one offset, so
+    // one contiguous copy plus zeroed border columns builds it.
+    if [sh, sw] == [1, 1] && [oh, ow] == [h, w] {
+        let d = (ki as isize - pt as isize) * w as isize + kj as isize - pl as isize;
+        let lo = (-d).clamp(0, p as isize) as usize;
+        let hi = (p as isize - d).clamp(lo as isize, p as isize) as usize;
+        row[..lo].fill(0.0);
+        row[hi..].fill(0.0);
+        if hi > lo {
+            let s0 = (lo as isize + d) as usize;
+            row[lo..hi].copy_from_slice(&plane[s0..s0 + (hi - lo)]);
+        }
+        if ox_lo > 0 || ox_hi < ow {
+            for dst in row.chunks_mut(ow) {
+                dst[..ox_lo].fill(0.0);
+                dst[ox_hi..].fill(0.0);
+            }
+        }
+        return;
+    }
+    for (oy, dst) in row.chunks_mut(ow).enumerate() {
+        let iy = oy * sh + ki;
+        if iy < pt || iy - pt >= h || ox_lo == ox_hi {
+            dst.fill(0.0);
+            continue;
+        }
+        dst[..ox_lo].fill(0.0);
+        dst[ox_hi..].fill(0.0);
+        let src = &plane[(iy - pt) * w..(iy - pt + 1) * w];
+        let ix0 = ox_lo * sw + kj - pl;
+        if sw == 1 {
+            dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
+        } else {
+            let taps = src[ix0..].iter().step_by(sw);
+            dst[ox_lo..ox_hi]
+                .iter_mut()
+                .zip(taps)
+                .for_each(|(d, s)| *d = *s);
+        }
+    }
+}
+
+/// The adjoint of [`im2col`]: `dx[c, iy, ix] = Σ dcol[(c, ki, kj), (oy, ox)]` over the taps
+/// that read `(iy, ix)`. `dx` is one image, overwritten; channels run in parallel when `par`.
+fn col2im(g: &ConvGeometry, dcol: &[f32], dx: &mut [f32], par: bool) {
+    let (p, hw, taps) = (g.p(), g.hw(), g.kernel[0] * g.kernel[1]);
+    let channel = |(c, plane): (usize, &mut [f32])| {
+        plane.fill(0.0);
+        for t in 0..taps {
+            add_row(
+                g,
+                t,
+                &dcol[(c * taps + t) * p..(c * taps + t + 1) * p],
+                plane,
+            );
+        }
+    };
+    if par {
+        dx.par_chunks_mut(hw).enumerate().for_each(channel);
+    } else {
+        dx.chunks_mut(hw).enumerate().for_each(channel);
+    }
+}
+
+/// [`col2im`] of the whole batch from `dcol` `[K, B·P]` into `dx` `[B, C_in, H, W]`, one
+/// plane per task.
+fn col2im_batch(g: &ConvGeometry, dcol: &[f32], dx: &mut [f32]) {
+    let (p, n, hw, taps) = (g.p(), g.batch * g.p(), g.hw(), g.kernel[0] * g.kernel[1]);
+    dx.par_chunks_mut(hw).enumerate().for_each(|(j, plane)| {
+        let (i, c) = (j / g.c_in, j % g.c_in);
+        plane.fill(0.0);
+        for t in 0..taps {
+            let o = (c * taps + t) * n + i * p;
+            add_row(g, t, &dcol[o..o + p], plane);
+        }
+    });
+}
+
+/// Adds tap `t = (ki, kj)`'s row of `dcol` (`P` values of one image) into its input plane.
+fn add_row(g: &ConvGeometry, t: usize, src_row: &[f32], plane: &mut [f32]) {
+    let kw = g.kernel[1];
+    let [sh, sw] = g.stride;
+    let [pt, pl, ..] = g.padding;
+    let [h, w] = g.input;
+    let ow = g.out()[1];
+    let (ki, kj) = (t / kw, t % kw);
+    let (ox_lo, ox_hi) = inside_columns(g, kj, ow);
+    if ox_lo == ox_hi {
+        return;
+    }
+    for (oy, src) in src_row.chunks(ow).enumerate() {
+        let iy = oy * sh + ki;
+        if iy < pt || iy - pt >= h {
+            continue;
+        }
+        let dst = &mut plane[(iy - pt) * w..(iy - pt + 1) * w];
+        let ix0 = ox_lo * sw + kj - pl;
+        if sw == 1 {
+            dst[ix0..ix0 + (ox_hi - ox_lo)]
+                .iter_mut()
+                .zip(&src[ox_lo..ox_hi])
+                .for_each(|(d, s)| *d += s);
+        } else {
+            dst[ix0..]
+                .iter_mut()
+                .step_by(sw)
+                .zip(&src[ox_lo..ox_hi])
+                .for_each(|(d, s)| *d += s);
+        }
+    }
+}
+
+/// `[B, C, P]` → `[C, B·P]` (each channel's planes side by side), planes copied in parallel.
+fn channels_first(v: &[f32], [b, c, p]: [usize; 3]) -> Vec<f32> {
+    let mut out = vec![0f32; v.len()];
+    out.par_chunks_mut(b * p).enumerate().for_each(|(ch, row)| {
+        for (i, seg) in row.chunks_mut(p).enumerate() {
+            seg.copy_from_slice(&v[(i * c + ch) * p..(i * c + ch + 1) * p]);
+        }
+    });
+    out
+}
+
+/// `dst[m, n] (+)= lhs[m, k] · rhs[k, n]`; each operand given with its (column, row)
+/// strides, `dst` read when `accumulate`.
+///
+/// # Safety
+/// Every element the strides reach must lie inside its slice.
+#[allow(clippy::too_many_arguments)]
+unsafe fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    (dst_cs, dst_rs): (usize, usize),
+    accumulate: bool,
+    lhs: &[f32],
+    (lhs_cs, lhs_rs): (usize, usize),
+    rhs: &[f32],
+    (rhs_cs, rhs_rs): (usize, usize),
+    par: Parallelism,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    // SAFETY: forwarded to the caller.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            dst_cs as isize,
+            dst_rs as isize,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_cs as isize,
+            rhs_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            par,
+        )
+    }
+}
+
+fn gemm_parallelism() -> Parallelism {
+    match rayon::current_num_threads() {
+        0 | 1 => Parallelism::None,
+        n => Parallelism::Rayon(n),
+    }
+}
+
+thread_local! {
+    /// Per-thread im2col buffer, reused across calls (no allocation, no page faults).
+    static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on `len` floats of this thread's scratch buffer, or on a fresh buffer when the
+/// thread's is in use (a rayon worker that stole a second convolution while waiting).
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buf) => {
+            if buf.len() < len {
+                buf.resize(len, 0.0);
+            }
+            f(&mut buf[..len])
+        }
+        Err(_) => f(&mut vec![0f32; len]),
+    })
+}

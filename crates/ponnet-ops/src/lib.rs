@@ -1,0 +1,28 @@
+//! PonNet's convolution and BatchNorm as Burn backend-extension ops.
+//!
+//! [`conv2d`] and [`batch_norm_train`] are the calls the layers make on every device: on
+//! Flex (with or without autodiff) they run the host kernels of [`conv`] and [`norm`] through
+//! the [`PonNetOps`] extension, with their own backward passes in training; on every other
+//! device (NdArray, wgpu) they are Burn's own ops.
+//!
+//! ```
+//! use burn::backend::ops::ConvOptions;
+//! use burn::tensor::{Device, Tensor};
+//!
+//! let device = Device::flex();
+//! let x = Tensor::<4>::ones([1, 3, 8, 8], &device);
+//! let w = Tensor::<4>::ones([4, 3, 3, 3], &device);
+//! let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
+//! let y = ponnet_ops::conv2d(x, w, None, options, None, true); // [1, 4, 8, 8]
+//! assert_eq!(y.dims(), [1, 4, 8, 8]);
+//! ```
+
+#[cfg(feature = "autodiff")]
+mod autodiff;
+mod backend;
+pub mod conv;
+pub mod norm;
+mod tensor;
+
+pub use backend::{OptionalTensor, PonNetOps};
+pub use tensor::{BatchNormTrain, batch_norm_train, conv2d, runs_extension, with_burn_ops};

@@ -1,0 +1,64 @@
+//! The unit every layer is built of: a convolution, its BatchNorm, optionally a residual sum
+//! and a ReLU, computed through the project's ops ([`ponnet_ops::conv2d`]) on every device.
+//!
+//! With the BatchNorm folded into the convolution ([`crate::fold`]) the unit is one fused
+//! pass (bias, residual and ReLU applied in the convolution's own output loop on Flex).
+
+use burn::backend::ops::ConvOptions;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::tensor::Tensor;
+use burn::tensor::activation::relu;
+
+use crate::batch_norm::BatchNorm;
+
+/// Burn's options of `conv` (asymmetric explicit padding as `(begin, end)` pairs).
+fn options(conv: &Conv2d) -> Option<ConvOptions<2>> {
+    let padding = match &conv.padding {
+        PaddingConfig2d::Valid => [(0, 0), (0, 0)],
+        PaddingConfig2d::Explicit(top, left, bottom, right) => [(*top, *bottom), (*left, *right)],
+        PaddingConfig2d::Same => return None,
+    };
+    Some(ConvOptions {
+        stride: conv.stride,
+        padding,
+        dilation: conv.dilation,
+        groups: conv.groups,
+    })
+}
+
+/// `act(conv(x) [+ residual])`, `act` = ReLU when `relu`.
+pub fn conv_forward(
+    conv: &Conv2d,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    act: bool,
+) -> Tensor<4> {
+    let Some(options) = options(conv) else {
+        // `Same` padding: Burn's module computes it from the input size.
+        let y = conv.forward(x);
+        let y = residual.map_or(y.clone(), |r| y + r);
+        return if act { relu(y) } else { y };
+    };
+    let bias = conv.bias.as_ref().map(|b| b.val());
+    ponnet_ops::conv2d(x, conv.weight.val(), bias, options, residual, act)
+}
+
+/// `act(bn(conv(x)) [+ residual])`: one fused convolution once `bn` is folded into `conv`.
+pub fn conv_bn(
+    conv: &Conv2d,
+    bn: &BatchNorm,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    act: bool,
+) -> Tensor<4> {
+    if bn.folded {
+        return conv_forward(conv, x, residual, act);
+    }
+    let y = bn.forward(conv_forward(conv, x, None, false));
+    let y = match residual {
+        Some(r) => y + r,
+        None => y,
+    };
+    if act { relu(y) } else { y }
+}
