@@ -11,8 +11,9 @@
 //! 2B), `folded` (plus `PonNet::fold_batch_norm`, the inference path of `ponnet predict`) and
 //! `two-calls` (the backbone called once per stream instead of once on the 2B batch: what
 //! the batching gains). `train`: one step = train-mode forward, weighted loss, backward and
-//! an Adam update, on `device.autodiff()`. Variant `burn-ops` (both cases) runs every
-//! convolution and BatchNorm on Burn's own ops instead of the project's (`ponnet::ops`).
+//! an Adam update (the trainer's `FusedAdam`), on `device.autodiff()`. Variant `burn-ops`
+//! (both cases) runs every convolution and BatchNorm on Burn's own ops instead of the
+//! project's (`ponnet::ops`), and Burn's own Adam.
 //! Two warm-up repetitions are not timed.
 
 use std::time::Instant;
@@ -100,11 +101,13 @@ fn main() {
             "train" => {
                 let ad = device.clone().autodiff();
                 let mut model = config.init(&ad);
-                let mut optim = AdamConfig::new()
-                    // The paper's β as `TrainConfig` sets them.
-                    .with_beta_1(0.99)
-                    .with_beta_2(0.9)
-                    .init();
+                // The paper's β as `TrainConfig` sets them, with the trainer's optimiser;
+                // `burn-ops` takes Burn's own Adam.
+                let mut optim = if variant == "burn-ops" {
+                    AdamConfig::new().with_beta_1(0.99).with_beta_2(0.9).init()
+                } else {
+                    ponnet::train::FusedAdam::new(0.99, 0.9).init()
+                };
                 let x = input(b, s, &ad);
                 let y = PonNetTargets {
                     any: Tensor::<1, Int>::from_ints(

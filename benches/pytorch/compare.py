@@ -37,6 +37,8 @@ def main():
     p.add_argument("--bin", default=os.path.join(
         os.environ.get("CARGO_TARGET_DIR", "target"), "release", "examples", "speed"))
     p.add_argument("--variants", default="plain,folded", help="Burn forward variants")
+    p.add_argument("--train-variants", default="plain",
+                   help="Burn train variants (burn-ops: Burn's own conv, BatchNorm and Adam)")
     p.add_argument("--cases", default="", help="comma list like forward-1-224,train-8-64")
     p.add_argument("--out", default="compare.jsonl")
     a = p.parse_args()
@@ -45,6 +47,7 @@ def main():
         want = set(a.cases.split(","))
         cases = [c for c in CASES if f"{c[0]}-{c[1]}-{c[2]}" in want]
     variants = a.variants.split(",")
+    train_variants = a.train_variants.split(",")
     rows = {}  # key -> {"torch": [...], variant: [...]}
     with open(a.out, "w") as log:
         for r in range(a.rounds):
@@ -53,7 +56,7 @@ def main():
                 entry = rows.setdefault(key, {})
                 jobs = [("pytorch", [sys.executable, os.path.join(HERE, "ponnet_torch.py"),
                                      case, str(b), str(s), "--reps", str(reps)])]
-                for v in (variants if case == "forward" else ["plain"]):
+                for v in (variants if case == "forward" else train_variants):
                     jobs.append((f"burn-{v}", [a.bin, case, str(b), str(s), "--reps", str(reps),
                                                "--variant", v]))
                 if r % 2:  # alternate who goes first
@@ -69,7 +72,7 @@ def main():
     print(f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
           f"{time.strftime('%Y-%m-%d')}; {a.rounds} interleaved rounds; ms = median of the "
           f"per-round medians (min–max over rounds).\n")
-    names = [f"burn-{v}" for v in variants]
+    names = [f"burn-{v}" for v in dict.fromkeys(variants + train_variants)]
     head = "| case | PyTorch | " + " | ".join(f"{n} | ratio" for n in names) + " |"
     print(head)
     print("|" + "---|" * (2 + 2 * len(names)))

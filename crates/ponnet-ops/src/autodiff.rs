@@ -9,8 +9,8 @@ use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
-use burn::backend::ops::{ActivationOps, ConvOptions, FloatTensorOps};
+use burn::backend::autodiff::ops::{Backward, NodeGuard, Ops, OpsKind};
+use burn::backend::ops::ConvOptions;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, AutodiffBackend};
 
@@ -81,6 +81,18 @@ impl<B: PonNetOps> Backward<B, 2> for ConvNoBias {
     }
 }
 
+/// The graph nodes of a convolution's inputs: `x`, `weight` and, with a bias, `bias`.
+enum Nodes {
+    Two([NodeGuard; 2]),
+    Three([NodeGuard; 3]),
+}
+
+impl From<[NodeGuard; 3]> for Nodes {
+    fn from(n: [NodeGuard; 3]) -> Self {
+        Self::Three(n)
+    }
+}
+
 /// Backward of BatchNorm with batch statistics: parents `x`, `γ`, `β`.
 #[derive(Debug)]
 struct NormTrain;
@@ -117,71 +129,28 @@ impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
         options: ConvOptions<2>,
         relu: bool,
     ) -> FloatTensor<Self> {
-        let y = match bias.into_option() {
-            Some(bias) => {
-                match ConvWithBias
-                    .prepare::<C>([x.node(), weight.node(), bias.node()])
-                    .compute_bound()
-                    .stateful()
-                {
-                    OpsKind::Tracked(prep) => {
-                        let (x, w) = (x.into_primitive(), weight.into_primitive());
-                        let state = (x.clone(), w.clone(), options.clone());
-                        let y = B::conv_forward(
-                            x,
-                            w,
-                            OptionalTensor::Present(bias.into_primitive()),
-                            OptionalTensor::Absent,
-                            options,
-                            false,
-                        );
-                        prep.finish(state, y)
-                    }
-                    OpsKind::UnTracked(prep) => prep.finish(B::conv_forward(
-                        x.into_primitive(),
-                        weight.into_primitive(),
-                        OptionalTensor::Present(bias.into_primitive()),
-                        OptionalTensor::Absent,
-                        options,
-                        false,
-                    )),
-                }
-            }
-            None => match ConvNoBias
-                .prepare::<C>([x.node(), weight.node()])
-                .compute_bound()
-                .stateful()
-            {
-                OpsKind::Tracked(prep) => {
-                    let (x, w) = (x.into_primitive(), weight.into_primitive());
-                    let state = (x.clone(), w.clone(), options.clone());
-                    prep.finish(
-                        state,
-                        B::conv_forward(
-                            x,
-                            w,
-                            OptionalTensor::Absent,
-                            OptionalTensor::Absent,
-                            options,
-                            false,
-                        ),
-                    )
-                }
-                OpsKind::UnTracked(prep) => prep.finish(B::conv_forward(
-                    x.into_primitive(),
-                    weight.into_primitive(),
-                    OptionalTensor::Absent,
-                    OptionalTensor::Absent,
-                    options,
-                    false,
-                )),
+        // The node guards are taken before the primitives are consumed.
+        let (nodes, bias) = match bias.into_option() {
+            Some(b) => (
+                [x.node(), weight.node(), b.node()].into(),
+                Some(b.into_primitive()),
+            ),
+            None => (Nodes::Two([x.node(), weight.node()]), None),
+        };
+        let (x, w) = (x.into_primitive(), weight.into_primitive());
+        let state = (x.clone(), w.clone(), options.clone());
+        let y = B::conv_forward(x, w, bias.into(), OptionalTensor::Absent, options, false);
+        let y = match nodes {
+            Nodes::Three(n) => match ConvWithBias.prepare::<C>(n).compute_bound().stateful() {
+                OpsKind::Tracked(prep) => prep.finish(state, y),
+                OpsKind::UnTracked(prep) => prep.finish(y),
+            },
+            Nodes::Two(n) => match ConvNoBias.prepare::<C>(n).compute_bound().stateful() {
+                OpsKind::Tracked(prep) => prep.finish(state, y),
+                OpsKind::UnTracked(prep) => prep.finish(y),
             },
         };
-        let y = match residual.into_option() {
-            Some(r) => Self::float_add(y, r),
-            None => y,
-        };
-        if relu { Self::relu(y) } else { y }
+        crate::backend::epilogue::<Self>(y, residual.into_option(), relu)
     }
 
     fn norm_train(

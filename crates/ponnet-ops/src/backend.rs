@@ -7,11 +7,12 @@
 //! groups, dilation).
 
 use burn::backend::flex::FlexTensor;
-use burn::backend::ops::{ActivationOps, ConvOptions, FloatTensorOps, ModuleOps};
+use burn::backend::ops::{ConvOptions, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, DType, ExtensionType, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{Shape, TensorData};
 
+use crate::adam::{self, AdamStep};
 use crate::conv::{self, ConvGeometry, Epilogue};
 use crate::norm::{self, NormGeometry};
 
@@ -61,11 +62,7 @@ pub trait PonNetOps: Backend {
         relu: bool,
     ) -> FloatTensor<Self> {
         let y = Self::conv2d(x, weight, bias.into_option(), options);
-        let y = match residual.into_option() {
-            Some(r) => Self::float_add(y, r),
-            None => y,
-        };
-        if relu { Self::relu(y) } else { y }
+        epilogue::<Self>(y, residual.into_option(), relu)
     }
 
     /// The gradient of `conv2d(x, weight)` with respect to `x`, given the output's `grad`.
@@ -90,12 +87,18 @@ pub trait PonNetOps: Backend {
 
     /// The gradient of the bias (`[C_out]`), the output's `grad` summed over all but dim 1.
     fn conv_bias_backward(grad: FloatTensor<Self>) -> FloatTensor<Self> {
-        let dims = grad.shape();
-        let c = dims[1];
-        let g = Self::float_swap_dims(grad, 0, 1);
-        let g = Self::float_reshape(g, Shape::new([c, dims.num_elements() / c]));
-        let g = Self::float_sum_dim(g, 1);
-        Self::float_reshape(g, Shape::new([c]))
+        sum_but_channels::<Self>(grad)
+    }
+
+    /// One Adam step: `(param, first moment, second moment)` after it (see [`crate::adam`]).
+    fn adam_step(
+        param: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        moment_1: FloatTensor<Self>,
+        moment_2: FloatTensor<Self>,
+        step: AdamStep,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        burn_adam_step::<Self>(param, grad, moment_1, moment_2, step)
     }
 
     /// BatchNorm with batch statistics: `(output, mean, biased variance)`.
@@ -121,6 +124,53 @@ pub trait PonNetOps: Backend {
         let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, grad);
         (r.x_grad, r.gamma_grad, r.beta_grad)
     }
+}
+
+/// `act(y + residual)`, `act` = ReLU when `relu`, on Burn's ops of `B`.
+pub(crate) fn epilogue<B: Backend>(
+    y: FloatTensor<B>,
+    residual: Option<FloatTensor<B>>,
+    relu: bool,
+) -> FloatTensor<B> {
+    let y = match residual {
+        Some(r) => B::float_add(y, r),
+        None => y,
+    };
+    if relu { B::relu(y) } else { y }
+}
+
+/// One Adam step on Burn's ops of `B` (the default of [`PonNetOps::adam_step`]).
+pub(crate) fn burn_adam_step<B: Backend>(
+    param: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    moment_1: FloatTensor<B>,
+    moment_2: FloatTensor<B>,
+    step: AdamStep,
+) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    let (c, eps) = step.factors();
+    let (b1, b2) = (step.beta_1, step.beta_2);
+    let m = B::float_add(
+        B::float_mul_scalar(moment_1, b1.into()),
+        B::float_mul_scalar(grad.clone(), (1.0 - b1).into()),
+    );
+    let g2 = B::float_mul(grad.clone(), grad);
+    let v = B::float_add(
+        B::float_mul_scalar(moment_2, b2.into()),
+        B::float_mul_scalar(g2, (1.0 - b2).into()),
+    );
+    let denom = B::float_add_scalar(B::float_sqrt(v.clone()), eps.into());
+    let update = B::float_div(B::float_mul_scalar(m.clone(), c.into()), denom);
+    let p = B::float_sub(param, B::float_mul_scalar(update, step.lr.into()));
+    (p, m, v)
+}
+
+/// `grad` `[B, C, …]` summed over every dimension but 1, on Burn's ops of `B`: `[C]`.
+fn sum_but_channels<B: Backend>(grad: FloatTensor<B>) -> FloatTensor<B> {
+    let dims = grad.shape();
+    let c = dims[1];
+    let g = B::float_swap_dims(grad, 0, 1);
+    let g = B::float_reshape(g, Shape::new([c, dims.num_elements() / c]));
+    B::float_reshape(B::float_sum_dim(g, 1), Shape::new([c]))
 }
 
 /// The tensor's `f32` values, contiguous (a copy only when the layout is strided).
@@ -176,6 +226,20 @@ fn norm_geometry(x: &FlexTensor) -> Option<NormGeometry> {
     })
 }
 
+/// `t` as a uniquely owned contiguous `f32` tensor whose values can be written in place (a
+/// copy when it is shared or strided).
+fn owned(t: FlexTensor) -> FlexTensor {
+    let n = t.shape().num_elements();
+    let exact = t.layout().contiguous_offsets() == Some((0, n)) && t.bytes().len() == 4 * n;
+    let mut t = if exact {
+        t
+    } else {
+        tensor(values(&t).into_owned(), t.shape())
+    };
+    let _ = t.storage_mut::<f32>(); // copy-on-write now if shared
+    t
+}
+
 impl PonNetOps for Flex {
     fn conv_forward(
         x: FlexTensor,
@@ -189,12 +253,7 @@ impl PonNetOps for Flex {
         let g = geometry(&x, &weight, &options);
         let tensors = [Some(&x), Some(&weight), bias.as_ref(), residual.as_ref()];
         let Some(g) = g.filter(|_| all_f32(&tensors)) else {
-            let y = Self::conv2d(x, weight, bias, options);
-            let y = match residual {
-                Some(r) => Self::float_add(y, r),
-                None => y,
-            };
-            return if relu { Self::relu(y) } else { y };
+            return epilogue::<Self>(Self::conv2d(x, weight, bias, options), residual, relu);
         };
         let [oh, ow] = g.output().expect("checked by geometry");
         let shape = [g.batch, g.c_out, oh, ow];
@@ -246,10 +305,7 @@ impl PonNetOps for Flex {
     fn conv_bias_backward(grad: FlexTensor) -> FlexTensor {
         let s = grad.shape();
         if s.num_dims() != 4 || grad.dtype() != DType::F32 {
-            let c = s[1];
-            let g = Self::float_swap_dims(grad, 0, 1);
-            let g = Self::float_reshape(g, Shape::new([c, s.num_elements() / c]));
-            return Self::float_reshape(Self::float_sum_dim(g, 1), Shape::new([c]));
+            return sum_but_channels::<Self>(grad);
         }
         let g = ConvGeometry {
             batch: s[0],
@@ -261,6 +317,30 @@ impl PonNetOps for Flex {
             padding: [0; 4],
         };
         tensor(conv::bias_grad(&g, &values(&grad)), [s[1]])
+    }
+
+    fn adam_step(
+        param: FlexTensor,
+        grad: FlexTensor,
+        moment_1: FlexTensor,
+        moment_2: FlexTensor,
+        step: AdamStep,
+    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+        let same = [&grad, &moment_1, &moment_2]
+            .iter()
+            .all(|t| t.shape() == param.shape());
+        if !same || !all_f32(&[Some(&param), Some(&grad), Some(&moment_1), Some(&moment_2)]) {
+            return burn_adam_step::<Self>(param, grad, moment_1, moment_2, step);
+        }
+        let (mut p, mut m, mut v) = (owned(param), owned(moment_1), owned(moment_2));
+        adam::step(
+            &step,
+            p.storage_mut(),
+            &values(&grad),
+            m.storage_mut(),
+            v.storage_mut(),
+        );
+        (p, m, v)
     }
 
     fn norm_train(

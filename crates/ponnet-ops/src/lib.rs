@@ -1,6 +1,7 @@
 //! PonNet's convolution and BatchNorm as Burn backend-extension ops.
 //!
-//! [`conv2d`] and [`batch_norm_train`] are the calls the layers make on every device: on
+//! [`conv2d`] and [`batch_norm_train`] are the calls the layers make on every device (and
+//! [`adam_step`] the optimiser's): on
 //! Flex (with or without autodiff) they run the host kernels of [`conv`] and [`norm`] through
 //! the [`PonNetOps`] extension, with their own backward passes in training; on every other
 //! device (NdArray, wgpu) they are Burn's own ops.
@@ -17,6 +18,7 @@
 //! assert_eq!(y.dims(), [1, 4, 8, 8]);
 //! ```
 
+pub mod adam;
 #[cfg(feature = "autodiff")]
 mod autodiff;
 mod backend;
@@ -24,5 +26,8 @@ pub mod conv;
 pub mod norm;
 mod tensor;
 
+pub use adam::AdamStep;
 pub use backend::{OptionalTensor, PonNetOps};
-pub use tensor::{BatchNormTrain, batch_norm_train, conv2d, runs_extension, with_burn_ops};
+pub use tensor::{
+    BatchNormTrain, adam_step, batch_norm_train, conv2d, runs_extension, with_burn_ops,
+};

@@ -8,7 +8,8 @@ use burn::backend::{Dispatch, DispatchDevice};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
-use crate::backend::PonNetOps;
+use crate::adam::AdamStep;
+use crate::backend::{PonNetOps, burn_adam_step};
 
 thread_local! {
     /// Set inside [`with_burn_ops`].
@@ -113,4 +114,33 @@ pub fn batch_norm_train<const D: usize>(
         mean: r.mean,
         variance: r.variance,
     }
+}
+
+/// One Adam step (see [`crate::adam`]): `(param, first moment, second moment)` after it, all
+/// of the same shape. On Flex one fused pass that writes in place what it owns alone; on
+/// other devices Burn's tensor ops.
+pub fn adam_step<const D: usize>(
+    param: Tensor<D>,
+    grad: Tensor<D>,
+    moment_1: Tensor<D>,
+    moment_2: Tensor<D>,
+    step: AdamStep,
+) -> (Tensor<D>, Tensor<D>, Tensor<D>) {
+    let device = param.device();
+    let args = (
+        param.into_dispatch(),
+        grad.into_dispatch(),
+        moment_1.into_dispatch(),
+        moment_2.into_dispatch(),
+    );
+    let (p, m, v) = if runs_extension(&device) {
+        <Dispatch as PonNetOps>::adam_step(args.0, args.1, args.2, args.3, step)
+    } else {
+        burn_adam_step::<Dispatch>(args.0, args.1, args.2, args.3, step)
+    };
+    (
+        Tensor::from_dispatch(p),
+        Tensor::from_dispatch(m),
+        Tensor::from_dispatch(v),
+    )
 }

@@ -10,6 +10,7 @@
 //!   maximum false-negative rate.
 
 pub mod ablation;
+mod adam;
 pub mod calibration;
 pub mod checkpoint;
 mod config;
@@ -20,6 +21,7 @@ mod progress;
 pub mod report;
 mod trainer;
 
+pub use adam::FusedAdam;
 pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
 pub use config::TrainConfig;
 pub use evaluate::{SamplePrediction, evaluate};

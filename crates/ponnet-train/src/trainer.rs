@@ -9,7 +9,7 @@ use std::time::Instant;
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
 use ponnet_data::{
@@ -19,6 +19,7 @@ use ponnet_data::{
 use ponnet_model::PonNet;
 use ponnet_resnet::TorchvisionLoad;
 
+use crate::adam::FusedAdam;
 use crate::checkpoint::{CheckpointFileError, TrainState, read_checkpoint, write_checkpoint};
 use crate::config::TrainConfig;
 use crate::evaluate::{accumulate, evaluate};
@@ -242,9 +243,7 @@ pub fn train(
             data.display()
         )));
     }
-    let adam = AdamConfig::new()
-        .with_beta_1(cfg.beta_1)
-        .with_beta_2(cfg.beta_2);
+    let adam = FusedAdam::new(cfg.beta_1, cfg.beta_2);
     let (mut model, mut optim, mut state) = if resuming {
         let (model, optim, mut state) = resume(&paths, cfg, fingerprint, &ad, &adam)?;
         state.config.epochs = cfg.epochs; // a resumed run may be extended
@@ -344,7 +343,7 @@ fn resume(
     cfg: &TrainConfig,
     fingerprint: u64,
     ad: &Device,
-    adam: &AdamConfig,
+    adam: &FusedAdam,
 ) -> Result<(PonNet, ModuleOptimizer, TrainState), TrainError> {
     let checkpoint = paths.checkpoint();
     let (state, model_bytes, optim_bytes) = read_checkpoint(&checkpoint)?;
