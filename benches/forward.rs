@@ -1,6 +1,6 @@
 //! Forward-pass benchmarks at 224²: ResNet-18 (b1, b8) and PonNet eval (b1, b8) on the
 //! default CPU device (Flex) and on NdArray; PonNet also with BatchNorm folded
-//! (`PonNet::fold_batch_norm`, the inference path of `predict` and the CLI).
+//! (`PonNet::into_inference`, the inference path of `predict` and the CLI).
 //!
 //! `cargo bench --bench forward` (set `PONNET_BENCH_NDARRAY=0` to skip the slow NdArray rows).
 
@@ -38,19 +38,19 @@ fn resnet18(c: &mut Criterion) {
 fn ponnet(c: &mut Criterion) {
     let mut group = c.benchmark_group("ponnet_forward_224");
     group.sample_size(10);
-    let mut models = Vec::new();
+    type Forward = Box<dyn Fn(PonNetInput) -> Tensor<2>>;
+    let mut models: Vec<(String, Device, Forward)> = Vec::new();
     for (name, device) in devices() {
         let model = PonNetConfig::new().init(&device);
         if name == "flex" {
-            models.push((
-                "flex-folded".to_string(),
-                device.clone(),
-                model.clone().fold_batch_norm(),
-            ));
+            let folded = model.clone().into_inference();
+            let forward: Forward = Box::new(move |x| folded.forward(x).logits_p);
+            models.push(("flex-folded".to_string(), device.clone(), forward));
         }
-        models.push((name.to_string(), device, model));
+        let forward: Forward = Box::new(move |x| model.forward(x).logits_p);
+        models.push((name.to_string(), device, forward));
     }
-    for (name, device, model) in models {
+    for (name, device, forward) in models {
         for b in [1, 8] {
             let input = PonNetInput {
                 x_r: Tensor::zeros([b, 3, 224, 224], &device),
@@ -60,7 +60,7 @@ fn ponnet(c: &mut Criterion) {
             group.bench_with_input(
                 BenchmarkId::new(&name, format!("b{b}")),
                 &input,
-                |bench, x| bench.iter(|| sync(model.forward(x.clone()).logits_p)),
+                |bench, x| bench.iter(|| sync(forward(x.clone()))),
             );
         }
     }

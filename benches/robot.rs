@@ -61,7 +61,7 @@ fn robot(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let (rgb_path, depth_path) = frame_files(dir.path());
     let device = Device::flex();
-    let model = PonNetConfig::new().init(&device).fold_batch_norm();
+    let model = PonNetConfig::new().init(&device).into_inference();
     let size = model.config().input_size;
     let mut group = c.benchmark_group("robot_640x480");
     group.sample_size(10);

@@ -53,8 +53,9 @@ fn main() -> std::process::ExitCode {
 
 fn run(checkpoint: &std::path::Path, images: &[PathBuf]) -> Result<(), Box<dyn Error>> {
     let device = Device::flex();
-    // Fold BatchNorm into the convolutions once: same outputs, the fast CPU inference kernel.
-    let model = PonNet::from_checkpoint(checkpoint, None, &device)?.fold_batch_norm();
+    // The inference model: BatchNorm folded into the convolutions once (same outputs, one
+    // fused pass per layer); it has no training or saving API.
+    let model = PonNet::from_checkpoint(checkpoint, None, &device)?.into_inference();
     let (rgb, depth) = head_camera_frame(images)?;
     let input = live_input(
         &Frame {

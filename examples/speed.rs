@@ -8,7 +8,7 @@
 //!
 //! `forward`: eval-mode PonNet (paper configuration) on a batch of B images of S²; variants
 //! `plain` (the model as built: both streams through the shared backbone as one batch of
-//! 2B), `folded` (plus `PonNet::fold_batch_norm`, the inference path of `ponnet predict`) and
+//! 2B), `folded` (`PonNet::into_inference`, the inference path of `ponnet predict`) and
 //! `two-calls` (the backbone called once per stream instead of once on the 2B batch: what
 //! the batching gains). `train`: one step = train-mode forward, weighted loss, backward and
 //! an Adam update (the trainer's `FusedAdam`), on `device.autodiff()`. Variant `burn-ops`
@@ -79,19 +79,19 @@ fn main() {
         match case {
             "forward" => {
                 let model = config.init(&device);
-                let model = match variant.as_str() {
-                    "plain" | "burn-ops" | "two-calls" => model,
-                    "folded" => model.fold_batch_norm(),
+                let forward: Box<dyn Fn(PonNetInput) -> Tensor<2>> = match variant.as_str() {
+                    "plain" | "burn-ops" => Box::new(move |x| model.forward(x).logits_p),
+                    "two-calls" => Box::new(move |x| two_calls(&model, x)),
+                    "folded" => {
+                        let model = model.into_inference();
+                        Box::new(move |x| model.forward(x).logits_p)
+                    }
                     _ => usage(),
                 };
                 let x = input(b, s, &device);
                 for i in 0..reps + 2 {
                     let t = Instant::now();
-                    let logits = if variant == "two-calls" {
-                        two_calls(&model, x.clone())
-                    } else {
-                        model.forward(x.clone()).logits_p
-                    };
+                    let logits = forward(x.clone());
                     let _ = logits.into_data();
                     if i >= 2 {
                         times.push(t.elapsed().as_secs_f64() * 1e3);

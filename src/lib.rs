@@ -50,6 +50,7 @@ pub use ponnet_train as train;
 
 pub use burn::tensor::{Device, Tensor};
 pub use ponnet_model::{
-    PonNet, PonNetConfig, PonNetInput, PonNetLoss, PonNetOutput, PonNetTargets, Prediction,
+    InferencePonNet, PonNet, PonNetConfig, PonNetInput, PonNetLoss, PonNetOutput, PonNetTargets,
+    Prediction,
 };
 pub use ponnet_resnet::{ResNet, ResNetConfig, WeightsError};

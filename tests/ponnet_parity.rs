@@ -39,12 +39,17 @@ fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
 fn check_eval(name: &str, device: &Device) {
     let io = Fixture::open("ponnet_io.safetensors");
     let plain = reference_model(device);
-    let folded = plain.clone().fold_batch_norm();
-    assert!(folded.is_folded() && !plain.is_folded());
-    for (variant, model) in [("plain", plain), ("folded", folded)] {
-        let (x, y) = input(&io, device);
-        let out = model.forward(x);
-        let loss = model.loss(&out, &y);
+    let folded = plain.clone().into_inference();
+    let (x, y) = input(&io, device);
+    let plain_out = plain.forward(x.clone());
+    let plain_loss = plain.loss(&plain_out, &y);
+    let folded_out = folded.forward(x);
+    let folded_loss = folded.loss(&folded_out, &y);
+    let runs = [
+        ("plain", plain_out, plain_loss),
+        ("inference", folded_out, folded_loss),
+    ];
+    for (variant, out, loss) in runs {
         let check = |label: &str, got: Option<Vec<f32>>| {
             let got = got.unwrap_or_else(|| panic!("{label} missing from the output"));
             assert_close(
@@ -79,24 +84,19 @@ fn eval_outputs_match_the_reference_on_wgpu() {
     }
 }
 
+/// `InferencePonNet` has no save at all; a folded ResNet (its own public API) refuses.
 #[test]
-fn a_folded_model_refuses_to_be_saved() {
+fn a_folded_backbone_refuses_to_be_saved() {
     let device = Device::flex();
-    let model = reference_model(&device).fold_batch_norm();
+    let backbone = reference_model(&device).backbone.fold_batch_norm();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("folded.safetensors");
-    let err = model.save_reference(&path).unwrap_err().to_string();
+    let err = backbone.save_torchvision(&path).unwrap_err().to_string();
     assert!(
         err.contains("folded") && err.contains("folded.safetensors"),
         "{err}"
     );
     assert!(!path.exists());
-    let err = model
-        .backbone
-        .save_torchvision(&path)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("folded"), "{err}");
 }
 
 /// One train-mode forward + backward on `device` (autodiff added here): the loss, the 10

@@ -44,7 +44,10 @@ fn candidates_of_a_simulated_frame_rank_by_their_own_predictions() {
     assert!(rois.len() > 4, "the grid covers the frame: {rois:?}");
 
     let device = Device::flex();
-    let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+    let model = PonNetConfig::preset("tiny")
+        .unwrap()
+        .init(&device)
+        .into_inference();
     let ranked = rank_rois(&model, &frame, &rois, &device).unwrap();
     assert_eq!(ranked.len(), rois.len());
     assert!(

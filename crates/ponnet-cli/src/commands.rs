@@ -7,7 +7,7 @@ use ponnet_data::{
     DepthEncoding, DepthFrame, Frame, RgbFrame, Roi, Split, Splits, load_depth, load_rgb,
 };
 use ponnet_device::DeviceChoice;
-use ponnet_model::PonNet;
+use ponnet_model::{InferencePonNet, PonNet};
 use ponnet_train::ablation::{Ablation, AblationEvent};
 use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
@@ -124,7 +124,7 @@ pub fn evaluate(a: &EvaluateArgs) -> ExitCode {
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
-            .fold_batch_norm();
+            .into_inference();
         let size = model.config().input_size;
         let ds = open_split(data, split, size, None).map_err(|e| e.to_string())?;
         let bar = ponnet_train::bar(
@@ -259,7 +259,7 @@ pub fn visualize(a: &VisualizeArgs) -> ExitCode {
         let device = device(device_choice)?;
         let model = PonNet::from_checkpoint(checkpoint, None, &device)
             .map_err(|e| e.to_string())?
-            .fold_batch_norm();
+            .into_inference();
         let size = model.config().input_size;
         let ds =
             ponnet_data::PonNetDataset::open(data, Split::Test, size, ponnet_train::SPLIT_SEED)
@@ -398,7 +398,7 @@ pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
         let device = device(device_choice)?;
         let trained =
             PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
-        let folded = trained.clone().fold_batch_norm();
+        let folded = trained.clone().into_inference();
         let size = trained.config().input_size;
         let predictions = |split: Split| -> Result<Vec<ponnet_train::SamplePrediction>, String> {
             let ds = open_split(data, split, size, None).map_err(|e| e.to_string())?;
@@ -452,12 +452,12 @@ pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
     }
 }
 
-/// The device, the (folded) model and the two images of a [`LiveFrame`].
-fn open_live(live: &LiveFrame) -> Result<(Device, PonNet, RgbFrame, DepthFrame), String> {
+/// The device, the inference model and the two images of a [`LiveFrame`].
+fn open_live(live: &LiveFrame) -> Result<(Device, InferencePonNet, RgbFrame, DepthFrame), String> {
     let device = device(&live.device.choice)?;
     let model = PonNet::from_checkpoint(&live.checkpoint, None, &device)
         .map_err(|e| e.to_string())?
-        .fold_batch_norm();
+        .into_inference();
     let rgb = load_rgb(&live.rgb).map_err(|e| e.to_string())?;
     let depth = load_depth(
         &live.depth,

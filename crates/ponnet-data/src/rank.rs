@@ -3,7 +3,7 @@
 
 use burn::tensor::Device;
 use ponnet_domain::{InvalidReason, Roi};
-use ponnet_model::PonNet;
+use ponnet_model::InferencePonNet;
 
 use crate::preprocess::{Frame, frames_to_input, prepare_rois};
 
@@ -68,7 +68,7 @@ pub fn grid_rois(width: u32, height: u32, side: u32, stride: u32) -> Vec<Roi> {
 /// forward of `model` on `device` and returns them ranked by p(DC), lowest first (ties by
 /// index).
 pub fn rank_rois(
-    model: &PonNet,
+    model: &InferencePonNet,
     frame: &Frame<'_>,
     rois: &[Roi],
     device: &Device,

@@ -62,9 +62,6 @@ impl PonNet {
     /// Saves the weights in the reference layout, with the configuration in the metadata.
     /// Atomic: a crash leaves the previous file intact.
     pub fn save_reference(&self, path: &Path) -> Result<(), WeightsError> {
-        if self.is_folded() {
-            return Err(ponnet_resnet::fold::folded_save_error(path));
-        }
         let map = reference_key_map(self.config());
         let meta = HashMap::from([(CONFIG_METADATA_KEY.to_string(), self.config().to_json())]);
         torch_io::save_file_with_metadata(self, path, &map, meta)

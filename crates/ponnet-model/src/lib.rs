@@ -4,8 +4,10 @@
 //! - [`PonNetConfig`]: every option of the paper's ablations, with [presets](PonNetConfig::preset).
 //! - [`PonNet`]: the network; [`PonNet::forward`] gives a [`PonNetOutput`],
 //!   [`PonNet::predict`] p(DC) and overlay-ready attention maps, [`PonNet::loss`] the
-//!   weighted loss; [`PonNet::fold_batch_norm`] the inference-only model for robots (BatchNorm
-//!   folded, convolutions on the project's CPU kernel).
+//!   weighted loss.
+//! - [`InferencePonNet`] ([`PonNet::into_inference`]): the inference-only model for robots
+//!   (BatchNorm folded into the convolutions, each layer one fused pass); not a module, so
+//!   it cannot be trained or saved.
 //! - Checkpoints in the reference layout: [`PonNet::save_reference`],
 //!   [`PonNet::from_checkpoint`].
 //!
@@ -14,8 +16,8 @@
 //! use ponnet_model::{PonNetConfig, PonNetInput};
 //!
 //! let device = Device::flex();
-//! // Folding BatchNorm into the convolutions keeps the outputs and enables the CPU kernel.
-//! let model = PonNetConfig::preset("tiny").unwrap().init(&device).fold_batch_norm();
+//! // BatchNorm folded into the convolutions: the same outputs, less work per call.
+//! let model = PonNetConfig::preset("tiny").unwrap().init(&device).into_inference();
 //! let input = PonNetInput {
 //!     x_r: Tensor::zeros([1, 3, 32, 32], &device),
 //!     x_d: Tensor::zeros([1, 3, 32, 32], &device),
@@ -28,6 +30,7 @@
 
 mod checkpoint;
 mod config;
+mod inference;
 mod input;
 mod loss;
 mod ponnet;
@@ -36,6 +39,7 @@ mod preset;
 
 pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};
 pub use config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig};
+pub use inference::InferencePonNet;
 pub use input::{PonNetInput, PonNetTargets};
 pub use loss::{PonNetLoss, cross_entropy};
 pub use ponnet::{PonNet, PonNetOutput};

@@ -237,26 +237,18 @@ impl PonNet {
     /// Whether BatchNorm normalises with batch statistics in this call (autodiff device in
     /// training mode) rather than the running ones.
     fn uses_batch_statistics(&self, x: &Tensor<4>) -> bool {
-        !self.backbone.is_folded()
-            && x.device().is_autodiff()
-            && self.backbone.bn1.training.is_enabled()
+        x.device().is_autodiff() && self.backbone.bn1.training.is_enabled()
     }
 
     /// The model in evaluation mode with every foldable BatchNorm folded into a
-    /// convolution ([`ponnet_resnet::fold`]): the same outputs, less work per call. The
-    /// result is for inference only: it cannot be trained, and saving it is refused.
-    pub fn fold_batch_norm(self) -> Self {
+    /// convolution ([`ponnet_resnet::fold`]), behind [`PonNet::into_inference`].
+    pub(crate) fn fold_batch_norm(self) -> Self {
         let mut model = self.valid();
         model.backbone = model.backbone.fold_batch_norm();
         model.backbone_depth = model.backbone_depth.map(ResNet::fold_batch_norm);
         model.att_rgb = model.att_rgb.map(AttentionBranch::fold_batch_norm);
         model.att_depth = model.att_depth.map(AttentionBranch::fold_batch_norm);
         model
-    }
-
-    /// Whether [`PonNet::fold_batch_norm`] was applied (an inference-only model).
-    pub fn is_folded(&self) -> bool {
-        self.backbone.is_folded()
     }
 
     /// The configuration of this model.

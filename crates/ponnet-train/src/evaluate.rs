@@ -5,7 +5,7 @@ use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor};
 use ponnet_data::{CollisionType, DataError, PonNetBatch, PonNetBatcher, PonNetSample, prefetch};
-use ponnet_model::{PonNet, PonNetOutput};
+use ponnet_model::{InferencePonNet, PonNetOutput};
 use serde::Serialize;
 
 use crate::metrics::{Confusion, SplitMetrics};
@@ -76,7 +76,7 @@ pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch,
 /// every sample of `dataset`. A non-finite loss or probability is an error naming the
 /// sample: a broken checkpoint or input never turns into a silent "no collision".
 pub fn evaluate<D: Dataset<PonNetSample, DataError> + Sync>(
-    model: &PonNet,
+    model: &InferencePonNet,
     dataset: &D,
     batch_size: usize,
     device: &Device,

@@ -7,7 +7,7 @@ use burn::data::dataset::Dataset;
 use burn::tensor::Device;
 use ponnet_data::preprocess::{MAX_INPUT_SIZE, crop_resize};
 use ponnet_data::{DataError, PonNetDataset, PonNetSample, Roi, load_record_sizes};
-use ponnet_model::PonNet;
+use ponnet_model::{InferencePonNet, PonNet};
 use serde::Serialize;
 
 use crate::checkpoint::TrainState;
@@ -96,7 +96,7 @@ pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, Stri
 /// model input's): the frame is prepared again at that size and the attention map
 /// upsampled bilinearly onto it. Returns `(case, id, files)`.
 pub fn write_overlays(
-    model: &PonNet,
+    model: &InferencePonNet,
     dataset: &PonNetDataset,
     preds: &[SamplePrediction],
     threshold: f32,
@@ -166,10 +166,10 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
     state: &TrainState,
     test: &D,
     device: &Device,
-) -> Result<(TestReport, PonNet, Vec<SamplePrediction>), TrainError> {
+) -> Result<(TestReport, InferencePonNet, Vec<SamplePrediction>), TrainError> {
     let best = PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)
         .map_err(|e| TrainError::Other(e.to_string()))?
-        .fold_batch_norm();
+        .into_inference();
     let (m, preds) = evaluate(&best, test, state.config.batch_size, device, |_| {})?;
     let report = TestReport {
         best_epoch: state.best_epoch,
