@@ -5,12 +5,13 @@ use burn::backend::ops::ConvOptions;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Distribution, Tensor};
 
-/// Largest |a − b| over the largest |b| (at least 1e-6).
+/// Largest |a − b| over the largest |b|, the scale floored at 1 (a tensor of one or two
+/// values can be near 0 by cancellation, where a relative error says nothing).
 fn rel_diff<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
     assert_eq!(a.dims(), b.dims());
     let scale: f32 = b.clone().abs().max().into_scalar();
     let diff: f32 = (a - b).abs().max().into_scalar();
-    diff / scale.max(1e-6)
+    diff / scale.max(1.0)
 }
 
 fn random<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
@@ -26,72 +27,37 @@ struct Geometry {
     input: [usize; 2],
 }
 
-const GEOMETRIES: [Geometry; 8] = [
+/// `(name, [C_in, C_out], kernel, stride, padding, [H, W])`.
+const fn geometry(
+    name: &'static str,
+    channels: [usize; 2],
+    kernel: usize,
+    stride: usize,
+    padding: usize,
+    input: [usize; 2],
+) -> Geometry {
     Geometry {
-        name: "stem 7x7/2",
-        channels: [3, 8],
-        kernel: 7,
-        stride: 2,
-        padding: 3,
-        input: [20, 18],
-    },
-    Geometry {
-        name: "3x3",
-        channels: [8, 8],
-        kernel: 3,
-        stride: 1,
-        padding: 1,
-        input: [9, 11],
-    },
-    Geometry {
-        name: "strided 3x3",
-        channels: [8, 16],
-        kernel: 3,
-        stride: 2,
-        padding: 1,
-        input: [9, 10],
-    },
-    Geometry {
-        name: "strided 1x1",
-        channels: [8, 16],
-        kernel: 1,
-        stride: 2,
-        padding: 0,
-        input: [9, 10],
-    },
-    Geometry {
-        name: "1x1",
-        channels: [16, 2],
-        kernel: 1,
-        stride: 1,
-        padding: 0,
-        input: [5, 5],
-    },
-    Geometry {
-        name: "3x3 on 1x1 map",
-        channels: [2, 1],
-        kernel: 3,
-        stride: 1,
-        padding: 1,
-        input: [1, 1],
-    },
-    Geometry {
-        name: "3x3 on 2x2 map",
-        channels: [4, 3],
-        kernel: 3,
-        stride: 1,
-        padding: 1,
-        input: [2, 2],
-    },
+        name,
+        channels,
+        kernel,
+        stride,
+        padding,
+        input,
+    }
+}
+
+#[rustfmt::skip]
+const GEOMETRIES: [Geometry; 9] = [
+    geometry("stem 7x7/2", [3, 8], 7, 2, 3, [20, 18]),
+    geometry("3x3", [8, 8], 3, 1, 1, [9, 11]),
+    geometry("strided 3x3", [8, 16], 3, 2, 1, [9, 10]),
+    geometry("strided 1x1", [8, 16], 1, 2, 0, [9, 10]),
+    geometry("1x1", [16, 2], 1, 1, 0, [5, 5]),
+    geometry("3x3 on 1x1 map", [2, 1], 3, 1, 1, [1, 1]),
+    geometry("3x3 on 2x2 map", [4, 3], 3, 1, 1, [2, 2]),
+    geometry("strided 3x3 on 4x4 map", [4, 6], 3, 2, 1, [4, 4]), // layer4 at 64²
     // Maps of at least 1024 pixels take the per-image GEMMs (images over the threads).
-    Geometry {
-        name: "3x3 on a 34x32 map",
-        channels: [2, 3],
-        kernel: 3,
-        stride: 1,
-        padding: 1,
-        input: [34, 32],
-    },
+    geometry("3x3 on a 34x32 map", [2, 3], 3, 1, 1, [34, 32]),
 ];
 
 /// The gradients of `Σ r·act(conv(x, w) + b + res)` for `x`, `w`, `b`, `res`, computed by
@@ -117,6 +83,7 @@ fn conv_grads(
 #[test]
 fn conv2d_forward_and_backward_match_burn_on_every_geometry() {
     let device = Device::flex();
+    device.seed(42);
     for g in &GEOMETRIES {
         let options = ConvOptions::new([g.stride; 2], [g.padding; 2], [1, 1], 1);
         let [c_in, c_out] = g.channels;
