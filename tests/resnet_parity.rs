@@ -9,7 +9,7 @@ use common::{Fixture, assert_close, cpu_devices, fixture_path, values, wgpu_devi
 use ponnet_resnet::{ResNetConfig, TorchvisionLoad, WeightsError};
 
 /// ResNet-18 in eval mode on `device`, plain and with BatchNorm folded into the convolutions
-/// (the CPU inference kernel on Flex/NdArray, Burn's convolution elsewhere).
+/// (the project's convolution op on Flex, Burn's convolution elsewhere).
 fn check_resnet18_eval(name: &str, device: &Device) {
     let io = Fixture::open("resnet18_io.safetensors");
     let model = ResNetConfig::resnet18()

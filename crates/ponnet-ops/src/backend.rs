@@ -217,6 +217,16 @@ fn geometry(x: &FlexTensor, weight: &FlexTensor, options: &ConvOptions<2>) -> Op
     g.output().map(|_| g)
 }
 
+/// [`geometry`] for the backward ops, `None` also when an input is not `f32`.
+fn backward_geometry(
+    x: &FlexTensor,
+    weight: &FlexTensor,
+    grad: &FlexTensor,
+    options: &ConvOptions<2>,
+) -> Option<ConvGeometry> {
+    geometry(x, weight, options).filter(|_| all_f32(&[Some(x), Some(weight), Some(grad)]))
+}
+
 fn norm_geometry(x: &FlexTensor) -> Option<NormGeometry> {
     let s = x.shape();
     (s.num_dims() >= 2 && s[1] > 0).then(|| NormGeometry {
@@ -226,18 +236,17 @@ fn norm_geometry(x: &FlexTensor) -> Option<NormGeometry> {
     })
 }
 
-/// `t` as a uniquely owned contiguous `f32` tensor whose values can be written in place (a
-/// copy when it is shared or strided).
+/// `t` as a contiguous `f32` tensor whose whole buffer is its values (a copy when it is a
+/// strided or narrowed view), so that `storage_mut` writes exactly them (copying first when
+/// the buffer is shared).
 fn owned(t: FlexTensor) -> FlexTensor {
     let n = t.shape().num_elements();
     let exact = t.layout().contiguous_offsets() == Some((0, n)) && t.bytes().len() == 4 * n;
-    let mut t = if exact {
+    if exact {
         t
     } else {
         tensor(values(&t).into_owned(), t.shape())
-    };
-    let _ = t.storage_mut::<f32>(); // copy-on-write now if shared
-    t
+    }
 }
 
 impl PonNetOps for Flex {
@@ -278,7 +287,7 @@ impl PonNetOps for Flex {
         grad: FlexTensor,
         options: ConvOptions<2>,
     ) -> FlexTensor {
-        match geometry(&x, &weight, &options).filter(|_| all_f32(&[Some(&x), Some(&grad)])) {
+        match backward_geometry(&x, &weight, &grad, &options) {
             Some(g) => {
                 let dx = conv::input_grad(&g, &values(&weight), &values(&grad));
                 tensor(dx, x.shape())
@@ -293,7 +302,7 @@ impl PonNetOps for Flex {
         grad: FlexTensor,
         options: ConvOptions<2>,
     ) -> FlexTensor {
-        match geometry(&x, &weight, &options).filter(|_| all_f32(&[Some(&x), Some(&grad)])) {
+        match backward_geometry(&x, &weight, &grad, &options) {
             Some(g) => {
                 let dw = conv::weight_grad(&g, &values(&x), &values(&grad));
                 tensor(dw, weight.shape())
@@ -307,16 +316,8 @@ impl PonNetOps for Flex {
         if s.num_dims() != 4 || grad.dtype() != DType::F32 {
             return sum_but_channels::<Self>(grad);
         }
-        let g = ConvGeometry {
-            batch: s[0],
-            c_in: s[1],
-            c_out: s[1],
-            input: [s[2], s[3]],
-            kernel: [1, 1],
-            stride: [1, 1],
-            padding: [0; 4],
-        };
-        tensor(conv::bias_grad(&g, &values(&grad)), [s[1]])
+        let dims = [s[0], s[1], s[2] * s[3]];
+        tensor(conv::bias_grad(&values(&grad), dims), [s[1]])
     }
 
     fn adam_step(

@@ -154,32 +154,12 @@ pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
     let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
         let dyi = &dy[i * c_out * p..(i + 1) * c_out * p];
         // dcol[K, P] = Wᵀ[K, C_out] · dy[C_out, P]; for a direct 1×1 dcol is dx itself.
-        // SAFETY: Wᵀ is read through strides (row 1, column k) of the k-wide rows of w.
-        let gemm_into = |dcol: &mut [f32]| unsafe {
-            matmul(
-                k,
-                p,
-                c_out,
-                dcol,
-                (1, p),
-                false,
-                w,
-                (k, 1),
-                dyi,
-                (1, p),
-                Parallelism::None,
-            )
-        };
         if g.direct() {
-            gemm_into_par(dst, par, k, p, c_out, w, dyi);
+            transposed_weight_gemm(dst, par, k, p, c_out, w, dyi);
             return;
         }
         with_scratch(k * p, |dcol| {
-            if matches!(par, Parallelism::Rayon(_)) {
-                gemm_into_par(dcol, par, k, p, c_out, w, dyi);
-            } else {
-                gemm_into(dcol);
-            }
+            transposed_weight_gemm(dcol, par, k, p, c_out, w, dyi);
             col2im(g, dcol, dst, matches!(par, Parallelism::Rayon(_)));
         });
     };
@@ -241,8 +221,9 @@ fn batch_first(v: &[f32], [b, c, p]: [usize; 3]) -> Vec<f32> {
     out
 }
 
-/// `dcol = Wᵀ · dy` with the rows of `dcol` (the `K` taps) split over the threads.
-fn gemm_into_par(
+/// `dcol = Wᵀ · dy` for one image; with `Parallelism::Rayon(n)` the rows of `dcol` (the `K`
+/// taps) are split over the `n` threads.
+fn transposed_weight_gemm(
     dcol: &mut [f32],
     par: Parallelism,
     k: usize,
@@ -256,28 +237,30 @@ fn gemm_into_par(
         _ => 1,
     };
     let block = k.div_ceil(n);
-    dcol.par_chunks_mut(block * p)
-        .enumerate()
-        .for_each(|(j, d)| {
-            let rows = d.len() / p;
-            // SAFETY: rows j·block… of Wᵀ are columns j·block… of w (stride k per output
-            // channel); d is rows×p and dy c_out×p.
-            unsafe {
-                matmul(
-                    rows,
-                    p,
-                    c_out,
-                    d,
-                    (1, p),
-                    false,
-                    &w[j * block..],
-                    (k, 1),
-                    dy,
-                    (1, p),
-                    Parallelism::None,
-                )
-            }
-        });
+    let rows = |(j, d): (usize, &mut [f32])| {
+        // SAFETY: rows j·block… of Wᵀ are columns j·block… of w (stride k per output
+        // channel); d is (len / p)×p and dy c_out×p.
+        unsafe {
+            matmul(
+                d.len() / p,
+                p,
+                c_out,
+                d,
+                (1, p),
+                false,
+                &w[j * block..],
+                (k, 1),
+                dy,
+                (1, p),
+                Parallelism::None,
+            )
+        }
+    };
+    if n == 1 {
+        rows((0, dcol));
+    } else {
+        dcol.par_chunks_mut(block * p).enumerate().for_each(rows);
+    }
 }
 
 /// The weight gradient `dW` `[C_out, K]` from `x` and `dy`: one GEMM over the batch,
@@ -318,13 +301,12 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     dw
 }
 
-/// `Σ_{b, y, x} dy[b, c, y, x]` per output channel.
-pub fn bias_grad(g: &ConvGeometry, dy: &[f32]) -> Vec<f32> {
-    let (p, c_out) = (g.p(), g.c_out);
+/// `Σ_{b, p} dy[b, c, p]` per channel of `dy` `[B, C, P]`.
+pub fn bias_grad(dy: &[f32], [batch, c_out, p]: [usize; 3]) -> Vec<f32> {
     (0..c_out)
         .into_par_iter()
         .map(|c| {
-            (0..g.batch)
+            (0..batch)
                 .map(|i| {
                     let o = (i * c_out + c) * p;
                     dy[o..o + p].iter().map(|v| *v as f64).sum::<f64>()

@@ -29,5 +29,5 @@ mod tensor;
 pub use adam::AdamStep;
 pub use backend::{OptionalTensor, PonNetOps};
 pub use tensor::{
-    BatchNormTrain, adam_step, batch_norm_train, conv2d, runs_extension, with_burn_ops,
+    BatchNormTrain, adam_step, add_relu, batch_norm_train, conv2d, runs_extension, with_burn_ops,
 };

@@ -69,7 +69,16 @@ pub fn conv2d(
         );
         return Tensor::from_dispatch(y);
     }
-    let y = burn::tensor::module::conv2d(x, weight, bias, options);
+    add_relu(
+        burn::tensor::module::conv2d(x, weight, bias, options),
+        residual,
+        act,
+    )
+}
+
+/// `act(y [+ residual])` with `act` = ReLU when `relu`, on Burn's ops (the epilogue of
+/// [`conv2d`] where it is not fused, and of a convolution followed by its BatchNorm).
+pub fn add_relu(y: Tensor<4>, residual: Option<Tensor<4>>, act: bool) -> Tensor<4> {
     let y = match residual {
         Some(r) => y + r,
         None => y,

@@ -18,46 +18,21 @@ fn random<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::random(shape, Distribution::Normal(0.0, 1.0), device)
 }
 
-struct Geometry {
-    name: &'static str,
-    channels: [usize; 2],
-    kernel: usize,
-    stride: usize,
-    padding: usize,
-    input: [usize; 2],
-}
-
 /// `(name, [C_in, C_out], kernel, stride, padding, [H, W])`.
-const fn geometry(
-    name: &'static str,
-    channels: [usize; 2],
-    kernel: usize,
-    stride: usize,
-    padding: usize,
-    input: [usize; 2],
-) -> Geometry {
-    Geometry {
-        name,
-        channels,
-        kernel,
-        stride,
-        padding,
-        input,
-    }
-}
+type Geometry = (&'static str, [usize; 2], usize, usize, usize, [usize; 2]);
 
 #[rustfmt::skip]
 const GEOMETRIES: [Geometry; 9] = [
-    geometry("stem 7x7/2", [3, 8], 7, 2, 3, [20, 18]),
-    geometry("3x3", [8, 8], 3, 1, 1, [9, 11]),
-    geometry("strided 3x3", [8, 16], 3, 2, 1, [9, 10]),
-    geometry("strided 1x1", [8, 16], 1, 2, 0, [9, 10]),
-    geometry("1x1", [16, 2], 1, 1, 0, [5, 5]),
-    geometry("3x3 on 1x1 map", [2, 1], 3, 1, 1, [1, 1]),
-    geometry("3x3 on 2x2 map", [4, 3], 3, 1, 1, [2, 2]),
-    geometry("strided 3x3 on 4x4 map", [4, 6], 3, 2, 1, [4, 4]), // layer4 at 64²
+    ("stem 7x7/2", [3, 8], 7, 2, 3, [20, 18]),
+    ("3x3", [8, 8], 3, 1, 1, [9, 11]),
+    ("strided 3x3", [8, 16], 3, 2, 1, [9, 10]),
+    ("strided 1x1", [8, 16], 1, 2, 0, [9, 10]),
+    ("1x1", [16, 2], 1, 1, 0, [5, 5]),
+    ("3x3 on 1x1 map", [2, 1], 3, 1, 1, [1, 1]),
+    ("3x3 on 2x2 map", [4, 3], 3, 1, 1, [2, 2]),
+    ("strided 3x3 on 4x4 map", [4, 6], 3, 2, 1, [4, 4]), // layer4 at 64²
     // Maps of at least 1024 pixels take the per-image GEMMs (images over the threads).
-    geometry("3x3 on a 34x32 map", [2, 3], 3, 1, 1, [34, 32]),
+    ("3x3 on a 34x32 map", [2, 3], 3, 1, 1, [34, 32]),
 ];
 
 /// The gradients of `Σ r·act(conv(x, w) + b + res)` for `x`, `w`, `b`, `res`, computed by
@@ -84,13 +59,11 @@ fn conv_grads(
 fn conv2d_forward_and_backward_match_burn_on_every_geometry() {
     let device = Device::flex();
     device.seed(42);
-    for g in &GEOMETRIES {
-        let options = ConvOptions::new([g.stride; 2], [g.padding; 2], [1, 1], 1);
-        let [c_in, c_out] = g.channels;
+    for &(name, [c_in, c_out], kernel, stride, padding, [h, w]) in &GEOMETRIES {
+        let options = ConvOptions::new([stride; 2], [padding; 2], [1, 1], 1);
         for batch in [1, 3] {
-            let [h, w] = g.input;
             let x = random([batch, c_in, h, w], &device);
-            let wt = random([c_out, c_in, g.kernel, g.kernel], &device);
+            let wt = random([c_out, c_in, kernel, kernel], &device);
             let bias = random([c_out], &device);
             let want = burn::tensor::module::conv2d(x.clone(), wt.clone(), None, options.clone());
             let res = random(want.dims(), &device);
@@ -106,7 +79,7 @@ fn conv2d_forward_and_backward_match_burn_on_every_geometry() {
                 };
                 let (y, [dx, dw, dres], db) = conv_grads(ours, &inputs, &bias);
                 let (y0, [dx0, dw0, dres0], db0) = conv_grads(burn, &inputs, &bias);
-                let case = format!("{} b{batch} relu {act}", g.name);
+                let case = format!("{name} b{batch} relu {act}");
                 for (what, got, want) in [("y", y, y0), ("dx", dx, dx0), ("dW", dw, dw0)] {
                     let d = rel_diff(got, want);
                     assert!(d <= 1e-4, "{case}: {what} off by {d}");

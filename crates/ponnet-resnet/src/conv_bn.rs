@@ -8,7 +8,7 @@ use burn::backend::ops::ConvOptions;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::tensor::Tensor;
-use burn::tensor::activation::relu;
+use ponnet_ops::add_relu;
 
 use crate::batch_norm::BatchNorm;
 
@@ -36,9 +36,7 @@ pub fn conv_forward(
 ) -> Tensor<4> {
     let Some(options) = options(conv) else {
         // `Same` padding: Burn's module computes it from the input size.
-        let y = conv.forward(x);
-        let y = residual.map_or(y.clone(), |r| y + r);
-        return if act { relu(y) } else { y };
+        return add_relu(conv.forward(x), residual, act);
     };
     let bias = conv.bias.as_ref().map(|b| b.val());
     ponnet_ops::conv2d(x, conv.weight.val(), bias, options, residual, act)
@@ -55,10 +53,9 @@ pub fn conv_bn(
     if bn.folded {
         return conv_forward(conv, x, residual, act);
     }
-    let y = bn.forward(conv_forward(conv, x, None, false));
-    let y = match residual {
-        Some(r) => y + r,
-        None => y,
-    };
-    if act { relu(y) } else { y }
+    add_relu(
+        bn.forward(conv_forward(conv, x, None, false)),
+        residual,
+        act,
+    )
 }

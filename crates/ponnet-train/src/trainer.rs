@@ -280,8 +280,8 @@ pub fn train(
             });
         }
         let eval_model = model.valid();
-        // Validation on the folded copy (same outputs, the CPU inference kernel); the best
-        // model is saved from the unfolded one.
+        // Validation on the inference model (same outputs, BatchNorm folded); the best model
+        // is saved from the unfolded one.
         let folded = eval_model.clone().into_inference();
         let (valid_m, _) = evaluate(&folded, &valid_set, cfg.batch_size, device, |_| {})?;
         let record = EpochRecord {
