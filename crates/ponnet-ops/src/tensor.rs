@@ -16,8 +16,8 @@ thread_local! {
     static BURN_OPS: Cell<bool> = const { Cell::new(false) };
 }
 
-/// Runs `f` with this thread's calls of [`conv2d`] and [`batch_norm_train`] on Burn's own ops
-/// whatever the device: the reference the ops are tested and benchmarked against. (A
+/// Runs `f` with this thread's calls of [`conv2d`], [`batch_norm_train`] and [`adam_step`] on
+/// Burn's own ops whatever the device: the reference the ops are tested and benchmarked against. (A
 /// backward pass follows the path its forward took.)
 pub fn with_burn_ops<R>(f: impl FnOnce() -> R) -> R {
     struct Restore(bool);
@@ -45,7 +45,7 @@ pub fn runs_extension(device: &Device) -> bool {
     }
 }
 
-/// `act(conv2d(x, weight, bias) + residual)` with `act` = ReLU when `relu`.
+/// `conv2d(x, weight, bias) + residual`, then ReLU when `act`.
 ///
 /// `x` `[B, C_in, H, W]`, `weight` `[C_out, C_in, kh, kw]`, `bias` `[C_out]`, `residual` and
 /// the result `[B, C_out, OH, OW]`. On Flex without autodiff the bias, residual and ReLU are
@@ -76,7 +76,7 @@ pub fn conv2d(
     )
 }
 
-/// `act(y [+ residual])` with `act` = ReLU when `relu`, on Burn's ops (the epilogue of
+/// `y [+ residual]`, then ReLU when `act`, on Burn's ops (the epilogue of
 /// [`conv2d`] where it is not fused, and of a convolution followed by its BatchNorm).
 pub fn add_relu(y: Tensor<4>, residual: Option<Tensor<4>>, act: bool) -> Tensor<4> {
     let y = match residual {
