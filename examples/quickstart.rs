@@ -5,15 +5,20 @@
 //! 3. Evaluates the best-validation model on the test split (paper protocol) and the
 //!    plane-detection baseline, writes curves, attention overlays and a Markdown report.
 //!
+//! The dataset is split 1,000 / 400 / 400 (train / valid / test): enough test samples for an
+//! accuracy interval of about ±4 points and a paired comparison with the baseline.
+//!
 //! Environment knobs: `PONNET_QUICKSTART_OUT` (default `quickstart-out`),
-//! `PONNET_QUICKSTART_SAMPLES` (default 960), `PONNET_QUICKSTART_EPOCHS` (default 6).
+//! `PONNET_QUICKSTART_SPLIT` (default `1000,400,400`), `PONNET_QUICKSTART_EPOCHS` (default 6).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use ponnet::Device;
 use ponnet::PonNetConfig;
+use ponnet::data::SplitCounts;
 use ponnet::sim::{SimConfig, WriteMode, generate};
+use ponnet::train::stats::{RESAMPLES, paired_bootstrap, wilson_interval};
 use ponnet::train::{ConsoleProgress, TrainConfig, TrainOptions, report, train};
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -28,14 +33,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(
         std::env::var("PONNET_QUICKSTART_OUT").unwrap_or_else(|_| "quickstart-out".into()),
     );
-    let samples: u64 = env_or("PONNET_QUICKSTART_SAMPLES", 960);
+    let split: SplitCounts = env_or(
+        "PONNET_QUICKSTART_SPLIT",
+        SplitCounts {
+            train: 1000,
+            valid: 400,
+            test: 400,
+        },
+    );
+    let samples = split.total();
     let epochs: usize = env_or("PONNET_QUICKSTART_EPOCHS", 6);
     let data = out.join("data");
     let run = out.join("run");
 
     // An interrupted simulation continues where it stopped; a complete one is reused.
     println!(
-        "[1/3] simulating {samples} placing scenes at 640x480 into {} …",
+        "[1/3] simulating {samples} placing scenes at 640x480 (train/valid/test {split}) into {} …",
         data.display()
     );
     let bar = ponnet::train::bar(true, samples, "simulate");
@@ -44,7 +57,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         samples,
         2026,
         (0, 1),
-        &SimConfig::default(),
+        &SimConfig {
+            split: Some(split),
+            ..SimConfig::default()
+        },
         WriteMode::Resume,
         |_| bar.inc(1),
     )?;
@@ -86,19 +102,59 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         base.accuracy, base.samples, base.rule, base.ms_per_frame
     );
     std::fs::write(run.join("report.md"), md)?;
+    // Paired: the same test samples, PonNet's correctness minus the baseline's.
+    let ponnet_right: std::collections::HashMap<&str, bool> = rep
+        .predictions
+        .iter()
+        .map(|p| (p.id.as_str(), (p.margin > 0.0) as u8 == p.truth))
+        .collect();
+    let (a, b): (Vec<f64>, Vec<f64>) = base
+        .correct
+        .iter()
+        .filter_map(|(id, right)| {
+            ponnet_right
+                .get(id.as_str())
+                .map(|p| (*p as u8 as f64, *right as u8 as f64))
+        })
+        .unzip();
+    let paired = paired_bootstrap(&a, &b, RESAMPLES, 0);
+    let t = &rep.test;
+    let (lo, hi) = wilson_interval(t.perception.m[0][0] + t.perception.m[1][1], t.samples);
+    let (blo, bhi) = wilson_interval(
+        (base.accuracy * base.samples as f64).round() as u64,
+        base.samples as u64,
+    );
     println!();
     println!(
-        "test accuracy {:.3} on {} samples (majority class {:.3}); best epoch {} (valid {:.3})",
-        rep.test.accuracy(),
-        rep.test.samples,
+        "test accuracy {:.3} (95 % CI {lo:.3}–{hi:.3}) on {} samples (majority class {:.3}); best epoch {} (valid {:.3})",
+        t.accuracy(),
+        t.samples,
         rep.majority_rate,
         rep.best_epoch,
         rep.best_valid_accuracy
     );
+    for (name, branch) in [("RGB", &t.rgb), ("depth", &t.depth)] {
+        if let Some(c) = branch {
+            println!(
+                "  {name} branch: test accuracy {:.3} (majority class {:.3})",
+                c.accuracy(),
+                rep.majority_rate
+            );
+        }
+    }
     println!(
-        "plane-detection baseline: test accuracy {:.3}",
+        "plane-detection baseline: test accuracy {:.3} (95 % CI {blo:.3}–{bhi:.3})",
         base.accuracy
     );
+    if let Some(d) = paired {
+        println!(
+            "PonNet − baseline: {:+.1} points (paired bootstrap 95 % CI {:+.1} to {:+.1}, p = {:.4})",
+            100.0 * d.difference,
+            100.0 * d.ci_low,
+            100.0 * d.ci_high,
+            d.p_value
+        );
+    }
     println!("report:      {}", run.join("report.md").display());
     println!("curves:      {}", run.join("plots").display());
     println!("overlays:    {}", run.join("overlays").display());

@@ -11,13 +11,24 @@ use common::{
 use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, reference_key_map};
 use ponnet_resnet::LoadOptions;
 
+/// The reference checkpoint in the default configuration: its one set of BatchNorm
+/// statistics becomes both streams' (per-stream statistics), so evaluation matches PyTorch.
 fn reference_model(device: &Device) -> PonNet {
-    PonNet::from_checkpoint(
-        &fixture_path("ponnet.safetensors"),
-        Some(&PonNetConfig::new()),
+    reference_model_with(PonNetConfig::new(), device)
+}
+
+/// The reference checkpoint with one set of running statistics blended by both streams, as
+/// the PyTorch reference's `BatchNorm2d` keeps them (train-step buffers, the file's keys).
+fn reference_model_one_set(device: &Device) -> PonNet {
+    reference_model_with(
+        PonNetConfig::new().with_per_stream_statistics(false),
         device,
     )
-    .expect("reference checkpoint loads strictly")
+}
+
+fn reference_model_with(config: PonNetConfig, device: &Device) -> PonNet {
+    PonNet::from_checkpoint(&fixture_path("ponnet.safetensors"), Some(&config), device)
+        .expect("reference checkpoint loads strictly")
 }
 
 fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
@@ -104,7 +115,7 @@ fn a_folded_backbone_refuses_to_be_saved() {
 fn check_train_step(name: &str, device: &Device) {
     let io = Fixture::open("ponnet_train_io.safetensors");
     let device = device.clone().autodiff();
-    let model = reference_model(&device);
+    let model = reference_model_one_set(&device);
     let (x, y) = input(&io, &device);
     let out = model.forward(x);
     let loss = model.loss(&out, &y);
@@ -192,15 +203,28 @@ fn parity_fails_when_a_layer_is_wrong() {
 #[test]
 fn reference_checkpoint_round_trip_and_key_errors() {
     let device = Device::flex();
-    let model = reference_model(&device);
+    let model = reference_model_one_set(&device);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("ponnet.safetensors");
     model.save_reference(&path).unwrap();
     // Same key set as the reference file, config read back from the metadata.
-    assert_eq!(
-        Fixture::open_path(&path).keys(),
-        Fixture::open("ponnet.safetensors").keys()
-    );
+    let reference_keys = Fixture::open("ponnet.safetensors").keys();
+    assert_eq!(Fixture::open_path(&path).keys(), reference_keys);
+    // Per-stream statistics add the depth stream's pair beside each backbone BatchNorm's.
+    let per_stream = dir.path().join("per-stream.safetensors");
+    reference_model(&device)
+        .save_reference(&per_stream)
+        .unwrap();
+    let extra: Vec<String> = Fixture::open_path(&per_stream)
+        .keys()
+        .into_iter()
+        .filter(|k| !reference_keys.contains(k))
+        .collect();
+    assert!(!extra.is_empty());
+    assert!(extra.iter().all(|k| k.starts_with("backbone.")
+        && (k.ends_with(".running_mean_depth") || k.ends_with(".running_var_depth"))));
+    let back = PonNet::from_checkpoint(&per_stream, None, &device).unwrap();
+    assert!(back.backbone.has_depth_statistics());
     let back = PonNet::from_checkpoint(&path, None, &device).unwrap();
     let io = Fixture::open("ponnet_io.safetensors");
     let (x, _) = input(&io, &device);

@@ -66,6 +66,10 @@ pub struct BaselineReport {
     pub rule: FreeAreaRule,
     /// Mean plane-extraction time per frame, ms.
     pub ms_per_frame: f64,
+    /// Each evaluated sample's id and whether the rule got it right, in the split's order
+    /// (for paired comparisons; not in the JSON).
+    #[serde(skip)]
+    pub correct: Vec<(String, bool)>,
 }
 
 /// Tunes on `valid`, evaluates on `split` of the dataset `splits` was read from.
@@ -93,8 +97,11 @@ pub fn run_baseline(
     };
     progress(eval.len());
     let mut confusion = Confusion::default();
-    for (s, t, _) in &eval {
-        confusion.add(*t as usize, rule.decide(s) as usize);
+    let mut correct = Vec::with_capacity(eval.len());
+    for ((s, t, _), (_, r)) in eval.iter().zip(get(split)?) {
+        let decided = rule.decide(s) as u8;
+        confusion.add(*t as usize, decided as usize);
+        correct.push((r.id.clone(), decided == *t));
     }
     let n = eval.len();
     let all: Vec<f64> = valid.iter().chain(eval.iter()).map(|v| v.2).collect();
@@ -106,6 +113,7 @@ pub fn run_baseline(
         confusion: confusion.m,
         rule,
         ms_per_frame: all.iter().sum::<f64>() / all.len().max(1) as f64,
+        correct,
     })
 }
 

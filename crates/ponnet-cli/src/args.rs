@@ -187,7 +187,7 @@ pub struct AblateArgs {
     /// Dataset folder.
     #[arg(long)]
     pub data: PathBuf,
-    /// Output folder (one run per row and trial, table.md, table.json).
+    /// Output folder (results.jsonl, one run per row and trial, table.md, table.json).
     #[arg(long)]
     pub out: PathBuf,
     /// Trials per row (seeds 0..trials).
@@ -199,9 +199,21 @@ pub struct AblateArgs {
     /// Epochs per run (default: 4 for small, 150 for paper).
     #[arg(long)]
     pub epochs: Option<usize>,
+    /// Input size (default: 64 for small, 224 for paper).
+    #[arg(long)]
+    pub size: Option<usize>,
     /// Rows to run (comma-separated presets); default: every row of the paper's table.
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<Preset>,
+    /// Continue the ablation in --out: finished trials are kept, an interrupted one resumes
+    /// from its last epoch. Results files of other machines (other --rows, same plan) can
+    /// be appended to OUT/results.jsonl first.
+    #[arg(long)]
+    pub resume: bool,
+    /// Start no new trial after this many minutes (the running one finishes); --resume
+    /// continues.
+    #[arg(long)]
+    pub time_limit_min: Option<f64>,
     #[command(flatten)]
     pub device: DeviceArg,
 }
@@ -253,6 +265,10 @@ pub struct SimulateArgs {
     /// quantisation, holes on glass, shadows and edges).
     #[arg(long)]
     pub exact_depth: bool,
+    /// Fixed split sizes TRAIN,VALID,TEST written into the records (adding up to
+    /// --samples), e.g. 3000,1000,2000; default: the seeded 10:1:1 split at read time.
+    #[arg(long)]
+    pub split: Option<ponnet_data::SplitCounts>,
     /// Continue the dataset in OUT (same options): an interrupted run, or the next
     /// `--shard`; samples already there are skipped, a torn last line is repaired.
     #[arg(long, conflicts_with = "force")]

@@ -346,11 +346,20 @@ pub fn baseline(a: &BaselineArgs) -> ExitCode {
 pub fn ablate(a: &AblateArgs) -> ExitCode {
     let run = || -> Result<(), String> {
         let device = device(&a.device.choice)?;
+        let time_limit = match a.time_limit_min {
+            Some(m) if !(m.is_finite() && m > 0.0) => {
+                return Err(format!(
+                    "--time-limit-min {m} must be a positive number of minutes"
+                ));
+            }
+            m => m.map(|m| std::time::Duration::from_secs_f64(m * 60.0)),
+        };
         let plan = Ablation {
-            rows: a.rows.clone(),
-            trials: a.trials,
-            scale: a.preset_scale,
             epochs: a.epochs,
+            input_size: a.size,
+            resume: a.resume,
+            time_limit,
+            ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)
         };
         let mut console = ConsoleProgress::new();
         let table =
@@ -360,6 +369,10 @@ pub fn ablate(a: &AblateArgs) -> ExitCode {
                     eprintln!("{row}, trial {}/{trials}", trial + 1);
                 }
                 AblationEvent::Train(e) => console.show(e),
+                AblationEvent::Note(note) => {
+                    console.finish();
+                    eprintln!("note: {note}");
+                }
             });
         console.finish();
         print!("{}", table?.markdown());

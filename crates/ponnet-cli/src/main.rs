@@ -107,6 +107,7 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
         height,
         v_dc,
         exact_depth,
+        split,
         resume,
         force,
     } = a;
@@ -123,6 +124,7 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
         } else {
             ponnet_sim::SensorModel::StructuredLight
         },
+        split,
         ..Default::default()
     };
     cfg.physics.v_dc = v_dc;

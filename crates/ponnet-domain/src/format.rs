@@ -602,16 +602,7 @@ fn repair_torn_tail(path: &Path) -> Result<(), DataError> {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    let bytes = std::fs::read(path).map_err(io)?;
-    let keep = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
-    if keep < bytes.len() {
-        let file = std::fs::OpenOptions::new()
-            .write(true)
-            .open(path)
-            .map_err(io)?;
-        file.set_len(keep as u64).map_err(io)?;
-        file.sync_all().map_err(io)?;
-    }
+    ponnet_fs::cut_torn_tail(path).map_err(io)?;
     Ok(())
 }
 

@@ -25,4 +25,4 @@ pub use format::{
     DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
     SampleRecord, Split, TargetSize, WriteMode,
 };
-pub use split::{DEFAULT_SPLIT_SEED, SplitMix64, Splits, shuffle, split_records};
+pub use split::{DEFAULT_SPLIT_SEED, SplitCounts, SplitMix64, Splits, shuffle, split_records};

@@ -64,6 +64,71 @@ pub fn split_records(
     Ok(out)
 }
 
+/// Fixed split sizes for a generated dataset: sample `i` (its global index) goes to train
+/// below `train`, to valid below `train + valid`, else to test, and its record carries that
+/// split (samples are drawn independently per index, so blocks are as random as a shuffle).
+/// `3000,1000,2000` on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SplitCounts {
+    /// Training samples.
+    pub train: u64,
+    /// Validation samples.
+    pub valid: u64,
+    /// Test samples.
+    pub test: u64,
+}
+
+impl SplitCounts {
+    /// All samples.
+    pub fn total(&self) -> u64 {
+        self.train + self.valid + self.test
+    }
+
+    /// The split of the sample with global index `index`.
+    pub fn split_of(&self, index: u64) -> Split {
+        if index < self.train {
+            Split::Train
+        } else if index < self.train + self.valid {
+            Split::Valid
+        } else {
+            Split::Test
+        }
+    }
+}
+
+impl std::str::FromStr for SplitCounts {
+    type Err = String;
+
+    /// `TRAIN,VALID,TEST`, each at least 1.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        let bad = || {
+            format!("split '{s}' is not TRAIN,VALID,TEST (three counts ≥ 1, e.g. 3000,1000,2000)")
+        };
+        let [train, valid, test] = parts.as_slice() else {
+            return Err(bad());
+        };
+        let n = |v: &str| v.parse::<u64>().ok().filter(|n| *n >= 1).ok_or_else(bad);
+        let counts = Self {
+            train: n(train)?,
+            valid: n(valid)?,
+            test: n(test)?,
+        };
+        counts
+            .train
+            .checked_add(counts.valid)
+            .and_then(|v| v.checked_add(counts.test))
+            .ok_or_else(bad)?;
+        Ok(counts)
+    }
+}
+
+impl std::fmt::Display for SplitCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{},{},{}", self.train, self.valid, self.test)
+    }
+}
+
 /// SplitMix64: a small, portable, seeded generator, so splits and data order are the same
 /// on every platform and version.
 #[derive(Debug, Clone)]

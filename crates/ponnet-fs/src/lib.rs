@@ -57,6 +57,34 @@ pub fn write_bytes_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), St
     })
 }
 
+/// Appends `line` and a newline to `path` (created if missing) and syncs it to disk: a
+/// record log whose complete lines survive a crash (see [`cut_torn_tail`] for the rest).
+pub fn append_line(path: &Path, line: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)?;
+    let mut bytes = line.to_vec();
+    bytes.push(b'\n');
+    file.write_all(&bytes)?;
+    file.sync_data()
+}
+
+/// Cuts a line-oriented file back to its last complete line (what a writer killed in the
+/// middle of a line leaves); returns whether anything was cut.
+pub fn cut_torn_tail(path: &Path) -> std::io::Result<bool> {
+    let bytes = std::fs::read(path)?;
+    let keep = bytes.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+    if keep == bytes.len() {
+        return Ok(false);
+    }
+    let file = std::fs::OpenOptions::new().write(true).open(path)?;
+    file.set_len(keep as u64)?;
+    file.sync_all()?;
+    Ok(true)
+}
+
 /// Removes the temporary files [`write_atomic`] leaves when its process is killed
 /// (`.NAME.tmp-PID`) from `dir`. Only for a folder the caller holds the lock of: another
 /// live writer's temporary file would go too.
@@ -76,6 +104,18 @@ pub fn remove_stale_temps(dir: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn appended_lines_survive_and_a_torn_tail_is_cut() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        append_line(&path, b"one").unwrap();
+        append_line(&path, b"two").unwrap();
+        assert!(!cut_torn_tail(&path).unwrap());
+        std::fs::write(&path, b"one\ntwo\nthr").unwrap();
+        assert!(cut_torn_tail(&path).unwrap());
+        assert_eq!(std::fs::read(&path).unwrap(), b"one\ntwo\n");
+    }
 
     #[test]
     fn a_failed_write_leaves_the_old_file_and_no_temporary() {

@@ -56,7 +56,18 @@ impl PonNet {
     /// ignores keys).
     pub fn load_reference(self, path: &Path, options: &LoadOptions) -> Result<Self, WeightsError> {
         let map = reference_key_map(self.config());
-        torch_io::load_file(self, path, &map, options)
+        let tensors = torch_io::read_tensors(path)?;
+        let one_set = !tensors.keys().any(|k| k.ends_with(".running_mean_depth"));
+        if !(self.backbone.has_depth_statistics() && one_set) {
+            return torch_io::apply_tensors(self, tensors, &map, options, path);
+        }
+        // A file with one set of BatchNorm statistics (the PyTorch reference's): both streams
+        // start from it.
+        let mut model = self;
+        model.backbone = model.backbone.without_depth_statistics();
+        let mut model = torch_io::apply_tensors(model, tensors, &map, options, path)?;
+        model.backbone = model.backbone.with_depth_statistics();
+        Ok(model)
     }
 
     /// Saves the weights in the reference layout, with the configuration in the metadata.

@@ -64,6 +64,12 @@ pub struct PonNetConfig {
     /// Share the backbone between the RGB and depth streams (the paper's ~18 M parameters).
     #[config(default = true)]
     pub shared_backbone: bool,
+    /// With a shared backbone, keep separate BatchNorm running statistics for the depth
+    /// stream, so that evaluation normalises each stream as training did (each stream's
+    /// batch statistics); off, one running average blends both streams (plain PyTorch
+    /// `BatchNorm2d` called once per stream). See [`ponnet_resnet::stream_statistics`].
+    #[config(default = true)]
+    pub per_stream_statistics: bool,
     /// `Any` only, or per-type heads too.
     #[config(default = "CollisionHeads::Any")]
     pub heads: CollisionHeads,

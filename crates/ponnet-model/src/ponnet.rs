@@ -9,7 +9,7 @@ use ponnet_attention::{
     AttentionBranch, AttentionBranchConfig, SelfAttentionFusion, SelfAttentionFusionConfig,
 };
 use ponnet_domain::CollisionType;
-use ponnet_resnet::{ResNet, ResNetConfig, global_avg_pool};
+use ponnet_resnet::{BatchNorm, ResNet, ResNetConfig, global_avg_pool};
 
 use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig};
 use crate::input::PonNetInput;
@@ -83,8 +83,12 @@ impl PonNetConfig {
             _ => self.feature_dim,
         };
         let head_in = fused + self.heuristic_dim;
+        let stream_stats = two && self.shared_backbone && self.per_stream_statistics;
         PonNet {
-            backbone: resnet(),
+            backbone: match stream_stats {
+                true => resnet().with_depth_statistics(),
+                false => resnet(),
+            },
             backbone_depth: (two && !self.shared_backbone).then(resnet),
             att_rgb: (self.attention != AttentionKind::None).then(branch),
             att_depth: two.then(branch),
@@ -136,7 +140,17 @@ impl PonNet {
     }
 
     fn forward_two_stream(&self, x_r: Tensor<4>, x_d: Tensor<4>, x_h: Tensor<2>) -> PonNetOutput {
-        let backbone_d = self.backbone_depth.as_ref().unwrap_or(&self.backbone);
+        // A shared backbone with per-stream statistics runs the depth stream through a view
+        // reading (and in training updating) its depth statistics.
+        let depth_view;
+        let backbone_d = match &self.backbone_depth {
+            Some(b) => b,
+            None if self.backbone.has_depth_statistics() => {
+                depth_view = self.backbone.depth_view();
+                &depth_view
+            }
+            None => &self.backbone,
+        };
         let (att_rgb, att_depth) = match (&self.att_rgb, &self.att_depth) {
             (Some(r), Some(d)) => (r, d),
             _ => unreachable!("a two-stream PonNet is built with both attention branches"),
@@ -146,9 +160,11 @@ impl PonNet {
             .as_ref()
             .expect("two-stream PonNet has fc_depth");
         // Training: one backbone call per stream, so each stream's BN sees its own batch.
-        // Evaluation (running statistics) with a shared backbone: one call on [x_r; x_d],
-        // the same numbers with twice the work per convolution call.
-        let batched = self.backbone_depth.is_none() && !self.uses_batch_statistics(&x_r);
+        // Evaluation with one backbone and one set of running statistics: one call on
+        // [x_r; x_d], the same numbers with twice the work per convolution call.
+        let batched = self.backbone_depth.is_none()
+            && !self.backbone.has_depth_statistics()
+            && !self.uses_batch_statistics(&x_r);
         let (f_r, f_d) = streams(
             batched,
             (x_r, x_d),
@@ -237,18 +253,38 @@ impl PonNet {
     /// Whether BatchNorm normalises with batch statistics in this call (autodiff device in
     /// training mode) rather than the running ones.
     fn uses_batch_statistics(&self, x: &Tensor<4>) -> bool {
-        x.device().is_autodiff() && self.backbone.bn1.training.is_enabled()
+        self.backbone.bn1.uses_batch_statistics(&x.device())
     }
 
     /// The model in evaluation mode with every foldable BatchNorm folded into a
     /// convolution ([`ponnet_resnet::fold`]), behind [`PonNet::into_inference`].
     pub(crate) fn fold_batch_norm(self) -> Self {
         let mut model = self.valid();
+        if model.backbone.has_depth_statistics() {
+            // Folded, the streams' statistics give different weights: one network each.
+            model.backbone_depth = Some(model.backbone.depth_view());
+            model.backbone = model.backbone.without_depth_statistics();
+        }
         model.backbone = model.backbone.fold_batch_norm();
         model.backbone_depth = model.backbone_depth.map(ResNet::fold_batch_norm);
         model.att_rgb = model.att_rgb.map(AttentionBranch::fold_batch_norm);
         model.att_depth = model.att_depth.map(AttentionBranch::fold_batch_norm);
         model
+    }
+
+    /// Every BatchNorm of the model: backbones, then attention branches.
+    pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
+        let mut out = self.backbone.batch_norms_mut();
+        if let Some(b) = &mut self.backbone_depth {
+            out.extend(b.batch_norms_mut());
+        }
+        for branch in [&mut self.att_rgb, &mut self.att_depth]
+            .into_iter()
+            .flatten()
+        {
+            out.extend(branch.batch_norms_mut());
+        }
+        out
     }
 
     /// The configuration of this model.

@@ -39,6 +39,11 @@ pub struct BatchNorm {
     pub running_mean: RunningState<Tensor<1>>,
     /// Running (unbiased) variance used in evaluation.
     pub running_var: RunningState<Tensor<1>>,
+    /// Running mean of the second (depth) stream of a shared backbone whose streams keep
+    /// their own statistics ([`crate::stream_statistics`]); `None` otherwise.
+    pub running_mean_depth: Option<RunningState<Tensor<1>>>,
+    /// Running variance of that second stream.
+    pub running_var_depth: Option<RunningState<Tensor<1>>>,
     /// Weight of the new batch statistic in the running average.
     pub momentum: f64,
     /// Added to the variance for numerical stability.
@@ -47,6 +52,11 @@ pub struct BatchNorm {
     /// ([`crate::fold`]): the layer is then the identity.
     #[module(skip)]
     pub folded: bool,
+    /// Normalise with batch statistics and update the running ones on any device, not
+    /// only in training on autodiff (the end-of-epoch re-estimation sets it on a copy of
+    /// the model without autodiff: no graph is built).
+    #[module(skip)]
+    pub batch_statistics: bool,
 }
 
 impl BatchNormConfig {
@@ -59,9 +69,12 @@ impl BatchNormConfig {
             training: Param::from_bool(true),
             running_mean: RunningState::new(Tensor::zeros([n], device)),
             running_var: RunningState::new(Tensor::ones([n], device)),
+            running_mean_depth: None,
+            running_var_depth: None,
             momentum: self.momentum,
             epsilon: self.epsilon,
             folded: false,
+            batch_statistics: false,
         }
     }
 }
@@ -72,7 +85,7 @@ impl BatchNorm {
     pub fn forward<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
         if self.folded {
             input
-        } else if input.device().is_autodiff() && self.training.is_enabled() {
+        } else if self.uses_batch_statistics(&input.device()) {
             self.forward_train(input)
         } else {
             let device = input.device();
@@ -85,6 +98,12 @@ impl BatchNorm {
                 self.epsilon,
             )
         }
+    }
+
+    /// Whether a forward on `device` normalises with batch statistics (and updates the
+    /// running ones) rather than with the running statistics.
+    pub fn uses_batch_statistics(&self, device: &Device) -> bool {
+        self.batch_statistics || (device.is_autodiff() && self.training.is_enabled())
     }
 
     fn forward_train<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {

@@ -25,6 +25,7 @@ mod conv_bn;
 pub mod cpu_pool;
 pub mod fold;
 mod resnet;
+pub mod stream_statistics;
 pub mod torch_io;
 mod weights;
 

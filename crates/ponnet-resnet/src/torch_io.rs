@@ -380,7 +380,16 @@ pub fn trainable_param_count<M: Module>(module: &M) -> usize {
     module
         .collect(None, None, true)
         .iter()
-        .filter(|t| !(t.name.ends_with("running_mean") || t.name.ends_with("running_var")))
+        .filter(|t| {
+            ![
+                "running_mean",
+                "running_var",
+                "running_mean_depth",
+                "running_var_depth",
+            ]
+            .iter()
+            .any(|s| t.name.ends_with(s))
+        })
         .map(|t| t.shape.num_elements())
         .sum()
 }

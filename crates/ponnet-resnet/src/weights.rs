@@ -74,7 +74,16 @@ impl ResNet {
                 tensors.insert("conv1.weight".into(), expanded);
             }
         }
-        torch_io::apply_tensors(self, tensors, &torchvision_key_map(), &how.options, path)
+        // torchvision's layout has one set of BatchNorm statistics: both streams of a
+        // network with depth statistics start from it.
+        let depth = self.has_depth_statistics();
+        let model = self.without_depth_statistics();
+        let model =
+            torch_io::apply_tensors(model, tensors, &torchvision_key_map(), &how.options, path)?;
+        Ok(match depth {
+            true => model.with_depth_statistics(),
+            false => model,
+        })
     }
 
     /// Saves in torchvision's names (`fc.*` only if the model has a classifier).
@@ -82,7 +91,12 @@ impl ResNet {
         if self.is_folded() {
             return Err(crate::fold::folded_save_error(path));
         }
-        torch_io::save_file(self, path, &torchvision_key_map())
+        // torchvision's layout: the (RGB) running statistics only.
+        torch_io::save_file(
+            &self.clone().without_depth_statistics(),
+            path,
+            &torchvision_key_map(),
+        )
     }
 }
 

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use ponnet_domain::{
     CollisionType, DatasetInfo, DatasetWriter, DepthEncoding, DepthFrame, Intrinsics, Labels, Roi,
-    SampleRecord, SplitMix64, TargetSize, WriteMode,
+    SampleRecord, SplitCounts, SplitMix64, TargetSize, WriteMode,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -27,6 +27,9 @@ pub struct SimConfig {
     pub physics: PhysicsConfig,
     /// How depth is measured (a structured-light sensor unless exact depth is asked for).
     pub sensor: SensorModel,
+    /// Fixed split sizes written into the records (their sum is the dataset's size);
+    /// `None` leaves the records without one (the seeded 10:1:1 split applies).
+    pub split: Option<SplitCounts>,
 }
 
 impl Default for SimConfig {
@@ -36,6 +39,7 @@ impl Default for SimConfig {
             height: 480,
             physics: PhysicsConfig::default(),
             sensor: SensorModel::StructuredLight,
+            split: None,
         }
     }
 }
@@ -173,7 +177,7 @@ fn record_of(
         },
         roi: Roi { x, y, w, h },
         labels: Labels::with_types(outcome.any(v) as u8, CollisionType::ALL.map(bit)),
-        split: None,
+        split: cfg.split.map(|c| c.split_of(index)),
         extras,
     }
 }
@@ -370,9 +374,16 @@ pub fn generate(
     if shard.1 == 0 || shard.0 >= shard.1 {
         return Err(SimError::Shard(format!("{}/{}", shard.0, shard.1)));
     }
+    if let Some(c) = cfg.split.filter(|c| c.total() != total) {
+        return Err(SimError::Config(format!(
+            "split {c} adds up to {} samples, not {total} (--split, --samples)",
+            c.total()
+        )));
+    }
+    let split = cfg.split.map_or(String::new(), |c| format!(", split {c}"));
     let info = DatasetInfo {
         description: format!(
-            "ponnet-sim v2 (follow-through placing): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}",
+            "ponnet-sim v2 (follow-through placing): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
             cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
         ),
         ..DatasetInfo::default()

@@ -329,3 +329,31 @@ fn the_data_pipeline_reads_and_batches_a_generated_set() {
     assert_eq!(batch.input.x_r.dims(), [4, 3, 32, 32]);
     assert_eq!(batch.targets.types.unwrap().dims(), [4, 4]);
 }
+
+#[test]
+fn fixed_split_sizes_are_written_into_the_records_and_must_add_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let split: ponnet_data::SplitCounts = "6,3,3".parse().unwrap();
+    let cfg = SimConfig {
+        width: 64,
+        height: 48,
+        split: Some(split),
+        ..Default::default()
+    };
+    let err = generate(dir.path(), 13, 1, (0, 1), &cfg, WriteMode::New, |_| {}).unwrap_err();
+    assert!(
+        err.to_string().contains("--split") && err.to_string().contains("13"),
+        "{err}"
+    );
+    generate(dir.path(), 12, 1, (0, 1), &cfg, WriteMode::New, |_| {}).unwrap();
+    let splits = ponnet_data::Splits::open(dir.path(), 0).unwrap();
+    let n = |s| splits.records(s).len();
+    assert_eq!(
+        (n(Split::Train), n(Split::Valid), n(Split::Test)),
+        (6, 3, 3)
+    );
+    for bad in ["6,3", "0,3,3", "a,b,c", "1,2,3,4"] {
+        let e = bad.parse::<ponnet_data::SplitCounts>().unwrap_err();
+        assert!(e.contains("TRAIN,VALID,TEST"), "{bad}: {e}");
+    }
+}

@@ -26,6 +26,18 @@ pub struct TrainConfig {
     pub flip: bool,
     /// Build a preprocessed cache of each split in the run folder before training.
     pub cache: bool,
+    /// After each epoch, re-estimate every BatchNorm's running statistics over this many
+    /// training batches with the epoch's final weights (a plain average, no update of the
+    /// weights; "precise BN"); 0 keeps the running averages of the training steps.
+    #[serde(default = "default_bn_recalibration")]
+    pub bn_recalibration_batches: usize,
+}
+
+/// Training batches of the end-of-epoch BatchNorm re-estimation by default.
+pub const BN_RECALIBRATION_BATCHES: usize = 20;
+
+fn default_bn_recalibration() -> usize {
+    BN_RECALIBRATION_BATCHES
 }
 
 impl TrainConfig {
@@ -41,6 +53,7 @@ impl TrainConfig {
             seed: 0,
             flip: false,
             cache: true,
+            bn_recalibration_batches: BN_RECALIBRATION_BATCHES,
         }
     }
 

@@ -5,7 +5,9 @@
 //!   model, reporting [`TrainEvent`]s to a callback ([`ConsoleProgress`] draws them);
 //!   [`evaluate()`]: metrics and confusion matrices.
 //! - [`report`]: curves, overlays, the test figure at the best epoch, a Markdown report.
-//! - [`ablation`]: the paper's Table "results" protocol (baseline, rows × trials).
+//! - [`recalibrate`]: the end-of-epoch re-estimation of BatchNorm running statistics.
+//! - [`ablation`]: the paper's Table "results" as a resumable experiment (baseline, rows ×
+//!   trials, `results.jsonl`, paired tests); [`stats`]: Wilson intervals, paired bootstrap.
 //! - [`calibration`]: temperature scaling, ECE, ROC / PR curves, the operating point at a
 //!   maximum false-negative rate.
 
@@ -18,12 +20,14 @@ pub mod evaluate;
 pub mod metrics;
 pub mod plots;
 mod progress;
+pub mod recalibrate;
 pub mod report;
+pub mod stats;
 mod trainer;
 
 pub use adam::FusedAdam;
 pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
-pub use config::TrainConfig;
+pub use config::{BN_RECALIBRATION_BATCHES, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
 pub use progress::{ConsoleProgress, TrainEvent, bar};

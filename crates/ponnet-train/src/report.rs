@@ -27,6 +27,9 @@ pub struct TestReport {
     pub test: SplitMetrics,
     /// Accuracy of always answering the test set's majority class.
     pub majority_rate: f64,
+    /// Each test sample's prediction, in the split's order (not in `test.json`).
+    #[serde(skip)]
+    pub predictions: Vec<SamplePrediction>,
 }
 
 /// `RUN/plots/loss.png` (train and valid) and `accuracy.png` (train and valid perception,
@@ -176,6 +179,7 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
         best_valid_accuracy: state.best_valid_accuracy,
         majority_rate: m.majority_rate(),
         test: m,
+        predictions: preds.clone(),
     };
     Ok((report, best, preds))
 }

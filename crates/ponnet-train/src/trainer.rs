@@ -25,6 +25,7 @@ use crate::config::TrainConfig;
 use crate::evaluate::{accumulate, evaluate};
 use crate::metrics::{EpochRecord, SplitMetrics};
 use crate::progress::TrainEvent;
+use crate::recalibrate::recalibrate_batch_norm;
 
 /// Seed of the train/valid/test split of a manifest without one (see
 /// [`ponnet_data::DEFAULT_SPLIT_SEED`]).
@@ -99,6 +100,8 @@ pub struct TrainOutcome {
     pub state: TrainState,
     /// Whether every epoch ran (false after `max_steps`).
     pub finished: bool,
+    /// Optimiser steps taken by this call.
+    pub steps: usize,
 }
 
 /// A dataset from the cache when enabled, else decoded from files.
@@ -271,14 +274,23 @@ pub fn train(
             max_steps: budget,
         };
         let (trained, train_m, done) = epoch_run.train(model, &mut optim, progress)?;
-        model = trained;
         steps += done;
         if opts.max_steps.is_some_and(|m| steps >= m) {
             return Ok(TrainOutcome {
                 state,
                 finished: false,
+                steps,
             });
         }
+        // BatchNorm statistics of the epoch's final weights, over the epoch's first batches.
+        model = recalibrate_batch_norm(
+            trained,
+            &train_set,
+            &epoch_order(train_set.len(), cfg.seed, epoch),
+            cfg.batch_size,
+            cfg.bn_recalibration_batches,
+            device,
+        )?;
         let eval_model = model.valid();
         // Validation on the inference model (same outputs, BatchNorm folded); the best model
         // is saved from the unfolded one.
@@ -306,6 +318,7 @@ pub fn train(
     Ok(TrainOutcome {
         state,
         finished: true,
+        steps,
     })
 }
 

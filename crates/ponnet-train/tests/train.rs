@@ -42,6 +42,7 @@ fn tiny_config() -> TrainConfig {
         seed: 3,
         flip: true,
         cache: true,
+        bn_recalibration_batches: 2,
     }
 }
 

@@ -1,0 +1,126 @@
+//! `OUT/results.jsonl`: one line per finished (row, trial), appended and synced as each
+//! ends, so a killed or time-limited ablation loses at most the trial that was running.
+//!
+//! Every line names the plan it belongs to (dataset, scale, input size, epochs): lines of
+//! several machines that ran different `--rows` of one plan can be concatenated into one
+//! file, and a line of another plan is an error instead of a silently mixed table.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use ponnet_data::CollisionType;
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::Confusion;
+
+/// The results file's name in the ablation folder.
+pub const RESULTS: &str = "results.jsonl";
+
+/// The row name of the plane-detection baseline.
+pub const BASELINE_ROW: &str = "plane";
+
+/// What makes two results comparable: the same dataset, scale, input size and epochs.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlanKey {
+    /// The dataset's fingerprint (files, labels, preprocessing), hex.
+    pub dataset: String,
+    /// `small` or `paper`.
+    pub scale: String,
+    /// Input size of the models.
+    pub input_size: usize,
+    /// Epochs per run.
+    pub epochs: usize,
+}
+
+/// One finished (row, trial): its test figures and per-sample correctness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// The plan this trial ran under.
+    pub plan: PlanKey,
+    /// A preset's name, or [`BASELINE_ROW`].
+    pub row: String,
+    /// Trial index (the training seed); 0 for the deterministic baseline.
+    pub trial: usize,
+    /// Epoch of the best validation accuracy (the evaluated model); none for the baseline.
+    pub best_epoch: Option<usize>,
+    /// Test accuracy.
+    pub accuracy: f64,
+    /// Test confusion matrix of the output.
+    pub perception: Confusion,
+    /// Of the RGB attention branch, when the row has one.
+    pub rgb: Option<Confusion>,
+    /// Of the depth attention branch.
+    pub depth: Option<Confusion>,
+    /// Of each per-type head, for rows with them.
+    #[serde(default)]
+    pub types: BTreeMap<CollisionType, Confusion>,
+    /// `1` where the test sample (in the split's order) was classified right, else `0`.
+    pub correct: String,
+    /// Wall time of the trial, seconds.
+    pub seconds: f64,
+}
+
+/// The results read from a file, and whether a torn last line was cut off.
+#[derive(Debug, Default)]
+pub struct ResultsLog {
+    /// Finished trials by (row, trial).
+    pub records: BTreeMap<(String, usize), TrialRecord>,
+    /// Whether the file ended in an incomplete line (a kill while writing), now removed.
+    pub repaired: bool,
+}
+
+/// Reads `path` (missing = empty), cutting a torn last line off the file. Every line must
+/// belong to `plan`; the same (row, trial) twice must be the same record (concatenated
+/// files may repeat one). Errors name the file, the line and the rule.
+pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, String> {
+    let name = |line: usize| format!("{}: line {line}", path.display());
+    if !path.exists() {
+        return Ok(ResultsLog::default());
+    }
+    let repaired =
+        ponnet_fs::cut_torn_tail(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut records = BTreeMap::new();
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let r: TrialRecord = serde_json::from_str(line)
+            .map_err(|e| format!("{}: not a trial record: {e}", name(i + 1)))?;
+        if &r.plan != plan {
+            return Err(format!(
+                "{}: made under another plan ({:?}) than this run's ({plan:?}): use another --out, or the same dataset, scale, size and epochs",
+                name(i + 1),
+                r.plan
+            ));
+        }
+        let key = (r.row.clone(), r.trial);
+        match records.get(&key) {
+            Some(seen) if seen != &r => {
+                return Err(format!(
+                    "{}: {} trial {} appears twice with different results",
+                    name(i + 1),
+                    r.row,
+                    r.trial
+                ));
+            }
+            Some(_) => {}
+            None => {
+                records.insert(key, r);
+            }
+        }
+    }
+    Ok(ResultsLog { records, repaired })
+}
+
+/// Appends `record` to `path` as one synced line.
+pub fn append_result(path: &Path, record: &TrialRecord) -> Result<(), String> {
+    let line = serde_json::to_vec(record).map_err(|e| e.to_string())?;
+    ponnet_fs::append_line(path, &line).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// `OUT/results.jsonl`.
+pub fn results_path(out: &Path) -> PathBuf {
+    out.join(RESULTS)
+}
