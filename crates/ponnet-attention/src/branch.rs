@@ -1,7 +1,7 @@
 //! The attention branch of ABN (Fukui et al. 2019) as PonNet uses it, one per modality.
 
 use burn::config::Config;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::{relu, sigmoid};
@@ -16,6 +16,18 @@ fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
         .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
         .with_bias(false)
         .init(device)
+}
+
+/// A 1×1 convolution `k → k` initialised to the identity: each class's logit starts as the
+/// pooled value of its own channel of `h`. With PyTorch's random initialisation both columns
+/// often favour one class; `h` is non-negative (a ReLU), so the branch then answers that
+/// class for every input and, in 3 of 6 trials on the simulated benchmark, never recovered
+/// (its accuracy stuck at the minority rate).
+fn identity_conv(k: usize, device: &Device) -> Conv2d {
+    let mut c = conv([k, k], 1, device);
+    let eye: Tensor<2> = Tensor::eye(k, device);
+    c.weight = Param::from_tensor(eye.reshape([k, k, 1, 1]));
+    c
 }
 
 /// A full pre-activation residual block (He et al. 2016), stride 1, width preserved:
@@ -114,7 +126,7 @@ impl AttentionBranchConfig {
             bn_att: BatchNormConfig::new(c).init(device),
             att_conv: conv([c, k], 1, device),
             bn_att2: BatchNormConfig::new(k).init(device),
-            att_conv2: conv([k, k], 1, device),
+            att_conv2: identity_conv(k, device),
             att_conv3: conv([k, 1], 3, device),
             bn_att3: BatchNormConfig::new(1).init(device),
         }

@@ -114,17 +114,10 @@ impl ResNet {
     /// inference only (see the module documentation).
     pub fn fold_batch_norm(mut self) -> Self {
         fold_conv_bn(&mut self.conv1, &mut self.bn1);
-        for layer in [
-            &mut self.layer1,
-            &mut self.layer2,
-            &mut self.layer3,
-            &mut self.layer4,
-        ] {
-            for block in layer.iter_mut() {
-                match block {
-                    ResidualBlock::Basic(b) => b.fold_batch_norm(),
-                    ResidualBlock::Bottleneck(b) => b.fold_batch_norm(),
-                }
+        for block in self.blocks_mut() {
+            match block {
+                ResidualBlock::Basic(b) => b.fold_batch_norm(),
+                ResidualBlock::Bottleneck(b) => b.fold_batch_norm(),
             }
         }
         self

@@ -18,23 +18,24 @@ use crate::resnet::ResNet;
 impl ResNet {
     /// Every BatchNorm of the network (stem, blocks, shortcuts).
     pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
-        let mut out = vec![&mut self.bn1];
-        for layer in [
-            &mut self.layer1,
-            &mut self.layer2,
-            &mut self.layer3,
-            &mut self.layer4,
-        ] {
-            for block in layer.iter_mut() {
-                match block {
-                    ResidualBlock::Basic(b) => {
-                        out.extend([&mut b.bn1, &mut b.bn2]);
-                        out.extend(b.downsample.as_mut().map(|d| &mut d.bn));
-                    }
-                    ResidualBlock::Bottleneck(b) => {
-                        out.extend([&mut b.bn1, &mut b.bn2, &mut b.bn3]);
-                        out.extend(b.downsample.as_mut().map(|d| &mut d.bn));
-                    }
+        let ResNet {
+            bn1,
+            layer1,
+            layer2,
+            layer3,
+            layer4,
+            ..
+        } = self;
+        let mut out = vec![bn1];
+        for block in [layer1, layer2, layer3, layer4].into_iter().flatten() {
+            match block {
+                ResidualBlock::Basic(b) => {
+                    out.extend([&mut b.bn1, &mut b.bn2]);
+                    out.extend(b.downsample.as_mut().map(|d| &mut d.bn));
+                }
+                ResidualBlock::Bottleneck(b) => {
+                    out.extend([&mut b.bn1, &mut b.bn2, &mut b.bn3]);
+                    out.extend(b.downsample.as_mut().map(|d| &mut d.bn));
                 }
             }
         }

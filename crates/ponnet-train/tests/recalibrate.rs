@@ -2,30 +2,13 @@
 //! model, and Burn's random generator is shared by every thread of a process, so beside
 //! another test's run it would change that run's initial weights.
 
-use std::path::Path;
+mod common;
 
 use burn::data::dataset::Dataset;
 use burn::tensor::Device;
+use common::tiny_dataset;
 use ponnet_model::PonNetConfig;
 use ponnet_train::*;
-
-fn tiny_dataset(dir: &Path) {
-    let cfg = ponnet_sim::SimConfig {
-        width: 96,
-        height: 72,
-        ..Default::default()
-    };
-    ponnet_sim::generate(
-        dir,
-        48,
-        21,
-        (0, 1),
-        &cfg,
-        ponnet_sim::WriteMode::New,
-        |_| {},
-    )
-    .unwrap();
-}
 
 /// The running means of every BatchNorm, flattened.
 fn running_means(model: &mut ponnet_model::PonNet) -> Vec<f32> {

@@ -1,29 +1,12 @@
 //! Training end to end on a tiny simulated dataset: artefacts, kill-and-resume with the
 //! same data order, determinism, and clear checkpoint errors.
 
-use std::path::Path;
+mod common;
 
 use burn::tensor::Device;
+use common::tiny_dataset;
 use ponnet_model::PonNetConfig;
 use ponnet_train::*;
-
-fn tiny_dataset(dir: &Path) {
-    let cfg = ponnet_sim::SimConfig {
-        width: 96,
-        height: 72,
-        ..Default::default()
-    };
-    ponnet_sim::generate(
-        dir,
-        48,
-        21,
-        (0, 1),
-        &cfg,
-        ponnet_sim::WriteMode::New,
-        |_| {},
-    )
-    .unwrap();
-}
 
 /// The train and valid metrics of each epoch (what two equivalent runs must share; the
 /// wall-clock seconds differ).

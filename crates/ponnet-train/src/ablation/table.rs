@@ -210,15 +210,19 @@ impl AblationTable {
         md += "\n## Per collision type\n\nShare of the test samples with each collision called DC \
                (recall per type; mean over trials), and of the NDC samples called NDC.\n\n\
                | method | AO | TO | OO | OD | NDC |\n|---|---:|---:|---:|---:|---:|\n";
+        // One cell per collision type, in AO, TO, OO, OD order.
+        let cells = |m: &BTreeMap<CollisionType, f64>| -> String {
+            CollisionType::ALL
+                .iter()
+                .map(|t| m.get(t).map_or("–".into(), |v| pct(*v)))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        };
         for r in &self.rows {
-            let cell = |t| r.detection.get(&t).map_or("–".into(), |v| pct(*v));
             md += &format!(
-                "| {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} |\n",
                 label(&r.row),
-                cell(CollisionType::AO),
-                cell(CollisionType::TO),
-                cell(CollisionType::OO),
-                cell(CollisionType::OD),
+                cells(&r.detection),
                 pct(r.ndc_accuracy)
             );
         }
@@ -226,15 +230,7 @@ impl AblationTable {
             md += "\n## Per-type heads\n\nAccuracy of each head on its own label (mean over trials).\n\n\
                    | method | AO | TO | OO | OD |\n|---|---:|---:|---:|---:|\n";
             for r in self.rows.iter().filter(|r| !r.type_heads.is_empty()) {
-                let cell = |t| r.type_heads.get(&t).map_or("–".into(), |v| pct(*v));
-                md += &format!(
-                    "| {} | {} | {} | {} | {} |\n",
-                    label(&r.row),
-                    cell(CollisionType::AO),
-                    cell(CollisionType::TO),
-                    cell(CollisionType::OO),
-                    cell(CollisionType::OD)
-                );
+                md += &format!("| {} | {} |\n", label(&r.row), cells(&r.type_heads));
             }
         }
         md += "\n## Confusion matrices\n\nTest, summed over trials, `[[NDC→NDC, NDC→DC], [DC→NDC, DC→DC]]`.\n\n\
