@@ -115,7 +115,7 @@ fn a_killed_ablation_resumes_to_the_table_of_an_uninterrupted_one() {
     assert!(table.rows[2].rgb.is_some() && table.rows[2].depth.is_some());
     let md = std::fs::read_to_string(out.path().join("table.md")).unwrap();
     assert!(
-        md.contains("PonNet-tiny")
+        md.contains("| tiny |")
             && md.contains("Plane detect.")
             && md.contains("Per collision type")
     );

@@ -168,7 +168,9 @@ impl AblationTable {
         let pct = |v: f64| format!("{:.2}", 100.0 * v);
         let label = |row: &str| match row {
             BASELINE_ROW => "Plane detect.".to_string(),
-            r => format!("PonNet-{r}"),
+            "ponnet" => "PonNet".to_string(),
+            "ponnet-types" => "PonNet, per-type heads".to_string(),
+            r => r.to_string(),
         };
         let mut md = format!(
             "Test split: {} samples; majority rate {} %. Δ: row − PonNet in points, 95 % interval \
