@@ -69,7 +69,7 @@ fn main() -> Result<(), String> {
 
     // Collision-free counts: top-ranked, expected under a random pick, own point, best.
     let (mut top, mut random, mut own, mut best) = (0u64, 0f64, 0u64, 0u64);
-    let (mut used, mut candidates, mut invalid) = (0u64, 0u64, 0u64);
+    let (mut used, mut candidates, mut invalid, mut moved) = (0u64, 0u64, 0u64, 0u64);
     let bar = ponnet::train::bar(true, scenes, "scenes");
     for index in 0..scenes {
         bar.inc(1);
@@ -84,6 +84,8 @@ fn main() -> Result<(), String> {
             };
             match simulate(&scene, &cfg.physics) {
                 Ok(outcome) => {
+                    // The robot enters after the obstacles settle: the frame shows them.
+                    moved += (outcome.settled != s.outcome.settled) as u64;
                     if offset == 0.0 {
                         own_index = Some(rois.len());
                     }
@@ -134,6 +136,7 @@ fn main() -> Result<(), String> {
         "{used} of {scenes} scenes ranked ({:.1} candidates each, offsets {OFFSETS:?} m; {invalid} invalid candidate placements skipped)",
         candidates as f64 / used as f64
     );
+    println!("candidate simulations whose settled obstacles differ from the frame's: {moved}");
     println!("collision-free placement, share of scenes:");
     println!("  top-ranked by the model   {}", rate(top));
     println!(
