@@ -11,7 +11,7 @@
 
 use std::path::PathBuf;
 
-use ponnet::data::{Frame, load_depth, load_rgb, rank_rois};
+use ponnet::data::{RecordImages, rank_rois};
 use ponnet::domain::Roi;
 use ponnet::sim::generate::write_sample_files;
 use ponnet::sim::{Scene, SimConfig, make_sample, simulate};
@@ -100,23 +100,9 @@ fn main() -> Result<(), String> {
         };
         write_sample_files(dir.path(), &s, &cfg).map_err(|e| e.to_string())?;
         let r = &s.record;
-        let rgb = load_rgb(&dir.path().join(&r.rgb)).map_err(|e| e.to_string())?;
-        let depth = load_depth(
-            &dir.path().join(&r.depth),
-            r.depth_encoding,
-            r.depth_scale,
-            (rgb.width, rgb.height),
-        )
-        .map_err(|e| e.to_string())?;
-        let frame = Frame {
-            rgb: &rgb,
-            depth: &depth,
-            intrinsics: r.intrinsics,
-            roi: r.roi,
-            target: r.target,
-            camera_height: r.camera_height,
-        };
-        let ranked = rank_rois(&model, &frame, &rois, &device).map_err(|e| e.to_string())?;
+        let images = RecordImages::load(dir.path(), r).map_err(|e| e.to_string())?;
+        let ranked =
+            rank_rois(&model, &images.frame(r), &rois, &device).map_err(|e| e.to_string())?;
         used += 1;
         candidates += rois.len() as u64;
         top += free[ranked[0].index] as u64;

@@ -1,9 +1,7 @@
 //! Ranking candidate placing areas of a simulated frame: one batched forward that agrees
 //! with predicting each candidate alone, lowest risk first, clear errors.
 
-use ponnet::data::{
-    Frame, Manifest, RankError, grid_rois, load_depth, load_rgb, prepare_frame, rank_rois,
-};
+use ponnet::data::{Frame, Manifest, RankError, RecordImages, grid_rois, prepare_frame, rank_rois};
 use ponnet::sim::{SimConfig, WriteMode, generate};
 use ponnet::{Device, PonNetConfig};
 
@@ -18,23 +16,8 @@ fn candidates_of_a_simulated_frame_rank_by_their_own_predictions() {
     generate(dir.path(), 2, 5, (0, 1), &cfg, WriteMode::New, |_| {}).unwrap();
     let manifest = Manifest::read_strict(dir.path()).unwrap();
     let r = &manifest.records[0].1;
-    let rgb = load_rgb(&dir.path().join(&r.rgb)).unwrap();
-    let size = (rgb.width, rgb.height);
-    let depth = load_depth(
-        &dir.path().join(&r.depth),
-        r.depth_encoding,
-        r.depth_scale,
-        size,
-    );
-    let depth = depth.unwrap();
-    let frame = Frame {
-        rgb: &rgb,
-        depth: &depth,
-        intrinsics: r.intrinsics,
-        roi: r.roi,
-        target: r.target,
-        camera_height: r.camera_height,
-    };
+    let images = RecordImages::load(dir.path(), r).unwrap();
+    let (frame, depth) = (images.frame(r), &images.depth);
     let mut rois = vec![r.roi];
     rois.extend(
         grid_rois(96, 72, 32, 16)

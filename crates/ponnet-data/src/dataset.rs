@@ -9,7 +9,7 @@ use ponnet_model::{PonNetInput, PonNetTargets};
 
 use crate::decode::{load_depth, load_rgb};
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
-use ponnet_domain::{DataError, InvalidReason};
+use ponnet_domain::{DataError, DepthFrame, InvalidReason, RgbFrame};
 use ponnet_domain::{Labels, SampleRecord, Split, Splits};
 
 /// One preprocessed sample with its labels.
@@ -21,6 +21,41 @@ pub struct PonNetSample {
     pub frame: PreparedFrame,
     /// Its labels.
     pub labels: Labels,
+}
+
+/// A manifest record's decoded images.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordImages {
+    /// The RGB image.
+    pub rgb: RgbFrame,
+    /// Depth in metres, same size.
+    pub depth: DepthFrame,
+}
+
+impl RecordImages {
+    /// Decodes `record`'s RGB and depth files under `root`.
+    pub fn load(root: &Path, record: &SampleRecord) -> Result<Self, DataError> {
+        let rgb = load_rgb(&root.join(&record.rgb))?;
+        let depth = load_depth(
+            &root.join(&record.depth),
+            record.depth_encoding,
+            record.depth_scale,
+            (rgb.width, rgb.height),
+        )?;
+        Ok(Self { rgb, depth })
+    }
+
+    /// The frame these images make with `record`'s intrinsics, ROI, target and camera height.
+    pub fn frame<'a>(&'a self, record: &SampleRecord) -> Frame<'a> {
+        Frame {
+            rgb: &self.rgb,
+            depth: &self.depth,
+            intrinsics: record.intrinsics,
+            roi: record.roi,
+            target: record.target,
+            camera_height: record.camera_height,
+        }
+    }
 }
 
 /// Decodes and preprocesses one manifest record of the dataset at `root`.
@@ -40,23 +75,9 @@ pub fn load_record_sizes(
     record: &SampleRecord,
     sizes: &[usize],
 ) -> Result<Vec<PonNetSample>, DataError> {
-    let rgb_path = root.join(&record.rgb);
-    let depth_path = root.join(&record.depth);
-    let rgb = load_rgb(&rgb_path)?;
-    let depth = load_depth(
-        &depth_path,
-        record.depth_encoding,
-        record.depth_scale,
-        (rgb.width, rgb.height),
-    )?;
-    let frame = Frame {
-        rgb: &rgb,
-        depth: &depth,
-        intrinsics: record.intrinsics,
-        roi: record.roi,
-        target: record.target,
-        camera_height: record.camera_height,
-    };
+    let (rgb_path, depth_path) = (root.join(&record.rgb), root.join(&record.depth));
+    let images = RecordImages::load(root, record)?;
+    let frame = images.frame(record);
     let prepare = |size| {
         let prepared = prepare_frame(&frame, size).map_err(|reason| {
             let path = match reason {

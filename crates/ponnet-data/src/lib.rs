@@ -29,7 +29,8 @@ pub use ponnet_domain::{decode, format};
 
 pub use cache::{CachedDataset, build_cache};
 pub use dataset::{
-    PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, load_record, load_record_sizes,
+    PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, RecordImages, load_record,
+    load_record_sizes,
 };
 pub use fingerprint::{dataset_files, dataset_fingerprint};
 pub use lab::{LabDataset, LabRecord};
