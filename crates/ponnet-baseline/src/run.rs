@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use ponnet_domain::{Confusion, DataError, SampleRecord, Split, Splits, load_depth, load_rgb};
+use ponnet_domain::{Confusion, DataError, SampleRecord, Split, Splits, load_record_images};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -16,13 +16,7 @@ pub fn frame_scores(
     root: &Path,
     r: &SampleRecord,
 ) -> Result<([f32; MARGINS.len()], Segmentation, f64), DataError> {
-    let rgb = load_rgb(&root.join(&r.rgb))?;
-    let depth = load_depth(
-        &root.join(&r.depth),
-        r.depth_encoding,
-        r.depth_scale,
-        (rgb.width, rgb.height),
-    )?;
+    let (_, depth) = load_record_images(root, r)?;
     // The placement is scored inside the ROI: one outside the frame is the record's error.
     r.roi
         .check_inside(depth.width, depth.height)

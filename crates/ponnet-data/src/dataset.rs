@@ -7,7 +7,7 @@ use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use ponnet_model::{PonNetInput, PonNetTargets};
 
-use crate::decode::{load_depth, load_rgb};
+use crate::decode::load_record_images;
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
 use ponnet_domain::{DataError, DepthFrame, InvalidReason, RgbFrame};
 use ponnet_domain::{Labels, SampleRecord, Split, Splits};
@@ -35,13 +35,7 @@ pub struct RecordImages {
 impl RecordImages {
     /// Decodes `record`'s RGB and depth files under `root`.
     pub fn load(root: &Path, record: &SampleRecord) -> Result<Self, DataError> {
-        let rgb = load_rgb(&root.join(&record.rgb))?;
-        let depth = load_depth(
-            &root.join(&record.depth),
-            record.depth_encoding,
-            record.depth_scale,
-            (rgb.width, rgb.height),
-        )?;
+        let (rgb, depth) = load_record_images(root, record)?;
         Ok(Self { rgb, depth })
     }
 

@@ -40,7 +40,7 @@ pub use ponnet_domain::{
     CollisionType, Confusion, DEFAULT_SPLIT_SEED, DataError, DatasetInfo, DatasetWriter,
     DepthEncoding, DepthFrame, FolderLock, Intrinsics, InvalidReason, Labels, Manifest, RgbFrame,
     Roi, SampleRecord, Split, SplitCounts, SplitMix64, Splits, TargetSize, WriteMode, load_depth,
-    load_rgb, shuffle, split_records,
+    load_record_images, load_rgb, shuffle, split_records,
 };
 pub use preprocess::{
     Frame, PreparedFrame, frames_to_input, live_input, prepare_frame, prepare_rois,

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use crate::error::{DataError, InvalidReason};
-use crate::format::{DepthEncoding, Roi};
+use crate::format::{DepthEncoding, Roi, SampleRecord};
 
 /// An 8-bit RGB frame, row-major, interleaved.
 #[derive(Debug, Clone, PartialEq)]
@@ -280,6 +280,21 @@ pub fn load_rgb(path: &Path) -> Result<RgbFrame, DataError> {
         height: img.height(),
         data: img.into_raw(),
     })
+}
+
+/// Reads a manifest record's RGB and depth files under `root` (the depth at the RGB's size).
+pub fn load_record_images(
+    root: &Path,
+    record: &SampleRecord,
+) -> Result<(RgbFrame, DepthFrame), DataError> {
+    let rgb = load_rgb(&root.join(&record.rgb))?;
+    let depth = load_depth(
+        &root.join(&record.depth),
+        record.depth_encoding,
+        record.depth_scale,
+        (rgb.width, rgb.height),
+    )?;
+    Ok((rgb, depth))
 }
 
 /// Reads a depth file of the given encoding; `(width, height)` is needed for raw `f32`
