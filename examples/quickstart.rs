@@ -106,7 +106,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ponnet_right: std::collections::HashMap<&str, bool> = rep
         .predictions
         .iter()
-        .map(|p| (p.id.as_str(), (p.margin > 0.0) as u8 == p.truth))
+        .map(|p| (p.id.as_str(), p.is_correct()))
         .collect();
     let (a, b): (Vec<f64>, Vec<f64>) = base
         .correct
@@ -121,7 +121,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = &rep.test;
     let (lo, hi) = wilson_interval(t.perception.m[0][0] + t.perception.m[1][1], t.samples);
     let (blo, bhi) = wilson_interval(
-        (base.accuracy * base.samples as f64).round() as u64,
+        base.confusion[0][0] + base.confusion[1][1],
         base.samples as u64,
     );
     println!();

@@ -26,6 +26,13 @@ pub struct SamplePrediction {
     pub margin: f32,
 }
 
+impl SamplePrediction {
+    /// Whether the output's class (the larger logit, as the accuracy counts it) is the truth.
+    pub fn is_correct(&self) -> bool {
+        (self.margin > 0.0) as u8 == self.truth
+    }
+}
+
 fn host_i64(t: Tensor<1, Int>) -> Vec<i64> {
     t.into_data()
         .convert::<i64>()

@@ -169,7 +169,7 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
     state: &TrainState,
     test: &D,
     device: &Device,
-) -> Result<(TestReport, InferencePonNet, Vec<SamplePrediction>), TrainError> {
+) -> Result<(TestReport, InferencePonNet), TrainError> {
     let best = PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)
         .map_err(|e| TrainError::Other(e.to_string()))?
         .into_inference();
@@ -179,9 +179,9 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
         best_valid_accuracy: state.best_valid_accuracy,
         majority_rate: m.majority_rate(),
         test: m,
-        predictions: preds.clone(),
+        predictions: preds,
     };
-    Ok((report, best, preds))
+    Ok((report, best))
 }
 
 /// The Markdown report of a run.
@@ -266,11 +266,11 @@ pub fn finish(
         crate::SPLIT_SEED,
     )
     .map_err(|e| e.to_string())?;
-    let (rep, best, preds) = test_best(out, state, &test, device).map_err(|e| e.to_string())?;
+    let (rep, best) = test_best(out, state, &test, device).map_err(|e| e.to_string())?;
     let overlays = write_overlays(
         &best,
         &test,
-        &preds,
+        &rep.predictions,
         state.config.model.threshold as f32,
         2,
         &out.join("overlays"),

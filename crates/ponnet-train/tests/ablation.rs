@@ -2,19 +2,19 @@
 //! refused without `--resume`, resumed over a torn results line, and equal to the table of
 //! an uninterrupted run; a results line of another plan is refused.
 
+mod common;
+
 use std::path::Path;
 
 use burn::tensor::Device;
 use ponnet_model::Preset;
 use ponnet_train::ablation::{Ablation, AblationScale, AblationTable, ablate, log::RESULTS};
 
+use common::simulated_dataset;
+
+/// 72 samples: 60 train, so a trial at batch 16 takes 4 steps per epoch.
 fn dataset(dir: &Path) {
-    let cfg = ponnet_sim::SimConfig {
-        width: 96,
-        height: 72,
-        ..Default::default()
-    };
-    ponnet_sim::generate(dir, 72, 5, (0, 1), &cfg, ponnet_sim::WriteMode::New, |_| {}).unwrap();
+    simulated_dataset(dir, 72, 5);
 }
 
 fn plan() -> Ablation {

@@ -123,9 +123,9 @@ fn training_resume_and_determinism() {
 
     // Test evaluation at the best epoch; the confusion matrix counts every test sample.
     let test = open_split(data.path(), ponnet_data::Split::Test, 32, None).unwrap();
-    let (rep, _, preds) = report::test_best(a.path(), &full.state, &test, &device).unwrap();
+    let (rep, _) = report::test_best(a.path(), &full.state, &test, &device).unwrap();
     assert_eq!(rep.test.perception.total(), 4);
-    assert_eq!(preds.len(), 4);
+    assert_eq!(rep.predictions.len(), 4);
     assert!(report::markdown(&full.state, &rep, "").contains("Confusion matrices"));
 
     // A corrupt checkpoint is a clear error naming the file.

@@ -267,7 +267,7 @@ pub fn ablate(
             let by_id: HashMap<&str, bool> = rep
                 .predictions
                 .iter()
-                .map(|p| (p.id.as_str(), (p.margin > 0.0) as u8 == p.truth))
+                .map(|p| (p.id.as_str(), p.is_correct()))
                 .collect();
             let record = TrialRecord {
                 plan: key.clone(),

@@ -77,11 +77,7 @@ fn per_sample(trials: &[&TrialRecord], n: usize) -> Vec<f64> {
 
 fn summed(cs: impl Iterator<Item = Confusion>) -> Confusion {
     cs.fold(Confusion::default(), |mut a, c| {
-        for (i, row) in c.m.iter().enumerate() {
-            for (j, v) in row.iter().enumerate() {
-                a.m[i][j] += v;
-            }
-        }
+        a.merge(&c);
         a
     })
 }

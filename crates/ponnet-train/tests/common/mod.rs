@@ -1,9 +1,9 @@
-//! Helpers shared by the training tests.
+//! Helpers shared by the training tests (each test binary uses some of them).
 
 use std::path::Path;
 
-/// 48 simulated samples at 96×72 (40 train, 4 valid, 4 test).
-pub fn tiny_dataset(dir: &Path) {
+/// `samples` simulated samples at 96×72 from `seed` (the seeded 10:1:1 split).
+pub fn simulated_dataset(dir: &Path, samples: u64, seed: u64) {
     let cfg = ponnet_sim::SimConfig {
         width: 96,
         height: 72,
@@ -11,12 +11,18 @@ pub fn tiny_dataset(dir: &Path) {
     };
     ponnet_sim::generate(
         dir,
-        48,
-        21,
+        samples,
+        seed,
         (0, 1),
         &cfg,
         ponnet_sim::WriteMode::New,
         |_| {},
     )
     .unwrap();
+}
+
+/// 48 simulated samples at 96×72 (40 train, 4 valid, 4 test).
+#[allow(dead_code)]
+pub fn tiny_dataset(dir: &Path) {
+    simulated_dataset(dir, 48, 21);
 }
