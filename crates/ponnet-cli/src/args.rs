@@ -1,6 +1,7 @@
 //! Each subcommand's arguments as one struct, passed whole to the command that runs it.
 
 use std::path::PathBuf;
+use std::str::FromStr;
 
 use ponnet_data::{Intrinsics, Roi, Split, TargetSize};
 use ponnet_device::DeviceChoice;
@@ -112,7 +113,7 @@ pub struct PredictArgs {
     #[command(flatten)]
     pub frame: LiveFrame,
     /// Placing area x,y,w,h in whole pixels, inside the frame.
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_roi)]
+    #[arg(long, allow_hyphen_values = true, value_parser = Roi::from_str)]
     pub roi: Roi,
     /// Folder for the overlay PNGs.
     #[arg(long)]
@@ -133,13 +134,13 @@ pub struct LiveFrame {
     #[arg(long)]
     pub depth: PathBuf,
     /// fx,fy,cx,cy in pixels.
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_intrinsics)]
+    #[arg(long, allow_hyphen_values = true, value_parser = Intrinsics::from_str)]
     pub intrinsics: Intrinsics,
     /// Target w,h,l in metres (each > 0 and ≤ 10).
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_target)]
+    #[arg(long, allow_hyphen_values = true, value_parser = TargetSize::from_str)]
     pub target: TargetSize,
     /// Camera height in metres (> 0 and ≤ 10).
-    #[arg(long, allow_negative_numbers = true, value_parser = parse_camera_height)]
+    #[arg(long, allow_negative_numbers = true, value_parser = ponnet_data::parse_camera_height)]
     pub camera_height: f32,
     #[command(flatten)]
     pub device: DeviceArg,
@@ -151,7 +152,7 @@ pub struct RankArgs {
     #[command(flatten)]
     pub frame: LiveFrame,
     /// A candidate placing area x,y,w,h (repeat for more).
-    #[arg(long, allow_hyphen_values = true, value_parser = parse_roi)]
+    #[arg(long, allow_hyphen_values = true, value_parser = Roi::from_str)]
     pub roi: Vec<Roi>,
     /// Candidates on a grid: squares of this side (pixels) every half side over the frame.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -298,63 +299,4 @@ pub struct ValidateArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-}
-
-/// `--intrinsics fx,fy,cx,cy`: positive finite focal lengths, a finite principal point.
-fn parse_intrinsics(s: &str) -> Result<Intrinsics, String> {
-    let [fx, fy, cx, cy] = floats::<4>(s, "intrinsics")?;
-    let k = Intrinsics { fx, fy, cx, cy };
-    k.check().map_err(|e| e.to_string())?;
-    Ok(k)
-}
-
-/// `--roi x,y,w,h` in whole pixels (inside the frame is checked once the image is read).
-fn parse_roi(s: &str) -> Result<Roi, String> {
-    let [x, y, w, h] = pixels::<4>(s, "roi")?;
-    Ok(Roi { x, y, w, h })
-}
-
-/// `--target w,h,l` in metres.
-fn parse_target(s: &str) -> Result<TargetSize, String> {
-    let [w, h, l] = floats::<3>(s, "target")?;
-    let t = TargetSize { w, h, l };
-    t.check().map_err(|e| e.to_string())?;
-    Ok(t)
-}
-
-/// `--camera-height` in metres.
-fn parse_camera_height(s: &str) -> Result<f32, String> {
-    let h: f32 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("--camera-height '{s}': expected a number"))?;
-    ponnet_data::format::check_camera_height(h).map_err(|e| e.to_string())?;
-    Ok(h)
-}
-
-/// `N` comma-separated finite numbers of `--what`.
-fn floats<const N: usize>(s: &str, what: &str) -> Result<[f32; N], String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))?;
-    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("--{what} '{s}': {bad} is not a finite number"));
-    }
-    v.try_into()
-        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated numbers"))
-}
-
-/// `N` comma-separated whole pixel counts of `--what` (no sign, no fraction).
-fn pixels<const N: usize>(s: &str, what: &str) -> Result<[u32; N], String> {
-    let v: Vec<u32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<u32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| {
-            format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0")
-        })?;
-    v.try_into()
-        .map_err(|_| format!("--{what} '{s}': expected {N} comma-separated whole pixel counts ≥ 0"))
 }

@@ -5,6 +5,7 @@
 //! - [`normals`]: depth → surface-normal colour image (docs/model.md "Depth as surface normals").
 //! - [`preprocess`]: ROI crop, resize, ImageNet normalisation, `x_h`; [`live_input`] for
 //!   robot code.
+//! - [`heatmap`]: the attention colour map and overlay blend.
 //! - [`rank`]: candidate placing areas of one frame ranked by p(DC) in one forward.
 //! - [`dataset`]: Burn `Dataset` / `Batcher` over a split.
 //! - [`loader`]: the one parallel, prefetching loader (training, evaluation, caching).
@@ -17,6 +18,7 @@
 pub mod cache;
 pub mod dataset;
 pub mod fingerprint;
+pub mod heatmap;
 pub mod lab;
 pub mod loader;
 pub mod normals;
@@ -33,6 +35,7 @@ pub use dataset::{
     load_record_sizes,
 };
 pub use fingerprint::{dataset_files, dataset_fingerprint};
+pub use heatmap::{blend_heat, heat, map_values};
 pub use lab::{LabDataset, LabRecord};
 pub use loader::{load_samples, prefetch};
 pub use normals::surface_normals;
@@ -40,7 +43,7 @@ pub use ponnet_domain::{
     CollisionType, Confusion, DEFAULT_SPLIT_SEED, DataError, DatasetInfo, DatasetWriter,
     DepthEncoding, DepthFrame, FolderLock, Intrinsics, InvalidReason, Labels, Manifest, RgbFrame,
     Roi, SampleRecord, Split, SplitCounts, SplitMix64, Splits, TargetSize, WriteMode, load_depth,
-    load_record_images, load_rgb, shuffle, split_records,
+    load_record_images, load_rgb, parse_camera_height, shuffle, split_records,
 };
 pub use preprocess::{
     Frame, PreparedFrame, frames_to_input, live_input, prepare_frame, prepare_rois,

@@ -15,6 +15,7 @@ pub mod confusion;
 pub mod decode;
 mod error;
 pub mod format;
+pub mod parse;
 pub mod split;
 
 pub use collision::CollisionType;
@@ -25,4 +26,5 @@ pub use format::{
     DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
     SampleRecord, Split, TargetSize, WriteMode,
 };
+pub use parse::parse_camera_height;
 pub use split::{DEFAULT_SPLIT_SEED, SplitCounts, SplitMix64, Splits, shuffle, split_records};

@@ -108,41 +108,17 @@ pub const COLORS: [[u8; 3]; 5] = [
     [148, 103, 189],
 ];
 
-/// The values of an attention map `[B, 1, S, S]` (batch of one) as a flat `S × S` buffer.
-pub fn map_values(map: Option<burn::tensor::Tensor<4>>) -> Option<Vec<f32>> {
-    map.map(|t| {
-        t.into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("a float map converts to f32")
-    })
-}
-
-/// Jet-like colour map of `v` in [0, 1].
-pub fn heat(v: f32) -> [f32; 3] {
-    let v = v.clamp(0.0, 1.0);
-    [
-        (1.5 - (4.0 * v - 3.0).abs()).clamp(0.0, 1.0),
-        (1.5 - (4.0 * v - 2.0).abs()).clamp(0.0, 1.0),
-        (1.5 - (4.0 * v - 1.0).abs()).clamp(0.0, 1.0),
-    ]
-}
+pub use ponnet_data::{heat, map_values};
 
 /// An image `[3, S, S]` in [0, 1] as a PNG-ready RGB image, optionally blended 50 % with
 /// the heat map of `map` `[S, S]` in [0, 1] (the paper's attention overlays).
 pub fn overlay(image: &[f32], map: Option<&[f32]>, size: usize) -> RgbImage {
-    let plane = size * size;
-    RgbImage::from_fn(size as u32, size as u32, |x, y| {
-        let i = y as usize * size + x as usize;
-        let mut c = [image[i], image[plane + i], image[2 * plane + i]];
-        if let Some(m) = map {
-            let hcol = heat(m[i]);
-            for k in 0..3 {
-                c[k] = 0.5 * c[k] + 0.5 * hcol[k];
-            }
-        }
-        Rgb(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
-    })
+    RgbImage::from_raw(
+        size as u32,
+        size as u32,
+        ponnet_data::blend_heat(image, map, size),
+    )
+    .expect("blend_heat returns size × size × 3 bytes")
 }
 
 /// The risk heat map of ranked candidates over the frame: each pixel blended 50 % with the

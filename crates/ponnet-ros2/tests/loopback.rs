@@ -1,0 +1,197 @@
+//! The node over real DDS, on the loopback interface only: a camera node publishes one
+//! RGB-D frame and its camera info; the PonNet node's answer must be `predict`'s on the
+//! same frame. A frame in an unsupported encoding is reported, not answered. No multicast
+//! group is joined (checked in /proc/net/igmp) and every wait has a deadline.
+
+mod common;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
+use std::time::{Duration, Instant};
+
+use burn::tensor::Device;
+use ponnet_data::{DepthFrame, Frame, RgbFrame, live_input, map_values};
+use ponnet_model::PonNetConfig;
+use ponnet_ros2::{Image, InputQos, Network, NodeEvent, RiskNode, RosRiskNode, Time};
+use ros2_client::dds::Subscription;
+
+use common::{Camera, camera_info, frame, intrinsics, params, scope};
+
+const W: u32 = 96;
+const H: u32 = 72;
+const ROI: &str = "24,16,48,48";
+const DEADLINE: Duration = Duration::from_secs(60);
+
+/// The newest image of `stamp` on `sub`, waiting until `deadline` from `start`.
+fn image_of(sub: &Subscription<Image>, stamp: Time, start: Instant) -> Image {
+    loop {
+        while let Ok(Some((image, _))) = sub.take() {
+            if image.header.stamp == stamp {
+                return image;
+            }
+        }
+        assert!(
+            start.elapsed() < DEADLINE,
+            "no output image for {stamp:?} within {DEADLINE:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn node_answers_like_predict_over_loopback_dds() {
+    let device = Device::flex();
+    let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+    let size = model.config().input_size;
+    let (domain, topics) = scope("test");
+
+    // The PonNet node, serving in its own thread until `stop`.
+    let stop = Arc::new(AtomicBool::new(false));
+    let (events_tx, events) = mpsc::channel::<NodeEvent>();
+    let server = {
+        let (model, topics, stop) = (model.clone().into_inference(), topics.clone(), stop.clone());
+        let device = device.clone();
+        std::thread::spawn(move || {
+            let risk = RiskNode::new(model, params(ROI), 5_000_000, true, &device).unwrap();
+            let context = ponnet_ros2::context(domain, Network::Loopback).unwrap();
+            let mut node =
+                RosRiskNode::new(&context, "ponnet_test", topics, InputQos::SensorData, risk)
+                    .unwrap();
+            node.run(&stop, |e| {
+                let _ = events_tx.send(e);
+            })
+            .unwrap();
+        })
+    };
+
+    // The camera side: another DDS participant of this process, loopback only too.
+    let context = ponnet_ros2::context(domain, Network::Loopback).unwrap();
+    let mut camera = Camera::new(&context, &topics, camera_info(W, H));
+    let att_r_sub = camera.output_image("attention_rgb");
+    let att_d_sub = camera.output_image("attention_depth");
+    let overlay_sub = camera.output_image("overlay_rgb");
+
+    // Re-sent until answered: best-effort input may drop a frame while readers match.
+    let stamp = Time {
+        sec: 1_700_000_000,
+        nanosec: 5,
+    };
+    let (rgb, depth) = frame(W, H, stamp, "rgb8");
+    let start = Instant::now();
+    let (risk, _) = camera.round_trip(&rgb, &depth, Duration::from_millis(300), DEADLINE);
+    let (att_r, att_d) = (
+        image_of(&att_r_sub, stamp, start),
+        image_of(&att_d_sub, stamp, start),
+    );
+    let overlay = image_of(&overlay_sub, stamp, start);
+    // Both participants are up: neither joined the DDS multicast group 239.255.0.1
+    // (little-endian hex in /proc/net/igmp).
+    if let Ok(groups) = std::fs::read_to_string("/proc/net/igmp") {
+        assert!(
+            !groups.contains("0100FFEF"),
+            "a DDS multicast group was joined:\n{groups}"
+        );
+    }
+
+    // The same frame through the library's robot path.
+    let millimetres: Vec<u16> = depth
+        .data
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+        .collect();
+    let (rgb_frame, depth_frame) = (
+        RgbFrame::new(W, H, rgb.data.clone()).unwrap(),
+        DepthFrame::from_u16(W, H, &millimetres, 0.001).unwrap(),
+    );
+    let p = params(ROI);
+    let input = live_input(
+        &Frame {
+            rgb: &rgb_frame,
+            depth: &depth_frame,
+            intrinsics: intrinsics(W, H),
+            roi: p.roi,
+            target: p.target,
+            camera_height: p.camera_height,
+        },
+        size,
+        &device,
+    )
+    .unwrap();
+    let reference = model.clone().into_inference().predict(input);
+    let want_p: f32 = reference.p_dc.clone().into_scalar();
+    assert!(
+        (risk.p_dc - want_p).abs() <= 1e-6,
+        "node p(DC) {} vs predict {want_p}",
+        risk.p_dc
+    );
+    let threshold = model.config().threshold;
+    assert_eq!(risk.damaging_collision, want_p as f64 >= threshold);
+    assert_eq!(risk.threshold, threshold as f32);
+    assert_eq!(risk.header.frame_id, "camera_color_optical_frame");
+    assert_eq!(
+        (
+            risk.roi.x_offset,
+            risk.roi.y_offset,
+            risk.roi.width,
+            risk.roi.height
+        ),
+        (p.roi.x, p.roi.y, p.roi.w, p.roi.h)
+    );
+    for (got, want) in [
+        (att_r, map_values(reference.att_r).unwrap()),
+        (att_d, map_values(reference.att_d).unwrap()),
+    ] {
+        let s = size as u32;
+        assert_eq!(
+            (got.encoding.as_str(), got.width, got.height),
+            ("mono8", s, s)
+        );
+        assert_eq!(got.data.len(), size * size);
+        for (byte, v) in got.data.iter().zip(&want) {
+            assert!(
+                (*byte as f32 / 255.0 - v.clamp(0.0, 1.0)).abs() <= 0.5 / 255.0 + 1e-6,
+                "map byte {byte} vs value {v}"
+            );
+        }
+    }
+    assert_eq!(
+        (overlay.encoding.as_str(), overlay.data.len()),
+        ("rgb8", 3 * size * size)
+    );
+
+    // An encoding the node does not read: reported with the topic and the encoding.
+    let bad_stamp = Time {
+        sec: 1_700_000_001,
+        nanosec: 0,
+    };
+    let (bad_rgb, bad_depth) = frame(W, H, bad_stamp, "yuv422");
+    let start = Instant::now();
+    let (topic, error) = loop {
+        assert!(
+            start.elapsed() < DEADLINE,
+            "the yuv422 frame was never reported"
+        );
+        camera.publish(&bad_rgb, &bad_depth);
+        std::thread::sleep(Duration::from_millis(200));
+        let found = events.try_iter().find_map(|e| match e {
+            NodeEvent::Rejected { topic, error } if error.contains("yuv422") => {
+                Some((topic, error))
+            }
+            _ => None,
+        });
+        if let Some(found) = found {
+            break found;
+        }
+    };
+    assert!(error.contains("rgb8"), "{error}");
+    assert!(topic == topics.rgb || topic == topics.depth, "{topic}");
+    while let Ok(Some((answer, _))) = camera.risk.take() {
+        assert_ne!(
+            answer.header.stamp, bad_stamp,
+            "a frame that cannot be read got an answer"
+        );
+    }
+
+    stop.store(true, Ordering::Relaxed);
+    server.join().expect("the node thread ended cleanly");
+}
