@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use burn::tensor::Device;
 use ponnet::data::{
     CachedDataset, DatasetWriter, DepthEncoding, DepthFrame, FolderLock, Frame, Intrinsics,
-    Manifest, RgbFrame, Roi, SampleRecord, Split, SplitMix64, TargetSize, WriteMode, load_depth,
-    load_rgb, prepare_frame,
+    Manifest, RgbFrame, Roi, SampleRecord, Split, SplitMix64, TargetSize, WriteMode, image_size,
+    load_depth, load_record_depth, load_rgb, prepare_frame,
 };
 use ponnet::sim::{SimConfig, generate};
 use ponnet::train::{TrainConfig, TrainOptions, open_split, read_checkpoint, train};
@@ -328,6 +328,34 @@ fn fifos_devices_and_huge_frames_are_refused_without_hanging_or_allocating() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("frame size"), "{err}");
+    assert!(
+        image_size(&huge)
+            .unwrap_err()
+            .to_string()
+            .contains("frame size")
+    );
+    // A raw f32 depth takes its size from the RGB header alone: this RGB file has a header
+    // and no pixels, so it could not be decoded.
+    let header_only = dir.path().join("rgb.png");
+    std::fs::write(&header_only, png_header(12, 10)).unwrap();
+    assert!(load_rgb(&header_only).is_err());
+    assert_eq!(image_size(&header_only).unwrap(), (12, 10));
+    let data = dir.path().join("f32");
+    dataset(&data, 1, 3);
+    let mut record = Manifest::read(&data).unwrap().records.remove(0).1;
+    record.rgb = header_only.clone();
+    record.depth = dir.path().join("depth.f32");
+    record.depth_encoding = DepthEncoding::F32;
+    let metres: Vec<u8> = (0..120)
+        .flat_map(|i| (1.0 + i as f32 / 100.0).to_le_bytes())
+        .collect();
+    std::fs::write(&record.depth, &metres[..]).unwrap();
+    let depth = load_record_depth(&data, &record).unwrap();
+    assert_eq!((depth.width, depth.height), (12, 10));
+    assert_eq!(depth.data[119], 1.0 + 119.0 / 100.0);
+    std::fs::write(&record.depth, &metres[..40]).unwrap();
+    let err = load_record_depth(&data, &record).unwrap_err().to_string();
+    assert!(err.contains("expected 480 for 12x10"), "{err}");
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use ponnet_domain::{Confusion, DataError, SampleRecord, Split, Splits, load_record_images};
+use ponnet_domain::{Confusion, DataError, SampleRecord, Split, Splits, load_record_depth};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -16,7 +16,7 @@ pub fn frame_scores(
     root: &Path,
     r: &SampleRecord,
 ) -> Result<([f32; MARGINS.len()], Segmentation, f64), DataError> {
-    let (_, depth) = load_record_images(root, r)?;
+    let depth = load_record_depth(root, r)?;
     // The placement is scored inside the ROI: one outside the frame is the record's error.
     r.roi
         .check_inside(depth.width, depth.height)

@@ -246,30 +246,51 @@ pub fn check_frame_size(width: u32, height: u32) -> Result<(), InvalidReason> {
     Ok(())
 }
 
-fn decode_image(path: &Path) -> Result<image::DynamicImage, DataError> {
-    let bytes = read_file_bounded(path)?;
-    let decode_error = |e: &dyn std::fmt::Display| DataError::Decode {
+/// An image reader over `bytes` of `path`, with the format guessed from the content.
+fn image_reader<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<image::ImageReader<std::io::Cursor<&'a [u8]>>, DataError> {
+    image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| decode_error(path, &e))
+}
+
+fn decode_error(path: &Path, e: &dyn std::fmt::Display) -> DataError {
+    DataError::Decode {
         path: path.to_path_buf(),
         message: e.to_string(),
-    };
-    let reader = || {
-        image::ImageReader::new(std::io::Cursor::new(&bytes))
-            .with_guessed_format()
-            .map_err(|e| decode_error(&e))
-    };
-    // The header first: a frame too large to hold is refused before any allocation.
-    let (width, height) = reader()?.into_dimensions().map_err(|e| decode_error(&e))?;
+    }
+}
+
+/// The checked width and height in the header of the image `bytes` of `path`.
+fn header_size(path: &Path, bytes: &[u8]) -> Result<(u32, u32), DataError> {
+    let (width, height) = image_reader(path, bytes)?
+        .into_dimensions()
+        .map_err(|e| decode_error(path, &e))?;
     check_frame_size(width, height).map_err(|reason| DataError::Invalid {
         path: path.to_path_buf(),
         reason,
     })?;
+    Ok((width, height))
+}
+
+/// The width and height of a PNG or JPEG, from its header (nothing is decoded).
+pub fn image_size(path: &Path) -> Result<(u32, u32), DataError> {
+    header_size(path, &read_file_bounded(path)?)
+}
+
+fn decode_image(path: &Path) -> Result<image::DynamicImage, DataError> {
+    let bytes = read_file_bounded(path)?;
+    // The header first: a frame too large to hold is refused before any allocation.
+    header_size(path, &bytes)?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_FRAME_SIDE);
     limits.max_image_height = Some(MAX_FRAME_SIDE);
     limits.max_alloc = Some(8 * MAX_FRAME_PIXELS);
-    let mut reader = reader()?;
+    let mut reader = image_reader(path, &bytes)?;
     reader.limits(limits);
-    reader.decode().map_err(|e| decode_error(&e))
+    reader.decode().map_err(|e| decode_error(path, &e))
 }
 
 /// Reads a PNG or JPEG as 8-bit RGB (grayscale and alpha are converted).
@@ -295,6 +316,21 @@ pub fn load_record_images(
         (rgb.width, rgb.height),
     )?;
     Ok((rgb, depth))
+}
+
+/// Reads a manifest record's depth file under `root` alone: a raw `f32` depth takes its
+/// size from the RGB file's header, which is not decoded.
+pub fn load_record_depth(root: &Path, record: &SampleRecord) -> Result<DepthFrame, DataError> {
+    let size = match record.depth_encoding {
+        DepthEncoding::Png16 => (0, 0), // the PNG header has it
+        DepthEncoding::F32 => image_size(&root.join(&record.rgb))?,
+    };
+    load_depth(
+        &root.join(&record.depth),
+        record.depth_encoding,
+        record.depth_scale,
+        size,
+    )
 }
 
 /// Reads a depth file of the given encoding; `(width, height)` is needed for raw `f32`

@@ -20,7 +20,9 @@ pub mod split;
 
 pub use collision::CollisionType;
 pub use confusion::Confusion;
-pub use decode::{DepthFrame, RgbFrame, load_depth, load_record_images, load_rgb};
+pub use decode::{
+    DepthFrame, RgbFrame, image_size, load_depth, load_record_depth, load_record_images, load_rgb,
+};
 pub use error::{DataError, InvalidReason};
 pub use format::{
     DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
