@@ -34,6 +34,8 @@
 //! assert_eq!(out.p_dc.dims(), [2]);
 //! ```
 
+#![warn(missing_docs)]
+
 pub use ponnet_attention as attention;
 pub use ponnet_baseline as baseline;
 pub use ponnet_data as data;

@@ -5,6 +5,8 @@
 //! - [`SelfAttentionFusion`]: the learned per-sample weighting `α` of the RGB and depth
 //!   features in the perception branch.
 
+#![warn(missing_docs)]
+
 mod branch;
 mod fusion;
 

@@ -5,6 +5,8 @@
 //! for the test split ([`run`]). [`rules`] and [`difficulty`] are the reference rules and
 //! the difficulty report of a benchmark.
 
+#![warn(missing_docs)]
+
 pub mod difficulty;
 pub mod free_area;
 pub mod planes;

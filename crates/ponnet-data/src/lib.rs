@@ -15,6 +15,8 @@
 //!
 //! Every failure is a [`DataError`] naming the file (and manifest line) and the problem.
 
+#![warn(missing_docs)]
+
 pub mod cache;
 pub mod dataset;
 pub mod fingerprint;

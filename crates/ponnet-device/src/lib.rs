@@ -6,6 +6,8 @@
 //! run down without a word. [`list_adapters`] is what `ponnet devices` prints and what
 //! `wgpu:N` indexes.
 
+#![warn(missing_docs)]
+
 mod adapter;
 mod choice;
 mod error;

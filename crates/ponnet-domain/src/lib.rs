@@ -10,6 +10,8 @@
 //!
 //! Every failure is a [`DataError`] naming the file (and manifest line) and the problem.
 
+#![warn(missing_docs)]
+
 pub mod collision;
 pub mod confusion;
 pub mod decode;

@@ -4,6 +4,8 @@
 //! file or the new one, never half of one; [`remove_stale_temps`] clears what a killed
 //! process left.
 
+#![warn(missing_docs)]
+
 use std::path::{Path, PathBuf};
 
 /// The temporary sibling [`write_atomic`] writes before the rename: `.NAME.tmp-PID`.

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use burn::tensor::Device;
 use ponnet_resnet::torch_io::{self, KeyMap, LoadOptions, WeightsError};
-use ponnet_resnet::torchvision_key_map;
+use ponnet_resnet::{ResNet, torchvision_key_map};
 
 use crate::config::PonNetConfig;
 use crate::ponnet::PonNet;
@@ -58,16 +58,13 @@ impl PonNet {
         let map = reference_key_map(self.config());
         let tensors = torch_io::read_tensors(path)?;
         let one_set = !tensors.keys().any(|k| k.ends_with(".running_mean_depth"));
-        if !(self.backbone.has_depth_statistics() && one_set) {
-            return torch_io::apply_tensors(self, tensors, &map, options, path);
+        let apply = |model| torch_io::apply_tensors(model, tensors, &map, options, path);
+        if !one_set {
+            return apply(self);
         }
         // A file with one set of BatchNorm statistics (the PyTorch reference's): both streams
         // start from it.
-        let mut model = self;
-        model.backbone = model.backbone.without_depth_statistics();
-        let mut model = torch_io::apply_tensors(model, tensors, &map, options, path)?;
-        model.backbone = model.backbone.with_depth_statistics();
-        Ok(model)
+        ResNet::load_one_set(self, |model| &mut model.backbone, apply)
     }
 
     /// Saves the weights in the reference layout, with the configuration in the metadata.

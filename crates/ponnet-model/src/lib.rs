@@ -28,6 +28,8 @@
 //! assert!((0.0..=1.0).contains(&p));
 //! ```
 
+#![warn(missing_docs)]
+
 mod checkpoint;
 mod config;
 mod inference;

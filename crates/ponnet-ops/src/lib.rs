@@ -18,6 +18,8 @@
 //! assert_eq!(y.dims(), [1, 4, 8, 8]);
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod adam;
 #[cfg(feature = "autodiff")]
 mod autodiff;

@@ -19,6 +19,8 @@
 //! # let _ = logits;
 //! ```
 
+#![warn(missing_docs)]
+
 mod batch_norm;
 mod block;
 mod conv_bn;

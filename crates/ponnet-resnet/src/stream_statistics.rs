@@ -45,20 +45,45 @@ impl ResNet {
     /// The network with depth-stream running statistics in every BatchNorm, each a copy of
     /// its current (RGB) ones.
     pub fn with_depth_statistics(mut self) -> Self {
+        self.copy_statistics_to_depth();
+        self
+    }
+
+    fn copy_statistics_to_depth(&mut self) {
         for bn in self.batch_norms_mut() {
             bn.running_mean_depth = Some(RunningState::new(bn.running_mean.value_sync()));
             bn.running_var_depth = Some(RunningState::new(bn.running_var.value_sync()));
         }
-        self
     }
 
     /// The network without depth-stream statistics (one set, as torchvision's).
     pub fn without_depth_statistics(mut self) -> Self {
+        self.drop_depth_statistics();
+        self
+    }
+
+    fn drop_depth_statistics(&mut self) {
         for bn in self.batch_norms_mut() {
             bn.running_mean_depth = None;
             bn.running_var_depth = None;
         }
-        self
+    }
+
+    /// Runs `load` on `owner` with the depth statistics of its network (`net`) removed,
+    /// then gives them back as copies of the loaded ones: how a file with one set of
+    /// statistics (torchvision's, the PyTorch reference's) loads into a network with two.
+    pub fn load_one_set<T, E>(
+        mut owner: T,
+        net: impl Fn(&mut T) -> &mut ResNet,
+        load: impl FnOnce(T) -> Result<T, E>,
+    ) -> Result<T, E> {
+        let depth = net(&mut owner).has_depth_statistics();
+        net(&mut owner).drop_depth_statistics();
+        let mut owner = load(owner)?;
+        if depth {
+            net(&mut owner).copy_statistics_to_depth();
+        }
+        Ok(owner)
     }
 
     /// Whether the BatchNorms keep depth-stream statistics.

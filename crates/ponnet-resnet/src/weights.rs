@@ -76,14 +76,11 @@ impl ResNet {
         }
         // torchvision's layout has one set of BatchNorm statistics: both streams of a
         // network with depth statistics start from it.
-        let depth = self.has_depth_statistics();
-        let model = self.without_depth_statistics();
-        let model =
-            torch_io::apply_tensors(model, tensors, &torchvision_key_map(), &how.options, path)?;
-        Ok(match depth {
-            true => model.with_depth_statistics(),
-            false => model,
-        })
+        ResNet::load_one_set(
+            self,
+            |net| net,
+            |net| torch_io::apply_tensors(net, tensors, &torchvision_key_map(), &how.options, path),
+        )
     }
 
     /// Saves in torchvision's names (`fc.*` only if the model has a classifier).

@@ -13,6 +13,8 @@
 //! - [`risk`]: the node's work without the transport ([`RiskNode`]);
 //! - [`node`]: the transport ([`RosRiskNode`]), loopback-only or LAN DDS.
 
+#![warn(missing_docs)]
+
 pub mod convert;
 pub mod msg;
 pub mod node;

@@ -11,6 +11,8 @@
 //!   a structured-light sensor.
 //! - [`generate`]: deterministic, parallel, sharded dataset writing in the native format.
 
+#![warn(missing_docs)]
+
 pub mod catalog;
 pub mod generate;
 pub mod geometry;

@@ -11,6 +11,8 @@
 //! - [`calibration`]: temperature scaling, ECE, ROC / PR curves, the operating point at a
 //!   maximum false-negative rate.
 
+#![warn(missing_docs)]
+
 pub mod ablation;
 mod adam;
 pub mod calibration;
