@@ -29,8 +29,14 @@ fn risk_node(device: &Device) -> RiskNode {
         .unwrap()
         .init(device)
         .into_inference();
-    let mut node =
-        RiskNode::new(model, params("240,200,160,160"), 5_000_000, false, device).unwrap();
+    let mut node = RiskNode::new(
+        model,
+        Some(params("240,200,160,160", "0.07,0.12,0.07", 1.1)),
+        5_000_000,
+        false,
+        device,
+    )
+    .unwrap();
     node.on_camera_info(camera_info(W, H));
     node
 }

@@ -1,9 +1,9 @@
 //! ROS images and camera info → the checked frames and intrinsics of `ponnet-data`, and
 //! attention maps back to ROS images.
 
-use ponnet_data::{DepthFrame, Intrinsics, InvalidReason, RgbFrame};
+use ponnet_data::{DepthFrame, Intrinsics, InvalidReason, RgbFrame, Roi};
 
-use crate::msg::{Header, Image};
+use crate::msg::{Header, Image, RegionOfInterest};
 
 /// Why a message cannot be used; each names the topic's role, the value and the rule.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -192,6 +192,29 @@ pub fn intrinsics(
         .check()
         .map_err(|e| ConvertError::CameraInfo(format!("k = {k:?}: {e}")))?;
     Ok(intrinsics)
+}
+
+impl From<Roi> for RegionOfInterest {
+    fn from(roi: Roi) -> Self {
+        Self {
+            x_offset: roi.x,
+            y_offset: roi.y,
+            height: roi.h,
+            width: roi.w,
+            do_rectify: false,
+        }
+    }
+}
+
+impl From<RegionOfInterest> for Roi {
+    fn from(r: RegionOfInterest) -> Self {
+        Roi {
+            x: r.x_offset,
+            y: r.y_offset,
+            w: r.width,
+            h: r.height,
+        }
+    }
 }
 
 /// A `mono8` image of a `size × size` map with values in [0, 1] (0 → 0, 1 → 255).

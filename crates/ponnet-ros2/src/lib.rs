@@ -5,7 +5,8 @@
 //! `sensor_msgs/Image` and the RGB `CameraInfo`, pairs RGB and depth by nearest stamp, and
 //! for each pair publishes the calibrated p(damaging collision) with the decision at the
 //! checkpoint's operating point (`ponnet_msgs/CollisionRisk`, see `msg/CollisionRisk.msg`)
-//! and the two attention maps as `mono8` images (optionally blended over the ROI).
+//! and the two attention maps as `mono8` images (optionally blended over the ROI). What is
+//! placed where comes from the command line or a `ponnet_msgs/PlacingRequest` message.
 //!
 //! - [`msg`]: the messages, as serde structs in the ROS field order;
 //! - [`convert`]: images and camera info → checked frames and intrinsics, maps → images;
@@ -22,7 +23,7 @@ pub mod risk;
 pub mod sync;
 
 pub use convert::ConvertError;
-pub use msg::{CameraInfo, CollisionRisk, Header, Image, RegionOfInterest, Time};
+pub use msg::{CameraInfo, CollisionRisk, Header, Image, PlacingRequest, RegionOfInterest, Time};
 pub use node::{InputQos, Network, NodeError, NodeEvent, RosRiskNode, Topics, context};
 pub use risk::{PlacingParams, RiskError, RiskMessages, RiskNode};
 pub use sync::StampSync;

@@ -19,15 +19,19 @@ struct Args {
     /// Trained checkpoint (`ponnet train`, or `ponnet calibrate` for a calibrated one).
     #[arg(long)]
     checkpoint: PathBuf,
-    /// Placing area in the RGB image, `x,y,w,h` pixels.
-    #[arg(long, allow_hyphen_values = true, value_parser = Roi::from_str)]
-    roi: Roi,
+    /// Placing area in the RGB image, `x,y,w,h` pixels. With `--target` and
+    /// `--camera-height`; without the three, the node waits for a `<prefix>/request`.
+    #[arg(long, allow_hyphen_values = true, value_parser = Roi::from_str,
+          requires_all = ["target", "camera_height"])]
+    roi: Option<Roi>,
     /// Target size `w,h,l` in metres.
-    #[arg(long, allow_hyphen_values = true, value_parser = TargetSize::from_str)]
-    target: TargetSize,
+    #[arg(long, allow_hyphen_values = true, value_parser = TargetSize::from_str,
+          requires_all = ["roi", "camera_height"])]
+    target: Option<TargetSize>,
     /// Camera height above the floor, metres.
-    #[arg(long, allow_negative_numbers = true, value_parser = ponnet_data::parse_camera_height)]
-    camera_height: f32,
+    #[arg(long, allow_negative_numbers = true, value_parser = ponnet_data::parse_camera_height,
+          requires_all = ["roi", "target"])]
+    camera_height: Option<f32>,
     /// RGB `sensor_msgs/Image` topic (rgb8, bgr8, rgba8, bgra8).
     #[arg(long, default_value_t = Topics::default().rgb)]
     rgb_topic: String,
@@ -37,7 +41,8 @@ struct Args {
     /// `sensor_msgs/CameraInfo` topic of the RGB image.
     #[arg(long, default_value_t = Topics::default().camera_info)]
     camera_info_topic: String,
-    /// Prefix of the output topics (`<prefix>/collision_risk`, `/attention_rgb`, …).
+    /// Prefix of the node's topics (`<prefix>/request` in; `<prefix>/collision_risk`,
+    /// `/attention_rgb`, … out).
     #[arg(long, default_value_t = Topics::default().output_prefix)]
     output_prefix: String,
     /// RGB and depth pair when their stamps are at most this far apart (milliseconds).
@@ -79,10 +84,13 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     }
     let device = Device::flex();
     let model = PonNet::from_checkpoint(&args.checkpoint, None, &device)?.into_inference();
-    let params = PlacingParams {
-        roi: args.roi,
-        target: args.target,
-        camera_height: args.camera_height,
+    let params = match (args.roi, args.target, args.camera_height) {
+        (Some(roi), Some(target), Some(camera_height)) => Some(PlacingParams {
+            roi,
+            target,
+            camera_height,
+        }),
+        _ => None,
     };
     let risk = RiskNode::new(
         model,
@@ -133,6 +141,17 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             eprintln!("{}: camera info received", topics.camera_info);
         }
         NodeEvent::CameraInfo => {}
+        NodeEvent::Request(r) => eprintln!(
+            "placing request: ROI {},{},{},{}, target {}x{}x{} m, camera height {} m",
+            r.roi.x_offset,
+            r.roi.y_offset,
+            r.roi.width,
+            r.roi.height,
+            r.target_width,
+            r.target_height,
+            r.target_length,
+            r.camera_height
+        ),
     })?;
     Ok(())
 }

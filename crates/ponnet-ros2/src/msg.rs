@@ -116,6 +116,23 @@ pub struct CollisionRisk {
     pub roi: RegionOfInterest,
 }
 
+/// `ponnet_msgs/msg/PlacingRequest` (definition in `msg/PlacingRequest.msg`): what the
+/// robot is about to place and where; it holds for every following frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlacingRequest {
+    /// The placing area in the RGB image.
+    pub roi: RegionOfInterest,
+    /// Target width (metres).
+    pub target_width: f32,
+    /// Target height (metres).
+    pub target_height: f32,
+    /// Target length (metres).
+    pub target_length: f32,
+    /// Camera height above the floor (metres).
+    pub camera_height: f32,
+}
+
+impl ros2_client::Message for PlacingRequest {}
 impl ros2_client::Message for Image {}
 impl ros2_client::Message for CameraInfo {}
 impl ros2_client::Message for CollisionRisk {}

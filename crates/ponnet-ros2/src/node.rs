@@ -11,7 +11,7 @@ use ros2_client::dds::{Context, Node, Publisher, Subscription};
 use ros2_client::qos::History;
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 
-use crate::msg::{CameraInfo, CollisionRisk, Image, Time};
+use crate::msg::{CameraInfo, CollisionRisk, Image, PlacingRequest, Time};
 use crate::risk::{RiskError, RiskMessages, RiskNode};
 
 /// Which network interfaces DDS may use.
@@ -44,9 +44,10 @@ pub struct Topics {
     pub depth: String,
     /// `sensor_msgs/CameraInfo` of the RGB image.
     pub camera_info: String,
-    /// Prefix of the outputs: `<prefix>/collision_risk` (`ponnet_msgs/CollisionRisk`),
-    /// `<prefix>/attention_rgb`, `<prefix>/attention_depth` (`mono8`), and with overlays
-    /// `<prefix>/overlay_rgb`, `<prefix>/overlay_depth` (`rgb8`).
+    /// Prefix of the node's topics: it reads `<prefix>/request`
+    /// (`ponnet_msgs/PlacingRequest`, reliable) and writes `<prefix>/collision_risk`
+    /// (`ponnet_msgs/CollisionRisk`), `<prefix>/attention_rgb`, `<prefix>/attention_depth`
+    /// (`mono8`), and with overlays `<prefix>/overlay_rgb`, `<prefix>/overlay_depth` (`rgb8`).
     pub output_prefix: String,
 }
 
@@ -104,6 +105,8 @@ pub enum NodeEvent {
     },
     /// A camera info was received.
     CameraInfo,
+    /// A placing request was accepted: it holds for the following pairs.
+    Request(PlacingRequest),
 }
 
 /// A DDS context for `network` in `domain_id` (0–232).
@@ -200,6 +203,7 @@ pub struct RosRiskNode {
     rgb: Subscription<Image>,
     depth: Subscription<Image>,
     camera_info: Subscription<CameraInfo>,
+    request: Subscription<PlacingRequest>,
     outputs: Outputs,
     risk: RiskNode,
 }
@@ -238,6 +242,15 @@ impl RosRiskNode {
             &input_qos,
         )?;
         let out = |leaf: &str| format!("{}/{leaf}", t.output_prefix.trim_end_matches('/'));
+        // A planner sends a request once: reliable, and the last one kept.
+        let request_qos = QosProfile::publisher_default().history(History::KeepLast { depth: 1 });
+        let request = subscribe(
+            &mut node,
+            "request topic",
+            &out("request"),
+            MessageTypeName::new("ponnet_msgs", "PlacingRequest"),
+            &request_qos,
+        )?;
         let outputs = Outputs {
             risk: advertise(
                 &mut node,
@@ -271,6 +284,7 @@ impl RosRiskNode {
             rgb,
             depth,
             camera_info,
+            request,
             outputs,
             risk,
         })
@@ -286,6 +300,7 @@ impl RosRiskNode {
         const RGB: Token = Token(0);
         const DEPTH: Token = Token(1);
         const INFO: Token = Token(2);
+        const REQUEST: Token = Token(3);
         let mut poll = Poll::new()?;
         poll.registry()
             .register(&mut self.rgb, RGB, Interest::READABLE)?;
@@ -293,15 +308,44 @@ impl RosRiskNode {
             .register(&mut self.depth, DEPTH, Interest::READABLE)?;
         poll.registry()
             .register(&mut self.camera_info, INFO, Interest::READABLE)?;
+        poll.registry()
+            .register(&mut self.request, REQUEST, Interest::READABLE)?;
         let mut events = Events::with_capacity(8);
         while !stop.load(Ordering::Relaxed) {
             poll.poll(&mut events, Some(Duration::from_millis(100)))?;
             // Edge-triggered: drain every stream on each wake-up (cheap when empty).
+            self.drain_requests(&mut on_event);
             self.drain_camera_info(&mut on_event);
             self.drain_images(true, &mut on_event);
             self.drain_images(false, &mut on_event);
         }
         Ok(())
+    }
+
+    fn drain_requests(&mut self, on_event: &mut impl FnMut(NodeEvent)) {
+        let topic = || {
+            format!(
+                "{}/request",
+                self.topics.output_prefix.trim_end_matches('/')
+            )
+        };
+        loop {
+            let event = match self.request.take() {
+                Ok(Some((request, _))) => match self.risk.on_request(&request) {
+                    Ok(()) => NodeEvent::Request(request),
+                    Err(e) => NodeEvent::Rejected {
+                        topic: topic(),
+                        error: format!("{e}; the previous placement stays"),
+                    },
+                },
+                Ok(None) => break,
+                Err(e) => NodeEvent::Rejected {
+                    topic: topic(),
+                    error: format!("cannot read the message: {e:?}"),
+                },
+            };
+            on_event(event);
+        }
     }
 
     fn drain_camera_info(&mut self, on_event: &mut impl FnMut(NodeEvent)) {

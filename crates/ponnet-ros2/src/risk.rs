@@ -7,7 +7,7 @@ use ponnet_data::{Frame, InvalidReason, Roi, TargetSize, blend_heat, map_values,
 use ponnet_model::InferencePonNet;
 
 use crate::convert::{self, ConvertError};
-use crate::msg::{CameraInfo, CollisionRisk, Header, Image, RegionOfInterest};
+use crate::msg::{CameraInfo, CollisionRisk, Header, Image, PlacingRequest};
 use crate::sync::StampSync;
 
 /// What the robot is about to do: the node's parameters.
@@ -35,6 +35,38 @@ impl PlacingParams {
     }
 }
 
+impl From<&PlacingParams> for PlacingRequest {
+    /// The request a planner sends for `p`.
+    fn from(p: &PlacingParams) -> Self {
+        PlacingRequest {
+            roi: p.roi.into(),
+            target_width: p.target.w,
+            target_height: p.target.h,
+            target_length: p.target.l,
+            camera_height: p.camera_height,
+        }
+    }
+}
+
+impl TryFrom<&PlacingRequest> for PlacingParams {
+    type Error = InvalidReason;
+
+    /// The request's parameters, checked.
+    fn try_from(r: &PlacingRequest) -> Result<Self, InvalidReason> {
+        let params = PlacingParams {
+            roi: r.roi.into(),
+            target: TargetSize {
+                w: r.target_width,
+                h: r.target_height,
+                l: r.target_length,
+            },
+            camera_height: r.camera_height,
+        };
+        params.check()?;
+        Ok(params)
+    }
+}
+
 /// Why a pair got no answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RiskError {
@@ -44,6 +76,11 @@ pub enum RiskError {
     /// A pair arrived before any camera info.
     #[error("no camera info received yet: the intrinsics are unknown")]
     NoCameraInfo,
+    /// A pair arrived before the node knew what is placed where.
+    #[error(
+        "no placing request yet: start the node with --roi, --target and --camera-height, or publish a PlacingRequest"
+    )]
+    NoPlacingRequest,
     /// The frame breaks a rule of preprocessing (sizes differ, ROI outside, no depth in it).
     #[error("frame {stamp_ns} ns: {reason}")]
     Frame {
@@ -76,24 +113,25 @@ pub struct RiskMessages {
 pub struct RiskNode {
     model: InferencePonNet,
     device: Device,
-    params: PlacingParams,
+    params: Option<PlacingParams>,
     overlays: bool,
     sync: StampSync<Image, Image>,
     camera_info: Option<CameraInfo>,
 }
 
 impl RiskNode {
-    /// A node scoring `params` with `model` on `device`; RGB and depth images pair when
-    /// their stamps are at most `sync_tolerance_ns` apart; `overlays` adds the blended
-    /// images to each answer.
+    /// A node scoring with `model` on `device` the placement `params` (or, if `None`, the
+    /// one of the first [`PlacingRequest`]); RGB and depth images pair when their stamps
+    /// are at most `sync_tolerance_ns` apart; `overlays` adds the blended images to each
+    /// answer.
     pub fn new(
         model: InferencePonNet,
-        params: PlacingParams,
+        params: Option<PlacingParams>,
         sync_tolerance_ns: i64,
         overlays: bool,
         device: &Device,
     ) -> Result<Self, InvalidReason> {
-        params.check()?;
+        params.as_ref().map(PlacingParams::check).transpose()?;
         if sync_tolerance_ns < 0 {
             return Err(InvalidReason::Value(format!(
                 "sync tolerance {sync_tolerance_ns} ns is negative"
@@ -113,6 +151,18 @@ impl RiskNode {
     /// The model's configuration (input size, temperature, threshold).
     pub fn config(&self) -> &ponnet_model::PonNetConfig {
         self.model.config()
+    }
+
+    /// A placing request: checked, it replaces the parameters for every following pair; a
+    /// bad one is an error and the parameters stay.
+    pub fn on_request(&mut self, request: &PlacingRequest) -> Result<(), InvalidReason> {
+        self.params = Some(PlacingParams::try_from(request)?);
+        Ok(())
+    }
+
+    /// The placement the next pair is scored for.
+    pub fn params(&self) -> Option<PlacingParams> {
+        self.params
     }
 
     /// The latest camera info is used for every following pair.
@@ -140,7 +190,7 @@ impl RiskNode {
         let depth_frame = convert::depth_frame(depth)?;
         let info = self.camera_info.as_ref().ok_or(RiskError::NoCameraInfo)?;
         let intrinsics = convert::intrinsics(info, rgb_frame.width, rgb_frame.height)?;
-        let p = self.params;
+        let p = self.params.ok_or(RiskError::NoPlacingRequest)?;
         let frame = Frame {
             rgb: &rgb_frame,
             depth: &depth_frame,
@@ -173,18 +223,44 @@ impl RiskNode {
                 p_dc,
                 damaging_collision: p_dc as f64 >= threshold,
                 threshold: threshold as f32,
-                roi: RegionOfInterest {
-                    x_offset: p.roi.x,
-                    y_offset: p.roi.y,
-                    height: p.roi.h,
-                    width: p.roi.w,
-                    do_rectify: false,
-                },
+                roi: p.roi.into(),
             },
             overlay_rgb: overlay(&prepared.rgb, &att_r),
             overlay_depth: overlay(&prepared.normals, &att_d),
             attention_rgb: att_r.map(|m| convert::mono8(header, &m, size)),
             attention_depth: att_d.map(|m| convert::mono8(header, &m, size)),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::RegionOfInterest;
+
+    #[test]
+    fn a_request_becomes_checked_parameters() {
+        let mut request = PlacingRequest {
+            roi: RegionOfInterest {
+                x_offset: 1,
+                y_offset: 2,
+                height: 4,
+                width: 3,
+                do_rectify: false,
+            },
+            target_width: 0.07,
+            target_height: 0.12,
+            target_length: 0.05,
+            camera_height: 1.1,
+        };
+        let p = PlacingParams::try_from(&request).unwrap();
+        assert_eq!((p.roi.x, p.roi.y, p.roi.w, p.roi.h), (1, 2, 3, 4));
+        assert_eq!((p.target.w, p.target.h, p.target.l), (0.07, 0.12, 0.05));
+        request.target_length = f32::NAN;
+        assert!(PlacingParams::try_from(&request).is_err());
+        request.target_length = 0.05;
+        request.roi.width = 0;
+        let e = PlacingParams::try_from(&request).unwrap_err();
+        assert!(e.to_string().contains("empty"), "{e}");
     }
 }

@@ -6,7 +6,9 @@
 use std::time::{Duration, Instant};
 
 use ponnet_data::Intrinsics;
-use ponnet_ros2::{CameraInfo, CollisionRisk, Header, Image, PlacingParams, Time, Topics};
+use ponnet_ros2::{
+    CameraInfo, CollisionRisk, Header, Image, PlacingParams, PlacingRequest, Time, Topics,
+};
 use ros2_client::dds::rustdds::Topic;
 use ros2_client::dds::{Context, Node, Publisher, Subscription};
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
@@ -60,12 +62,13 @@ pub fn camera_info(width: u32, height: u32) -> CameraInfo {
     }
 }
 
-/// Placing a 7 × 12 × 7 cm target in `roi` (`x,y,w,h`) with the camera 1.1 m high.
-pub fn params(roi: &str) -> PlacingParams {
+/// Placing a target of `target` (`w,h,l` metres) in `roi` (`x,y,w,h`) with the camera
+/// `camera_height` metres high.
+pub fn params(roi: &str, target: &str, camera_height: f32) -> PlacingParams {
     PlacingParams {
         roi: roi.parse().unwrap(),
-        target: "0.07,0.12,0.07".parse().unwrap(),
-        camera_height: 1.1,
+        target: target.parse().unwrap(),
+        camera_height,
     }
 }
 
@@ -90,6 +93,7 @@ pub struct Camera {
     rgb: Publisher<Image>,
     depth: Publisher<Image>,
     camera_info: Publisher<CameraInfo>,
+    request: Publisher<PlacingRequest>,
     /// `<prefix>/collision_risk`.
     pub risk: Subscription<CollisionRisk>,
 }
@@ -111,6 +115,11 @@ impl Camera {
             &topics.camera_info,
             MessageTypeName::new("sensor_msgs", "CameraInfo"),
         );
+        let request = publisher(
+            &mut node,
+            &format!("{}/request", topics.output_prefix),
+            MessageTypeName::new("ponnet_msgs", "PlacingRequest"),
+        );
         let risk = subscription(
             &mut node,
             &format!("{}/collision_risk", topics.output_prefix),
@@ -123,8 +132,14 @@ impl Camera {
             rgb,
             depth,
             camera_info,
+            request,
             risk,
         }
+    }
+
+    /// Sends a placing request (lost if sent before the node's reader matched).
+    pub fn request(&self, p: &PlacingParams) {
+        let _ = self.request.publish(PlacingRequest::from(p));
     }
 
     /// A subscription to the output image `<prefix>/<leaf>`.
