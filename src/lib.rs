@@ -14,7 +14,7 @@
 //!   the dataset format, RGB-D decoding, the seeded split;
 //! - [`data`]: RGB-D preprocessing, batching, cache and validation (re-exports `domain`);
 //! - [`baseline`]: the paper's plane-detection baseline;
-//! - `device` (feature `devices`): the `--device` choice (flex, ndarray, wgpu[:N]) and the
+//! - `device` (feature `devices`): the `--device` choice (`flex`, `ndarray`, `wgpu[:N]`) and the
 //!   wgpu adapter's name;
 //! - `sim` (feature `sim`): the physics simulator that makes BILA-12K-like datasets;
 //! - `train` (feature `train`): training, evaluation, checkpoints, reports.

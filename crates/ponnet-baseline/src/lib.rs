@@ -2,7 +2,7 @@
 //! tool, running PEAC). Planes are extracted from the organized point cloud ([`planes`]),
 //! the supporting plane under the placing point is found and the target's footprint laid on
 //! it ([`free_area`]); the threshold and margin are tuned on the validation split and frozen
-//! for the test split ([`run`]). [`rules`] and [`difficulty`] are the reference rules and
+//! for the test split ([`run`]). [`rules`] and [`difficulty`](mod@difficulty) are the reference rules and
 //! the difficulty report of a benchmark.
 
 #![warn(missing_docs)]

@@ -1,6 +1,6 @@
 //! PonNet's data path: from files (or a live robot frame) to batches of model input.
 //!
-//! - [`format`], [`decode`], the split: the Burn-free dataset domain of `ponnet-domain`,
+//! - [`format`](mod@format), [`decode`], the split: the Burn-free dataset domain of `ponnet-domain`,
 //!   re-exported (records, labels, RGB-D decoding, [`Splits`]).
 //! - [`normals`]: depth → surface-normal colour image (docs/model.md "Depth as surface normals").
 //! - [`preprocess`]: ROI crop, resize, ImageNet normalisation, `x_h`; [`live_input`] for

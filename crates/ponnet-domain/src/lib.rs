@@ -3,7 +3,7 @@
 //!
 //! - [`collision`]: the four collision types (one enum for labels, heads and reports).
 //! - [`confusion`]: the 2×2 confusion matrix of every report.
-//! - [`format`]: the native dataset format (`dataset.json` + `manifest.jsonl`): records,
+//! - [`format`](mod@format): the native dataset format (`dataset.json` + `manifest.jsonl`): records,
 //!   labels, intrinsics, ROI, its reader and writer; documented in `docs/dataset-format.md`.
 //! - [`decode`]: RGB (PNG/JPEG) and depth (16-bit PNG or raw f32) frames, checked.
 //! - [`split`]: the seeded 10:1:1 split and [`Splits`], a manifest read once and split.

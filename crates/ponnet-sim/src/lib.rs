@@ -9,7 +9,7 @@
 //!   and the labels from relative contact speeds (DC above `v_dc` = 0.1 m/s; AO, TO, OO, OD).
 //! - [`render`]: ray casting to RGB (glass, highlights, supersampled edges) and the depth of
 //!   a structured-light sensor.
-//! - [`generate`]: deterministic, parallel, sharded dataset writing in the native format.
+//! - [`generate`](mod@generate): deterministic, parallel, sharded dataset writing in the native format.
 
 #![warn(missing_docs)]
 
