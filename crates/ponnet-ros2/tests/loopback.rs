@@ -2,8 +2,9 @@
 //! RGB-D frame and its camera info; the PonNet node's answer must be `predict`'s on the
 //! same frame; a placing request changes what the next frames are scored for, a bad one is
 //! reported and changes nothing. A frame in an unsupported encoding is reported, not
-//! answered. No multicast group is joined (checked in /proc/net/igmp) and every wait has a
-//! deadline.
+//! answered. No multicast group is joined (checked in /proc/net/igmp; on a host whose `lo`
+//! is multicast-capable a join on `lo` is allowed, as it stays on the host) and every wait
+//! has a deadline.
 
 mod common;
 
@@ -62,6 +63,30 @@ fn reference(
         map_values(out.att_r).unwrap(),
         map_values(out.att_d).unwrap(),
     )
+}
+
+/// The devices of /proc/net/igmp listing `group` (an IPv4 group, little-endian hex).
+fn devices_in_group(igmp: &str, group: &str) -> Vec<String> {
+    let mut device = String::new();
+    let mut out = Vec::new();
+    for line in igmp.lines().skip(1) {
+        if line.starts_with(char::is_numeric) {
+            device = line.split_whitespace().nth(1).unwrap_or("").to_string();
+        } else if line.split_whitespace().next() == Some(group) {
+            out.push(device.clone());
+        }
+    }
+    out
+}
+
+#[test]
+fn igmp_groups_are_read_per_device() {
+    let igmp = "Idx\tDevice    : Count Querier\tGroup    Users Timer\tReporter\n\
+                1\tlo        :     1      V3\n\t\t\t\t010000E0     1 0:00000000\t\t0\n\
+                4\teth0      :     2      V3\n\t\t\t\t0100FFEF     1 0:00000000\t\t0\n\
+                \t\t\t\t010000E0     1 0:00000000\t\t0\n";
+    assert_eq!(devices_in_group(igmp, "0100FFEF"), vec!["eth0".to_string()]);
+    assert!(devices_in_group(igmp, "0200FFEF").is_empty());
 }
 
 /// The first event `pick` accepts, re-doing `send` every 200 ms until then.
@@ -148,12 +173,17 @@ fn node_answers_like_predict_over_loopback_dds() {
         image_of(&att_d_sub, stamp, start),
     );
     let overlay = image_of(&overlay_sub, stamp, start);
-    // Both participants are up: neither joined the DDS multicast group 239.255.0.1
-    // (little-endian hex in /proc/net/igmp).
-    if let Ok(groups) = std::fs::read_to_string("/proc/net/igmp") {
+    // Both participants are up: no interface joined the DDS multicast group 239.255.0.1,
+    // except `lo` where a host made it multicast-capable (traffic still stays on it).
+    if let Ok(igmp) = std::fs::read_to_string("/proc/net/igmp") {
+        let joined = devices_in_group(&igmp, "0100FFEF");
+        let lo_multicast = std::fs::read_to_string("/sys/class/net/lo/flags")
+            .ok()
+            .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok())
+            .is_some_and(|flags| flags & 0x1000 != 0); // IFF_MULTICAST
         assert!(
-            !groups.contains("0100FFEF"),
-            "a DDS multicast group was joined:\n{groups}"
+            joined.iter().all(|d| lo_multicast && d == "lo"),
+            "DDS multicast group joined on {joined:?}:\n{igmp}"
         );
     }
 
