@@ -5,7 +5,7 @@
 //!   loopback DDS and waits for the answer with their stamp: DDS delivery and
 //!   deserialisation, the node's whole path, publishing the maps and the risk, delivery back.
 //!
-//! `cargo bench -p ponnet-ros2 --bench latency` (2 cores: `RAYON_NUM_THREADS=2`).
+//! `cargo bench --workspace --bench latency` (2 cores: `RAYON_NUM_THREADS=2`).
 
 #[path = "../tests/common/mod.rs"]
 mod common;
