@@ -11,6 +11,11 @@ pub fn map_values(map: Option<burn::tensor::Tensor<4>>) -> Option<Vec<f32>> {
     })
 }
 
+/// A value in [0, 1] as a byte (clamped, 1 → 255, rounded): how maps and images are stored.
+pub fn unit_byte(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0).round() as u8
+}
+
 /// Jet-like colour map of `v` in [0, 1].
 pub fn heat(v: f32) -> [f32; 3] {
     let v = v.clamp(0.0, 1.0);
@@ -34,7 +39,7 @@ pub fn blend_heat(image: &[f32], map: Option<&[f32]>, size: usize) -> Vec<u8> {
                 c[k] = 0.5 * c[k] + 0.5 * hot[k];
             }
         }
-        out.extend(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
+        out.extend(c.map(unit_byte));
     }
     out
 }

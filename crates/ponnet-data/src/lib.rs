@@ -37,7 +37,7 @@ pub use dataset::{
     load_record_sizes,
 };
 pub use fingerprint::{dataset_files, dataset_fingerprint};
-pub use heatmap::{blend_heat, heat, map_values};
+pub use heatmap::{blend_heat, heat, map_values, unit_byte};
 pub use lab::{LabDataset, LabRecord};
 pub use loader::{load_samples, prefetch};
 pub use normals::surface_normals;

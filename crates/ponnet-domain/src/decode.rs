@@ -309,12 +309,7 @@ pub fn load_record_images(
     record: &SampleRecord,
 ) -> Result<(RgbFrame, DepthFrame), DataError> {
     let rgb = load_rgb(&root.join(&record.rgb))?;
-    let depth = load_depth(
-        &root.join(&record.depth),
-        record.depth_encoding,
-        record.depth_scale,
-        (rgb.width, rgb.height),
-    )?;
+    let depth = record_depth(root, record, (rgb.width, rgb.height))?;
     Ok((rgb, depth))
 }
 
@@ -325,6 +320,15 @@ pub fn load_record_depth(root: &Path, record: &SampleRecord) -> Result<DepthFram
         DepthEncoding::Png16 => (0, 0), // the PNG header has it
         DepthEncoding::F32 => image_size(&root.join(&record.rgb))?,
     };
+    record_depth(root, record, size)
+}
+
+/// `record`'s depth file under `root`, a raw `f32` one read at `size`.
+fn record_depth(
+    root: &Path,
+    record: &SampleRecord,
+    size: (u32, u32),
+) -> Result<DepthFrame, DataError> {
     load_depth(
         &root.join(&record.depth),
         record.depth_encoding,

@@ -1,7 +1,7 @@
 //! ROS images and camera info → the checked frames and intrinsics of `ponnet-data`, and
 //! attention maps back to ROS images.
 
-use ponnet_data::{DepthFrame, Intrinsics, InvalidReason, RgbFrame, Roi};
+use ponnet_data::{DepthFrame, Intrinsics, InvalidReason, RgbFrame, Roi, unit_byte};
 
 use crate::msg::{Header, Image, RegionOfInterest};
 
@@ -226,10 +226,7 @@ pub fn mono8(header: &Header, map: &[f32], size: usize) -> Image {
         encoding: "mono8".into(),
         is_bigendian: 0,
         step: size as u32,
-        data: map
-            .iter()
-            .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-            .collect(),
+        data: map.iter().copied().map(unit_byte).collect(),
     }
 }
 

@@ -108,14 +108,14 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let context = ponnet_ros2::context(args.domain_id, args.network)?;
     let mut node = RosRiskNode::new(&context, &args.node_name, topics.clone(), args.qos, risk)?;
     eprintln!(
-        "ponnet-ros2: node /{} in domain {} ({:?} network): {} + {} + {} → {}/collision_risk",
+        "ponnet-ros2: node /{} in domain {} ({:?} network): {} + {} + {} → {}",
         args.node_name,
         args.domain_id,
         args.network,
         topics.rgb,
         topics.depth,
         topics.camera_info,
-        topics.output_prefix
+        topics.output("collision_risk")
     );
     let mut camera_info_seen = false;
     node.run(&AtomicBool::new(false), |event| match event {

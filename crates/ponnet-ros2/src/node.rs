@@ -51,6 +51,13 @@ pub struct Topics {
     pub output_prefix: String,
 }
 
+impl Topics {
+    /// The node's topic `<output_prefix>/<leaf>` (`request`, `collision_risk`, …).
+    pub fn output(&self, leaf: &str) -> String {
+        format!("{}/{leaf}", self.output_prefix.trim_end_matches('/'))
+    }
+}
+
 impl Default for Topics {
     /// A RealSense-style driver's names and `/ponnet` outputs.
     fn default() -> Self {
@@ -117,8 +124,7 @@ pub fn context(domain_id: u16, network: Network) -> Result<Context, NodeError> {
             .with_only_networks([Ipv4Addr::LOCALHOST])
             .same_host_loopback(true);
     }
-    let participant = builder.build().map_err(|e| NodeError::Dds(e.to_string()))?;
-    Context::from_domain_participant(participant).map_err(|e| NodeError::Dds(e.to_string()))
+    dds(Context::from_domain_participant(dds(builder.build())?))
 }
 
 /// `name` as an absolute ROS name.
@@ -157,7 +163,7 @@ fn subscribe<M: 'static>(
 }
 
 /// Creates a topic, and a publisher on it.
-pub fn advertise<M: serde::Serialize>(
+fn advertise<M: serde::Serialize>(
     node: &mut Node,
     what: &'static str,
     name: &str,
@@ -241,13 +247,12 @@ impl RosRiskNode {
             MessageTypeName::new("sensor_msgs", "CameraInfo"),
             &input_qos,
         )?;
-        let out = |leaf: &str| format!("{}/{leaf}", t.output_prefix.trim_end_matches('/'));
         // A planner sends a request once: reliable, and the last one kept.
         let request_qos = QosProfile::publisher_default().history(History::KeepLast { depth: 1 });
         let request = subscribe(
             &mut node,
             "request topic",
-            &out("request"),
+            &t.output("request"),
             MessageTypeName::new("ponnet_msgs", "PlacingRequest"),
             &request_qos,
         )?;
@@ -255,26 +260,31 @@ impl RosRiskNode {
             risk: advertise(
                 &mut node,
                 "output topic",
-                &out("collision_risk"),
+                &t.output("collision_risk"),
                 MessageTypeName::new("ponnet_msgs", "CollisionRisk"),
             )?,
             attention_rgb: advertise(
                 &mut node,
                 "output topic",
-                &out("attention_rgb"),
+                &t.output("attention_rgb"),
                 image_type(),
             )?,
             attention_depth: advertise(
                 &mut node,
                 "output topic",
-                &out("attention_depth"),
+                &t.output("attention_depth"),
                 image_type(),
             )?,
-            overlay_rgb: advertise(&mut node, "output topic", &out("overlay_rgb"), image_type())?,
+            overlay_rgb: advertise(
+                &mut node,
+                "output topic",
+                &t.output("overlay_rgb"),
+                image_type(),
+            )?,
             overlay_depth: advertise(
                 &mut node,
                 "output topic",
-                &out("overlay_depth"),
+                &t.output("overlay_depth"),
                 image_type(),
             )?,
         };
@@ -323,12 +333,7 @@ impl RosRiskNode {
     }
 
     fn drain_requests(&mut self, on_event: &mut impl FnMut(NodeEvent)) {
-        let topic = || {
-            format!(
-                "{}/request",
-                self.topics.output_prefix.trim_end_matches('/')
-            )
-        };
+        let topic = || self.topics.output("request");
         loop {
             let event = match self.request.take() {
                 Ok(Some((request, _))) => match self.risk.on_request(&request) {

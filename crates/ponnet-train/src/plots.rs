@@ -146,7 +146,7 @@ pub fn risk_map(rgb: &ponnet_data::RgbFrame, ranked: &[ponnet_data::RankedRoi]) 
             let hot = heat(sum[i] / count[i] as f32);
             [0, 1, 2].map(|k| 0.5 * c[k] + 0.5 * hot[k])
         };
-        Rgb(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+        Rgb(c.map(ponnet_data::unit_byte))
     });
     if let Some(best) = ranked.first() {
         let r = best.roi;

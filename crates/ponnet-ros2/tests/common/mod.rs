@@ -117,12 +117,12 @@ impl Camera {
         );
         let request = publisher(
             &mut node,
-            &format!("{}/request", topics.output_prefix),
+            &topics.output("request"),
             MessageTypeName::new("ponnet_msgs", "PlacingRequest"),
         );
         let risk = subscription(
             &mut node,
-            &format!("{}/collision_risk", topics.output_prefix),
+            &topics.output("collision_risk"),
             MessageTypeName::new("ponnet_msgs", "CollisionRisk"),
         );
         Self {
@@ -144,7 +144,7 @@ impl Camera {
 
     /// A subscription to the output image `<prefix>/<leaf>`.
     pub fn output_image(&mut self, leaf: &str) -> Subscription<Image> {
-        let name = format!("{}/{leaf}", self.topics.output_prefix);
+        let name = self.topics.output(leaf);
         subscription(
             &mut self.node,
             &name,
