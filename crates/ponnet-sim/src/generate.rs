@@ -383,7 +383,7 @@ pub fn generate(
     let split = cfg.split.map_or(String::new(), |c| format!(", split {c}"));
     let info = DatasetInfo {
         description: format!(
-            "ponnet-sim v2 (follow-through placing): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
+            "ponnet-sim v3 (slow follow-through placing): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
             cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
         ),
         ..DatasetInfo::default()

@@ -3,10 +3,11 @@
 //! Obstacles are dropped from 10–30 cm in random orientations and settle. The robot is a
 //! finite-mass body (forearm, palm and two fingers holding the target from the side)
 //! driven along a fixed extend-then-lower path by a force-limited velocity controller: it
-//! pushes what is in the way instead of stopping. It releases the target just above the
-//! surface (or on its first contact), lifts and retracts. A pair of objects collides
-//! damagingly when the speed of one relative to the other at a contact point exceeds
-//! `v_dc` (the paper's rule), typed AO, TO, OO or OD by the pair.
+//! pushes what is in the way instead of stopping. It lowers until the target touches the
+//! furniture, meets resistance (resting on an obstacle) or is just above the surface, then
+//! opens the gripper, lifts and retracts. A pair of objects collides damagingly when the
+//! speed of one relative to the other at a contact point exceeds `v_dc` (the paper's
+//! rule), typed AO, TO, OO or OD by the pair.
 
 use ponnet_domain::CollisionType;
 use rapier3d::parry::query::intersection_test;
@@ -41,10 +42,6 @@ impl Role {
             _ => Self::Floor,
         }
     }
-
-    fn robot(self) -> bool {
-        matches!(self, Self::Arm | Self::Target)
-    }
 }
 
 /// The collision type of a contact between roles `a` and `b`, if it has one.
@@ -66,11 +63,12 @@ pub struct PhysicsConfig {
     pub v_dc: f32,
     /// Time step, s.
     pub dt: f32,
-    /// Lowering speed, m/s.
+    /// Lowering and lifting speed, m/s.
     pub lower_speed: f32,
     /// Gap between the target's bottom and the surface while carrying, m.
     pub clearance: f32,
-    /// Height of the target's bottom above the surface at release, m.
+    /// Height of the target's bottom above the surface at release, m (a drop from more
+    /// than ≈ 0.4 mm already reaches 0.1 m/s against a neighbour it slides along).
     pub release_gap: f32,
     /// The arm controller's force limit, N.
     pub max_force: f32,
@@ -85,8 +83,8 @@ impl Default for PhysicsConfig {
             dt: 1.0 / 120.0,
             lower_speed: 0.04,
             clearance: 0.05,
-            release_gap: 0.005,
-            max_force: 15.0,
+            release_gap: 0.0003,
+            max_force: 5.0,
             start_gap: 0.10,
         }
     }
@@ -266,8 +264,8 @@ fn velocity_at(m: Option<&Motion>, p: Vector) -> Vector {
 /// Contacts after one step.
 #[derive(Default)]
 struct StepContacts {
-    /// The target touches something outside the robot.
-    target_touched: bool,
+    /// The target touches the furniture or the floor.
+    target_supported: bool,
 }
 
 /// Runs the step and records the peak relative speed of every typed contact (velocities
@@ -303,9 +301,9 @@ fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
             Role::from_user_data(c2.user_data),
         );
         let kind = collision_type(r1, r2);
-        let touches_target =
-            (r1 == Role::Target && !r2.robot()) || (r2 == Role::Target && !r1.robot());
-        if kind.is_none() && !touches_target {
+        let support = |r: Role| matches!(r, Role::Destination | Role::Floor);
+        let on_support = (r1 == Role::Target && support(r2)) || (r2 == Role::Target && support(r1));
+        if kind.is_none() && !on_support {
             continue;
         }
         let (m1, m2) = (
@@ -321,7 +319,7 @@ fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
                 if pt.dist - rel.dot(n).max(0.0) * dt > 0.002 {
                     continue;
                 }
-                out.target_touched |= touches_target;
+                out.target_supported |= on_support;
                 if let Some(k) = kind {
                     let e = &mut peak[k.index()];
                     *e = e.max(rel.length());
@@ -529,7 +527,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     for _ in 0..max_lower {
         let (contacts, lag) = drive(&mut world, &mut reference, lower, &mut phase_peak[1]);
         let y = world.w.bodies[robot].translation().y;
-        if contacts.target_touched || y <= p.release.y || lag > 0.015 {
+        if contacts.target_supported || y <= p.release.y || lag > 0.015 {
             break;
         }
     }
@@ -539,11 +537,11 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[2]);
     }
     // Lift, retract, and let things come to rest.
-    for _ in 0..(0.5 / dt) as usize {
+    for _ in 0..(0.05 / cfg.lower_speed / dt) as usize {
         drive(
             &mut world,
             &mut reference,
-            Vector::new(0.0, 0.08, 0.0),
+            Vector::new(0.0, cfg.lower_speed, 0.0),
             &mut phase_peak[3],
         );
     }
@@ -609,6 +607,9 @@ fn insert_robot(
     (robot, target_collider)
 }
 
+/// The collision group of the released target.
+const RELEASED: Group = Group::GROUP_2;
+
 /// Releases the target: its collider leaves the robot and becomes a body of its own at the
 /// hand's pose, moving with the hand's velocity. Returns the hand's pose.
 fn release_target(
@@ -621,6 +622,15 @@ fn release_target(
         let b = &world.w.bodies[robot];
         (*b.position(), b.linvel())
     };
+    // The gripper opens: hand and fingers no longer touch the released target.
+    let arm: Vec<ColliderHandle> = world.w.bodies[robot].colliders().to_vec();
+    for h in arm {
+        world.w.colliders[h].set_collision_groups(InteractionGroups::new(
+            Group::GROUP_1,
+            Group::ALL ^ RELEASED,
+            InteractionTestMode::And,
+        ));
+    }
     if let Some(h) = target_collider {
         world.w.remove_collider(h);
         let t = scene.target;
@@ -633,7 +643,12 @@ fn release_target(
                 .mass(t.mass)
                 .friction(0.6)
                 .restitution(0.05)
-                .user_data(Role::Target as u128),
+                .user_data(Role::Target as u128)
+                .collision_groups(InteractionGroups::new(
+                    RELEASED,
+                    Group::ALL,
+                    InteractionTestMode::And,
+                )),
         );
     }
     hand_pose

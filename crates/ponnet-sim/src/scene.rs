@@ -270,8 +270,10 @@ pub const AREA_MARGIN: f32 = 0.08;
 pub const AREA_HEIGHT: f32 = 0.25;
 /// How far the placing point lies behind the top's front edge (the robot's reach), m.
 pub const PLACE_DEPTH: f32 = 0.22;
-/// Hand speeds, m/s (HSR-like).
-pub const ARM_SPEEDS: (f32, f32) = (0.05, 0.15);
+/// Hand speeds, m/s: the slow end of an HSR's arm, below the default `v_dc` (0.1 m/s) so
+/// that a touch of the hand is not damaging by itself (the paper allows slight touches);
+/// what a push sets off decides the label.
+pub const ARM_SPEEDS: (f32, f32) = (0.05, 0.10);
 /// Obstacles per m² of the cluttered zone.
 pub const CLUTTER: (f32, f32) = (0.0, 30.0);
 /// Half-width of the cluttered zone around the placing point, m.

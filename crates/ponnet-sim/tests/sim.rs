@@ -92,7 +92,9 @@ fn the_label_is_the_relative_contact_speed_against_v_dc() {
     let book = || upright("thick book", 0.0, -0.1);
     let peak = |speed: f32| {
         let out = simulate(&hand_made(vec![book()], (0.0, 0.15), speed), &cfg).unwrap();
-        let p = out.peak(CollisionType::TO).max(out.peak(CollisionType::AO));
+        // The impact while extending (lifting afterwards rubs at its own speed).
+        let extend = out.phase_peak[0];
+        let p = extend[CollisionType::TO.index()].max(extend[CollisionType::AO.index()]);
         eprintln!("arm {speed} m/s: peaks {:?}", out.peak);
         (p, out)
     };
@@ -115,6 +117,39 @@ fn the_label_is_the_relative_contact_speed_against_v_dc() {
     );
     // The threshold decides: the slow push is damaging under a 0.02 m/s rule.
     assert!(slow_out.any(0.02));
+}
+
+#[test]
+fn a_slow_push_is_damaging_only_where_it_sets_something_off() {
+    // The hand meets both obstacles below v_dc: a squat mug slides along, a tall bottle
+    // topples. The path meets each, so the label is the physics', not the geometry's.
+    let cfg = PhysicsConfig::default();
+    let run = |name: &str| {
+        let out = simulate(
+            &hand_made(vec![upright(name, 0.0, -0.15)], (0.0, 0.15), 0.07),
+            &cfg,
+        )
+        .unwrap();
+        eprintln!(
+            "{name}: peaks {:?} by phase {:?}, moved {} m",
+            out.peak, out.phase_peak, out.max_displacement
+        );
+        assert!(out.swept_hit, "the {name} stands in the path");
+        out
+    };
+    let mug = run("mug");
+    assert!(mug.max_displacement > 0.05, "the mug was pushed along");
+    assert!(
+        !mug.any(cfg.v_dc),
+        "sliding the mug is not damaging: {:?}",
+        mug.peak
+    );
+    let bottle = run("wine bottle");
+    assert!(
+        bottle.any(cfg.v_dc),
+        "the toppled bottle is: {:?}",
+        bottle.peak
+    );
 }
 
 #[test]
