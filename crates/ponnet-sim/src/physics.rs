@@ -42,6 +42,11 @@ impl Role {
             _ => Self::Floor,
         }
     }
+
+    /// Furniture or floor: what the target is lowered onto.
+    fn supports(self) -> bool {
+        matches!(self, Self::Destination | Self::Floor)
+    }
 }
 
 /// The collision type of a contact between roles `a` and `b`, if it has one.
@@ -301,8 +306,8 @@ fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
             Role::from_user_data(c2.user_data),
         );
         let kind = collision_type(r1, r2);
-        let support = |r: Role| matches!(r, Role::Destination | Role::Floor);
-        let on_support = (r1 == Role::Target && support(r2)) || (r2 == Role::Target && support(r1));
+        let on_support =
+            (r1 == Role::Target && r2.supports()) || (r2 == Role::Target && r1.supports());
         if kind.is_none() && !on_support {
             continue;
         }
@@ -591,15 +596,21 @@ fn insert_robot(
     );
     let mut target_collider = None;
     for (local, shape, role, mass) in robot_parts(scene) {
-        let h = world.w.insert_collider(
-            ColliderBuilder::new(shape)
-                .position(local)
-                .mass(mass)
-                .friction(0.6)
-                .restitution(0.05)
-                .user_data(role as u128),
-            Some(robot),
-        );
+        let mut part = ColliderBuilder::new(shape)
+            .position(local)
+            .mass(mass)
+            .friction(0.6)
+            .restitution(0.05)
+            .user_data(role as u128);
+        if role == Role::Arm {
+            // The gripper opens at release: hand and fingers never touch the released target.
+            part = part.collision_groups(InteractionGroups::new(
+                Group::GROUP_1,
+                Group::ALL ^ RELEASED,
+                InteractionTestMode::And,
+            ));
+        }
+        let h = world.w.insert_collider(part, Some(robot));
         if role == Role::Target {
             target_collider = Some(h);
         }
@@ -607,7 +618,7 @@ fn insert_robot(
     (robot, target_collider)
 }
 
-/// The collision group of the released target.
+/// The collision group of the released target (the arm's colliders filter it out).
 const RELEASED: Group = Group::GROUP_2;
 
 /// Releases the target: its collider leaves the robot and becomes a body of its own at the
@@ -622,15 +633,6 @@ fn release_target(
         let b = &world.w.bodies[robot];
         (*b.position(), b.linvel())
     };
-    // The gripper opens: hand and fingers no longer touch the released target.
-    let arm: Vec<ColliderHandle> = world.w.bodies[robot].colliders().to_vec();
-    for h in arm {
-        world.w.colliders[h].set_collision_groups(InteractionGroups::new(
-            Group::GROUP_1,
-            Group::ALL ^ RELEASED,
-            InteractionTestMode::And,
-        ));
-    }
     if let Some(h) = target_collider {
         world.w.remove_collider(h);
         let t = scene.target;
