@@ -4,7 +4,7 @@ use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use ponnet_resnet::{
     BatchNorm, BatchNormConfig, conv_bn, conv_forward, fold_bn_conv, fold_conv_bn, global_avg_pool,
@@ -57,7 +57,7 @@ impl PreActBlock {
 
     /// `[B, C, H, W]` → `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let h = relu(self.bn1.forward(x.clone()));
+        let h = self.bn1.forward_act(x.clone(), None, true);
         let h = conv_bn(&self.conv1, &self.bn2, h, None, true);
         conv_forward(&self.conv2, h, Some(x), false)
     }

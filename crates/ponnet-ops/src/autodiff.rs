@@ -3,7 +3,8 @@
 //! burn-autodiff's own `batch_norm_train`).
 //!
 //! The convolution's residual and ReLU are Burn's differentiable ops after the tracked
-//! convolution; the inner backend's fused epilogue is for inference.
+//! convolution (the inner backend's fused epilogue is for inference); BatchNorm's residual
+//! and ReLU are part of its tracked op (a ResNet block ends in `relu(bn(·) + identity)`).
 
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -93,30 +94,60 @@ impl From<[NodeGuard; 3]> for Nodes {
     }
 }
 
-/// Backward of BatchNorm with batch statistics: parents `x`, `γ`, `β`.
+/// Backward of BatchNorm with batch statistics (and a ReLU): parents `x`, `γ`, `β`.
 #[derive(Debug)]
 struct NormTrain;
 
+/// Backward of BatchNorm with batch statistics plus a residual (and a ReLU): parents `x`,
+/// `γ`, `β`, `residual`.
+#[derive(Debug)]
+struct NormTrainResidual;
+
+/// What BatchNorm's backward keeps: input, γ, batch mean, batch variance, the output when a
+/// ReLU ended the forward, ε.
+type NormState<B> = (
+    FloatTensor<B>,
+    FloatTensor<B>,
+    FloatTensor<B>,
+    FloatTensor<B>,
+    Option<FloatTensor<B>>,
+    f64,
+);
+
+/// Registers the gradients of the parents that need them: `x`, `γ`, `β` and, when present,
+/// the residual.
+fn norm_grads<B: PonNetOps>(
+    parents: &[Option<NodeId>],
+    (x, gamma, mean, variance, relu_output, epsilon): NormState<B>,
+    grad: FloatTensor<B>,
+    grads: &mut Gradients,
+) {
+    let (dx, dgamma, dbeta, dz) =
+        B::norm_train_backward(x, gamma, mean, variance, relu_output.into(), epsilon, grad);
+    for (node, g) in parents.iter().zip([dx, dgamma, dbeta, dz]) {
+        if let Some(id) = node {
+            grads.register::<B>(*id, g);
+        }
+    }
+}
+
 impl<B: PonNetOps> Backward<B, 3> for NormTrain {
-    /// Input, γ, batch mean, batch variance, ε.
-    type State = (
-        FloatTensor<B>,
-        FloatTensor<B>,
-        FloatTensor<B>,
-        FloatTensor<B>,
-        f64,
-    );
+    type State = NormState<B>;
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let [node_x, node_gamma, node_beta] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
-        let (x, gamma, mean, variance, epsilon) = ops.state;
-        let (dx, dgamma, dbeta) = B::norm_train_backward(x, gamma, mean, variance, epsilon, grad);
-        for (node, g) in [(node_x, dx), (node_gamma, dgamma), (node_beta, dbeta)] {
-            if let Some(node) = node {
-                grads.register::<B>(node.id, g);
-            }
-        }
+        let parents = ops.parents.map(|n| n.map(|n| n.id));
+        norm_grads::<B>(&parents, ops.state, grad, grads);
+    }
+}
+
+impl<B: PonNetOps> Backward<B, 4> for NormTrainResidual {
+    type State = NormState<B>;
+
+    fn backward(self, ops: Ops<Self::State, 4>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let grad = grads.consume::<B>(&ops.node);
+        let parents = ops.parents.map(|n| n.map(|n| n.id));
+        norm_grads::<B>(&parents, ops.state, grad, grads);
     }
 }
 
@@ -157,23 +188,52 @@ impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
+        residual: OptionalTensor<Self>,
         epsilon: f64,
+        relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let prep = NormTrain
-            .prepare::<C>([x.node(), gamma.node(), beta.node()])
-            .compute_bound()
-            .stateful();
+        let nodes = [x.node(), gamma.node(), beta.node()];
+        let (residual_node, residual) = match residual.into_option() {
+            Some(r) => (Some(r.node()), Some(r.into_primitive())),
+            None => (None, None),
+        };
         let (x, gamma, beta) = (
             x.into_primitive(),
             gamma.into_primitive(),
             beta.into_primitive(),
         );
-        let (y, mean, variance) = B::norm_train(x.clone(), gamma.clone(), beta, epsilon);
-        let output = match prep {
-            OpsKind::Tracked(prep) => {
-                prep.finish((x, gamma, mean.clone(), variance.clone(), epsilon), y)
+        let (y, mean, variance) = B::norm_train(
+            x.clone(),
+            gamma.clone(),
+            beta,
+            residual.into(),
+            epsilon,
+            relu,
+        );
+        let state = (
+            x,
+            gamma,
+            mean.clone(),
+            variance.clone(),
+            relu.then(|| y.clone()),
+            epsilon,
+        );
+        let output = match residual_node {
+            Some(r) => {
+                let [nx, ng, nb] = nodes;
+                let prep = NormTrainResidual
+                    .prepare::<C>([nx, ng, nb, r])
+                    .compute_bound()
+                    .stateful();
+                match prep {
+                    OpsKind::Tracked(prep) => prep.finish(state, y),
+                    OpsKind::UnTracked(prep) => prep.finish(y),
+                }
             }
-            OpsKind::UnTracked(prep) => prep.finish(y),
+            None => match NormTrain.prepare::<C>(nodes).compute_bound().stateful() {
+                OpsKind::Tracked(prep) => prep.finish(state, y),
+                OpsKind::UnTracked(prep) => prep.finish(y),
+            },
         };
         (output, Self::from_inner(mean), Self::from_inner(variance))
     }

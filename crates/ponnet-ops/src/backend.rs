@@ -7,7 +7,7 @@
 //! groups, dilation).
 
 use burn::backend::flex::FlexTensor;
-use burn::backend::ops::{ConvOptions, ModuleOps};
+use burn::backend::ops::{ActivationOps, ConvOptions, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, DType, ExtensionType, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{Shape, TensorData};
@@ -101,28 +101,46 @@ pub trait PonNetOps: Backend {
         burn_adam_step::<Self>(param, grad, moment_1, moment_2, step)
     }
 
-    /// BatchNorm with batch statistics: `(output, mean, biased variance)`.
+    /// BatchNorm with batch statistics, then `+ residual` and ReLU when asked:
+    /// `(act(bn(x) + residual), mean, biased variance)`.
     fn norm_train(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         beta: FloatTensor<Self>,
+        #[extension_type] residual: OptionalTensor<Self>,
         epsilon: f64,
+        relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let r = Self::batch_norm_train(x, gamma, beta, epsilon);
-        (r.output, r.mean, r.variance)
+        let output = epilogue::<Self>(r.output, residual.into_option(), relu);
+        (output, r.mean, r.variance)
     }
 
-    /// The gradients `(dx, dγ, dβ)` of [`PonNetOps::norm_train`] given the output's `grad`.
+    /// The gradients `(dx, dγ, dβ, dz)` of [`PonNetOps::norm_train`] given its output's
+    /// `grad`: `dz` is the gradient of `bn(x) + residual` (the residual's gradient), `grad`
+    /// masked by `relu_output > 0` when the forward ended in a ReLU (`relu_output` is then
+    /// its output), `grad` itself otherwise.
+    #[allow(clippy::type_complexity)]
     fn norm_train_backward(
         x: FloatTensor<Self>,
         gamma: FloatTensor<Self>,
         mean: FloatTensor<Self>,
         variance: FloatTensor<Self>,
+        #[extension_type] relu_output: OptionalTensor<Self>,
         epsilon: f64,
         grad: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, grad);
-        (r.x_grad, r.gamma_grad, r.beta_grad)
+    ) -> (
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+        FloatTensor<Self>,
+    ) {
+        let dz = match relu_output.into_option() {
+            Some(y) => Self::relu_backward(y, grad),
+            None => grad,
+        };
+        let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, dz.clone());
+        (r.x_grad, r.gamma_grad, r.beta_grad, dz)
     }
 }
 
@@ -348,14 +366,28 @@ impl PonNetOps for Flex {
         x: FlexTensor,
         gamma: FlexTensor,
         beta: FlexTensor,
+        residual: OptionalTensor<Self>,
         epsilon: f64,
+        relu: bool,
     ) -> (FlexTensor, FlexTensor, FlexTensor) {
-        let g = norm_geometry(&x).filter(|_| all_f32(&[Some(&x), Some(&gamma), Some(&beta)]));
+        let residual = residual.into_option();
+        let tensors = [Some(&x), Some(&gamma), Some(&beta), residual.as_ref()];
+        let same = residual.as_ref().is_none_or(|r| r.shape() == x.shape());
+        let g = norm_geometry(&x).filter(|_| same && all_f32(&tensors));
         let Some(g) = g else {
             let r = Self::batch_norm_train(x, gamma, beta, epsilon);
-            return (r.output, r.mean, r.variance);
+            let output = epilogue::<Self>(r.output, residual, relu);
+            return (output, r.mean, r.variance);
         };
-        let r = norm::forward(&g, &values(&x), &values(&gamma), &values(&beta), epsilon);
+        let r = norm::forward(
+            &g,
+            &values(&x),
+            &values(&gamma),
+            &values(&beta),
+            residual.as_ref().map(values).as_deref(),
+            relu,
+            epsilon,
+        );
         (
             tensor(r.output, x.shape()),
             tensor(r.mean, [g.channels]),
@@ -368,19 +400,26 @@ impl PonNetOps for Flex {
         gamma: FlexTensor,
         mean: FlexTensor,
         variance: FlexTensor,
+        relu_output: OptionalTensor<Self>,
         epsilon: f64,
         grad: FlexTensor,
-    ) -> (FlexTensor, FlexTensor, FlexTensor) {
+    ) -> (FlexTensor, FlexTensor, FlexTensor, FlexTensor) {
+        let relu_output = relu_output.into_option();
         let inputs = [
             Some(&x),
             Some(&gamma),
             Some(&mean),
             Some(&variance),
             Some(&grad),
+            relu_output.as_ref(),
         ];
         let Some(g) = norm_geometry(&x).filter(|_| all_f32(&inputs)) else {
-            let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, grad);
-            return (r.x_grad, r.gamma_grad, r.beta_grad);
+            let dz = match relu_output {
+                Some(y) => Self::relu_backward(y, grad),
+                None => grad,
+            };
+            let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, dz.clone());
+            return (r.x_grad, r.gamma_grad, r.beta_grad, dz);
         };
         let r = norm::backward(
             &g,
@@ -388,13 +427,16 @@ impl PonNetOps for Flex {
             &values(&gamma),
             &values(&mean),
             &values(&variance),
+            relu_output.as_ref().map(values).as_deref(),
             epsilon,
             &values(&grad),
         );
+        let dz = r.masked.map_or(grad, |m| tensor(m, x.shape()));
         (
             tensor(r.x, x.shape()),
             tensor(r.gamma, [g.channels]),
             tensor(r.beta, [g.channels]),
+            dz,
         )
     }
 }

@@ -3,9 +3,12 @@
 //! With `W` in PyTorch's `[C_out, C_in·kh·kw]` layout and `col = im2col(x)` (`[K, P]`,
 //! `K = C_in·kh·kw`, `P = OH·OW`), every pass is a GEMM:
 //!
-//! - forward: `y = W · col (+ bias, + residual, ReLU)` per image, written in NCHW in place;
+//! - forward: `y = W · col (+ bias, + residual, ReLU)` per image, written in NCHW in place
+//!   (over the whole batch on the tiniest maps);
 //! - input gradient: `dcol = Wᵀ · dy`, then `col2im` (the adjoint of `im2col`) adds it into
-//!   `dx`; per image on large maps, over the whole batch on small ones;
+//!   `dx`; per image on large maps, over the whole batch on small ones; on mid-sized maps a
+//!   stride-1 "same" convolution's is a convolution of `dy` with the turned, transposed
+//!   kernel instead;
 //! - weight gradient: one GEMM over the batch, `dW = dy[C_out, B·P] · col[K, B·P]ᵀ`, instead
 //!   of Burn's generic fallback (a convolution with the output gradient as kernel).
 //!
@@ -86,6 +89,9 @@ pub struct Epilogue<'a> {
 /// `act(conv(x, w) + bias + residual)`: `x` `[B, C_in, H, W]`, `w` `[C_out, K]`, the result
 /// `[B, C_out, OH, OW]`.
 pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    if g.batch > 1 && g.p() < FORWARD_BATCHED_BELOW {
+        return forward_batched(g, x, w, epilogue);
+    }
     let (p, k, c_out, hw) = (g.p(), g.k(), g.c_out, g.hw());
     let mut out = vec![0f32; g.batch * c_out * p];
     let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
@@ -146,6 +152,11 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
 
 /// The input gradient `dx` `[B, C_in, H, W]` from `dy` `[B, C_out, OH, OW]` and `w`.
 pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
+    let thick = (TRANSPOSED_FROM..BATCHED_BELOW).contains(&g.p());
+    if let Some(gt) = transposed(g).filter(|_| thick) {
+        let wt = flipped_transposed(g, w);
+        return forward(&gt, dy, &wt, Epilogue::default());
+    }
     if batched(g) {
         return input_grad_batched(g, w, dy);
     }
@@ -167,6 +178,113 @@ pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
     dx
 }
 
+/// Maps of at least this many pixels (and fewer than [`BATCHED_BELOW`]) take the input
+/// gradient of a "same" convolution as a convolution of `dy` ([`transposed`]): per image,
+/// images over the threads, its GEMMs are deeper than the batched `Wᵀ · dy` (b8, 3×3:
+/// 64→64 at 24² 3.3–3.4 vs 4.6–4.7 ms, 128→128 at 12² 3.3–3.4 vs 3.8–3.9 ms); on smaller
+/// maps the batched GEMM is faster (512→512 at 2²: 2.2–2.5 vs 5.8–8.1 ms), and on larger ones
+/// col2im per image (64→64 at 56²: 21–25 vs 29–30 ms).
+const TRANSPOSED_FROM: usize = 64;
+
+/// The input gradient of a stride-1 convolution whose output has its input's size (the
+/// 3×3 "same" convolutions) as a convolution of `dy`: `dx = conv(dy, w')` with
+/// `w'[ci, co, ki, kj] = w[co, ci, kh−1−ki, kw−1−kj]`, padded by `k − 1 − pad`. `None` for
+/// the other convolutions.
+fn transposed(g: &ConvGeometry) -> Option<ConvGeometry> {
+    let [pt, pl, pb, pr] = g.padding;
+    let [kh, kw] = g.kernel;
+    let same = g.stride == [1, 1] && g.out() == g.input && !g.direct();
+    (same && pt.max(pb) < kh && pl.max(pr) < kw).then(|| ConvGeometry {
+        batch: g.batch,
+        c_in: g.c_out,
+        c_out: g.c_in,
+        input: g.input,
+        kernel: g.kernel,
+        stride: [1, 1],
+        padding: [kh - 1 - pt, kw - 1 - pl, kh - 1 - pb, kw - 1 - pr],
+    })
+}
+
+/// `w` `[C_out, C_in, kh, kw]` → `w'` `[C_in, C_out, kh, kw]`, each kernel turned by 180°.
+fn flipped_transposed(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
+    let taps = g.kernel[0] * g.kernel[1];
+    let mut out = vec![0f32; w.len()];
+    out.par_chunks_mut(g.c_out * taps)
+        .enumerate()
+        .for_each(|(ci, dst)| {
+            for (co, kernel) in dst.chunks_mut(taps).enumerate() {
+                let src = &w[(co * g.c_in + ci) * taps..(co * g.c_in + ci + 1) * taps];
+                kernel
+                    .iter_mut()
+                    .zip(src.iter().rev())
+                    .for_each(|(d, s)| *d = *s);
+            }
+        });
+    out
+}
+
+/// Forward passes on maps of fewer pixels than this (layer4's 2×2 and 3×3 at 64² and 96²
+/// input) are one GEMM over the batch: per image they are too thin for the vector units
+/// (b8, 3×3 512→512: 2.6–3.0 vs 4.8–5.7 ms at 2², 4.6–4.7 vs 6.6–6.7 ms at 3²; at 4² the
+/// two are even).
+const FORWARD_BATCHED_BELOW: usize = 16;
+
+/// [`forward`] as one GEMM over the batch, `y[C_out, B·P] = W · col[K, B·P]` threaded by gemm,
+/// then the epilogue on the way back to `[B, C_out, P]`.
+fn forward_batched(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    let (p, k, c_out) = (g.p(), g.k(), g.c_out);
+    let n = g.batch * p;
+    let mut y_t = vec![0f32; c_out * n];
+    let mut gemm_with = |col: &[f32]| {
+        // SAFETY: y_t is c_out×n, w c_out×k, col k×n, all row-major.
+        unsafe {
+            matmul(
+                c_out,
+                n,
+                k,
+                &mut y_t,
+                (1, n),
+                false,
+                w,
+                (1, k),
+                col,
+                (1, n),
+                gemm_parallelism(),
+            )
+        }
+    };
+    if g.direct() {
+        gemm_with(&channels_first(x, [g.batch, g.c_in, p]));
+    } else {
+        with_scratch(k * n, |col| {
+            im2col_batch(g, x, col);
+            gemm_with(col);
+        });
+    }
+    let mut out = vec![0f32; y_t.len()];
+    let floor = if epilogue.relu {
+        0.0
+    } else {
+        f32::NEG_INFINITY
+    };
+    out.par_chunks_mut(p).enumerate().for_each(|(j, dst)| {
+        let (i, c) = (j / c_out, j % c_out);
+        let src = &y_t[c * n + i * p..c * n + (i + 1) * p];
+        let b = epilogue.bias.map_or(0.0, |b| b[c]);
+        match epilogue.residual {
+            Some(r) => dst
+                .iter_mut()
+                .zip(src.iter().zip(&r[j * p..(j + 1) * p]))
+                .for_each(|(d, (s, r))| *d = (s + b + r).max(floor)),
+            None => dst
+                .iter_mut()
+                .zip(src)
+                .for_each(|(d, s)| *d = (s + b).max(floor)),
+        }
+    });
+    out
+}
+
 /// In the input gradient, maps of fewer pixels than this go through one GEMM over the whole
 /// batch: per image their GEMMs are too thin to keep the vector units busy (layer3/4 at 64²
 /// input have 16 and 4). The forward keeps one GEMM per image spread over the threads: one
@@ -182,7 +300,7 @@ fn input_grad_batched(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
     let (p, k, c_out) = (g.p(), g.k(), g.c_out);
     let n = g.batch * p;
     let dy_t = channels_first(dy, [g.batch, c_out, p]); // [C_out, B·P]
-    // SAFETY: dcol is k×n, Wᵀ read through strides (k, 1) of w, dy_t c_out×n.
+    // SAFETY: dcol is k×n, Wᵀ read through strides (k, 1) of w (row j at w[j]), dy_t c_out×n.
     let gemm_into = |dcol: &mut [f32]| unsafe {
         matmul(
             k,

@@ -1,8 +1,13 @@
-//! Host kernels of BatchNorm in training mode on `f32` `[B, C, …]` buffers, in closed form.
+//! Host kernels of BatchNorm in training mode on `f32` `[B, C, …]` buffers, in closed form,
+//! with an optional residual sum and ReLU after it (`relu(bn(x) + r)`: a ResNet block's end).
 //!
 //! Forward: per channel the batch mean `μ` and biased variance `σ²` over `N = B·HW` values
-//! (sums in `f64`), `y = γ·(x − μ)/√(σ² + ε) + β`. Backward, with `x̂ = (x − μ)/√(σ² + ε)`:
-//! `dβ = Σ dy`, `dγ = Σ dy·x̂`, `dx = γ/√(σ² + ε) · (dy − dβ/N − x̂·dγ/N)`.
+//! (sums in `f64`), `z = γ·(x − μ)/√(σ² + ε) + β [+ r]`, `y = relu(z)` or `z`. Backward, with
+//! `g = dy·[y > 0]` (or `dy` without ReLU; also the residual's gradient) and
+//! `x̂ = (x − μ)/√(σ² + ε)`: `dβ = Σ g`, `dγ = Σ g·x̂`, `dx = γ/√(σ² + ε) · (g − dβ/N − x̂·dγ/N)`.
+//!
+//! Every pass runs over the `B·C` planes in parallel; per-plane partial sums are added per
+//! channel in image order, so results do not depend on the thread count.
 
 use rayon::prelude::*;
 
@@ -22,20 +27,60 @@ impl NormGeometry {
         (self.batch * self.plane) as f64
     }
 
-    /// `f(sum over channel c)` for every channel, in parallel.
-    fn per_channel(&self, f: impl Fn(usize) -> [f64; 2] + Sync + Send) -> Vec<[f64; 2]> {
-        (0..self.channels).into_par_iter().map(f).collect()
+    /// Planes per parallel task: at least [`TASK`] values (layer4's planes hold 4 to 49).
+    fn min_planes(&self) -> usize {
+        TASK.div_ceil(self.plane.max(1))
     }
 
-    /// The planes of channel `c`.
-    fn planes<'a>(&self, v: &'a [f32], c: usize) -> impl Iterator<Item = &'a [f32]> {
-        let (p, ch) = (self.plane, self.channels);
-        (0..self.batch).map(move |i| &v[(i * ch + c) * p..(i * ch + c + 1) * p])
+    /// Per-plane sums (`f(plane index)`, planes in parallel) added per channel.
+    fn per_channel(&self, f: impl Fn(usize) -> [f64; 2] + Sync + Send) -> Vec<[f64; 2]> {
+        let planes: Vec<[f64; 2]> = (0..self.batch * self.channels)
+            .into_par_iter()
+            .with_min_len(self.min_planes())
+            .map(f)
+            .collect();
+        channel_totals(&planes, self.channels)
+    }
+
+    /// Plane `j` of `v` (`j = image·C + channel`).
+    fn plane<'a>(&self, v: &'a [f32], j: usize) -> &'a [f32] {
+        &v[j * self.plane..(j + 1) * self.plane]
     }
 }
 
-/// The forward pass: the normalised output and the per-channel batch mean and biased
-/// variance.
+/// Per-plane `[a, b]` sums (`[B·C]`, image-major) added per channel in image order.
+fn channel_totals(planes: &[[f64; 2]], channels: usize) -> Vec<[f64; 2]> {
+    let mut totals = vec![[0.0; 2]; channels];
+    for (j, [a, b]) in planes.iter().enumerate() {
+        let t = &mut totals[j % channels];
+        t[0] += a;
+        t[1] += b;
+    }
+    totals
+}
+
+/// Values per parallel task, at least.
+const TASK: usize = 4096;
+
+/// Lanes of the `f64` accumulators (independent sums the compiler can vectorise).
+const LANES: usize = 8;
+
+/// `Σ f(i, v[i])` in `f64`, in `LANES` interleaved partial sums.
+fn sum(v: &[f32], f: impl Fn(usize, f32) -> f64) -> f64 {
+    let mut acc = [0f64; LANES];
+    let chunks = v.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        for (l, x) in chunk.iter().enumerate() {
+            acc[l] += f(c * LANES + l, *x);
+        }
+    }
+    let start = v.len() - tail.len();
+    let rest: f64 = tail.iter().enumerate().map(|(i, x)| f(start + i, *x)).sum();
+    acc.iter().sum::<f64>() + rest
+}
+
+/// The forward pass: the output and the per-channel batch mean and biased variance.
 pub struct NormForward {
     /// `[B, C, …]`.
     pub output: Vec<f32>,
@@ -45,7 +90,7 @@ pub struct NormForward {
     pub variance: Vec<f32>,
 }
 
-/// The gradients of the input, `γ` and `β`.
+/// The gradients of the input, `γ`, `β` and (with a ReLU) the ReLU's input.
 pub struct NormBackward {
     /// `[B, C, …]`.
     pub x: Vec<f32>,
@@ -53,59 +98,79 @@ pub struct NormBackward {
     pub gamma: Vec<f32>,
     /// `[C]`.
     pub beta: Vec<f32>,
+    /// `dy·[y > 0]`, `[B, C, …]`: the gradient of the ReLU's input and of the residual;
+    /// `None` without ReLU (then it is `dy` itself).
+    pub masked: Option<Vec<f32>>,
 }
 
-/// Batch statistics and the normalised output.
+/// Batch statistics and `relu(bn(x) + residual)` (each part when asked for).
 pub fn forward(
     g: &NormGeometry,
     x: &[f32],
     gamma: &[f32],
     beta: &[f32],
+    residual: Option<&[f32]>,
+    relu: bool,
     epsilon: f64,
 ) -> NormForward {
     let n = g.count();
-    let stats = g.per_channel(|c| {
-        let mean = g.planes(x, c).flatten().map(|v| *v as f64).sum::<f64>() / n;
-        let var = g
-            .planes(x, c)
-            .flatten()
-            .map(|v| (*v as f64 - mean).powi(2))
-            .sum::<f64>()
-            / n;
-        [mean, var]
-    });
-    // y = a·x + b per channel, a = γ/√(σ² + ε), b = β − μ·a.
-    let affine: Vec<[f32; 2]> = stats
+    let means: Vec<f64> = g
+        .per_channel(|j| [sum(g.plane(x, j), |_, v| v as f64), 0.0])
         .iter()
-        .zip(gamma.iter().zip(beta))
-        .map(|([mean, var], (gm, bt))| {
-            let a = *gm as f64 / (var + epsilon).sqrt();
-            [a as f32, (*bt as f64 - mean * a) as f32]
+        .map(|s| s[0] / n)
+        .collect();
+    let vars: Vec<f64> = g
+        .per_channel(|j| {
+            let mean = means[j % g.channels];
+            [sum(g.plane(x, j), |_, v| (v as f64 - mean).powi(2)), 0.0]
+        })
+        .iter()
+        .map(|s| s[0] / n)
+        .collect();
+    // z = a·x + b per channel, a = γ/√(σ² + ε), b = β − μ·a.
+    let affine: Vec<[f32; 2]> = (0..g.channels)
+        .map(|c| {
+            let a = gamma[c] as f64 / (vars[c] + epsilon).sqrt();
+            [a as f32, (beta[c] as f64 - means[c] * a) as f32]
         })
         .collect();
+    let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
     let mut output = vec![0f32; x.len()];
     output
         .par_chunks_mut(g.plane)
-        .zip(x.par_chunks(g.plane))
+        .with_min_len(g.min_planes())
         .enumerate()
-        .for_each(|(j, (dst, src))| {
+        .for_each(|(j, dst)| {
             let [a, b] = affine[j % g.channels];
-            dst.iter_mut().zip(src).for_each(|(d, s)| *d = a * s + b);
+            let src = g.plane(x, j);
+            match residual {
+                Some(r) => dst
+                    .iter_mut()
+                    .zip(src.iter().zip(g.plane(r, j)))
+                    .for_each(|(d, (s, r))| *d = (a * s + b + r).max(floor)),
+                None => dst
+                    .iter_mut()
+                    .zip(src)
+                    .for_each(|(d, s)| *d = (a * s + b).max(floor)),
+            }
         });
     NormForward {
         output,
-        mean: stats.iter().map(|s| s[0] as f32).collect(),
-        variance: stats.iter().map(|s| s[1] as f32).collect(),
+        mean: means.iter().map(|m| *m as f32).collect(),
+        variance: vars.iter().map(|v| *v as f32).collect(),
     }
 }
 
-/// Gradients from the forward's input, `γ`, batch statistics and the output gradient.
+/// Gradients from the forward's input, `γ`, batch statistics, its output when it ended in a
+/// ReLU (`relu_output`), and the output gradient.
+#[allow(clippy::too_many_arguments)]
 pub fn backward(
     g: &NormGeometry,
     x: &[f32],
     gamma: &[f32],
     mean: &[f32],
     variance: &[f32],
+    relu_output: Option<&[f32]>,
     epsilon: f64,
     dy: &[f32],
 ) -> NormBackward {
@@ -114,22 +179,40 @@ pub fn backward(
         .iter()
         .map(|v| 1.0 / (*v as f64 + epsilon).sqrt())
         .collect();
-    let sums = g.per_channel(|c| {
-        let (mu, is) = (mean[c] as f64, inv_std[c]);
-        g.planes(x, c)
-            .zip(g.planes(dy, c))
-            .flat_map(|(xs, ds)| xs.iter().zip(ds))
-            .fold([0.0, 0.0], |[s, sx], (xv, dv)| {
-                let d = *dv as f64;
-                [s + d, sx + d * (*xv as f64 - mu) * is]
-            })
-    });
-    // dx = k·(dy − dβ/N − x̂·dγ/N) = k·dy − k·(x − μ)·is·dγ/N − k·dβ/N per channel, k = γ·is.
+    // Σ g and Σ g·(x − μ) per plane; with a ReLU, g is written out on the way.
+    let plane_sums = |j: usize, gs: &[f32]| {
+        let mu = mean[j % g.channels] as f64;
+        let xs = g.plane(x, j);
+        [
+            sum(gs, |_, d| d as f64),
+            sum(gs, |i, d| d as f64 * (xs[i] as f64 - mu)),
+        ]
+    };
+    let (masked, sums) = match relu_output {
+        Some(y) => {
+            let mut m = vec![0f32; dy.len()];
+            let planes: Vec<[f64; 2]> = m
+                .par_chunks_mut(g.plane)
+                .with_min_len(g.min_planes())
+                .enumerate()
+                .map(|(j, dst)| {
+                    dst.iter_mut()
+                        .zip(g.plane(dy, j).iter().zip(g.plane(y, j)))
+                        .for_each(|(d, (dv, yv))| *d = if *yv > 0.0 { *dv } else { 0.0 });
+                    plane_sums(j, dst)
+                })
+                .collect();
+            (Some(m), channel_totals(&planes, g.channels))
+        }
+        None => (None, g.per_channel(|j| plane_sums(j, g.plane(dy, j)))),
+    };
+    let gs = masked.as_deref().unwrap_or(dy);
+    // dx = k·(g − dβ/N − x̂·dγ/N) = k·g − k·is²·dγ/N·(x − μ) − k·dβ/N per channel, k = γ·is.
     let coef: Vec<[f32; 3]> = (0..g.channels)
         .map(|c| {
-            let [db, dg] = sums[c];
+            let [db, dxm] = sums[c];
             let k = gamma[c] as f64 * inv_std[c];
-            let slope = k * inv_std[c] * dg / n;
+            let slope = k * inv_std[c] * inv_std[c] * dxm / n;
             [
                 k as f32,
                 slope as f32,
@@ -138,18 +221,20 @@ pub fn backward(
         })
         .collect();
     let mut dx = vec![0f32; x.len()];
-    dx.par_chunks_mut(g.plane)
-        .zip(x.par_chunks(g.plane).zip(dy.par_chunks(g.plane)))
-        .enumerate()
-        .for_each(|(j, (dst, (xs, ds)))| {
-            let [k, slope, offset] = coef[j % g.channels];
-            dst.iter_mut()
-                .zip(xs.iter().zip(ds))
-                .for_each(|(d, (xv, dv))| *d = k * dv - slope * xv + offset);
-        });
+    dx.par_chunks_mut(g.plane).enumerate().for_each(|(j, dst)| {
+        let [k, slope, offset] = coef[j % g.channels];
+        dst.iter_mut()
+            .zip(g.plane(x, j).iter().zip(g.plane(gs, j)))
+            .for_each(|(d, (xv, gv))| *d = k * gv - slope * xv + offset);
+    });
     NormBackward {
         x: dx,
-        gamma: sums.iter().map(|s| s[1] as f32).collect(),
+        gamma: sums
+            .iter()
+            .zip(&inv_std)
+            .map(|(s, is)| (s[1] * is) as f32)
+            .collect(),
         beta: sums.iter().map(|s| s[0] as f32).collect(),
+        masked,
     }
 }

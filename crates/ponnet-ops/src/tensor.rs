@@ -97,19 +97,25 @@ pub struct BatchNormTrain<const D: usize> {
     pub variance: Tensor<1>,
 }
 
-/// BatchNorm with batch statistics: `γ·(x − μ)/√(σ² + ε) + β` per channel (dimension 1).
+/// BatchNorm with batch statistics, `γ·(x − μ)/√(σ² + ε) + β` per channel (dimension 1),
+/// then `+ residual` and ReLU when `act`: one pass forward and one backward on Flex (the
+/// end of a ResNet block, `relu(bn(·) + identity)`), Burn's ops elsewhere.
 pub fn batch_norm_train<const D: usize>(
     x: Tensor<D>,
     gamma: Tensor<1>,
     beta: Tensor<1>,
     epsilon: f64,
+    residual: Option<Tensor<D>>,
+    act: bool,
 ) -> BatchNormTrain<D> {
     if runs_extension(&x.device()) {
         let (output, mean, variance) = <Dispatch as PonNetOps>::norm_train(
             x.into_dispatch(),
             gamma.into_dispatch(),
             beta.into_dispatch(),
+            residual.map(Tensor::into_dispatch).into(),
             epsilon,
+            act,
         );
         return BatchNormTrain {
             output: Tensor::from_dispatch(output),
@@ -118,8 +124,12 @@ pub fn batch_norm_train<const D: usize>(
         };
     }
     let r = burn::tensor::module::batch_norm_train(x, gamma, beta, epsilon);
+    let output = match residual {
+        Some(res) => r.output + res,
+        None => r.output,
+    };
     BatchNormTrain {
-        output: r.output,
+        output: if act { relu(output) } else { output },
         mean: r.mean,
         variance: r.variance,
     }

@@ -141,7 +141,14 @@ fn batch_norm_train_matches_burn_forward_and_backward() {
             let gamma = gamma0.clone().detach().require_grad();
             let beta = beta0.clone().detach().require_grad();
             let (y, mean, var) = if ours {
-                let o = ponnet_ops::batch_norm_train(x.clone(), gamma.clone(), beta.clone(), 1e-5);
+                let o = ponnet_ops::batch_norm_train(
+                    x.clone(),
+                    gamma.clone(),
+                    beta.clone(),
+                    1e-5,
+                    None,
+                    false,
+                );
                 (o.output, o.mean, o.variance)
             } else {
                 let o = burn::tensor::module::batch_norm_train(
@@ -179,6 +186,81 @@ fn batch_norm_train_matches_burn_forward_and_backward() {
 }
 
 #[test]
+fn batch_norm_with_residual_and_relu_matches_burns_ops() {
+    // A ResNet block's end, `relu(bn(x) + identity)`, as one op: every input's gradient
+    // against Burn's BatchNorm, sum and ReLU under its generic autodiff.
+    let ad = Device::flex().autodiff();
+    for (batch, c, h, w) in [(1, 3, 4, 5), (3, 8, 7, 7), (8, 4, 1, 1), (2, 16, 13, 11)] {
+        let shape = [batch, c, h, w];
+        let x0 = random(shape, &ad).mul_scalar(2.0).sub_scalar(0.5);
+        let res0 = random(shape, &ad);
+        let gamma0 = random([c], &ad);
+        let beta0 = random([c], &ad);
+        let r = random(shape, &ad);
+        for (with_residual, act) in [(true, true), (false, true), (true, false)] {
+            let mut results = Vec::new();
+            for ours in [true, false] {
+                let x = x0.clone().detach().require_grad();
+                let res = res0.clone().detach().require_grad();
+                let gamma = gamma0.clone().detach().require_grad();
+                let beta = beta0.clone().detach().require_grad();
+                let residual = with_residual.then(|| res.clone());
+                let y = if ours {
+                    let o = ponnet_ops::batch_norm_train(
+                        x.clone(),
+                        gamma.clone(),
+                        beta.clone(),
+                        1e-5,
+                        residual,
+                        act,
+                    );
+                    o.output
+                } else {
+                    let o = burn::tensor::module::batch_norm_train(
+                        x.clone(),
+                        gamma.clone(),
+                        beta.clone(),
+                        1e-5,
+                    );
+                    let z = match residual {
+                        Some(res) => o.output + res,
+                        None => o.output,
+                    };
+                    if act { relu(z) } else { z }
+                };
+                let grads = (y.clone() * r.clone()).sum().backward();
+                results.push((
+                    y.inner(),
+                    x.grad(&grads).expect("dx"),
+                    gamma.grad(&grads).expect("dgamma"),
+                    beta.grad(&grads).expect("dbeta"),
+                    res.grad(&grads),
+                ));
+            }
+            let (b, a) = (results.pop().unwrap(), results.pop().unwrap());
+            let case = format!("{shape:?}, residual {with_residual}, relu {act}");
+            let checks = [
+                ("y", rel_diff(a.0, b.0)),
+                ("dx", rel_diff(a.1, b.1)),
+                ("dgamma", rel_diff(a.2, b.2)),
+                ("dbeta", rel_diff(a.3, b.3)),
+            ];
+            for (what, d) in checks {
+                assert!(d <= 1e-4, "{case}: {what} off by {d}");
+            }
+            match (a.4, b.4) {
+                (Some(ours), Some(burn)) => {
+                    let d = rel_diff(ours, burn);
+                    assert!(d <= 1e-4, "{case}: dresidual off by {d}");
+                }
+                (None, None) => assert!(!with_residual, "{case}: no residual gradient"),
+                _ => panic!("{case}: the residual's gradient is missing on one side"),
+            }
+        }
+    }
+}
+
+#[test]
 #[allow(deprecated)] // NdArray stands for every device the extension does not list.
 fn other_devices_take_burns_ops_through_the_same_call() {
     let flex = Device::flex();
@@ -206,6 +288,8 @@ fn other_devices_take_burns_ops_through_the_same_call() {
         random([3], &nd),
         random([3], &nd),
         1e-5,
+        None,
+        true,
     );
     assert_eq!(bn.mean.dims(), [3]);
 }

@@ -83,10 +83,22 @@ impl BatchNorm {
     /// Normalises `input` `[B, C, ...]`: with batch statistics (and a running-statistics
     /// update) on an autodiff device in training mode, with the running statistics otherwise.
     pub fn forward<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
-        if self.folded {
+        self.forward_act(input, None, false)
+    }
+
+    /// `act(forward(input) [+ residual])`, `act` = ReLU when `relu`: with batch statistics
+    /// the sum and the ReLU are part of the normalisation's own pass (forward and backward).
+    pub fn forward_act<const D: usize>(
+        &self,
+        input: Tensor<D>,
+        residual: Option<Tensor<D>>,
+        relu: bool,
+    ) -> Tensor<D> {
+        if !self.folded && self.uses_batch_statistics(&input.device()) {
+            return self.forward_train(input, residual, relu);
+        }
+        let y = if self.folded {
             input
-        } else if self.uses_batch_statistics(&input.device()) {
-            self.forward_train(input)
         } else {
             let device = input.device();
             burn::tensor::module::batch_norm(
@@ -97,6 +109,15 @@ impl BatchNorm {
                 self.running_var.value().to_device(&device),
                 self.epsilon,
             )
+        };
+        let y = match residual {
+            Some(r) => y + r,
+            None => y,
+        };
+        if relu {
+            burn::tensor::activation::relu(y)
+        } else {
+            y
         }
     }
 
@@ -106,7 +127,12 @@ impl BatchNorm {
         self.batch_statistics || (device.is_autodiff() && self.training.is_enabled())
     }
 
-    fn forward_train<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
+    fn forward_train<const D: usize>(
+        &self,
+        input: Tensor<D>,
+        residual: Option<Tensor<D>>,
+        relu: bool,
+    ) -> Tensor<D> {
         let dims = input.dims();
         let count: usize = dims
             .iter()
@@ -116,8 +142,14 @@ impl BatchNorm {
             .product();
         let device = input.device();
         // Closed-form forward and backward on Flex, Burn's op elsewhere.
-        let result =
-            ponnet_ops::batch_norm_train(input, self.gamma.val(), self.beta.val(), self.epsilon);
+        let result = ponnet_ops::batch_norm_train(
+            input,
+            self.gamma.val(),
+            self.beta.val(),
+            self.epsilon,
+            residual,
+            relu,
+        );
         // PyTorch: running_var uses the unbiased variance σ²·n/(n−1).
         let unbiased = if count > 1 {
             count as f64 / (count as f64 - 1.0)

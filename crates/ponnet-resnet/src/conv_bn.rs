@@ -53,9 +53,5 @@ pub fn conv_bn(
     if bn.folded {
         return conv_forward(conv, x, residual, act);
     }
-    add_relu(
-        bn.forward(conv_forward(conv, x, None, false)),
-        residual,
-        act,
-    )
+    bn.forward_act(conv_forward(conv, x, None, false), residual, act)
 }

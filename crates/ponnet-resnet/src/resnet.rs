@@ -156,10 +156,15 @@ fn run(blocks: &[ResidualBlock], mut x: Tensor<4>) -> Tensor<4> {
 impl ResNet {
     /// `pre`: conv1 … layer3. `[B, C_in, H, W]` → `[B, 256, H/16, W/16]` (ResNet-18).
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = conv_bn(&self.conv1, &self.bn1, x, None, false); // [B, 64, H/2, W/2]
-        // ReLU and max-pool in one pass on the CPU inference path.
-        let x = max_pool_relu(&self.maxpool, x)
-            .unwrap_or_else(|x| self.maxpool.forward(burn::tensor::activation::relu(x))); // [B, 64, H/4, W/4]
+        // The ReLU ends BatchNorm's pass in training and joins the max-pool's in inference.
+        let in_bn = self.bn1.uses_batch_statistics(&x.device());
+        let x = conv_bn(&self.conv1, &self.bn1, x, None, in_bn); // [B, 64, H/2, W/2]
+        let x = if in_bn {
+            self.maxpool.forward(x)
+        } else {
+            max_pool_relu(&self.maxpool, x)
+                .unwrap_or_else(|x| self.maxpool.forward(burn::tensor::activation::relu(x)))
+        }; // [B, 64, H/4, W/4]
         let x = run(&self.layer1, x);
         let x = run(&self.layer2, x); // [B, 128, H/8, W/8]
         run(&self.layer3, x) // [B, 256, H/16, W/16]
