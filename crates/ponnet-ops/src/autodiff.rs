@@ -151,6 +151,20 @@ impl<B: PonNetOps> Backward<B, 4> for NormTrainResidual {
     }
 }
 
+/// `output` as the result of `op` on `nodes`: with `state` kept for the backward pass when
+/// a parent is tracked, as an untracked result otherwise.
+fn record<B: PonNetOps, C: CheckpointStrategy, O: Backward<B, N>, const N: usize>(
+    op: O,
+    nodes: [NodeGuard; N],
+    state: O::State,
+    output: FloatTensor<B>,
+) -> FloatTensor<Autodiff<B, C>> {
+    match op.prepare::<C>(nodes).compute_bound().stateful() {
+        OpsKind::Tracked(prep) => prep.finish(state, output),
+        OpsKind::UnTracked(prep) => prep.finish(output),
+    }
+}
+
 impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
     fn conv_forward(
         x: FloatTensor<Self>,
@@ -172,14 +186,8 @@ impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
         let state = (x.clone(), w.clone(), options.clone());
         let y = B::conv_forward(x, w, bias.into(), OptionalTensor::Absent, options, false);
         let y = match nodes {
-            Nodes::Three(n) => match ConvWithBias.prepare::<C>(n).compute_bound().stateful() {
-                OpsKind::Tracked(prep) => prep.finish(state, y),
-                OpsKind::UnTracked(prep) => prep.finish(y),
-            },
-            Nodes::Two(n) => match ConvNoBias.prepare::<C>(n).compute_bound().stateful() {
-                OpsKind::Tracked(prep) => prep.finish(state, y),
-                OpsKind::UnTracked(prep) => prep.finish(y),
-            },
+            Nodes::Three(n) => record::<B, C, _, 3>(ConvWithBias, n, state, y),
+            Nodes::Two(n) => record::<B, C, _, 2>(ConvNoBias, n, state, y),
         };
         crate::backend::epilogue::<Self>(y, residual.into_option(), relu)
     }
@@ -221,19 +229,9 @@ impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
         let output = match residual_node {
             Some(r) => {
                 let [nx, ng, nb] = nodes;
-                let prep = NormTrainResidual
-                    .prepare::<C>([nx, ng, nb, r])
-                    .compute_bound()
-                    .stateful();
-                match prep {
-                    OpsKind::Tracked(prep) => prep.finish(state, y),
-                    OpsKind::UnTracked(prep) => prep.finish(y),
-                }
+                record::<B, C, _, 4>(NormTrainResidual, [nx, ng, nb, r], state, y)
             }
-            None => match NormTrain.prepare::<C>(nodes).compute_bound().stateful() {
-                OpsKind::Tracked(prep) => prep.finish(state, y),
-                OpsKind::UnTracked(prep) => prep.finish(y),
-            },
+            None => record::<B, C, _, 3>(NormTrain, nodes, state, y),
         };
         (output, Self::from_inner(mean), Self::from_inner(variance))
     }

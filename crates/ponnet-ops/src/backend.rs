@@ -7,7 +7,7 @@
 //! groups, dilation).
 
 use burn::backend::flex::FlexTensor;
-use burn::backend::ops::{ActivationOps, ConvOptions, ModuleOps};
+use burn::backend::ops::{ConvOptions, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, DType, ExtensionType, Flex, TensorMetadata, backend_extension};
 use burn::tensor::{Shape, TensorData};
@@ -111,9 +111,7 @@ pub trait PonNetOps: Backend {
         epsilon: f64,
         relu: bool,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        let r = Self::batch_norm_train(x, gamma, beta, epsilon);
-        let output = epilogue::<Self>(r.output, residual.into_option(), relu);
-        (output, r.mean, r.variance)
+        burn_norm_train::<Self>(x, gamma, beta, residual.into_option(), epsilon, relu)
     }
 
     /// The gradients `(dx, dγ, dβ, dz)` of [`PonNetOps::norm_train`] given its output's
@@ -135,12 +133,8 @@ pub trait PonNetOps: Backend {
         FloatTensor<Self>,
         FloatTensor<Self>,
     ) {
-        let dz = match relu_output.into_option() {
-            Some(y) => Self::relu_backward(y, grad),
-            None => grad,
-        };
-        let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, dz.clone());
-        (r.x_grad, r.gamma_grad, r.beta_grad, dz)
+        let relu_output = relu_output.into_option();
+        burn_norm_train_backward::<Self>(x, gamma, mean, variance, relu_output, epsilon, grad)
     }
 }
 
@@ -155,6 +149,43 @@ pub(crate) fn epilogue<B: Backend>(
         None => y,
     };
     if relu { B::relu(y) } else { y }
+}
+
+/// [`PonNetOps::norm_train`] on Burn's ops of `B` (its default and Flex's fallback).
+fn burn_norm_train<B: Backend>(
+    x: FloatTensor<B>,
+    gamma: FloatTensor<B>,
+    beta: FloatTensor<B>,
+    residual: Option<FloatTensor<B>>,
+    epsilon: f64,
+    relu: bool,
+) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    let r = B::batch_norm_train(x, gamma, beta, epsilon);
+    (epilogue::<B>(r.output, residual, relu), r.mean, r.variance)
+}
+
+/// [`PonNetOps::norm_train_backward`] on Burn's ops of `B` (its default and Flex's fallback).
+#[allow(clippy::type_complexity)]
+fn burn_norm_train_backward<B: Backend>(
+    x: FloatTensor<B>,
+    gamma: FloatTensor<B>,
+    mean: FloatTensor<B>,
+    variance: FloatTensor<B>,
+    relu_output: Option<FloatTensor<B>>,
+    epsilon: f64,
+    grad: FloatTensor<B>,
+) -> (
+    FloatTensor<B>,
+    FloatTensor<B>,
+    FloatTensor<B>,
+    FloatTensor<B>,
+) {
+    let dz = match relu_output {
+        Some(y) => B::relu_backward(y, grad),
+        None => grad,
+    };
+    let r = B::batch_norm_train_backward(x, gamma, mean, variance, epsilon, dz.clone());
+    (r.x_grad, r.gamma_grad, r.beta_grad, dz)
 }
 
 /// One Adam step on Burn's ops of `B` (the default of [`PonNetOps::adam_step`]).
@@ -375,9 +406,7 @@ impl PonNetOps for Flex {
         let same = residual.as_ref().is_none_or(|r| r.shape() == x.shape());
         let g = norm_geometry(&x).filter(|_| same && all_f32(&tensors));
         let Some(g) = g else {
-            let r = Self::batch_norm_train(x, gamma, beta, epsilon);
-            let output = epilogue::<Self>(r.output, residual, relu);
-            return (output, r.mean, r.variance);
+            return burn_norm_train::<Self>(x, gamma, beta, residual, epsilon, relu);
         };
         let r = norm::forward(
             &g,
@@ -414,12 +443,15 @@ impl PonNetOps for Flex {
             relu_output.as_ref(),
         ];
         let Some(g) = norm_geometry(&x).filter(|_| all_f32(&inputs)) else {
-            let dz = match relu_output {
-                Some(y) => Self::relu_backward(y, grad),
-                None => grad,
-            };
-            let r = Self::batch_norm_train_backward(x, gamma, mean, variance, epsilon, dz.clone());
-            return (r.x_grad, r.gamma_grad, r.beta_grad, dz);
+            return burn_norm_train_backward::<Self>(
+                x,
+                gamma,
+                mean,
+                variance,
+                relu_output,
+                epsilon,
+                grad,
+            );
         };
         let r = norm::backward(
             &g,

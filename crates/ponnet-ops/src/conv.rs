@@ -287,8 +287,9 @@ fn forward_batched(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_
 
 /// In the input gradient, maps of fewer pixels than this go through one GEMM over the whole
 /// batch: per image their GEMMs are too thin to keep the vector units busy (layer3/4 at 64²
-/// input have 16 and 4). The forward keeps one GEMM per image spread over the threads: one
-/// over the batch measured slower (PonNet eval b8 224²: 500–534 vs 433–437 ms).
+/// input have 16 and 4). The forward keeps one GEMM per image spread over the threads on
+/// these maps (one over the batch measured slower, PonNet eval b8 224²: 500–534 vs
+/// 433–437 ms) and batches only below [`FORWARD_BATCHED_BELOW`].
 const BATCHED_BELOW: usize = 1024;
 
 fn batched(g: &ConvGeometry) -> bool {

@@ -76,9 +76,9 @@ pub fn conv2d(
     )
 }
 
-/// `y [+ residual]`, then ReLU when `act`, on Burn's ops (the epilogue of
-/// [`conv2d`] where it is not fused, and of a convolution followed by its BatchNorm).
-pub fn add_relu(y: Tensor<4>, residual: Option<Tensor<4>>, act: bool) -> Tensor<4> {
+/// `y [+ residual]`, then ReLU when `act`, on Burn's ops (the epilogue of [`conv2d`] and
+/// [`batch_norm_train`] where it is not fused, and of an evaluation-mode BatchNorm).
+pub fn add_relu<const D: usize>(y: Tensor<D>, residual: Option<Tensor<D>>, act: bool) -> Tensor<D> {
     let y = match residual {
         Some(r) => y + r,
         None => y,
@@ -124,12 +124,8 @@ pub fn batch_norm_train<const D: usize>(
         };
     }
     let r = burn::tensor::module::batch_norm_train(x, gamma, beta, epsilon);
-    let output = match residual {
-        Some(res) => r.output + res,
-        None => r.output,
-    };
     BatchNormTrain {
-        output: if act { relu(output) } else { output },
+        output: add_relu(r.output, residual, act),
         mean: r.mean,
         variance: r.variance,
     }

@@ -126,78 +126,20 @@ fn conv2d_without_bias_tracks_only_what_requires_a_gradient() {
 }
 
 #[test]
-fn batch_norm_train_matches_burn_forward_and_backward() {
-    let ad = Device::flex().autodiff();
-    for (batch, c, h, w) in [(1, 3, 4, 5), (3, 8, 7, 7), (8, 4, 1, 1)] {
-        let x0 = random([batch, c, h, w], &ad)
-            .mul_scalar(3.0)
-            .add_scalar(1.5);
-        let gamma0 = random([c], &ad);
-        let beta0 = random([c], &ad);
-        let r = random([batch, c, h, w], &ad);
-        let mut results = Vec::new();
-        for ours in [true, false] {
-            let x = x0.clone().detach().require_grad();
-            let gamma = gamma0.clone().detach().require_grad();
-            let beta = beta0.clone().detach().require_grad();
-            let (y, mean, var) = if ours {
-                let o = ponnet_ops::batch_norm_train(
-                    x.clone(),
-                    gamma.clone(),
-                    beta.clone(),
-                    1e-5,
-                    None,
-                    false,
-                );
-                (o.output, o.mean, o.variance)
-            } else {
-                let o = burn::tensor::module::batch_norm_train(
-                    x.clone(),
-                    gamma.clone(),
-                    beta.clone(),
-                    1e-5,
-                );
-                (o.output, o.mean, o.variance)
-            };
-            let grads = (y.clone() * r.clone()).sum().backward();
-            results.push((
-                y.inner(),
-                mean.inner(),
-                var.inner(),
-                x.grad(&grads).expect("dx"),
-                gamma.grad(&grads).expect("dgamma"),
-                beta.grad(&grads).expect("dbeta"),
-            ));
-        }
-        let (b, a) = (results.pop().unwrap(), results.pop().unwrap());
-        let case = format!("[{batch}, {c}, {h}, {w}]");
-        let checks = [
-            ("y", rel_diff(a.0, b.0)),
-            ("mean", rel_diff(a.1, b.1)),
-            ("variance", rel_diff(a.2, b.2)),
-            ("dx", rel_diff(a.3, b.3)),
-            ("dgamma", rel_diff(a.4, b.4)),
-            ("dbeta", rel_diff(a.5, b.5)),
-        ];
-        for (what, d) in checks {
-            assert!(d <= 1e-4, "{case}: {what} off by {d}");
-        }
-    }
-}
-
-#[test]
-fn batch_norm_with_residual_and_relu_matches_burns_ops() {
-    // A ResNet block's end, `relu(bn(x) + identity)`, as one op: every input's gradient
-    // against Burn's BatchNorm, sum and ReLU under its generic autodiff.
+fn batch_norm_train_matches_burns_ops_with_and_without_residual_and_relu() {
+    // BatchNorm alone, and a ResNet block's end `relu(bn(x) + identity)` as one op: output,
+    // batch statistics and every input's gradient against Burn's BatchNorm, sum and ReLU
+    // under its generic autodiff.
     let ad = Device::flex().autodiff();
     for (batch, c, h, w) in [(1, 3, 4, 5), (3, 8, 7, 7), (8, 4, 1, 1), (2, 16, 13, 11)] {
         let shape = [batch, c, h, w];
-        let x0 = random(shape, &ad).mul_scalar(2.0).sub_scalar(0.5);
+        let x0 = random(shape, &ad).mul_scalar(3.0).add_scalar(1.5);
         let res0 = random(shape, &ad);
         let gamma0 = random([c], &ad);
         let beta0 = random([c], &ad);
         let r = random(shape, &ad);
-        for (with_residual, act) in [(true, true), (false, true), (true, false)] {
+        let combinations = [(false, false), (true, true), (false, true), (true, false)];
+        for (with_residual, act) in combinations {
             let mut results = Vec::new();
             for ours in [true, false] {
                 let x = x0.clone().detach().require_grad();
@@ -205,7 +147,7 @@ fn batch_norm_with_residual_and_relu_matches_burns_ops() {
                 let gamma = gamma0.clone().detach().require_grad();
                 let beta = beta0.clone().detach().require_grad();
                 let residual = with_residual.then(|| res.clone());
-                let y = if ours {
+                let (y, mean, var) = if ours {
                     let o = ponnet_ops::batch_norm_train(
                         x.clone(),
                         gamma.clone(),
@@ -214,7 +156,7 @@ fn batch_norm_with_residual_and_relu_matches_burns_ops() {
                         residual,
                         act,
                     );
-                    o.output
+                    (o.output, o.mean, o.variance)
                 } else {
                     let o = burn::tensor::module::batch_norm_train(
                         x.clone(),
@@ -226,29 +168,32 @@ fn batch_norm_with_residual_and_relu_matches_burns_ops() {
                         Some(res) => o.output + res,
                         None => o.output,
                     };
-                    if act { relu(z) } else { z }
+                    (if act { relu(z) } else { z }, o.mean, o.variance)
                 };
                 let grads = (y.clone() * r.clone()).sum().backward();
                 results.push((
-                    y.inner(),
-                    x.grad(&grads).expect("dx"),
-                    gamma.grad(&grads).expect("dgamma"),
-                    beta.grad(&grads).expect("dbeta"),
+                    [y.inner(), x.grad(&grads).expect("dx")],
+                    [
+                        mean.inner(),
+                        var.inner(),
+                        gamma.grad(&grads).expect("dgamma"),
+                        beta.grad(&grads).expect("dbeta"),
+                    ],
                     res.grad(&grads),
                 ));
             }
             let (b, a) = (results.pop().unwrap(), results.pop().unwrap());
             let case = format!("{shape:?}, residual {with_residual}, relu {act}");
-            let checks = [
-                ("y", rel_diff(a.0, b.0)),
-                ("dx", rel_diff(a.1, b.1)),
-                ("dgamma", rel_diff(a.2, b.2)),
-                ("dbeta", rel_diff(a.3, b.3)),
-            ];
-            for (what, d) in checks {
+            for (what, (ours, burn)) in ["y", "dx"].iter().zip(a.0.into_iter().zip(b.0)) {
+                let d = rel_diff(ours, burn);
                 assert!(d <= 1e-4, "{case}: {what} off by {d}");
             }
-            match (a.4, b.4) {
+            let names = ["mean", "variance", "dgamma", "dbeta"];
+            for (what, (ours, burn)) in names.iter().zip(a.1.into_iter().zip(b.1)) {
+                let d = rel_diff(ours, burn);
+                assert!(d <= 1e-4, "{case}: {what} off by {d}");
+            }
+            match (a.2, b.2) {
                 (Some(ours), Some(burn)) => {
                     let d = rel_diff(ours, burn);
                     assert!(d <= 1e-4, "{case}: dresidual off by {d}");

@@ -110,15 +110,7 @@ impl BatchNorm {
                 self.epsilon,
             )
         };
-        let y = match residual {
-            Some(r) => y + r,
-            None => y,
-        };
-        if relu {
-            burn::tensor::activation::relu(y)
-        } else {
-            y
-        }
+        ponnet_ops::add_relu(y, residual, relu)
     }
 
     /// Whether a forward on `device` normalises with batch statistics (and updates the
