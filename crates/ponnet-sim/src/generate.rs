@@ -154,6 +154,10 @@ fn record_of(
         "max_displacement".into(),
         serde_json::json!(outcome.max_displacement),
     );
+    extras.insert(
+        "release_height".into(),
+        serde_json::json!(outcome.release_height),
+    );
     let dropped: BTreeMap<&str, u32> = rejected.iter().map(|(k, n)| (k.name(), *n)).collect();
     extras.insert("rejected".into(), serde_json::json!(dropped));
     let id = sample_id(index);
@@ -383,7 +387,7 @@ pub fn generate(
     let split = cfg.split.map_or(String::new(), |c| format!(", split {c}"));
     let info = DatasetInfo {
         description: format!(
-            "ponnet-sim v3 (slow follow-through placing): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
+            "ponnet-sim v4 (slow follow-through placing, hand above the target's bottom): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
             cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
         ),
         ..DatasetInfo::default()

@@ -147,6 +147,9 @@ pub struct Outcome {
     /// The oracle: the robot's swept path (arm, hand and target along the reference path)
     /// intersects a settled obstacle.
     pub swept_hit: bool,
+    /// How far the target's bottom was above the destination's top when it was released, m
+    /// (lowering ends at the release height, on the target's first support, or on a stall).
+    pub release_height: f32,
 }
 
 impl Outcome {
@@ -401,22 +404,33 @@ fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Role, f32)> {
         Role::Target,
         t.mass,
     )];
+    // A part of half-height `half` centred at `y`, raised to end 2 mm above the target's
+    // bottom: on low targets (sponge, soap) the hand would otherwise meet the surface first.
+    let above = |half: f32, y: f32| y.max(-th / 2.0 + half + 0.002);
     for s in [-1.0, 1.0] {
         parts.push((
-            Pose::from_translation(Vector::new(s * (tw / 2.0 + finger.0 + 0.001), grip, 0.0)),
+            Pose::from_translation(Vector::new(
+                s * (tw / 2.0 + finger.0 + 0.001),
+                above(finger.1, grip),
+                0.0,
+            )),
             SharedShape::cuboid(finger.0, finger.1, finger.2),
             Role::Arm,
             0.05,
         ));
     }
     parts.push((
-        Pose::from_translation(Vector::new(0.0, grip, -(tl / 2.0 + 0.017))),
+        Pose::from_translation(Vector::new(0.0, above(0.03, grip), -(tl / 2.0 + 0.017))),
         SharedShape::cuboid(tw / 2.0 + 0.017, 0.03, 0.015),
         Role::Arm,
         0.3,
     ));
     parts.push((
-        Pose::from_translation(Vector::new(0.0, grip + 0.01, -(tl / 2.0 + 0.032 + 0.22))),
+        Pose::from_translation(Vector::new(
+            0.0,
+            above(0.035, grip + 0.01),
+            -(tl / 2.0 + 0.032 + 0.22),
+        )),
         SharedShape::cuboid(0.045, 0.035, 0.22),
         Role::Arm,
         1.6,
@@ -538,6 +552,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     }
     // Release: the target becomes its own body, moving as the hand did.
     reference = release_target(&mut world, scene, robot, target_collider).translation;
+    let release_height = reference.y - (p.release.y - cfg.release_gap);
     for _ in 0..(0.3 / dt) as usize {
         drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[2]);
     }
@@ -576,6 +591,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         result,
         max_displacement,
         swept_hit,
+        release_height,
     })
 }
 

@@ -63,12 +63,24 @@ fn hand_made(obstacles: Vec<ObstaclePlacement>, place: (f32, f32), arm_speed: f3
 }
 
 #[test]
-fn a_clear_spot_without_obstacles_is_ndc() {
+fn every_target_is_set_down_on_a_clear_spot_without_a_dc() {
+    // Low targets (sponge, soap, snack box) too: the hand stays above the target's bottom,
+    // so the target, not the hand, reaches the surface.
     let cfg = PhysicsConfig::default();
-    let out = simulate(&hand_made(vec![], (0.0, 0.1), 0.1), &cfg).unwrap();
-    assert_eq!(out.result, "placed");
-    assert!(!out.any(cfg.v_dc), "{:?}", out.peak);
-    assert!(!out.swept_hit);
+    for kind in TARGETS {
+        let mut scene = hand_made(vec![], (0.0, 0.1), 0.1);
+        scene.target.kind = kind;
+        let out = simulate(&scene, &cfg).unwrap();
+        assert_eq!(out.result, "placed", "{}", kind.name);
+        assert!(!out.any(cfg.v_dc), "{}: peaks {:?}", kind.name, out.peak);
+        assert!(!out.swept_hit, "{}", kind.name);
+        assert!(
+            out.release_height.abs() < 0.005,
+            "{} released {} m above the table",
+            kind.name,
+            out.release_height
+        );
+    }
 }
 
 #[test]
