@@ -95,21 +95,6 @@ fn eval_outputs_match_the_reference_on_wgpu() {
     }
 }
 
-/// `InferencePonNet` has no save at all; a folded ResNet (its own public API) refuses.
-#[test]
-fn a_folded_backbone_refuses_to_be_saved() {
-    let device = Device::flex();
-    let backbone = reference_model(&device).backbone.fold_batch_norm();
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("folded.safetensors");
-    let err = backbone.save_torchvision(&path).unwrap_err().to_string();
-    assert!(
-        err.contains("folded") && err.contains("folded.safetensors"),
-        "{err}"
-    );
-    assert!(!path.exists());
-}
-
 /// One train-mode forward + backward on `device` (autodiff added here): the loss, the 10
 /// stored gradients and the 5 running statistics after the step.
 fn check_train_step(name: &str, device: &Device) {

@@ -6,7 +6,7 @@ mod common;
 
 use burn::tensor::{Device, Tensor};
 use common::{Fixture, assert_close, cpu_devices, fixture_path, values, wgpu_device};
-use ponnet_resnet::{ResNetConfig, TorchvisionLoad, WeightsError};
+use ponnet_resnet::{Norm, ResNet, ResNetConfig, TorchvisionLoad, WeightsError};
 
 /// ResNet-18 in eval mode on `device`, plain and with BatchNorm folded into the convolutions
 /// (the project's convolution op on Flex, Burn's convolution elsewhere).
@@ -19,30 +19,37 @@ fn check_resnet18_eval(name: &str, device: &Device) {
             &TorchvisionLoad::strict(),
         )
         .expect("torchvision checkpoint loads strictly");
-    for (variant, model) in [
-        ("plain", model.clone()),
-        ("folded", model.fold_batch_norm()),
-    ] {
-        let input: Tensor<4> = io.tensor("input", device);
-        let layer3 = model.forward_pre(input.clone());
-        let logits = model.forward(input);
-        assert_eq!(layer3.dims(), [2, 256, 14, 14]);
-        assert_eq!(logits.dims(), [2, 1000]);
-        assert_close(
-            &format!("{name} {variant} layer3"),
-            &values(layer3),
-            &io.f32("layer3").1,
-            1e-3,
-            1e-3,
-        );
-        assert_close(
-            &format!("{name} {variant} logits"),
-            &values(logits),
-            &io.f32("logits").1,
-            1e-3,
-            1e-3,
-        );
-    }
+    check_outputs(name, "plain", &model, &io, device);
+    check_outputs(name, "folded", &model.fold_batch_norm(), &io, device);
+}
+
+/// layer3 and the logits of `model` against the fixture.
+fn check_outputs<N: Norm>(
+    name: &str,
+    variant: &str,
+    model: &ResNet<N>,
+    io: &Fixture,
+    device: &Device,
+) {
+    let input: Tensor<4> = io.tensor("input", device);
+    let layer3 = model.forward_pre(input.clone());
+    let logits = model.forward(input);
+    assert_eq!(layer3.dims(), [2, 256, 14, 14]);
+    assert_eq!(logits.dims(), [2, 1000]);
+    assert_close(
+        &format!("{name} {variant} layer3"),
+        &values(layer3),
+        &io.f32("layer3").1,
+        1e-3,
+        1e-3,
+    );
+    assert_close(
+        &format!("{name} {variant} logits"),
+        &values(logits),
+        &io.f32("logits").1,
+        1e-3,
+        1e-3,
+    );
 }
 
 #[test]

@@ -7,7 +7,7 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use ponnet_resnet::{
-    BatchNorm, BatchNormConfig, conv_bn, conv_forward, fold_bn_conv, fold_conv_bn, global_avg_pool,
+    BatchNorm, BatchNormConfig, Folded, Norm, conv_bn, conv_forward, fold_conv_bn, global_avg_pool,
 };
 
 fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
@@ -31,15 +31,16 @@ fn identity_conv(k: usize, device: &Device) -> Conv2d {
 }
 
 /// A full pre-activation residual block (He et al. 2016), stride 1, width preserved:
-/// `y = x + conv2(relu(bn2(conv1(relu(bn1(x))))))`.
+/// `y = x + conv2(relu(bn2(conv1(relu(bn1(x))))))`. `bn1` follows a residual sum and a
+/// ReLU sits between it and `conv1`, so it stays a BatchNorm in the folded block.
 #[derive(Module, Debug)]
-pub struct PreActBlock {
+pub struct PreActBlock<N: Norm = BatchNorm> {
     /// BN before `conv1`.
     pub bn1: BatchNorm,
     /// First 3×3 convolution.
     pub conv1: Conv2d,
     /// BN before `conv2`.
-    pub bn2: BatchNorm,
+    pub bn2: N,
     /// Second 3×3 convolution.
     pub conv2: Conv2d,
 }
@@ -55,17 +56,23 @@ impl PreActBlock {
         }
     }
 
+    /// The block with `bn2` folded into `conv1` (inference only).
+    pub fn fold_batch_norm(self) -> PreActBlock<Folded> {
+        PreActBlock {
+            bn1: self.bn1,
+            conv1: fold_conv_bn(self.conv1, &self.bn2),
+            bn2: Folded,
+            conv2: self.conv2,
+        }
+    }
+}
+
+impl<N: Norm> PreActBlock<N> {
     /// `[B, C, H, W]` → `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let h = self.bn1.forward_act(x.clone(), None, true);
         let h = conv_bn(&self.conv1, &self.bn2, h, None, true);
         conv_forward(&self.conv2, h, Some(x), false)
-    }
-
-    /// Folds `bn2` into `conv1` (inference only); `bn1` follows a residual sum and a ReLU
-    /// sits between it and `conv1`, so it stays.
-    pub fn fold_batch_norm(&mut self) {
-        fold_conv_bn(&mut self.conv1, &mut self.bn2);
     }
 }
 
@@ -97,22 +104,24 @@ pub struct AttentionOutput {
 
 /// ABN's attention branch: three pre-activation blocks, then
 /// `h = relu(bn_att2(att_conv(bn_att(·))))` feeding both the branch logits and the map.
+/// `N`: [`BatchNorm`] (trainable) or [`Folded`] ([`AttentionBranch::fold_batch_norm`]).
 #[derive(Module, Debug)]
-pub struct AttentionBranch {
+pub struct AttentionBranch<N: Norm = BatchNorm> {
     /// The three pre-activation residual blocks.
-    pub blocks: Vec<PreActBlock>,
-    /// BN before `att_conv`.
+    pub blocks: Vec<PreActBlock<N>>,
+    /// BN before `att_conv`; it follows a residual sum and stays a BatchNorm in the folded
+    /// branch (one pass over the small `[B, C, S/16, S/16]` map).
     pub bn_att: BatchNorm,
     /// 1×1 conv C → classes.
     pub att_conv: Conv2d,
     /// BN after `att_conv`.
-    pub bn_att2: BatchNorm,
+    pub bn_att2: N,
     /// 1×1 conv classes → classes, then GAP: the branch logits.
     pub att_conv2: Conv2d,
     /// 3×3 conv classes → 1: the attention map before BN and sigmoid.
     pub att_conv3: Conv2d,
     /// BN of the map.
-    pub bn_att3: BatchNorm,
+    pub bn_att3: N,
 }
 
 impl AttentionBranchConfig {
@@ -145,18 +154,25 @@ impl AttentionBranch {
     }
 
     /// The same branch with every foldable BatchNorm folded into a convolution (inference
-    /// only): `bn2` of each block, `bn_att` and `bn_att2` into the 1×1 `att_conv`, `bn_att3`
-    /// into `att_conv3`.
-    pub fn fold_batch_norm(mut self) -> Self {
-        for block in &mut self.blocks {
-            block.fold_batch_norm();
+    /// only): `bn2` of each block, `bn_att2` into `att_conv`, `bn_att3` into `att_conv3`.
+    pub fn fold_batch_norm(self) -> AttentionBranch<Folded> {
+        AttentionBranch {
+            blocks: self
+                .blocks
+                .into_iter()
+                .map(PreActBlock::fold_batch_norm)
+                .collect(),
+            bn_att: self.bn_att,
+            att_conv: fold_conv_bn(self.att_conv, &self.bn_att2),
+            bn_att2: Folded,
+            att_conv2: self.att_conv2,
+            att_conv3: fold_conv_bn(self.att_conv3, &self.bn_att3),
+            bn_att3: Folded,
         }
-        fold_bn_conv(&mut self.bn_att, &mut self.att_conv);
-        fold_conv_bn(&mut self.att_conv, &mut self.bn_att2);
-        fold_conv_bn(&mut self.att_conv3, &mut self.bn_att3);
-        self
     }
+}
 
+impl<N: Norm> AttentionBranch<N> {
     /// `f` `[B, C, 14, 14]` → logits `[B, 2]`, map `[B, 1, 14, 14]`, weighted features.
     pub fn forward(&self, f: Tensor<4>) -> AttentionOutput {
         let mut x = f.clone();

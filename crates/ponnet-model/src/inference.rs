@@ -4,20 +4,22 @@
 //! [`InferencePonNet`] is not a Burn module: it has no optimiser step, no record, nothing to
 //! save or load into (the folded convolutions carry biases the reference layout does not,
 //! and a loaded record would have to be folded again). Build it from trained weights with
-//! [`PonNet::into_inference`].
+//! [`PonNet::into_inference`]. Inside it is a `PonNet<Folded>`: the same forward code as
+//! the trainable model, with [`Folded`] where the BatchNorms were.
 
 use crate::PonNetConfig;
 use crate::input::{PonNetInput, PonNetTargets};
 use crate::loss::PonNetLoss;
 use crate::ponnet::{PonNet, PonNetOutput};
 use crate::predict::Prediction;
+use ponnet_resnet::Folded;
 
 /// PonNet for inference: the same outputs as the model it was built from in evaluation mode,
 /// with less work per call.
 #[derive(Debug, Clone)]
 pub struct InferencePonNet {
-    /// The folded model (private: its training and saving API does not apply).
-    model: PonNet,
+    /// The folded model (private: its saving and loading API does not apply).
+    model: PonNet<Folded>,
 }
 
 impl PonNet {

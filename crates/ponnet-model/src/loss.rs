@@ -32,7 +32,7 @@ pub fn cross_entropy(logits: Tensor<2>, y: Tensor<1, Int>) -> Tensor<1> {
         .reshape([1])
 }
 
-impl PonNet {
+impl<N: ponnet_resnet::Norm> PonNet<N> {
     /// `J_total` of an output against the targets, with the λ of the configuration.
     ///
     /// With per-type heads and `targets.types` given, `λ_type Σ_t J_t` is added.

@@ -9,7 +9,7 @@ use ponnet_attention::{
     AttentionBranch, AttentionBranchConfig, SelfAttentionFusion, SelfAttentionFusionConfig,
 };
 use ponnet_domain::CollisionType;
-use ponnet_resnet::{BatchNorm, ResNet, ResNetConfig, global_avg_pool};
+use ponnet_resnet::{BatchNorm, Folded, Norm, ResNet, ResNetConfig, global_avg_pool};
 
 use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig};
 use crate::input::PonNetInput;
@@ -36,16 +36,19 @@ pub struct PonNetOutput {
 
 /// PonNet: shared (or separate) ResNet backbone split after layer3, one attention branch per
 /// modality, perception FCs, self-attention fusion and the heuristic head.
+///
+/// `N` is the normalisation of the backbones and branches: [`BatchNorm`] (the trainable
+/// model, the default) or [`Folded`] (inside [`crate::InferencePonNet`]).
 #[derive(Module, Debug)]
-pub struct PonNet {
+pub struct PonNet<N: Norm = BatchNorm> {
     /// Backbone of both streams when shared; of the RGB (or only) stream otherwise.
-    pub backbone: ResNet,
+    pub backbone: ResNet<N>,
     /// Depth-stream backbone when backbones are separate.
-    pub backbone_depth: Option<ResNet>,
+    pub backbone_depth: Option<ResNet<N>>,
     /// Attention branch of the RGB (or only) stream.
-    pub att_rgb: Option<AttentionBranch>,
+    pub att_rgb: Option<AttentionBranch<N>>,
     /// Attention branch of the depth stream.
-    pub att_depth: Option<AttentionBranch>,
+    pub att_depth: Option<AttentionBranch<N>>,
     /// `fc_r`: pooled layer4 features → `o_r` (or `o` of a single-stream model).
     pub fc_rgb: Linear,
     /// `fc_d`: pooled layer4 features → `o_d`.
@@ -128,7 +131,7 @@ fn streams<const I: usize, const O: usize>(
     }
 }
 
-impl PonNet {
+impl<N: Norm> PonNet<N> {
     /// The forward pass: logits, branch logits, attention maps and fusion weights.
     pub fn forward(&self, input: PonNetInput) -> PonNetOutput {
         let PonNetInput { x_r, x_d, x_h } = input;
@@ -256,20 +259,34 @@ impl PonNet {
         self.backbone.bn1.uses_batch_statistics(&x.device())
     }
 
+    /// The configuration of this model.
+    pub fn config(&self) -> &PonNetConfig {
+        &self.config
+    }
+}
+
+impl PonNet {
     /// The model in evaluation mode with every foldable BatchNorm folded into a
     /// convolution ([`ponnet_resnet::fold`]), behind [`PonNet::into_inference`].
-    pub(crate) fn fold_batch_norm(self) -> Self {
+    pub(crate) fn fold_batch_norm(self) -> PonNet<Folded> {
         let mut model = self.valid();
         if model.backbone.has_depth_statistics() {
             // Folded, the streams' statistics give different weights: one network each.
             model.backbone_depth = Some(model.backbone.depth_view());
             model.backbone = model.backbone.without_depth_statistics();
         }
-        model.backbone = model.backbone.fold_batch_norm();
-        model.backbone_depth = model.backbone_depth.map(ResNet::fold_batch_norm);
-        model.att_rgb = model.att_rgb.map(AttentionBranch::fold_batch_norm);
-        model.att_depth = model.att_depth.map(AttentionBranch::fold_batch_norm);
-        model
+        PonNet {
+            backbone: model.backbone.fold_batch_norm(),
+            backbone_depth: model.backbone_depth.map(ResNet::fold_batch_norm),
+            att_rgb: model.att_rgb.map(AttentionBranch::fold_batch_norm),
+            att_depth: model.att_depth.map(AttentionBranch::fold_batch_norm),
+            fc_rgb: model.fc_rgb,
+            fc_depth: model.fc_depth,
+            fusion: model.fusion,
+            head: model.head,
+            type_heads: model.type_heads,
+            config: model.config,
+        }
     }
 
     /// Every BatchNorm of the model: backbones, then attention branches.
@@ -285,10 +302,5 @@ impl PonNet {
             out.extend(branch.batch_norms_mut());
         }
         out
-    }
-
-    /// The configuration of this model.
-    pub fn config(&self) -> &PonNetConfig {
-        &self.config
     }
 }

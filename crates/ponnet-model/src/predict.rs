@@ -23,7 +23,7 @@ pub struct Prediction {
     pub output: PonNetOutput,
 }
 
-impl PonNet {
+impl<N: ponnet_resnet::Norm> PonNet<N> {
     /// Runs the model and turns the output into probabilities and overlay-ready maps.
     ///
     /// Call it on a model in evaluation mode (`model.valid()` or a non-autodiff device).

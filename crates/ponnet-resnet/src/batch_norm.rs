@@ -48,10 +48,6 @@ pub struct BatchNorm {
     pub momentum: f64,
     /// Added to the variance for numerical stability.
     pub epsilon: f64,
-    /// Set when the layer's affine map was folded into a neighbouring convolution
-    /// ([`crate::fold`]): the layer is then the identity.
-    #[module(skip)]
-    pub folded: bool,
     /// Normalise with batch statistics and update the running ones on any device, not
     /// only in training on autodiff (the end-of-epoch re-estimation sets it on a copy of
     /// the model without autodiff: no graph is built).
@@ -73,7 +69,6 @@ impl BatchNormConfig {
             running_var_depth: None,
             momentum: self.momentum,
             epsilon: self.epsilon,
-            folded: false,
             batch_statistics: false,
         }
     }
@@ -94,22 +89,18 @@ impl BatchNorm {
         residual: Option<Tensor<D>>,
         relu: bool,
     ) -> Tensor<D> {
-        if !self.folded && self.uses_batch_statistics(&input.device()) {
+        if self.uses_batch_statistics(&input.device()) {
             return self.forward_train(input, residual, relu);
         }
-        let y = if self.folded {
-            input
-        } else {
-            let device = input.device();
-            burn::tensor::module::batch_norm(
-                input,
-                self.gamma.val(),
-                self.beta.val(),
-                self.running_mean.value().to_device(&device),
-                self.running_var.value().to_device(&device),
-                self.epsilon,
-            )
-        };
+        let device = input.device();
+        let y = burn::tensor::module::batch_norm(
+            input,
+            self.gamma.val(),
+            self.beta.val(),
+            self.running_mean.value().to_device(&device),
+            self.running_var.value().to_device(&device),
+            self.epsilon,
+        );
         ponnet_ops::add_relu(y, residual, relu)
     }
 
@@ -169,11 +160,6 @@ impl BatchNorm {
     /// The evaluation-mode map as a per-channel affine `y = scale · x + shift`, with
     /// `scale = γ / sqrt(running_var + ε)` and `shift = β − running_mean · scale`.
     pub fn affine(&self) -> (Tensor<1>, Tensor<1>) {
-        if self.folded {
-            let n = self.num_features();
-            let device = self.gamma.device();
-            return (Tensor::ones([n], &device), Tensor::zeros([n], &device));
-        }
         let scale = self.gamma.val().inner()
             / self
                 .running_var

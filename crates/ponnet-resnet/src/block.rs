@@ -7,6 +7,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::batch_norm::{BatchNorm, BatchNormConfig};
 use crate::conv_bn::conv_bn;
+use crate::norm::Norm;
 
 /// torchvision's conv initialisation: Kaiming normal, fan-out, ReLU gain, no bias.
 pub(crate) fn conv(
@@ -35,11 +36,11 @@ pub(crate) fn bn(channels: usize, device: &Device) -> BatchNorm {
 
 /// The shortcut projection `conv1x1/stride + BN` (torchvision `downsample.0`, `downsample.1`).
 #[derive(Module, Debug)]
-pub struct Downsample {
+pub struct Downsample<N: Norm = BatchNorm> {
     /// 1×1 projection convolution (`downsample.0`).
     pub conv: Conv2d,
     /// Its BatchNorm (`downsample.1`).
-    pub bn: BatchNorm,
+    pub bn: N,
 }
 
 impl Downsample {
@@ -49,7 +50,9 @@ impl Downsample {
             bn: bn(channels[1], device),
         }
     }
+}
 
+impl<N: Norm> Downsample<N> {
     /// `[B, C_in, H, W]` → `[B, C_out, H/s, W/s]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         conv_bn(&self.conv, &self.bn, x, None, false)
@@ -57,7 +60,7 @@ impl Downsample {
 }
 
 /// The residual branch's input: projected when the block changes shape, else `x` itself.
-fn shortcut(downsample: Option<&Downsample>, x: &Tensor<4>) -> Tensor<4> {
+fn shortcut<N: Norm>(downsample: Option<&Downsample<N>>, x: &Tensor<4>) -> Tensor<4> {
     match downsample {
         Some(d) => d.forward(x.clone()),
         None => x.clone(),
@@ -66,17 +69,17 @@ fn shortcut(downsample: Option<&Downsample>, x: &Tensor<4>) -> Tensor<4> {
 
 /// Two 3×3 convolutions with a residual connection (expansion 1).
 #[derive(Module, Debug)]
-pub struct BasicBlock {
+pub struct BasicBlock<N: Norm = BatchNorm> {
     /// First 3×3 convolution, carries the stride.
     pub conv1: Conv2d,
     /// BN after `conv1`.
-    pub bn1: BatchNorm,
+    pub bn1: N,
     /// Second 3×3 convolution.
     pub conv2: Conv2d,
     /// BN after `conv2`.
-    pub bn2: BatchNorm,
+    pub bn2: N,
     /// Projection of the shortcut when the shape changes.
-    pub downsample: Option<Downsample>,
+    pub downsample: Option<Downsample<N>>,
 }
 
 impl BasicBlock {
@@ -92,7 +95,9 @@ impl BasicBlock {
             downsample,
         }
     }
+}
 
+impl<N: Norm> BasicBlock<N> {
     /// `relu(bn2(conv2(relu(bn1(conv1 x)))) + shortcut(x))`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = shortcut(self.downsample.as_ref(), &x);
@@ -103,21 +108,21 @@ impl BasicBlock {
 
 /// 1×1 → 3×3 (strided, torchvision "v1.5") → 1×1 ×4 with a residual connection.
 #[derive(Module, Debug)]
-pub struct Bottleneck {
+pub struct Bottleneck<N: Norm = BatchNorm> {
     /// 1×1 reduction.
     pub conv1: Conv2d,
     /// BN after `conv1`.
-    pub bn1: BatchNorm,
+    pub bn1: N,
     /// 3×3 convolution, carries the stride.
     pub conv2: Conv2d,
     /// BN after `conv2`.
-    pub bn2: BatchNorm,
+    pub bn2: N,
     /// 1×1 expansion to 4× the width.
     pub conv3: Conv2d,
     /// BN after `conv3`.
-    pub bn3: BatchNorm,
+    pub bn3: N,
     /// Projection of the shortcut when the shape changes.
-    pub downsample: Option<Downsample>,
+    pub downsample: Option<Downsample<N>>,
 }
 
 impl Bottleneck {
@@ -139,7 +144,9 @@ impl Bottleneck {
             downsample,
         }
     }
+}
 
+impl<N: Norm> Bottleneck<N> {
     /// The bottleneck residual function plus the shortcut, then ReLU.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = shortcut(self.downsample.as_ref(), &x);
@@ -151,14 +158,14 @@ impl Bottleneck {
 
 /// One residual block of either kind; a layer is a `Vec` of these.
 #[derive(Module, Debug)]
-pub enum ResidualBlock {
+pub enum ResidualBlock<N: Norm = BatchNorm> {
     /// ResNet-18/34 block.
-    Basic(BasicBlock),
+    Basic(BasicBlock<N>),
     /// ResNet-50+ block.
-    Bottleneck(Bottleneck),
+    Bottleneck(Bottleneck<N>),
 }
 
-impl ResidualBlock {
+impl<N: Norm> ResidualBlock<N> {
     /// Runs the block.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         match self {

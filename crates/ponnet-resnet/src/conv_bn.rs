@@ -1,8 +1,9 @@
 //! The unit every layer is built of: a convolution, its BatchNorm, optionally a residual sum
 //! and a ReLU, computed through the project's ops ([`ponnet_ops::conv2d`]) on every device.
 //!
-//! With the BatchNorm folded into the convolution ([`crate::fold`]) the unit is one fused
-//! pass (bias, residual and ReLU applied in the convolution's own output loop on Flex).
+//! With the BatchNorm folded into the convolution ([`crate::fold`], [`Folded`]) the unit is
+//! one fused pass (bias, residual and ReLU applied in the convolution's own output loop on
+//! Flex).
 
 use burn::backend::ops::ConvOptions;
 use burn::nn::PaddingConfig2d;
@@ -10,7 +11,9 @@ use burn::nn::conv::Conv2d;
 use burn::tensor::Tensor;
 use ponnet_ops::add_relu;
 
-use crate::batch_norm::BatchNorm;
+#[cfg(doc)]
+use crate::norm::Folded;
+use crate::norm::Norm;
 
 /// Burn's options of `conv` (asymmetric explicit padding as `(begin, end)` pairs).
 fn options(conv: &Conv2d) -> Option<ConvOptions<2>> {
@@ -42,16 +45,13 @@ pub fn conv_forward(
     ponnet_ops::conv2d(x, conv.weight.val(), bias, options, residual, act)
 }
 
-/// `act(bn(conv(x)) [+ residual])`: one fused convolution once `bn` is folded into `conv`.
-pub fn conv_bn(
+/// `act(norm(conv(x)) [+ residual])`: one fused convolution once the norm is [`Folded`].
+pub fn conv_bn<N: Norm>(
     conv: &Conv2d,
-    bn: &BatchNorm,
+    norm: &N,
     x: Tensor<4>,
     residual: Option<Tensor<4>>,
     act: bool,
 ) -> Tensor<4> {
-    if bn.folded {
-        return conv_forward(conv, x, residual, act);
-    }
-    bn.forward_act(conv_forward(conv, x, None, false), residual, act)
+    norm.conv_norm(conv, x, residual, act)
 }

@@ -4,7 +4,8 @@
 //! [`ResNet::forward_pre`] (conv1 … layer3, the feature map the attention branches read)
 //! and [`ResNet::forward_post`] (layer4). Weights load from and save to torchvision
 //! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]); for inference
-//! [`ResNet::fold_batch_norm`] folds every BatchNorm into its convolution.
+//! [`ResNet::fold_batch_norm`] folds every BatchNorm into its convolution, giving the
+//! inference-only `ResNet<Folded>` ([`norm`]).
 //!
 //! ```no_run
 //! use burn::tensor::{Device, Tensor};
@@ -26,6 +27,7 @@ mod block;
 mod conv_bn;
 pub mod cpu_pool;
 pub mod fold;
+pub mod norm;
 mod resnet;
 pub mod stream_statistics;
 pub mod torch_io;
@@ -34,7 +36,8 @@ mod weights;
 pub use batch_norm::{BatchNorm, BatchNormConfig};
 pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
 pub use conv_bn::{conv_bn, conv_forward};
-pub use fold::{fold_bn_conv, fold_conv_bn};
+pub use fold::fold_conv_bn;
+pub use norm::{Folded, Norm};
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
 pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};
 pub use weights::{TorchvisionLoad, torchvision_key_map};

@@ -12,6 +12,7 @@ use crate::batch_norm::BatchNorm;
 use crate::block::{BasicBlock, Bottleneck, ResidualBlock, bn, conv};
 use crate::conv_bn::conv_bn;
 use crate::cpu_pool::max_pool_relu;
+use crate::norm::Norm;
 
 /// Which torchvision ResNet.
 #[derive(Config, Debug, Copy, PartialEq, Eq)]
@@ -69,22 +70,25 @@ pub struct ResNetConfig {
 }
 
 /// torchvision's ResNet: `conv1 → bn1 → relu → maxpool → layer1..4 → avgpool → fc`.
+///
+/// `N` is the normalisation of every layer: [`BatchNorm`] (trainable, the default) or
+/// [`crate::Folded`] (inference only, [`ResNet::fold_batch_norm`]).
 #[derive(Module, Debug)]
-pub struct ResNet {
+pub struct ResNet<N: Norm = BatchNorm> {
     /// 7×7/2 stem convolution.
     pub conv1: Conv2d,
     /// BN of the stem.
-    pub bn1: BatchNorm,
+    pub bn1: N,
     /// 3×3/2 max pool.
     pub maxpool: MaxPool2d,
     /// Stride-1 layer at 56² (224 input).
-    pub layer1: Vec<ResidualBlock>,
+    pub layer1: Vec<ResidualBlock<N>>,
     /// Stride-2 layer at 28².
-    pub layer2: Vec<ResidualBlock>,
+    pub layer2: Vec<ResidualBlock<N>>,
     /// Stride-2 layer at 14²; its output is PonNet's feature map `f`.
-    pub layer3: Vec<ResidualBlock>,
+    pub layer3: Vec<ResidualBlock<N>>,
     /// Stride-2 layer at 7², the `post` stage.
-    pub layer4: Vec<ResidualBlock>,
+    pub layer4: Vec<ResidualBlock<N>>,
     /// Classifier after global average pooling (absent in backbone-only use).
     pub fc: Option<Linear>,
 }
@@ -146,14 +150,14 @@ impl ResNetConfig {
     }
 }
 
-fn run(blocks: &[ResidualBlock], mut x: Tensor<4>) -> Tensor<4> {
+fn run<N: Norm>(blocks: &[ResidualBlock<N>], mut x: Tensor<4>) -> Tensor<4> {
     for b in blocks {
         x = b.forward(x);
     }
     x
 }
 
-impl ResNet {
+impl<N: Norm> ResNet<N> {
     /// `pre`: conv1 … layer3. `[B, C_in, H, W]` → `[B, 256, H/16, W/16]` (ResNet-18).
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
         // The ReLU ends BatchNorm's pass in training and joins the max-pool's in inference.
@@ -192,7 +196,7 @@ impl ResNet {
     }
 
     /// Every residual block, layer1 to layer4.
-    pub fn blocks_mut(&mut self) -> impl Iterator<Item = &mut ResidualBlock> {
+    pub fn blocks_mut(&mut self) -> impl Iterator<Item = &mut ResidualBlock<N>> {
         [
             &mut self.layer1,
             &mut self.layer2,

@@ -13,11 +13,12 @@ use burn::module::RunningState;
 
 use crate::batch_norm::BatchNorm;
 use crate::block::ResidualBlock;
+use crate::norm::Norm;
 use crate::resnet::ResNet;
 
-impl ResNet {
-    /// Every BatchNorm of the network (stem, blocks, shortcuts).
-    pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
+impl<N: Norm> ResNet<N> {
+    /// Every normalisation layer of the network (stem, blocks, shortcuts).
+    pub fn norms_mut(&mut self) -> Vec<&mut N> {
         let ResNet {
             bn1,
             layer1,
@@ -40,6 +41,30 @@ impl ResNet {
             }
         }
         out
+    }
+
+    /// Whether the BatchNorms keep depth-stream statistics.
+    pub fn has_depth_statistics(&self) -> bool {
+        self.bn1.has_depth_statistics()
+    }
+
+    /// The network as the depth stream sees it: the same weights (one set of parameters:
+    /// gradients of both streams meet in them) and the depth statistics as its running ones,
+    /// shared with this network, so that training-mode updates through the view land in
+    /// this network's depth statistics. Without depth statistics, a plain clone.
+    pub fn depth_view(&self) -> Self {
+        let mut view = self.clone();
+        for norm in view.norms_mut() {
+            norm.use_depth_statistics();
+        }
+        view
+    }
+}
+
+impl ResNet {
+    /// Every BatchNorm of the network (stem, blocks, shortcuts).
+    pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
+        self.norms_mut()
     }
 
     /// The network with depth-stream running statistics in every BatchNorm, each a copy of
@@ -84,28 +109,6 @@ impl ResNet {
             net(&mut owner).copy_statistics_to_depth();
         }
         Ok(owner)
-    }
-
-    /// Whether the BatchNorms keep depth-stream statistics.
-    pub fn has_depth_statistics(&self) -> bool {
-        self.bn1.running_mean_depth.is_some()
-    }
-
-    /// The network as the depth stream sees it: the same weights (one set of parameters:
-    /// gradients of both streams meet in them) and the depth statistics as its running ones,
-    /// shared with this network, so that training-mode updates through the view land in
-    /// this network's depth statistics. Without depth statistics, a plain clone.
-    pub fn depth_view(&self) -> Self {
-        let mut view = self.clone();
-        for bn in view.batch_norms_mut() {
-            if let (Some(mean), Some(var)) =
-                (bn.running_mean_depth.take(), bn.running_var_depth.take())
-            {
-                bn.running_mean = mean;
-                bn.running_var = var;
-            }
-        }
-        view
     }
 }
 

@@ -85,9 +85,6 @@ impl ResNet {
 
     /// Saves in torchvision's names (`fc.*` only if the model has a classifier).
     pub fn save_torchvision(&self, path: &Path) -> Result<(), WeightsError> {
-        if self.is_folded() {
-            return Err(crate::fold::folded_save_error(path));
-        }
         // torchvision's layout: the (RGB) running statistics only.
         torch_io::save_file(
             &self.clone().without_depth_statistics(),

@@ -1,0 +1,117 @@
+//! The normalisation slot of a layer: a trained [`BatchNorm`], or [`Folded`] once its affine
+//! map is part of the neighbouring convolution ([`crate::fold`]).
+//!
+//! Every network type is generic over it (`ResNet<N = BatchNorm>`, …): one forward path,
+//! and the folded (inference-only) network is its own type, `ResNet<Folded>`, with no
+//! training, statistics or saving API.
+
+use burn::module::{Module, ModuleDisplay};
+use burn::nn::conv::Conv2d;
+use burn::tensor::{Device, Tensor};
+use ponnet_ops::add_relu;
+
+use crate::batch_norm::BatchNorm;
+use crate::conv_bn::conv_forward;
+
+/// What a layer applies to a convolution's output (or, before a 1×1 convolution, to its
+/// input).
+pub trait Norm: Module + ModuleDisplay + core::fmt::Debug {
+    /// `act(norm(conv(x)) [+ residual])`, `act` = ReLU when `relu`.
+    fn conv_norm(
+        &self,
+        conv: &Conv2d,
+        x: Tensor<4>,
+        residual: Option<Tensor<4>>,
+        relu: bool,
+    ) -> Tensor<4>;
+
+    /// `act(norm(x) [+ residual])`.
+    fn norm_act(&self, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4>;
+
+    /// Whether a forward on `device` normalises with batch statistics (and updates the
+    /// running ones).
+    fn uses_batch_statistics(&self, device: &Device) -> bool;
+
+    /// Whether the layer keeps a second (depth-stream) set of running statistics.
+    fn has_depth_statistics(&self) -> bool;
+
+    /// Makes the depth-stream statistics the running ones (see
+    /// [`crate::stream_statistics`]); nothing without them.
+    fn use_depth_statistics(&mut self);
+}
+
+impl Norm for BatchNorm {
+    fn conv_norm(
+        &self,
+        conv: &Conv2d,
+        x: Tensor<4>,
+        residual: Option<Tensor<4>>,
+        relu: bool,
+    ) -> Tensor<4> {
+        self.forward_act(conv_forward(conv, x, None, false), residual, relu)
+    }
+
+    fn norm_act(&self, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
+        self.forward_act(x, residual, relu)
+    }
+
+    fn uses_batch_statistics(&self, device: &Device) -> bool {
+        BatchNorm::uses_batch_statistics(self, device)
+    }
+
+    fn has_depth_statistics(&self) -> bool {
+        self.running_mean_depth.is_some()
+    }
+
+    fn use_depth_statistics(&mut self) {
+        if let (Some(mean), Some(var)) = (
+            self.running_mean_depth.take(),
+            self.running_var_depth.take(),
+        ) {
+            self.running_mean = mean;
+            self.running_var = var;
+        }
+    }
+}
+
+/// A BatchNorm folded into its convolution: the identity, so the unit is one fused
+/// convolution (bias, residual and ReLU in its output loop on Flex).
+///
+/// A folded network has no saving API (its convolutions carry biases torchvision's
+/// layout does not):
+///
+/// ```compile_fail
+/// use burn::tensor::Device;
+/// use ponnet_resnet::ResNetConfig;
+///
+/// let folded = ResNetConfig::resnet18().init(&Device::flex()).fold_batch_norm();
+/// folded.save_torchvision("resnet18.safetensors".as_ref()); // ResNet<Folded>: no such method
+/// ```
+#[derive(Module, Debug)]
+pub struct Folded;
+
+impl Norm for Folded {
+    fn conv_norm(
+        &self,
+        conv: &Conv2d,
+        x: Tensor<4>,
+        residual: Option<Tensor<4>>,
+        relu: bool,
+    ) -> Tensor<4> {
+        conv_forward(conv, x, residual, relu)
+    }
+
+    fn norm_act(&self, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
+        add_relu(x, residual, relu)
+    }
+
+    fn uses_batch_statistics(&self, _device: &Device) -> bool {
+        false
+    }
+
+    fn has_depth_statistics(&self) -> bool {
+        false
+    }
+
+    fn use_depth_statistics(&mut self) {}
+}
