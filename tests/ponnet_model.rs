@@ -216,15 +216,49 @@ fn config_round_trips_through_json() {
     }
 }
 
-/// Training on the project's ops (Flex: its own convolution and BatchNorm backward passes)
-/// follows training on Burn's own ops (`ponnet_ops::with_burn_ops`, same device): the same
-/// model and batches, a few SGD steps, the losses and the final outputs agree. (Not Adam:
-/// its first steps move every parameter by ±lr whatever its gradient's size, so float-level
-/// differences in near-zero gradients grow to lr-sized ones. Not NdArray as the reference:
-/// Flex and NdArray differ more between themselves, on Burn's ops alone, than the two paths
-/// on Flex: measured, after 3 SGD steps at 32² losses 1.65458 / 1.65460 on Flex, 1.67017 on
-/// NdArray.)
+/// Every trainable parameter's gradient, in visit order, with its module path.
+struct GradValues<'a> {
+    grads: &'a Gradients,
+    path: Vec<String>,
+    out: Vec<(String, Vec<f32>)>,
+}
+
+impl ModuleVisitor for GradValues<'_> {
+    fn enter_module(&mut self, name: &str, _container: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _name: &str, _container: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = param.val().grad(self.grads) {
+            self.out.push((self.path.join("."), values(g)));
+        }
+    }
+}
+
+fn norm(v: impl Iterator<Item = f32>) -> f32 {
+    v.map(|x| x * x).sum::<f32>().sqrt()
+}
+
+/// Training on the project's ops (Flex: its own convolutions, Winograd's included, and
+/// BatchNorm backward passes) computes what training on Burn's own ops computes
+/// (`ponnet_ops::with_burn_ops`, same device), along a few SGD steps: at each step both paths
+/// take the loss and every gradient at the same parameters, and the step follows Burn's
+/// gradients. Losses agree within 1e-4; each parameter's gradient lies within 1e-2 of its
+/// norm of Burn's, plus twice the distance between Burn's ops on Flex and on NdArray for the
+/// same parameters (the float-rounding noise of that gradient); the trained model's
+/// evaluation outputs agree within 1e-3.
+///
+/// Compared step by step, not as two trajectories: with BatchNorm over 16 values per channel
+/// (layer4 at 64², batch 4) float-rounding differences of the forward grow into gradient
+/// differences (measured at step 0: layer3.1's `bn2.beta` 1.1 % off on the ops and 1.1 % on
+/// Burn's NdArray, both against Burn's Flex; the branches' `bn_att.beta`, whose true gradient
+/// is 0 — `bn_att2` removes any shift — more than 100 %), and trajectories part within three
+/// steps (losses 1.5399 / 1.5385 after one step at lr 0.05, 1.7014 / 1.6769 after two). Not
+/// Adam: its first steps move every parameter by ±lr whatever its gradient's size.
 #[test]
+#[allow(deprecated)] // NdArray: the second Burn backend, the rounding yardstick
 fn training_on_the_fast_path_tracks_burns_path() {
     let host = Device::flex();
     host.seed(3);
@@ -233,41 +267,87 @@ fn training_on_the_fast_path_tracks_burns_path() {
         .map(|i| batch(4, 64, &host, 0.2 * i as f64))
         .collect();
     let ad = host.clone().autodiff();
-    let run = || {
-        let mut model = init.clone().fork(&host).train();
-        let mut optim = SgdConfig::new().init();
-        let mut losses = Vec::new();
-        for (x, y) in &batches {
-            let x = PonNetInput {
-                x_r: x.x_r.clone().autodiff(),
-                x_d: x.x_d.clone().autodiff(),
-                x_h: x.x_h.clone().autodiff(),
+    let mut model = init.fork(&host).train();
+    let mut optim = SgdConfig::new().init();
+    for (step, (x, y)) in batches.iter().enumerate() {
+        let x = PonNetInput {
+            x_r: x.x_r.clone().autodiff(),
+            x_d: x.x_d.clone().autodiff(),
+            x_h: x.x_h.clone().autodiff(),
+        };
+        let y = PonNetTargets {
+            any: y.any.clone().to_device(&ad),
+            types: y.types.clone().map(|t| t.to_device(&ad)),
+        };
+        let gradients = |model: &ponnet_model::PonNet| {
+            let total = model.loss(&model.forward(x.clone()), &y).total;
+            let loss = total.clone().into_scalar::<f32>();
+            let grads = total.backward();
+            let mut collect = GradValues {
+                grads: &grads,
+                path: vec![],
+                out: vec![],
             };
-            let y = PonNetTargets {
-                any: y.any.clone().to_device(&ad),
-                types: y.types.clone().map(|t| t.to_device(&ad)),
-            };
-            let parts = model.loss(&model.forward(x), &y);
-            losses.push(parts.total.clone().into_scalar::<f32>());
-            let grads = GradientsParams::from_grads(parts.total.backward(), &model);
-            model = optim.step(0.05, model, grads);
-        }
-        let logits = values(model.valid().forward(batches[0].0.clone()).logits_p);
-        (losses, logits)
-    };
-    let (fast, fast_out) = run();
-    let (burn, burn_out) = ponnet_ops::with_burn_ops(run);
-    eprintln!("losses: ops {fast:?}, Burn's ops {burn:?}");
-    for (step, (a, b)) in fast.iter().zip(&burn).enumerate() {
+            model.visit(&mut collect);
+            (loss, collect.out, GradientsParams::from_grads(grads, model))
+        };
+        let (fast_loss, fast, _) = gradients(&model);
+        let (burn_loss, burn, params) = ponnet_ops::with_burn_ops(|| gradients(&model));
+        // The same step on NdArray (Burn's ops): the rounding noise of each gradient.
+        let nd_host = Device::ndarray();
+        let nd = nd_host.clone().autodiff();
+        let on_nd = |t: &Tensor<4>| t.clone().inner().to_device(&nd_host).autodiff();
+        let x_nd = PonNetInput {
+            x_r: on_nd(&x.x_r),
+            x_d: on_nd(&x.x_d),
+            x_h: x.x_h.clone().inner().to_device(&nd_host).autodiff(),
+        };
+        let y_nd = PonNetTargets {
+            any: y.any.clone().to_device(&nd),
+            types: y.types.clone().map(|t| t.to_device(&nd)),
+        };
+        let model_nd = model.clone().fork(&nd);
+        let total = model_nd.loss(&model_nd.forward(x_nd), &y_nd).total;
+        let grads_nd = total.backward();
+        let mut collect = GradValues {
+            grads: &grads_nd,
+            path: vec![],
+            out: vec![],
+        };
+        model_nd.visit(&mut collect);
+        let noise = collect.out;
         assert!(
-            (a - b).abs() <= 1e-3 * b.abs().max(1.0),
-            "step {step}: loss {a} on the ops vs {b} on Burn's path"
+            (fast_loss - burn_loss).abs() <= 1e-4 * burn_loss.abs().max(1.0),
+            "step {step}: loss {fast_loss} on the ops vs {burn_loss} on Burn's path"
         );
+        assert_eq!(
+            fast.len(),
+            burn.len(),
+            "step {step}: gradients of different parameters"
+        );
+        assert_eq!(noise.len(), burn.len(), "step {step}: NdArray's gradients");
+        assert!(fast.len() > 100, "step {step}: {} gradients", fast.len());
+        for (((name, a), (_, b)), (_, c)) in fast.iter().zip(&burn).zip(&noise) {
+            let diff = norm(a.iter().zip(b).map(|(a, b)| a - b));
+            let size = norm(b.iter().copied());
+            let rounding = norm(c.iter().zip(b).map(|(c, b)| c - b));
+            assert!(
+                diff <= 1e-2 * size + 2.0 * rounding + 1e-6,
+                "step {step}: gradient of {name} off by {diff} (norm {size}, NdArray off by \
+                 {rounding})"
+            );
+        }
+        model = optim.step(0.05, model, params);
     }
+    let eval = model.valid();
+    let fast_out = values(eval.forward(batches[0].0.clone()).logits_p);
+    let burn_out = values(ponnet_ops::with_burn_ops(|| {
+        eval.forward(batches[0].0.clone()).logits_p
+    }));
     let scale = burn_out.iter().fold(1f32, |m, v| m.max(v.abs()));
     for (a, b) in fast_out.iter().zip(&burn_out) {
         assert!(
-            (a - b).abs() <= 1e-2 * scale,
+            (a - b).abs() <= 1e-3 * scale,
             "after training: logit {a} vs {b} (scale {scale})"
         );
     }

@@ -4,7 +4,8 @@
 //! `K = C_in·kh·kw`, `P = OH·OW`), every pass is a GEMM:
 //!
 //! - forward: `y = W · col (+ bias, + residual, ReLU)` per image, written in NCHW in place
-//!   (over the whole batch on the tiniest maps);
+//!   (over the whole batch on the tiniest maps); 3×3 stride-1 "same" convolutions on maps of
+//!   at least 8×8 take Winograd's F(2×2, 3×3) instead (`winograd.rs`);
 //! - input gradient: `dcol = Wᵀ · dy`, then `col2im` (the adjoint of `im2col`) adds it into
 //!   `dx`; per image on large maps, over the whole batch on small ones; on mid-sized maps a
 //!   stride-1 "same" convolution's is a convolution of `dy` with the turned, transposed
@@ -17,6 +18,8 @@
 
 use gemm::Parallelism;
 use rayon::prelude::*;
+
+use crate::winograd;
 
 /// The shape of one convolution: input and output maps, kernel, stride and padding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -89,6 +92,9 @@ pub struct Epilogue<'a> {
 /// `act(conv(x, w) + bias + residual)`: `x` `[B, C_in, H, W]`, `w` `[C_out, K]`, the result
 /// `[B, C_out, OH, OW]`.
 pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    if winograd::applies(g) {
+        return winograd::forward(g, x, w, epilogue);
+    }
     if g.batch > 1 && g.p() < FORWARD_BATCHED_BELOW {
         return forward_batched(g, x, w, epilogue);
     }
@@ -642,7 +648,7 @@ fn channels_first(v: &[f32], [b, c, p]: [usize; 3]) -> Vec<f32> {
 /// # Safety
 /// Every element the strides reach must lie inside its slice.
 #[allow(clippy::too_many_arguments)]
-unsafe fn matmul(
+pub(crate) unsafe fn matmul(
     m: usize,
     n: usize,
     k: usize,
@@ -684,7 +690,7 @@ unsafe fn matmul(
     }
 }
 
-fn gemm_parallelism() -> Parallelism {
+pub(crate) fn gemm_parallelism() -> Parallelism {
     match rayon::current_num_threads() {
         0 | 1 => Parallelism::None,
         n => Parallelism::Rayon(n),

@@ -27,6 +27,7 @@ mod backend;
 pub mod conv;
 pub mod norm;
 mod tensor;
+mod winograd;
 
 pub use adam::AdamStep;
 pub use backend::{OptionalTensor, PonNetOps};

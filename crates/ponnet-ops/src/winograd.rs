@@ -1,0 +1,473 @@
+//! Winograd's minimal filtering F(2×2, 3×3) (Lavin & Gray 2016) for the forward pass of a
+//! 3×3 stride-1 convolution padded by one on every side: ResNet's and the attention
+//! branches' main convolutions.
+//!
+//! Each 2×2 output tile is `Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A` of the 4×4 input tile `d` around
+//! it: over channels the element-wise product is 16 GEMMs
+//! `M[ξ] = U[ξ] (C_out × C_in) · V[ξ] (C_in × tiles)`, with 16 multiplications per tile and
+//! channel pair where im2col's GEMM takes 36 (2.25× fewer). The transforms add and subtract
+//! only (exact halves in `G`), so results differ from im2col's by float rounding (~1e-6
+//! relative).
+
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+use crate::conv::{ConvGeometry, Epilogue, matmul};
+
+/// Convolutions with fewer input or output channels than this keep im2col (the attention
+/// map's 2 → 1 convolution: its transforms would cost more than its GEMM).
+const MIN_CHANNELS: usize = 16;
+
+/// Maps smaller than this (either side) keep im2col: on layer4's 7×7 the tiles overhang the
+/// map by a quarter and the weight transform of 512 × 512 kernels outweighs the GEMM saved;
+/// on 8×8 (training at 64²) Winograd measured slower too (b8, 128 → 128: 1.77–1.81 against
+/// 1.57–1.61 ms).
+const MIN_SIDE: usize = 12;
+
+/// Tiles per block at most: one block's transformed input and products (`16 · C · tiles`
+/// floats each) stay in the thread's caches.
+const MAX_TILES: usize = 256;
+
+/// Where the threads' blocks would have fewer tiles than this, the batch is one block whose
+/// 16 GEMMs spread over the threads instead (b1 at 14², 2 threads: blocks of 21–28 tiles
+/// are too thin for the vector units).
+const MIN_TILES: usize = 64;
+
+/// Whether [`forward`] computes `g`: 3×3, stride 1, padding 1 on every side, on maps of at
+/// least [`MIN_SIDE`]² with at least [`MIN_CHANNELS`] channels in and out.
+pub(crate) fn applies(g: &ConvGeometry) -> bool {
+    g.kernel == [3, 3]
+        && g.stride == [1, 1]
+        && g.padding == [1; 4]
+        && g.input[0] >= MIN_SIDE
+        && g.input[1] >= MIN_SIDE
+        && g.c_in >= MIN_CHANNELS
+        && g.c_out >= MIN_CHANNELS
+}
+
+/// Tile rows per block: the tile rows of the batch spread evenly over the threads, at most
+/// [`MAX_TILES`] tiles per block.
+fn block_rows(g: &ConvGeometry) -> usize {
+    let (th, tw) = (g.input[0].div_ceil(2), g.input[1].div_ceil(2));
+    let threads = rayon::current_num_threads().max(1);
+    (g.batch * th)
+        .div_ceil(threads)
+        .clamp(1, (MAX_TILES / tw).max(1))
+}
+
+/// A shared output buffer that blocks write disjoint rows of.
+struct Output(*mut f32);
+
+// SAFETY: every block writes only the output rows of its own tile rows (see `forward`).
+unsafe impl Sync for Output {}
+
+impl Output {
+    /// `len` floats from `offset` (a method, so that closures capture the `Sync` wrapper).
+    ///
+    /// # Safety
+    /// The range lies inside the buffer and no other live slice overlaps it.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn slice(&self, offset: usize, len: usize) -> &mut [f32] {
+        // SAFETY: forwarded to the caller.
+        unsafe { std::slice::from_raw_parts_mut(self.0.add(offset), len) }
+    }
+}
+
+/// `act(conv(x, w) + bias + residual)` for a geometry that [`applies`]: `x`
+/// `[B, C_in, H, W]`, `w` `[C_out, C_in·9]`, the result `[B, C_out, H, W]`.
+///
+/// The work is cut into blocks of whole tile rows (2 output rows of one image each),
+/// spread over the threads; each block's input transform, 16 GEMMs and output transform
+/// run on one thread (where those blocks would be too thin, the batch is one block and its
+/// GEMMs spread over the threads). The transforms run along rows (vectorisable loops).
+pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    let (c_in, c_out) = (g.c_in, g.c_out);
+    with_buffer(&U, c_out * 16 * c_in, |u| {
+        weight_transform(w, u); // [16, C_out, C_in]
+        tiles_forward(g, x, u, epilogue)
+    })
+}
+
+/// [`forward`] with the transformed weights `u`.
+fn tiles_forward(g: &ConvGeometry, x: &[f32], u: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    let [h, wd] = g.input;
+    let (th, tw) = (h.div_ceil(2), wd.div_ceil(2));
+    let (c_in, c_out) = (g.c_in, g.c_out);
+    let p = h * wd;
+    let units = g.batch * th; // tile rows
+    let thin = block_rows(g) * tw < MIN_TILES;
+    let rows = if thin { units } else { block_rows(g) };
+    let mut out = vec![0f32; g.batch * c_out * p];
+    let shared = Output(out.as_mut_ptr());
+    (0..units.div_ceil(rows)).into_par_iter().for_each(|blk| {
+        let first = blk * rows;
+        let count = rows.min(units - first);
+        let n = count * tw;
+        with_buffer(&V, 16 * c_in * n, |v| {
+            with_buffer(&M, 16 * c_out * n, |m| {
+                block(g, x, u, epilogue, &shared, (first, count), thin, v, m)
+            })
+        })
+    });
+    out
+}
+
+/// One block of `count` tile rows from tile row `first`: input transform into `v`
+/// (`[16, C_in, n]`), 16 GEMMs into `m` (`[16, C_out, n]`, threaded when `thin`), output
+/// transform and epilogue into `out`.
+#[allow(clippy::too_many_arguments)]
+fn block(
+    g: &ConvGeometry,
+    x: &[f32],
+    u: &[f32],
+    epilogue: Epilogue<'_>,
+    out: &Output,
+    (first, count): (usize, usize),
+    thin: bool,
+    v: &mut [f32],
+    m: &mut [f32],
+) {
+    let [h, wd] = g.input;
+    let (th, tw) = (h.div_ceil(2), wd.div_ceil(2));
+    let (c_in, c_out) = (g.c_in, g.c_out);
+    let p = h * wd;
+    let n = count * tw;
+    let floor = if epilogue.relu {
+        0.0
+    } else {
+        f32::NEG_INFINITY
+    };
+    {
+        let mut s = vec![0f32; 4 * (2 * tw + 2)];
+        for c in 0..c_in {
+            for k in 0..count {
+                let (b, ty) = ((first + k) / th, (first + k) % th);
+                let plane = &x[(b * c_in + c) * p..(b * c_in + c + 1) * p];
+                let dst = |xi: usize| (xi * c_in + c) * n + k * tw;
+                input_row(plane, [h, wd], ty, &mut s, v, dst);
+            }
+        }
+    }
+    {
+        let gemm = |(xi, dst): (usize, &mut [f32])| {
+            // SAFETY: dst is c_out×n row-major, v's ξ-slice c_in×n and u's c_out×c_in,
+            // both row-major inside their buffers.
+            unsafe {
+                matmul(
+                    c_out,
+                    n,
+                    c_in,
+                    dst,
+                    (1, n),
+                    false,
+                    &u[xi * c_out * c_in..],
+                    (1, c_in),
+                    &v[xi * c_in * n..],
+                    (1, n),
+                    Parallelism::None,
+                )
+            }
+        };
+        match thin {
+            true => m.par_chunks_mut(c_out * n).enumerate().for_each(gemm),
+            false => m.chunks_mut(c_out * n).enumerate().for_each(gemm),
+        }
+        let mut y = vec![0f32; 2 * 2 * tw];
+        for co in 0..c_out {
+            let bias = epilogue.bias.map_or(0.0, |bias| bias[co]);
+            for k in 0..count {
+                let (b, ty) = ((first + k) / th, (first + k) % th);
+                let tile = |xi: usize| {
+                    let at = (xi * c_out + co) * n + k * tw;
+                    &m[at..at + tw]
+                };
+                output_row(tile, tw, &mut y);
+                let oy = 2 * ty;
+                let height = 2.min(h - oy);
+                let offset = (b * c_out + co) * p + oy * wd;
+                // SAFETY: rows oy, oy+1 of plane (b, co) belong to tile row (b, ty), which
+                // only this block computes; the range lies inside `out`.
+                let dst = unsafe { out.slice(offset, height * wd) };
+                let residual = epilogue.residual.map(|r| &r[offset..offset + height * wd]);
+                for (i, row) in dst.chunks_mut(wd).enumerate() {
+                    let src = &y[i * 2 * tw..i * 2 * tw + wd];
+                    match residual {
+                        Some(r) => row
+                            .iter_mut()
+                            .zip(src.iter().zip(&r[i * wd..(i + 1) * wd]))
+                            .for_each(|(d, (s, r))| *d = (s + bias + r).max(floor)),
+                        None => row
+                            .iter_mut()
+                            .zip(src)
+                            .for_each(|(d, s)| *d = (s + bias).max(floor)),
+                    }
+                }
+            }
+        }
+    }
+}
+
+thread_local! {
+    /// Per-thread buffers of the transformed weights (`U`), inputs (`V`) and products (`M`),
+    /// reused across calls: no allocation and no page faults per convolution.
+    static U: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    static V: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    static M: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on `len` floats of this thread's `slot` (contents unspecified: every caller
+/// writes before it reads), or on a fresh buffer when the slot is in use (a rayon worker
+/// that took up a second convolution while waiting inside the first).
+fn with_buffer<R>(
+    slot: &'static std::thread::LocalKey<std::cell::RefCell<Vec<f32>>>,
+    len: usize,
+    f: impl FnOnce(&mut [f32]) -> R,
+) -> R {
+    slot.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buf) => {
+            if buf.len() < len {
+                buf.resize(len, 0.0);
+            }
+            f(&mut buf[..len])
+        }
+        Err(_) => f(&mut vec![0f32; len]),
+    })
+}
+
+/// `Bᵀ d B` of every tile of tile row `ty` of one input plane, written to `v` at
+/// `dst(ξ) + tx` for each of the 16 entries ξ. `s` is scratch of `4 · (2·tw + 2)` floats.
+///
+/// `Bᵀ` rows: (1, 0, −1, 0), (0, 1, 1, 0), (0, −1, 1, 0), (0, 1, 0, −1).
+fn input_row(
+    plane: &[f32],
+    [h, w]: [usize; 2],
+    ty: usize,
+    s: &mut [f32],
+    v: &mut [f32],
+    dst: impl Fn(usize) -> usize,
+) {
+    let tw = w.div_ceil(2);
+    let width = 2 * tw + 2; // padded columns −1 ..= 2·tw
+    let row = |i: usize| -> Option<&[f32]> {
+        let y = (2 * ty + i).checked_sub(1)?;
+        (y < h).then(|| &plane[y * w..(y + 1) * w])
+    };
+    let (d0, d1, d2, d3) = (row(0), row(1), row(2), row(3));
+    // Bᵀ d along columns: s0 = d0 − d2, s1 = d1 + d2, s2 = d2 − d1, s3 = d1 − d3.
+    let (s0, rest) = s.split_at_mut(width);
+    let (s1, rest) = rest.split_at_mut(width);
+    let (s2, s3) = rest.split_at_mut(width);
+    fn get(r: Option<&[f32]>) -> &[f32] {
+        r.unwrap_or(&[])
+    }
+    let combine = |out: &mut [f32], a: &[f32], sa: f32, b: &[f32], sb: f32| {
+        out.fill(0.0);
+        for (o, v) in out[1..].iter_mut().zip(a) {
+            *o = sa * v;
+        }
+        for (o, v) in out[1..].iter_mut().zip(b) {
+            *o += sb * v;
+        }
+    };
+    combine(s0, get(d0), 1.0, get(d2), -1.0);
+    combine(s1, get(d1), 1.0, get(d2), 1.0);
+    combine(s2, get(d2), 1.0, get(d1), -1.0);
+    combine(s3, get(d1), 1.0, get(d3), -1.0);
+    // (Bᵀ d) B along rows, for tile tx on padded columns 2tx .. 2tx+3.
+    for (i, si) in [&*s0, &*s1, &*s2, &*s3].into_iter().enumerate() {
+        let [o0, o1, o2, o3] = [0, 1, 2, 3].map(|j| dst(4 * i + j));
+        for tx in 0..tw {
+            let (a, b, c, d) = (si[2 * tx], si[2 * tx + 1], si[2 * tx + 2], si[2 * tx + 3]);
+            v[o0 + tx] = a - c;
+            v[o1 + tx] = b + c;
+            v[o2 + tx] = c - b;
+            v[o3 + tx] = b - d;
+        }
+    }
+}
+
+/// `Aᵀ m A` of a tile row: `tile(ξ)` gives entry ξ of its `tw` tiles; `y` (2 rows of
+/// `2·tw`) receives the two output rows. `Aᵀ` rows: (1, 1, 1, 0), (0, 1, −1, −1).
+fn output_row<'a>(tile: impl Fn(usize) -> &'a [f32], tw: usize, y: &mut [f32]) {
+    let m: [&[f32]; 16] = std::array::from_fn(|xi| &tile(xi)[..tw]);
+    let (top, bottom) = y.split_at_mut(2 * tw);
+    for tx in 0..tw {
+        // r_ij = Σ_k Aᵀ[i][k] m[4k + j]
+        let r0: [f32; 4] = std::array::from_fn(|j| m[j][tx] + m[4 + j][tx] + m[8 + j][tx]);
+        let r1: [f32; 4] = std::array::from_fn(|j| m[4 + j][tx] - m[8 + j][tx] - m[12 + j][tx]);
+        top[2 * tx] = r0[0] + r0[1] + r0[2];
+        top[2 * tx + 1] = r0[1] - r0[2] - r0[3];
+        bottom[2 * tx] = r1[0] + r1[1] + r1[2];
+        bottom[2 * tx + 1] = r1[1] - r1[2] - r1[3];
+    }
+}
+
+/// `G`, the 4×3 kernel transform of F(2, 3).
+const G: [[f32; 3]; 4] = [
+    [1.0, 0.0, 0.0],
+    [0.5, 0.5, 0.5],
+    [0.5, -0.5, 0.5],
+    [0.0, 0.0, 1.0],
+];
+
+/// `U = G g Gᵀ` of every 3×3 kernel, `w` `[C_out·C_in, 9]` → `u` `[16, C_out·C_in]`: one GEMM
+/// `u = (G ⊗ G) · wᵀ` (16 × 9 coefficients, `wᵀ` read through strides).
+fn weight_transform(w: &[f32], u: &mut [f32]) {
+    let kernels = w.len() / 9;
+    let mut coefficients = [0f32; 16 * 9];
+    for (row, dst) in coefficients.chunks_mut(9).enumerate() {
+        let (r, c) = (row / 4, row % 4);
+        for (tap, value) in dst.iter_mut().enumerate() {
+            *value = G[r][tap / 3] * G[c][tap % 3];
+        }
+    }
+    // SAFETY: u is 16×kernels row-major, the coefficients 16×9, and w read as 9×kernels
+    // (column stride 9, row stride 1) stays inside w.
+    unsafe {
+        matmul(
+            16,
+            kernels,
+            9,
+            u,
+            (1, kernels),
+            false,
+            &coefficients,
+            (1, 9),
+            w,
+            (9, 1),
+            crate::conv::gemm_parallelism(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random sequence in [−1, 1).
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 23) as f32) - 1.0
+            })
+            .collect()
+    }
+
+    /// The convolution by its definition, in f64.
+    fn reference(g: &ConvGeometry, x: &[f32], w: &[f32], e: Epilogue<'_>) -> Vec<f64> {
+        let [h, wd] = g.input;
+        let mut out = vec![0f64; g.batch * g.c_out * h * wd];
+        for b in 0..g.batch {
+            for co in 0..g.c_out {
+                for oy in 0..h {
+                    for ox in 0..wd {
+                        let mut acc = e.bias.map_or(0.0, |bias| bias[co] as f64);
+                        for ci in 0..g.c_in {
+                            for ki in 0..3 {
+                                for kj in 0..3 {
+                                    let (y, xx) = (oy + ki, ox + kj);
+                                    if y == 0 || xx == 0 || y > h || xx > wd {
+                                        continue;
+                                    }
+                                    let xv = x[((b * g.c_in + ci) * h + y - 1) * wd + xx - 1];
+                                    let wv = w[(co * g.c_in + ci) * 9 + ki * 3 + kj];
+                                    acc += xv as f64 * wv as f64;
+                                }
+                            }
+                        }
+                        let o = ((b * g.c_out + co) * h + oy) * wd + ox;
+                        acc += e.residual.map_or(0.0, |r| r[o] as f64);
+                        out[o] = if e.relu { acc.max(0.0) } else { acc };
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn winograd_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
+        for (batch, c_in, c_out, h, w) in [
+            (1, 16, 24, 9, 9),
+            (3, 17, 16, 8, 11),
+            (2, 32, 16, 10, 8),
+            (2, 16, 16, 24, 22),
+        ] {
+            let g = ConvGeometry {
+                batch,
+                c_in,
+                c_out,
+                input: [h, w],
+                kernel: [3, 3],
+                stride: [1, 1],
+                padding: [1; 4],
+            };
+            let x = values(batch * c_in * h * w, 1);
+            let wt = values(c_out * c_in * 9, 2);
+            let bias = values(c_out, 3);
+            let residual = values(batch * c_out * h * w, 4);
+            for (with_bias, with_residual, relu) in [
+                (false, false, false),
+                (true, false, true),
+                (true, true, true),
+            ] {
+                let e = Epilogue {
+                    bias: with_bias.then_some(&bias[..]),
+                    residual: with_residual.then_some(&residual[..]),
+                    relu,
+                };
+                let got = forward(&g, &x, &wt, e);
+                let want = reference(&g, &x, &wt, e);
+                let scale = want.iter().fold(1f64, |a, v| a.max(v.abs()));
+                let worst = got
+                    .iter()
+                    .zip(&want)
+                    .map(|(a, b)| (*a as f64 - b).abs())
+                    .fold(0f64, f64::max);
+                assert!(
+                    worst <= 1e-5 * scale,
+                    "{g:?} bias {with_bias} residual {with_residual} relu {relu}: \
+                     max error {worst} at scale {scale}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn only_padded_stride_one_3x3_convolutions_with_enough_channels_apply() {
+        let base = ConvGeometry {
+            batch: 8,
+            c_in: 64,
+            c_out: 64,
+            input: [56, 56],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1; 4],
+        };
+        assert!(applies(&base));
+        assert!(!applies(&ConvGeometry {
+            stride: [2, 2],
+            ..base
+        }));
+        assert!(!applies(&ConvGeometry {
+            kernel: [1, 1],
+            padding: [0; 4],
+            ..base
+        }));
+        assert!(!applies(&ConvGeometry {
+            padding: [0; 4],
+            ..base
+        }));
+        assert!(!applies(&ConvGeometry { c_out: 1, ..base }));
+        assert!(!applies(&ConvGeometry {
+            input: [7, 7],
+            ..base
+        }));
+    }
+}
