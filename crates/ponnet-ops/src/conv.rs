@@ -5,7 +5,7 @@
 //!
 //! - forward: `y = W · col (+ bias, + residual, ReLU)` per image, written in NCHW in place
 //!   (over the whole batch on the tiniest maps); 3×3 stride-1 "same" convolutions on maps of
-//!   at least 8×8 take Winograd's F(2×2, 3×3) instead (`winograd.rs`);
+//!   at least 12×12 take Winograd's F(2×2, 3×3) instead (`winograd.rs`);
 //! - input gradient: `dcol = Wᵀ · dy`, then `col2im` (the adjoint of `im2col`) adds it into
 //!   `dx`; per image on large maps, over the whole batch on small ones; on mid-sized maps a
 //!   stride-1 "same" convolution's is a convolution of `dy` with the turned, transposed
@@ -87,6 +87,33 @@ pub struct Epilogue<'a> {
     pub residual: Option<&'a [f32]>,
     /// Whether ReLU follows.
     pub relu: bool,
+}
+
+impl Epilogue<'_> {
+    /// The floor of the output: 0 with ReLU, −∞ without.
+    pub(crate) fn floor(&self) -> f32 {
+        if self.relu { 0.0 } else { f32::NEG_INFINITY }
+    }
+}
+
+/// `dst = max(src + bias [+ residual], floor)`: one output row of an epilogue.
+pub(crate) fn finish_row(
+    dst: &mut [f32],
+    src: &[f32],
+    bias: f32,
+    residual: Option<&[f32]>,
+    floor: f32,
+) {
+    match residual {
+        Some(r) => dst
+            .iter_mut()
+            .zip(src.iter().zip(r))
+            .for_each(|(d, (s, r))| *d = (s + bias + r).max(floor)),
+        None => dst
+            .iter_mut()
+            .zip(src)
+            .for_each(|(d, s)| *d = (s + bias).max(floor)),
+    }
 }
 
 /// `act(conv(x, w) + bias + residual)`: `x` `[B, C_in, H, W]`, `w` `[C_out, K]`, the result
@@ -175,7 +202,7 @@ pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
             transposed_weight_gemm(dst, par, k, p, c_out, w, dyi);
             return;
         }
-        with_scratch(k * p, |dcol| {
+        with_buffer(&SCRATCH, k * p, |dcol| {
             transposed_weight_gemm(dcol, par, k, p, c_out, w, dyi);
             col2im(g, dcol, dst, matches!(par, Parallelism::Rayon(_)));
         });
@@ -262,31 +289,19 @@ fn forward_batched(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_
     if g.direct() {
         gemm_with(&channels_first(x, [g.batch, g.c_in, p]));
     } else {
-        with_scratch(k * n, |col| {
+        with_buffer(&SCRATCH, k * n, |col| {
             im2col_batch(g, x, col);
             gemm_with(col);
         });
     }
     let mut out = vec![0f32; y_t.len()];
-    let floor = if epilogue.relu {
-        0.0
-    } else {
-        f32::NEG_INFINITY
-    };
+    let floor = epilogue.floor();
     out.par_chunks_mut(p).enumerate().for_each(|(j, dst)| {
         let (i, c) = (j / c_out, j % c_out);
         let src = &y_t[c * n + i * p..c * n + (i + 1) * p];
         let b = epilogue.bias.map_or(0.0, |b| b[c]);
-        match epilogue.residual {
-            Some(r) => dst
-                .iter_mut()
-                .zip(src.iter().zip(&r[j * p..(j + 1) * p]))
-                .for_each(|(d, (s, r))| *d = (s + b + r).max(floor)),
-            None => dst
-                .iter_mut()
-                .zip(src)
-                .for_each(|(d, s)| *d = (s + b).max(floor)),
-        }
+        let residual = epilogue.residual.map(|r| &r[j * p..(j + 1) * p]);
+        finish_row(dst, src, b, residual, floor);
     });
     out
 }
@@ -329,7 +344,7 @@ fn input_grad_batched(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
         return batch_first(&dx_t, [g.batch, g.c_in, p]);
     }
     let mut dx = vec![0f32; g.batch * g.c_in * g.hw()];
-    with_scratch(k * n, |dcol| {
+    with_buffer(&SCRATCH, k * n, |dcol| {
         gemm_into(dcol);
         col2im_batch(g, dcol, &mut dx);
     });
@@ -418,7 +433,7 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     } else if g.direct() {
         gemm_with(&channels_first(x, [g.batch, g.c_in, p]));
     } else {
-        with_scratch(k * n, |col| {
+        with_buffer(&SCRATCH, k * n, |col| {
             im2col_batch(g, x, col);
             gemm_with(col);
         });
@@ -466,7 +481,7 @@ fn with_col<R>(g: &ConvGeometry, src: &[f32], par: Parallelism, f: impl FnOnce(&
     if g.direct() {
         return f(src);
     }
-    with_scratch(g.k() * g.p(), |col| {
+    with_buffer(&SCRATCH, g.k() * g.p(), |col| {
         im2col(g, src, col, matches!(par, Parallelism::Rayon(_)));
         f(col)
     })
@@ -702,10 +717,15 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// Runs `f` on `len` floats of this thread's scratch buffer, or on a fresh buffer when the
-/// thread's is in use (a rayon worker that stole a second convolution while waiting).
-fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
-    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+/// Runs `f` on `len` floats of this thread's buffer `slot` (contents unspecified: every
+/// caller writes before it reads), or on a fresh buffer when the slot is in use (a rayon
+/// worker that took up a second convolution while waiting inside the first).
+pub(crate) fn with_buffer<R>(
+    slot: &'static std::thread::LocalKey<std::cell::RefCell<Vec<f32>>>,
+    len: usize,
+    f: impl FnOnce(&mut [f32]) -> R,
+) -> R {
+    slot.with(|cell| match cell.try_borrow_mut() {
         Ok(mut buf) => {
             if buf.len() < len {
                 buf.resize(len, 0.0);

@@ -12,7 +12,7 @@
 use gemm::Parallelism;
 use rayon::prelude::*;
 
-use crate::conv::{ConvGeometry, Epilogue, matmul};
+use crate::conv::{ConvGeometry, Epilogue, finish_row, matmul, with_buffer};
 
 /// Convolutions with fewer input or output channels than this keep im2col (the attention
 /// map's 2 → 1 convolution: its transforms would cost more than its GEMM).
@@ -95,8 +95,9 @@ fn tiles_forward(g: &ConvGeometry, x: &[f32], u: &[f32], epilogue: Epilogue<'_>)
     let (c_in, c_out) = (g.c_in, g.c_out);
     let p = h * wd;
     let units = g.batch * th; // tile rows
-    let thin = block_rows(g) * tw < MIN_TILES;
-    let rows = if thin { units } else { block_rows(g) };
+    let rows = block_rows(g);
+    let thin = rows * tw < MIN_TILES;
+    let rows = if thin { units } else { rows };
     let mut out = vec![0f32; g.batch * c_out * p];
     let shared = Output(out.as_mut_ptr());
     (0..units.div_ceil(rows)).into_par_iter().for_each(|blk| {
@@ -132,76 +133,60 @@ fn block(
     let (c_in, c_out) = (g.c_in, g.c_out);
     let p = h * wd;
     let n = count * tw;
-    let floor = if epilogue.relu {
-        0.0
-    } else {
-        f32::NEG_INFINITY
-    };
-    {
-        let mut s = vec![0f32; 4 * (2 * tw + 2)];
-        for c in 0..c_in {
-            for k in 0..count {
-                let (b, ty) = ((first + k) / th, (first + k) % th);
-                let plane = &x[(b * c_in + c) * p..(b * c_in + c + 1) * p];
-                let dst = |xi: usize| (xi * c_in + c) * n + k * tw;
-                input_row(plane, [h, wd], ty, &mut s, v, dst);
-            }
+    let floor = epilogue.floor();
+    let mut s = vec![0f32; 4 * (2 * tw + 2)];
+    for c in 0..c_in {
+        for k in 0..count {
+            let (b, ty) = ((first + k) / th, (first + k) % th);
+            let plane = &x[(b * c_in + c) * p..(b * c_in + c + 1) * p];
+            let dst = |xi: usize| (xi * c_in + c) * n + k * tw;
+            input_row(plane, [h, wd], ty, &mut s, v, dst);
         }
     }
-    {
-        let gemm = |(xi, dst): (usize, &mut [f32])| {
-            // SAFETY: dst is c_out×n row-major, v's ξ-slice c_in×n and u's c_out×c_in,
-            // both row-major inside their buffers.
-            unsafe {
-                matmul(
-                    c_out,
-                    n,
-                    c_in,
-                    dst,
-                    (1, n),
-                    false,
-                    &u[xi * c_out * c_in..],
-                    (1, c_in),
-                    &v[xi * c_in * n..],
-                    (1, n),
-                    Parallelism::None,
-                )
-            }
-        };
-        match thin {
-            true => m.par_chunks_mut(c_out * n).enumerate().for_each(gemm),
-            false => m.chunks_mut(c_out * n).enumerate().for_each(gemm),
+    let gemm = |(xi, dst): (usize, &mut [f32])| {
+        // SAFETY: dst is c_out×n row-major, v's ξ-slice c_in×n and u's c_out×c_in,
+        // both row-major inside their buffers.
+        unsafe {
+            matmul(
+                c_out,
+                n,
+                c_in,
+                dst,
+                (1, n),
+                false,
+                &u[xi * c_out * c_in..],
+                (1, c_in),
+                &v[xi * c_in * n..],
+                (1, n),
+                Parallelism::None,
+            )
         }
-        let mut y = vec![0f32; 2 * 2 * tw];
-        for co in 0..c_out {
-            let bias = epilogue.bias.map_or(0.0, |bias| bias[co]);
-            for k in 0..count {
-                let (b, ty) = ((first + k) / th, (first + k) % th);
-                let tile = |xi: usize| {
-                    let at = (xi * c_out + co) * n + k * tw;
-                    &m[at..at + tw]
-                };
-                output_row(tile, tw, &mut y);
-                let oy = 2 * ty;
-                let height = 2.min(h - oy);
-                let offset = (b * c_out + co) * p + oy * wd;
-                // SAFETY: rows oy, oy+1 of plane (b, co) belong to tile row (b, ty), which
-                // only this block computes; the range lies inside `out`.
-                let dst = unsafe { out.slice(offset, height * wd) };
-                let residual = epilogue.residual.map(|r| &r[offset..offset + height * wd]);
-                for (i, row) in dst.chunks_mut(wd).enumerate() {
-                    let src = &y[i * 2 * tw..i * 2 * tw + wd];
-                    match residual {
-                        Some(r) => row
-                            .iter_mut()
-                            .zip(src.iter().zip(&r[i * wd..(i + 1) * wd]))
-                            .for_each(|(d, (s, r))| *d = (s + bias + r).max(floor)),
-                        None => row
-                            .iter_mut()
-                            .zip(src)
-                            .for_each(|(d, s)| *d = (s + bias).max(floor)),
-                    }
-                }
+    };
+    match thin {
+        true => m.par_chunks_mut(c_out * n).enumerate().for_each(gemm),
+        false => m.chunks_mut(c_out * n).enumerate().for_each(gemm),
+    }
+    let mut y = vec![0f32; 2 * 2 * tw];
+    for co in 0..c_out {
+        let bias = epilogue.bias.map_or(0.0, |bias| bias[co]);
+        for k in 0..count {
+            let (b, ty) = ((first + k) / th, (first + k) % th);
+            let tile = |xi: usize| {
+                let at = (xi * c_out + co) * n + k * tw;
+                &m[at..at + tw]
+            };
+            output_row(tile, tw, &mut y);
+            let oy = 2 * ty;
+            let height = 2.min(h - oy);
+            let offset = (b * c_out + co) * p + oy * wd;
+            // SAFETY: rows oy, oy+1 of plane (b, co) belong to tile row (b, ty), which
+            // only this block computes; the range lies inside `out`.
+            let dst = unsafe { out.slice(offset, height * wd) };
+            let residual = epilogue.residual.map(|r| &r[offset..offset + height * wd]);
+            for (i, row) in dst.chunks_mut(wd).enumerate() {
+                let src = &y[i * 2 * tw..i * 2 * tw + wd];
+                let r = residual.map(|r| &r[i * wd..(i + 1) * wd]);
+                finish_row(row, src, bias, r, floor);
             }
         }
     }
@@ -213,25 +198,6 @@ thread_local! {
     static U: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
     static V: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
     static M: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
-}
-
-/// Runs `f` on `len` floats of this thread's `slot` (contents unspecified: every caller
-/// writes before it reads), or on a fresh buffer when the slot is in use (a rayon worker
-/// that took up a second convolution while waiting inside the first).
-fn with_buffer<R>(
-    slot: &'static std::thread::LocalKey<std::cell::RefCell<Vec<f32>>>,
-    len: usize,
-    f: impl FnOnce(&mut [f32]) -> R,
-) -> R {
-    slot.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut buf) => {
-            if buf.len() < len {
-                buf.resize(len, 0.0);
-            }
-            f(&mut buf[..len])
-        }
-        Err(_) => f(&mut vec![0f32; len]),
-    })
 }
 
 /// `Bᵀ d B` of every tile of tile row `ty` of one input plane, written to `v` at

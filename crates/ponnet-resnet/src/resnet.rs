@@ -195,18 +195,6 @@ impl<N: Norm> ResNet<N> {
         }
     }
 
-    /// Every residual block, layer1 to layer4.
-    pub fn blocks_mut(&mut self) -> impl Iterator<Item = &mut ResidualBlock<N>> {
-        [
-            &mut self.layer1,
-            &mut self.layer2,
-            &mut self.layer3,
-            &mut self.layer4,
-        ]
-        .into_iter()
-        .flat_map(|layer| layer.iter_mut())
-    }
-
     /// Input channels of `conv1`.
     pub fn in_channels(&self) -> usize {
         self.conv1.weight.dims()[1]
