@@ -4,7 +4,7 @@
 //! ([`crate::scene::Surface`]), so a colour never gives the kind away.
 
 /// Shape of an object, with its size in metres; the local origin is the bounding box's
-/// centre and y is up.
+/// centre (a mug's handle aside: it stays on the axis) and y is up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     /// Box of full extents `(x, y, z)`.
@@ -12,10 +12,25 @@ pub enum Shape {
     /// Upright cylinder of radius and full height (a prism of
     /// [`crate::geometry::RING_SEGMENTS`] sides, in physics and picture alike).
     Cylinder(f32, f32),
-    /// Surface of revolution (bottles, vases, bowls, glasses): rings `(radius, height)` from
-    /// the bottom up; the physics and the picture use its convex hull.
+    /// Closed surface of revolution (bottles, vases, tea pots, plates): rings
+    /// `(radius, height)` from the bottom up; the physics and the picture use its convex hull.
     Revolved(&'static [(f32, f32)]),
+    /// Open-topped surface of revolution (mugs, bowls, cups, glasses): `rings` as for
+    /// [`Shape::Revolved`] give the outside, walls and floor are `wall` thick, and with
+    /// `handle` a mug handle stands out on +x. Physics and picture use the same convex pieces
+    /// (a floor, one per two sides of the wall, three for the handle), so it holds what falls in.
+    Vessel {
+        /// Outside rings `(radius, height)` from the bottom up.
+        rings: &'static [(f32, f32)],
+        /// Wall and floor thickness.
+        wall: f32,
+        /// Whether a handle stands out on +x.
+        handle: bool,
+    },
 }
+
+/// How far a mug's handle stands out beyond the wall.
+pub const HANDLE_REACH: f32 = 0.028;
 
 impl Shape {
     /// Full height.
@@ -23,16 +38,22 @@ impl Shape {
         match *self {
             Shape::Box(_, h, _) => h,
             Shape::Cylinder(_, h) => h,
-            Shape::Revolved(rings) => rings.iter().map(|r| r.1).fold(0.0, f32::max),
+            Shape::Revolved(rings) | Shape::Vessel { rings, .. } => {
+                rings.iter().map(|r| r.1).fold(0.0, f32::max)
+            }
         }
     }
 
-    /// Radius of the footprint's bounding circle.
+    /// Radius of the footprint's bounding circle about the local origin.
     pub fn radius(&self) -> f32 {
         match *self {
             Shape::Box(x, _, z) => 0.5 * (x * x + z * z).sqrt(),
             Shape::Cylinder(r, _) => r,
             Shape::Revolved(rings) => rings.iter().map(|r| r.0).fold(0.0, f32::max),
+            Shape::Vessel { rings, handle, .. } => {
+                let r = rings.iter().map(|r| r.0).fold(0.0, f32::max);
+                if handle { r + HANDLE_REACH } else { r }
+            }
         }
     }
 
@@ -140,6 +161,22 @@ use Look::{Labelled, Plain, Printed, Wooden};
 use Material::{Fabric, Glass, Glossy, Matte, Metal};
 use Shape::{Box as B, Cylinder as C, Revolved as R};
 
+/// An open vessel of `rings` with walls `wall` thick.
+const fn open(rings: &'static [(f32, f32)], wall: f32) -> Shape {
+    Shape::Vessel {
+        rings,
+        wall,
+        handle: false,
+    }
+}
+
+/// A mug: a straight vessel with a handle.
+const MUG_SHAPE: Shape = Shape::Vessel {
+    rings: MUG,
+    wall: 0.006,
+    handle: true,
+};
+
 const PET_BOTTLE: &[(f32, f32)] = &[
     (0.032, 0.0),
     (0.035, 0.01),
@@ -149,6 +186,7 @@ const PET_BOTTLE: &[(f32, f32)] = &[
 ];
 const WINE_BOTTLE: &[(f32, f32)] = &[(0.037, 0.0), (0.038, 0.19), (0.016, 0.25), (0.014, 0.30)];
 const PAPER_CUP: &[(f32, f32)] = &[(0.028, 0.0), (0.04, 0.09)];
+const MUG: &[(f32, f32)] = &[(0.045, 0.0), (0.045, 0.10)];
 const TUMBLER: &[(f32, f32)] = &[(0.029, 0.0), (0.036, 0.12)];
 const WINE_GLASS: &[(f32, f32)] = &[
     (0.035, 0.0),
@@ -183,9 +221,15 @@ pub const OBSTACLES: [ObjectKind; 28] = [
     obj("wine bottle", R(WINE_BOTTLE), (0.9, 1.4), Glass, Labelled),
     obj("soda can", C(0.033, 0.12), (0.3, 0.38), Metal, Labelled),
     obj("food tin", C(0.04, 0.11), (0.35, 0.5), Metal, Labelled),
-    obj("paper cup", R(PAPER_CUP), (0.01, 0.2), Matte, Labelled),
-    obj("mug", C(0.045, 0.10), (0.3, 0.45), Glossy, Labelled),
-    obj("glass", R(TUMBLER), (0.15, 0.3), Glass, Plain),
+    obj(
+        "paper cup",
+        open(PAPER_CUP, 0.006),
+        (0.01, 0.2),
+        Matte,
+        Labelled,
+    ),
+    obj("mug", MUG_SHAPE, (0.3, 0.45), Glossy, Labelled),
+    obj("glass", open(TUMBLER, 0.004), (0.15, 0.3), Glass, Plain),
     obj("wine glass", R(WINE_GLASS), (0.12, 0.2), Glass, Plain),
     obj("tea pot", R(TEA_POT), (0.6, 1.1), Glossy, Plain),
     obj("vase", R(VASE), (0.5, 1.0), Glossy, Labelled),
@@ -222,7 +266,7 @@ pub const OBSTACLES: [ObjectKind; 28] = [
         Printed,
     ),
     obj("plate", R(PLATE), (0.3, 0.5), Glossy, Plain),
-    obj("bowl", R(BOWL), (0.2, 0.4), Glossy, Labelled),
+    obj("bowl", open(BOWL, 0.006), (0.2, 0.4), Glossy, Labelled),
     obj(
         "remote control",
         B(0.05, 0.02, 0.18),
@@ -262,7 +306,7 @@ pub const TARGETS: [ObjectKind; 15] = [
     obj("cup", R(PAPER_CUP), (0.1, 0.25), Matte, Labelled),
     obj("can", C(0.033, 0.12), (0.3, 0.38), Metal, Labelled),
     obj("bottle", R(PET_BOTTLE), (0.3, 0.55), Glass, Labelled),
-    obj("mug", C(0.045, 0.10), (0.3, 0.45), Glossy, Labelled),
+    obj("mug", MUG_SHAPE, (0.3, 0.45), Glossy, Labelled),
     obj("snack box", B(0.10, 0.14, 0.04), (0.1, 0.2), Matte, Printed),
     obj("tea box", B(0.12, 0.07, 0.07), (0.1, 0.2), Matte, Printed),
     obj(
@@ -278,7 +322,7 @@ pub const TARGETS: [ObjectKind; 15] = [
     obj("glue stick", C(0.015, 0.10), (0.03, 0.06), Glossy, Labelled),
     obj("tape roll", C(0.05, 0.05), (0.1, 0.2), Matte, Plain),
     obj("sponge", B(0.10, 0.03, 0.07), (0.01, 0.04), Fabric, Plain),
-    obj("bowl", R(BOWL), (0.2, 0.4), Glossy, Plain),
+    obj("bowl", open(BOWL, 0.006), (0.2, 0.4), Glossy, Plain),
     obj("yogurt", R(PAPER_CUP), (0.1, 0.18), Matte, Labelled),
 ];
 

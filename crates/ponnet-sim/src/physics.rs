@@ -13,7 +13,7 @@ use ponnet_domain::CollisionType;
 use rapier3d::parry::query::intersection_test;
 use rapier3d::prelude::*;
 
-use crate::geometry::collider_shape;
+use crate::geometry::{collider, collider_shape};
 use crate::scene::Scene;
 
 /// What a collider is, for typing contacts.
@@ -245,8 +245,7 @@ fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
                 .can_sleep(false);
             w.insert(
                 body,
-                ColliderBuilder::new(collider_shape(o.kind.shape))
-                    .mass(o.mass)
+                collider(o.kind.shape, o.mass)
                     .friction(o.friction)
                     .restitution(o.restitution)
                     .user_data(Role::Obstacle as u128),
@@ -612,9 +611,13 @@ fn insert_robot(
     );
     let mut target_collider = None;
     for (local, shape, role, mass) in robot_parts(scene) {
-        let mut part = ColliderBuilder::new(shape)
+        let part = if role == Role::Target {
+            collider(scene.target.kind.shape, mass)
+        } else {
+            ColliderBuilder::new(shape).mass(mass)
+        };
+        let mut part = part
             .position(local)
-            .mass(mass)
             .friction(0.6)
             .restitution(0.05)
             .user_data(role as u128);
@@ -657,8 +660,7 @@ fn release_target(
                 .pose(hand_pose)
                 .linvel(hand_vel)
                 .can_sleep(false),
-            ColliderBuilder::new(collider_shape(t.kind.shape))
-                .mass(t.mass)
+            collider(t.kind.shape, t.mass)
                 .friction(0.6)
                 .restitution(0.05)
                 .user_data(Role::Target as u128)

@@ -1,4 +1,4 @@
-//! A small ray caster over the physics' own shapes ([`crate::geometry::Convex`]): textured
+//! A small ray caster over the physics' own shapes ([`crate::geometry::Geometry`]): textured
 //! Lambert + Blinn-Phong shading with a shadow ray, transparent glass, supersampled edges,
 //! and the z-depth a structured-light sensor returns ([`SensorModel`]: σ ∝ z², disparity
 //! quantisation, projector shadows, edge dropouts, holes on glass and highlights).
@@ -8,9 +8,13 @@ use ponnet_domain::SplitMix64;
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use crate::catalog::Material;
-use crate::geometry::{Convex, collider_shape};
+use crate::geometry::{Geometry, collider_shape};
 use crate::physics::{BodyPose, FLOOR, destination_boxes};
 use crate::scene::{CameraSpec, Draw, Pattern, Scene, Surface};
+
+/// Glass surfaces a camera ray sees through (a hollow glass has two walls, and a ray may
+/// cross from one wall piece into the next).
+const GLASS_LAYERS: u32 = 3;
 
 /// One renderable solid.
 #[derive(Debug, Clone)]
@@ -18,7 +22,7 @@ pub struct Solid {
     /// World pose.
     pub pose: Pose,
     /// Geometry in the local frame.
-    pub convex: Convex,
+    pub geometry: Geometry,
     /// Half height of the local bounding box (for label bands).
     pub half_height: f32,
     /// Look.
@@ -32,7 +36,7 @@ impl Solid {
         let aabb = shape.compute_local_aabb();
         Self {
             pose,
-            convex: Convex::of(shape),
+            geometry: Geometry::of(shape),
             half_height: (aabb.maxs.y - aabb.mins.y) / 2.0,
             surface,
             occluder: true,
@@ -168,11 +172,11 @@ fn texture(s: &Solid, world: Vector) -> [f32; 3] {
 fn cast(s: &Solid, o: Vector, d: Vector, dd: f32) -> Option<crate::geometry::RayHit> {
     let oc = o - s.pose.translation;
     let b = oc.dot(d);
-    let c = oc.length_squared() - s.convex.radius * s.convex.radius;
+    let c = oc.length_squared() - s.geometry.radius * s.geometry.radius;
     if c > 0.0 && (b > 0.0 || b * b < dd * c) {
         return None;
     }
-    s.convex.cast(
+    s.geometry.cast(
         s.pose.inverse_transform_point(o),
         s.pose.inverse_transform_vector(d),
     )
@@ -331,7 +335,7 @@ pub fn render(
                 camera.eye,
                 ray(u as f32 + 0.5, v as f32 + 0.5),
                 light,
-                2,
+                GLASS_LAYERS,
             ) else {
                 continue;
             };
@@ -366,7 +370,7 @@ pub fn render(
                         camera.eye,
                         ray(u as f32 + du, v as f32 + dv),
                         light,
-                        2,
+                        GLASS_LAYERS,
                     );
                     let c = s.map_or([0.0; 3], |s| s.color);
                     for k in 0..3 {

@@ -133,8 +133,8 @@ fn the_label_is_the_relative_contact_speed_against_v_dc() {
 
 #[test]
 fn a_slow_push_is_damaging_only_where_it_sets_something_off() {
-    // The hand meets both obstacles below v_dc: a squat mug slides along, a tall bottle
-    // topples. The path meets each, so the label is the physics', not the geometry's.
+    // The hand meets both obstacles below v_dc: a squat alarm clock slides along, a tall
+    // bottle topples. The path meets each, so the label is the physics', not the geometry's.
     let cfg = PhysicsConfig::default();
     let run = |name: &str| {
         let out = simulate(
@@ -149,12 +149,12 @@ fn a_slow_push_is_damaging_only_where_it_sets_something_off() {
         assert!(out.swept_hit, "the {name} stands in the path");
         out
     };
-    let mug = run("mug");
-    assert!(mug.max_displacement > 0.05, "the mug was pushed along");
+    let clock = run("alarm clock");
+    assert!(clock.max_displacement > 0.05, "the clock was pushed along");
     assert!(
-        !mug.any(cfg.v_dc),
-        "sliding the mug is not damaging: {:?}",
-        mug.peak
+        !clock.any(cfg.v_dc),
+        "sliding the clock is not damaging: {:?}",
+        clock.peak
     );
     let bottle = run("wine bottle");
     assert!(
@@ -222,6 +222,49 @@ fn an_invalid_scene_is_an_error_and_is_dropped_from_the_dataset() {
 }
 
 /// Pixels covered by the obstacles of `scene`, and the sensor's depth there.
+#[test]
+fn a_vessel_is_hollow_in_the_picture_and_holds_what_falls_into_it() {
+    use ponnet_sim::geometry::{Geometry, collider_shape};
+    let bowl = obstacle("bowl");
+    let (h, r) = (bowl.shape.height(), bowl.shape.radius());
+    let ponnet_sim::catalog::Shape::Vessel { wall, .. } = bowl.shape else {
+        panic!("the bowl is a vessel");
+    };
+    let g = Geometry::of(&collider_shape(bowl.shape));
+    // Straight down the axis: the inner floor, not the rim's plane.
+    let down = g.cast(Vector::new(0.0, 1.0, 0.0), -Vector::Y).unwrap();
+    let floor = 1.0 - down.t_in;
+    assert!(
+        (floor - (-h / 2.0 + wall)).abs() < 1e-4,
+        "the axis ray meets y = {floor}, the floor's top is {}",
+        -h / 2.0 + wall
+    );
+    // Sideways at the rim's height: the ray leaves the first wall piece within a few wall
+    // thicknesses and goes on through the empty inside to the far wall.
+    let y = h / 2.0 - 0.005;
+    let side = g.cast(Vector::new(0.0, y, -1.0), Vector::Z).unwrap();
+    assert!(side.t_out - side.t_in < 3.0 * wall, "wall {side:?}");
+    let far = g
+        .cast(Vector::new(0.0, y, -1.0 + side.t_out + 1e-3), Vector::Z)
+        .unwrap();
+    assert!(
+        far.t_in > 1.5 * (r - wall) - 0.01,
+        "the far wall is only {} m on",
+        far.t_in
+    );
+    // A toy block dropped over an upright bowl settles inside it, below the rim.
+    let mut block = upright("toy block", 0.0, 0.0);
+    block.drop.translation.y = TOP + h + 0.08;
+    let scene = hand_made(vec![upright("bowl", 0.0, 0.0), block], (0.3, 0.1), 0.08);
+    let out = simulate(&scene, &PhysicsConfig::default()).unwrap();
+    let rest = out.settled[1].pose.translation.y - TOP;
+    let half = obstacle("toy block").shape.height() / 2.0;
+    assert!(
+        rest < h - half + 0.005 && rest > wall + half - 0.005,
+        "the block's centre rests {rest} m above the table (bowl {h} m high)"
+    );
+}
+
 fn depth_over_obstacle(name: &str) -> (usize, usize, f64) {
     let scene = hand_made(vec![upright(name, 0.0, 0.0)], (0.0, 0.0), 0.1);
     let empty = hand_made(vec![], (0.0, 0.0), 0.1);
@@ -402,5 +445,31 @@ fn fixed_split_sizes_are_written_into_the_records_and_must_add_up() {
     for bad in ["6,3", "0,3,3", "a,b,c", "1,2,3,4"] {
         let e = bad.parse::<ponnet_data::SplitCounts>().unwrap_err();
         assert!(e.contains("TRAIN,VALID,TEST"), "{bad}: {e}");
+    }
+}
+
+#[test]
+fn vessels_dropped_in_any_orientation_come_to_rest() {
+    // A rolling or sliding vessel must not catch on the cuts between its wall pieces (which
+    // once left most of them rocking after 4 s, so their scenes were dropped as unsettled).
+    use rapier3d::glamx::EulerRot;
+    use rapier3d::prelude::Rotation;
+    let cfg = PhysicsConfig::default();
+    for name in ["mug", "bowl", "glass"] {
+        let unsettled = (0..12)
+            .filter(|&k| {
+                let mut o = upright(name, 0.0, 0.0);
+                let a = k as f32 * 0.55;
+                o.drop = Pose::from_parts(
+                    Vector::new(0.0, TOP + 0.2, 0.0),
+                    Rotation::from_euler(EulerRot::XYZ, a, 0.3 * a, 1.7 * a),
+                );
+                simulate(&hand_made(vec![o], (0.3, 0.1), 0.08), &cfg).is_err()
+            })
+            .count();
+        assert!(
+            unsettled <= 1,
+            "{unsettled} of 12 dropped {name}s were invalid"
+        );
     }
 }
