@@ -8,7 +8,7 @@ use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use common::values;
-use ponnet_model::{PonNetConfig, PonNetInput, PonNetTargets};
+use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets};
 use ponnet_resnet::trainable_param_count;
 
 fn batch(b: usize, size: usize, device: &Device, seed_shift: f64) -> (PonNetInput, PonNetTargets) {
@@ -54,34 +54,44 @@ fn parameter_counts_match_the_spec() {
     );
 }
 
-struct ZeroGradFinder<'a> {
-    grads: &'a Gradients,
-    checked: usize,
-    without: Vec<String>,
-    path: Vec<String>,
+/// Every trainable parameter's module path and gradient (`None` where the backward pass did
+/// not reach it), in visit order.
+fn param_grads(model: &PonNet, grads: &Gradients) -> Vec<(String, Option<Vec<f32>>)> {
+    struct Collect<'a> {
+        grads: &'a Gradients,
+        path: Vec<String>,
+        out: Vec<(String, Option<Vec<f32>>)>,
+    }
+    impl ModuleVisitor for Collect<'_> {
+        fn enter_module(&mut self, name: &str, _container: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if param.is_require_grad() {
+                let g = param.val().grad(self.grads).map(values);
+                self.out
+                    .push((format!("{} ({})", self.path.join("."), param.id), g));
+            }
+        }
+    }
+    let mut collect = Collect {
+        grads,
+        path: vec![],
+        out: vec![],
+    };
+    model.visit(&mut collect);
+    collect.out
 }
 
-impl ModuleVisitor for ZeroGradFinder<'_> {
-    fn enter_module(&mut self, name: &str, _container: &str) {
-        self.path.push(name.to_string());
-    }
-    fn exit_module(&mut self, _name: &str, _container: &str) {
-        self.path.pop();
-    }
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if !param.is_require_grad() {
-            return;
-        }
-        self.checked += 1;
-        let nonzero = param
-            .val()
-            .grad(self.grads)
-            .map(|g| g.abs().max().into_scalar::<f32>() > 0.0);
-        if nonzero != Some(true) {
-            self.without
-                .push(format!("{} ({})", self.path.join("."), param.id));
-        }
-    }
+/// The gradients [`param_grads`] found, without the parameters it did not reach.
+fn reached(grads: Vec<(String, Option<Vec<f32>>)>) -> Vec<(String, Vec<f32>)> {
+    grads
+        .into_iter()
+        .filter_map(|(n, g)| Some((n, g?)))
+        .collect()
 }
 
 #[test]
@@ -95,23 +105,22 @@ fn one_backward_reaches_every_trainable_parameter() {
         let (x, y) = batch(4, 64, &device, 0.3);
         let out = model.forward(x);
         let grads = model.loss(&out, &y).total.backward();
-        let mut finder = ZeroGradFinder {
-            grads: &grads,
-            checked: 0,
-            without: vec![],
-            path: vec![],
-        };
-        model.visit(&mut finder);
+        let all = param_grads(&model, &grads);
+        let without: Vec<&String> = all
+            .iter()
+            .filter(|(_, g)| {
+                !g.as_ref().is_some_and(|g| {
+                    g.iter().all(|v| !v.is_nan()) && g.iter().any(|v| v.abs() > 0.0)
+                })
+            })
+            .map(|(name, _)| name)
+            .collect();
         assert!(
-            finder.checked > 100,
+            all.len() > 100,
             "{preset}: visited {} parameters",
-            finder.checked
+            all.len()
         );
-        assert!(
-            finder.without.is_empty(),
-            "{preset}: no gradient for {:?}",
-            finder.without
-        );
+        assert!(without.is_empty(), "{preset}: no gradient for {without:?}");
     }
 }
 
@@ -216,27 +225,6 @@ fn config_round_trips_through_json() {
     }
 }
 
-/// Every trainable parameter's gradient, in visit order, with its module path.
-struct GradValues<'a> {
-    grads: &'a Gradients,
-    path: Vec<String>,
-    out: Vec<(String, Vec<f32>)>,
-}
-
-impl ModuleVisitor for GradValues<'_> {
-    fn enter_module(&mut self, name: &str, _container: &str) {
-        self.path.push(name.to_string());
-    }
-    fn exit_module(&mut self, _name: &str, _container: &str) {
-        self.path.pop();
-    }
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = param.val().grad(self.grads) {
-            self.out.push((self.path.join("."), values(g)));
-        }
-    }
-}
-
 fn norm(v: impl Iterator<Item = f32>) -> f32 {
     v.map(|x| x * x).sum::<f32>().sqrt()
 }
@@ -283,13 +271,8 @@ fn training_on_the_fast_path_tracks_burns_path() {
             let total = model.loss(&model.forward(x.clone()), &y).total;
             let loss = total.clone().into_scalar::<f32>();
             let grads = total.backward();
-            let mut collect = GradValues {
-                grads: &grads,
-                path: vec![],
-                out: vec![],
-            };
-            model.visit(&mut collect);
-            (loss, collect.out, GradientsParams::from_grads(grads, model))
+            let found = reached(param_grads(model, &grads));
+            (loss, found, GradientsParams::from_grads(grads, model))
         };
         let (fast_loss, fast, _) = gradients(&model);
         let (burn_loss, burn, params) = ponnet_ops::with_burn_ops(|| gradients(&model));
@@ -308,14 +291,7 @@ fn training_on_the_fast_path_tracks_burns_path() {
         };
         let model_nd = model.clone().fork(&nd);
         let total = model_nd.loss(&model_nd.forward(x_nd), &y_nd).total;
-        let grads_nd = total.backward();
-        let mut collect = GradValues {
-            grads: &grads_nd,
-            path: vec![],
-            out: vec![],
-        };
-        model_nd.visit(&mut collect);
-        let noise = collect.out;
+        let noise = reached(param_grads(&model_nd, &total.backward()));
         assert!(
             (fast_loss - burn_loss).abs() <= 1e-4 * burn_loss.abs().max(1.0),
             "step {step}: loss {fast_loss} on the ops vs {burn_loss} on Burn's path"

@@ -29,6 +29,11 @@ pub enum Shape {
     },
 }
 
+/// The largest radius of rings `(radius, height)`.
+pub fn widest(rings: &[(f32, f32)]) -> f32 {
+    rings.iter().map(|r| r.0).fold(0.0, f32::max)
+}
+
 /// How far a mug's handle stands out beyond the wall.
 pub const HANDLE_REACH: f32 = 0.028;
 
@@ -49,10 +54,9 @@ impl Shape {
         match *self {
             Shape::Box(x, _, z) => 0.5 * (x * x + z * z).sqrt(),
             Shape::Cylinder(r, _) => r,
-            Shape::Revolved(rings) => rings.iter().map(|r| r.0).fold(0.0, f32::max),
+            Shape::Revolved(rings) => widest(rings),
             Shape::Vessel { rings, handle, .. } => {
-                let r = rings.iter().map(|r| r.0).fold(0.0, f32::max);
-                if handle { r + HANDLE_REACH } else { r }
+                widest(rings) + if handle { HANDLE_REACH } else { 0.0 }
             }
         }
     }

@@ -7,7 +7,7 @@ use std::cell::RefCell;
 use rapier3d::parry::shape::{Compound, CompoundFlags, SharedShape};
 use rapier3d::prelude::{ColliderBuilder, MassProperties, Pose, Vector};
 
-use crate::catalog::{HANDLE_REACH, Shape};
+use crate::catalog::{HANDLE_REACH, Shape, widest};
 
 /// Sides of the prism that stands for a round cross-section.
 pub const RING_SEGMENTS: usize = 20;
@@ -120,7 +120,7 @@ fn vessel_pieces(
     if handle {
         // Bars 8 mm thick and 12 mm wide over the middle 60 % of the height, joined to the
         // wall's midline.
-        let r = rings.iter().map(|r| r.0).fold(0.0, f32::max);
+        let r = widest(rings);
         let (half_t, half_w, half_span) = (0.004, 0.006, 0.3 * height);
         let outer = r + HANDLE_REACH - half_t;
         pieces.push((
