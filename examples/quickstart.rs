@@ -1,17 +1,22 @@
 //! The main job, the README's first command: `cargo run --release --example quickstart`.
 //!
-//! 1. Simulates a small BILA-12K-like dataset (the embedded default: no download).
-//! 2. Trains the `small` PonNet preset (64² input) on the CPU for a few minutes.
+//! 1. Simulates a small BILA-12K-like dataset (the embedded default: no download), rendered
+//!    at 128×96: the placing area (the ROI) then spans 67–82 pixels, just above the 64×64
+//!    the `small` preset consumes (at the benchmark's full 640×480 it spans ~370 pixels, and
+//!    the resize to 64×64 threw 97 % of the rendered pixels away).
+//! 2. Trains the `small` PonNet preset (64² input) on the CPU.
 //! 3. Evaluates the best-validation model on the test split (paper protocol) and the
 //!    plane-detection baseline, writes curves, attention overlays and a Markdown report.
 //!
-//! The dataset is split 1,000 / 400 / 400 (train / valid / test): enough test samples for an
-//! accuracy interval of about ±4 points and a paired comparison with the baseline.
+//! Every phase reports progress: bars on a terminal, a line every 10 s or 10 % in a log.
 //!
-//! Environment knobs: `PONNET_QUICKSTART_OUT` (default `quickstart-out`),
-//! `PONNET_QUICKSTART_SPLIT` (default `1000,400,400`), `PONNET_QUICKSTART_EPOCHS` (default 6).
+//! Environment knobs (a malformed value is an error naming the variable):
+//! `PONNET_QUICKSTART_OUT` (default `quickstart-out`), `PONNET_QUICKSTART_SPLIT` (train,
+//! valid, test; default [`SPLIT`]), `PONNET_QUICKSTART_EPOCHS` (default [`EPOCHS`]),
+//! `PONNET_QUICKSTART_FRAME` (`WIDTHxHEIGHT`, default [`FRAME`]).
 
 use std::path::PathBuf;
+use std::str::FromStr;
 use std::time::Instant;
 
 use ponnet::Device;
@@ -21,11 +26,51 @@ use ponnet::sim::{SimConfig, WriteMode, generate};
 use ponnet::train::stats::{RESAMPLES, paired_bootstrap, wilson_interval};
 use ponnet::train::{ConsoleProgress, TrainConfig, TrainOptions, report, train};
 
-fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
+/// Train / valid / test samples: 400 test samples give an accuracy interval of about ±4
+/// points and a paired comparison with the baseline.
+const SPLIT: SplitCounts = SplitCounts {
+    train: 1500,
+    valid: 400,
+    test: 400,
+};
+/// Epochs over the training split (the best validation epoch came early in longer runs).
+const EPOCHS: usize = 2;
+/// Rendered frame size (width, height).
+const FRAME: Frame = Frame {
+    width: 128,
+    height: 96,
+};
+
+/// A frame size, `WIDTHxHEIGHT`.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    width: u32,
+    height: u32,
+}
+
+impl FromStr for Frame {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let parse = |v: &str| v.trim().parse::<u32>().ok();
+        match s.split_once('x').map(|(w, h)| (parse(w), parse(h))) {
+            Some((Some(width), Some(height))) => Ok(Self { width, height }),
+            _ => Err(format!("'{s}' is not WIDTHxHEIGHT (e.g. 640x480)")),
+        }
+    }
+}
+
+/// `name`'s value parsed, `default` when it is unset; an error naming it when malformed.
+fn env_or<T>(name: &str, default: T) -> Result<T, String>
+where
+    T: FromStr,
+    T::Err: std::fmt::Display,
+{
+    match std::env::var(name) {
+        Err(std::env::VarError::NotPresent) => Ok(default),
+        Err(e) => Err(format!("{name}: {e}")),
+        Ok(v) => v.parse().map_err(|e| format!("{name}={v}: {e}")),
+    }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -33,24 +78,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(
         std::env::var("PONNET_QUICKSTART_OUT").unwrap_or_else(|_| "quickstart-out".into()),
     );
-    let split: SplitCounts = env_or(
-        "PONNET_QUICKSTART_SPLIT",
-        SplitCounts {
-            train: 1000,
-            valid: 400,
-            test: 400,
-        },
-    );
+    let split: SplitCounts = env_or("PONNET_QUICKSTART_SPLIT", SPLIT)?;
+    let epochs: usize = env_or("PONNET_QUICKSTART_EPOCHS", EPOCHS)?;
+    let frame: Frame = env_or("PONNET_QUICKSTART_FRAME", FRAME)?;
     let samples = split.total();
-    let epochs: usize = env_or("PONNET_QUICKSTART_EPOCHS", 6);
     let data = out.join("data");
     let run = out.join("run");
+    println!(
+        "quickstart: {samples} simulated scenes at {}x{} (train/valid/test {split}), PonNet `small` \
+         (64x64) for {epochs} epochs on the CPU; README \"Two commands\" gives each phase's time",
+        frame.width, frame.height
+    );
 
     // An interrupted simulation continues where it stopped; a complete one is reused.
-    println!(
-        "[1/3] simulating {samples} placing scenes at 640x480 (train/valid/test {split}) into {} …",
-        data.display()
-    );
+    println!("[1/3] simulating into {} …", data.display());
     let bar = ponnet::train::bar(true, samples, "simulate");
     let summary = generate(
         &data,
@@ -58,6 +99,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         2026,
         (0, 1),
         &SimConfig {
+            width: frame.width,
+            height: frame.height,
             split: Some(split),
             ..SimConfig::default()
         },
@@ -95,7 +138,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let rep = report::finish(&data, &run, &outcome.state, &device)?;
     let splits = ponnet::data::Splits::open(&data, ponnet::data::DEFAULT_SPLIT_SEED)?;
-    let base = ponnet::baseline::run_baseline(&splits, ponnet::data::Split::Test, |_| {})?;
+    // The rule is tuned on valid, then scored on test: progress counts both.
+    let scored = splits.records(ponnet::data::Split::Valid).len() + splits.records(ponnet::data::Split::Test).len();
+    let bar = ponnet::train::bar(true, scored as u64, "baseline");
+    let base = ponnet::baseline::run_baseline(&splits, ponnet::data::Split::Test, |n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
     let mut md = std::fs::read_to_string(run.join("report.md"))?;
     md += &format!(
         "\n## Plane-detection baseline (test)\n\naccuracy {:.3} on {} samples (rule tuned on valid: {:?}; {:.1} ms per frame)\n",

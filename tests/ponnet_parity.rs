@@ -1,5 +1,6 @@
 //! PonNet against the independent PyTorch reference: eval outputs (`ponnet_io`) and one
-//! train-mode forward + backward (`ponnet_train_io`: loss, gradients, running statistics).
+//! train-mode forward + backward (`ponnet_train_io` and the project's fixtures of more seeds
+//! and sizes in `tests/fixtures/train`: loss, gradients, running statistics).
 
 mod common;
 
@@ -95,13 +96,46 @@ fn eval_outputs_match_the_reference_on_wgpu() {
     }
 }
 
-/// One train-mode forward + backward on `device` (autodiff added here): the loss, the 10
-/// stored gradients and the 5 running statistics after the step.
-fn check_train_step(name: &str, device: &Device) {
-    let io = Fixture::open("ponnet_train_io.safetensors");
+/// The train-step fixtures: the shared one (seed 7, 64², ten gradients, five buffers) and the
+/// project's own of more seeds and sizes (`tests/fixtures/train`, made by
+/// `benches/pytorch/train_fixture.py` from the same weights; every parameter's gradient and
+/// every running statistic).
+fn train_fixtures() -> Vec<(String, Fixture)> {
+    let mut all = vec![(
+        "shared seed7-64".to_string(),
+        Fixture::open("ponnet_train_io.safetensors"),
+    )];
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/train");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+        .collect();
+    files.sort();
+    for path in files {
+        let name = path.file_stem().unwrap().to_string_lossy().into_owned();
+        all.push((name, Fixture::open_path(&path)));
+    }
+    assert!(all.len() >= 8, "the shared fixture and the project's own ({})", dir.display());
+    all
+}
+
+/// `got` at the fixture's `index.<param>` (a sampled large tensor) or whole.
+fn stored_elements(io: &Fixture, param: &str, got: &(Vec<usize>, Vec<f32>)) -> Vec<f32> {
+    let index = format!("index.{param}");
+    if io.has(&index) {
+        return io.ints(&index).iter().map(|&i| got.1[i as usize]).collect();
+    }
+    assert_eq!(got.0, io.f32(&format!("grad.{param}")).0, "{param} shape");
+    got.1.clone()
+}
+
+/// One train-mode forward + backward of fixture `io` on `device` (autodiff added here): the
+/// loss, every stored gradient and every stored running statistic after the step.
+fn check_train_step(name: &str, io: &Fixture, device: &Device) {
     let device = device.clone().autodiff();
     let model = reference_model_one_set(&device);
-    let (x, y) = input(&io, &device);
+    let (x, y) = input(io, &device);
     let out = model.forward(x);
     let loss = model.loss(&out, &y);
     assert_close(
@@ -117,16 +151,17 @@ fn check_train_step(name: &str, device: &Device) {
     let mut checked = 0;
     for key in io.keys() {
         if let Some(param) = key.strip_prefix("grad.") {
-            let (shape, g) = got
+            let g = got
                 .get(param)
-                .unwrap_or_else(|| panic!("no gradient for {param}"));
-            assert_eq!(shape, &io.f32(&key).0, "{param} shape");
+                .unwrap_or_else(|| panic!("{name}: no gradient for {param}"));
+            let g = stored_elements(io, param, g);
             // Fixture README: rtol 1e-2 is acceptable for gradients through batch-stat BN.
-            assert_close(&format!("{name} {key}"), g, &io.f32(&key).1, 1e-2, 1e-3);
+            assert_close(&format!("{name} {key}"), &g, &io.f32(&key).1, 1e-2, 1e-3);
             checked += 1;
         }
     }
-    assert_eq!(checked, 10, "every stored gradient compared");
+    // The shared fixture stores ten gradients; the project's own every parameter's.
+    assert!(checked == 10 || checked == got.len(), "{name}: {checked} of {} gradients", got.len());
     // Running statistics after the forward, read back through the checkpoint writer.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("after.safetensors");
@@ -145,20 +180,24 @@ fn check_train_step(name: &str, device: &Device) {
             checked += 1;
         }
     }
-    assert_eq!(checked, 5, "every stored buffer compared");
+    assert!(checked >= 5, "{name}: {checked} buffers compared");
 }
 
 #[test]
 fn train_step_matches_the_reference_loss_gradients_and_running_stats() {
-    for (name, device) in cpu_devices() {
-        check_train_step(name, &device);
+    for (fixture, io) in train_fixtures() {
+        for (name, device) in cpu_devices() {
+            check_train_step(&format!("{name} {fixture}"), &io, &device);
+        }
     }
 }
 
 #[test]
 fn train_step_matches_the_reference_on_wgpu() {
     if let Some(wgpu) = wgpu_device("ponnet train-mode parity") {
-        check_train_step("wgpu", &wgpu.device);
+        for (fixture, io) in train_fixtures() {
+            check_train_step(&format!("wgpu {fixture}"), &io, &wgpu.device);
+        }
     }
 }
 

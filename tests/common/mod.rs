@@ -89,6 +89,18 @@ impl Fixture {
         k
     }
 
+    pub fn has(&self, key: &str) -> bool {
+        self.tensors.contains_key(key)
+    }
+
+    pub fn ints(&self, key: &str) -> Vec<i64> {
+        let (_, _, i) = self
+            .tensors
+            .get(key)
+            .unwrap_or_else(|| panic!("fixture has no '{key}'"));
+        i.clone()
+    }
+
     pub fn f32(&self, key: &str) -> (Vec<usize>, Vec<f32>) {
         let (s, f, _) = self
             .tensors

@@ -387,7 +387,7 @@ pub fn generate(
     let split = cfg.split.map_or(String::new(), |c| format!(", split {c}"));
     let info = DatasetInfo {
         description: format!(
-            "ponnet-sim v4 (slow follow-through placing, hand above the target's bottom): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
+            "ponnet-sim v5 (slow follow-through placing, hollow vessels): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
             cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
         ),
         ..DatasetInfo::default()

@@ -3,6 +3,7 @@
 //! - [`TrainConfig`]: the paper's recipe by default.
 //! - [`train`]: the training loop with atomic checkpoints, `--resume` and the best-validation
 //!   model, reporting [`TrainEvent`]s to a callback ([`ConsoleProgress`] draws them);
+//!   [`bar()`]: the one progress display (a bar on a terminal, ETA lines in a log);
 //!   [`evaluate()`]: metrics and confusion matrices.
 //! - [`report`]: curves, overlays, the test figure at the best epoch, a Markdown report.
 //! - [`recalibrate`]: the end-of-epoch re-estimation of BatchNorm running statistics.
@@ -15,6 +16,7 @@
 
 pub mod ablation;
 mod adam;
+mod bar;
 pub mod calibration;
 pub mod checkpoint;
 mod config;
@@ -32,7 +34,8 @@ pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
 pub use config::{BN_RECALIBRATION_BATCHES, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
-pub use progress::{ConsoleProgress, TrainEvent, bar};
+pub use bar::{LINE_INTERVAL, LINE_PERCENT_STEP, LineSink, Progress, bar};
+pub use progress::{ConsoleProgress, TrainEvent};
 pub use trainer::{
     RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, epoch_order,
     init_model, open_split, train,

@@ -1,10 +1,11 @@
 //! Progress of a training run, reported through a callback: the library never prints.
 //! [`ConsoleProgress`] draws the events as progress bars and epoch lines on stderr (what
-//! the CLI and the quickstart use); [`bar`] is the one bar style of every long command.
+//! the CLI and the quickstart use) with [`bar`](crate::bar()), the one progress display of
+//! every long command (lines instead of bars in a log).
 
-use indicatif::{ProgressBar, ProgressStyle};
 use ponnet_data::Split;
 
+use crate::bar::{Progress, bar};
 use crate::metrics::{EpochRecord, SplitMetrics};
 
 /// What [`train`](crate::train) reports while it runs.
@@ -41,26 +42,11 @@ pub enum TrainEvent<'a> {
     },
 }
 
-/// A progress bar with ETA in the project's one style, `what` as its prefix (hidden when
-/// `show` is false).
-pub fn bar(show: bool, len: u64, what: &str) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let b = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{prefix:>14} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
-    ) {
-        b.set_style(style);
-    }
-    b.set_prefix(what.to_string());
-    b
-}
-
-/// Draws [`TrainEvent`]s on stderr: a bar per cache build and per epoch, a line per epoch.
+/// Draws [`TrainEvent`]s on stderr: a bar per cache build and per epoch (progress lines
+/// when stderr is not a terminal), a line per epoch.
 #[derive(Debug, Default)]
 pub struct ConsoleProgress {
-    current: Option<(String, ProgressBar)>,
+    current: Option<(String, Progress)>,
 }
 
 impl ConsoleProgress {
@@ -70,7 +56,7 @@ impl ConsoleProgress {
     }
 
     /// The bar named `name` with `len` steps, started when the name changes.
-    fn bar(&mut self, name: String, len: usize) -> &ProgressBar {
+    fn bar(&mut self, name: String, len: usize) -> &Progress {
         if self.current.as_ref().is_some_and(|(n, _)| *n != name) {
             self.finish();
         }

@@ -1,0 +1,206 @@
+"""Train-step parity fixtures of more seeds and sizes, from the project's PyTorch reference.
+
+One train-mode forward + backward of PonNet (the weights of `../shared/fixtures/
+ponnet.safetensors`, the reference checkpoint layout) on inputs drawn from `--seed`, computed
+in float64 from the float32 weights and inputs and rounded once to float32, like the shared
+fixtures. Stored (safetensors):
+
+- `x_r`, `x_d` [B,3,S,S], `x_h` [B,4], `y` [B] (int64): the inputs;
+- `loss_total` []: λ_r J_r + λ_d J_d + 0.3 J_p;
+- `grad.<param>`: d loss_total / d param, whole for tensors of at most `FULL` elements;
+  for larger ones `FULL_SAMPLE` elements at `index.<param>` (int64, flat indices, seeded);
+- `after.<buffer>`: every BatchNorm running mean and variance after the step.
+
+`--check FIXTURE` recomputes an existing fixture (the shared `ponnet_train_io`) from its own
+inputs and prints the largest difference per stored tensor: that is how this generator is
+shown to implement the same network as the independent one.
+
+    python train_fixture.py --weights ../../../shared/fixtures/ponnet.safetensors \
+        --seed 11 --size 64 --out ../../tests/fixtures/train/seed11-64.safetensors
+"""
+import argparse
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+import torchvision
+from safetensors.torch import load_file, save_file
+
+FULL = 16384
+FULL_SAMPLE = 1024
+
+
+class PreActBlock(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.bn1 = nn.BatchNorm2d(c)
+        self.conv1 = nn.Conv2d(c, c, 3, padding=1, bias=False)
+        self.bn2 = nn.BatchNorm2d(c)
+        self.conv2 = nn.Conv2d(c, c, 3, padding=1, bias=False)
+
+    def forward(self, x):
+        h = self.conv1(F.relu(self.bn1(x)))
+        h = self.conv2(F.relu(self.bn2(h)))
+        return x + h
+
+
+class AttentionBranch(nn.Module):
+    def __init__(self, c=256, k=2, blocks=3):
+        super().__init__()
+        self.blocks = nn.Sequential(*[PreActBlock(c) for _ in range(blocks)])
+        self.bn_att = nn.BatchNorm2d(c)
+        self.att_conv = nn.Conv2d(c, k, 1, bias=False)
+        self.bn_att2 = nn.BatchNorm2d(k)
+        self.att_conv2 = nn.Conv2d(k, k, 1, bias=False)
+        self.att_conv3 = nn.Conv2d(k, 1, 3, padding=1, bias=False)
+        self.bn_att3 = nn.BatchNorm2d(1)
+
+    def forward(self, f):
+        x = self.blocks(f)
+        h = F.relu(self.bn_att2(self.att_conv(self.bn_att(x))))
+        logits = self.att_conv2(h).mean(dim=(2, 3))
+        a = torch.sigmoid(self.bn_att3(self.att_conv3(h)))
+        return logits, f * (1 + a)
+
+
+class Fusion(nn.Module):
+    def __init__(self, d=256):
+        super().__init__()
+        self.w_rgb = nn.Linear(d, d)
+        self.w_depth = nn.Linear(d, d)
+        self.v = nn.Linear(d, 1, bias=False)
+
+    def forward(self, o_r, o_d):
+        e = torch.cat([self.v(torch.tanh(self.w_rgb(o_r))), self.v(torch.tanh(self.w_depth(o_d)))], 1)
+        alpha = torch.softmax(e, 1)
+        return alpha[:, :1] * o_r + alpha[:, 1:] * o_d
+
+
+class PonNet(nn.Module):
+    """The reference checkpoint layout: `backbone.*` is torchvision's resnet18 without fc."""
+
+    def __init__(self):
+        super().__init__()
+        self.backbone = torchvision.models.resnet18(weights=None)
+        del self.backbone.fc
+        self.att_rgb = AttentionBranch()
+        self.att_depth = AttentionBranch()
+        self.fc_rgb = nn.Linear(512, 256)
+        self.fc_depth = nn.Linear(512, 256)
+        self.fusion = Fusion()
+        self.head = nn.Sequential(nn.Linear(260, 256), nn.ReLU(), nn.Linear(256, 16), nn.ReLU(), nn.Linear(16, 2))
+
+    def pre(self, x):
+        b = self.backbone
+        x = b.maxpool(b.relu(b.bn1(b.conv1(x))))
+        return b.layer3(b.layer2(b.layer1(x)))
+
+    def post(self, x):
+        return self.backbone.layer4(x).mean(dim=(2, 3))
+
+    def forward(self, x_r, x_d, x_h):
+        # One backbone call per stream (RGB first): each backbone BN is updated twice.
+        l_r, w_r = self.att_rgb(self.pre(x_r))
+        l_d, w_d = self.att_depth(self.pre(x_d))
+        m = self.fusion(self.fc_rgb(self.post(w_r)), self.fc_depth(self.post(w_d)))
+        return self.head(torch.cat([m, x_h], 1)), l_r, l_d
+
+
+def model(weights):
+    net = PonNet().double()
+    state = {k: v.double() if v.is_floating_point() else v for k, v in load_file(weights).items()}
+    net.load_state_dict(state, strict=True)
+    return net.train()
+
+
+def draw_inputs(seed, batch, size):
+    """Standard-normal RGB, depth half noise and half a smooth pattern, x_h in the ranges of
+    the shared fixture, labels with both classes."""
+    g = torch.Generator().manual_seed(seed)
+    x_r = torch.randn(batch, 3, size, size, generator=g)
+    u = torch.linspace(-1, 1, size)
+    pattern = torch.sin(3 * u)[None, :] * torch.cos(2 * u)[:, None]
+    x_d = 0.5 * torch.randn(batch, 3, size, size, generator=g) + pattern
+    x_h = torch.stack([
+        0.05 + 0.15 * torch.rand(batch, generator=g),
+        0.05 + 0.15 * torch.rand(batch, generator=g),
+        0.05 + 0.15 * torch.rand(batch, generator=g),
+        0.7 + 0.4 * torch.rand(batch, generator=g),
+    ], 1)
+    y = torch.arange(batch) % 2
+    y = y[torch.randperm(batch, generator=g)]
+    return {"x_r": x_r.float(), "x_d": x_d.float(), "x_h": x_h.float(), "y": y.long()}
+
+
+def step(net, inputs):
+    """loss_total, {param: grad}, {buffer: value after} of one train-mode step in float64."""
+    x = [inputs[k].double() for k in ("x_r", "x_d", "x_h")]
+    y = inputs["y"]
+    logits_p, logits_r, logits_d = net(*x)
+    loss = F.cross_entropy(logits_r, y) + F.cross_entropy(logits_d, y) + 0.3 * F.cross_entropy(logits_p, y)
+    net.zero_grad()
+    loss.backward()
+    grads = {k: p.grad for k, p in net.named_parameters()}
+    after = {k: b for k, b in net.named_buffers() if k.endswith(("running_mean", "running_var"))}
+    return loss.detach(), grads, after
+
+
+def fixture(net, inputs, seed):
+    loss, grads, after = step(net, inputs)
+    out = dict(inputs)
+    out["loss_total"] = loss.float()
+    g = torch.Generator().manual_seed(seed + 1)
+    for k, v in grads.items():
+        flat = v.detach().reshape(-1)
+        if flat.numel() <= FULL:
+            out[f"grad.{k}"] = v.detach().float().contiguous()
+        else:
+            idx = torch.randperm(flat.numel(), generator=g)[:FULL_SAMPLE].sort().values
+            out[f"index.{k}"] = idx.long()
+            out[f"grad.{k}"] = flat[idx].float().contiguous()
+    for k, v in after.items():
+        out[f"after.{k}"] = v.detach().float().contiguous()
+    return out
+
+
+def check(net, path):
+    stored = load_file(path)
+    inputs = {k: stored[k] for k in ("x_r", "x_d", "x_h", "y")}
+    loss, grads, after = step(net, inputs)
+    mine = {"loss_total": loss}
+    mine.update({f"grad.{k}": v for k, v in grads.items()})
+    mine.update({f"after.{k}": v for k, v in after.items()})
+    worst = 0.0
+    for k, want in sorted(stored.items()):
+        if k in inputs:
+            continue
+        got = mine[k].float()
+        diff = (got - want).abs().max().item()
+        scale = want.abs().max().item()
+        worst = max(worst, diff / max(scale, 1e-30))
+        print(f"{k}: max |diff| {diff:.3g} (max |want| {scale:.3g})")
+    print(f"largest difference relative to the tensor's max: {worst:.3g}")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--weights", required=True)
+    p.add_argument("--seed", type=int, default=11)
+    p.add_argument("--size", type=int, default=64)
+    p.add_argument("--batch", type=int, default=4)
+    p.add_argument("--out")
+    p.add_argument("--check")
+    a = p.parse_args()
+    torch.set_num_threads(2)
+    net = model(a.weights)
+    if a.check:
+        check(net, a.check)
+        return
+    if not a.out:
+        p.error("--out or --check")
+    save_file(fixture(net, draw_inputs(a.seed, a.batch, a.size), a.seed), a.out)
+    print(f"wrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
