@@ -1,7 +1,8 @@
 """Train-step parity fixtures of more seeds and sizes, from the project's PyTorch reference.
 
 One train-mode forward + backward of PonNet (the weights of `../shared/fixtures/
-ponnet.safetensors`, the reference checkpoint layout) on inputs drawn from `--seed`, computed
+ponnet.safetensors`, the reference checkpoint layout) on inputs drawn from `--seed` (the first
+well-conditioned draw, see `conditioned_inputs`), computed
 in float64 from the float32 weights and inputs and rounded once to float32, like the shared
 fixtures. Stored (safetensors):
 
@@ -13,12 +14,14 @@ fixtures. Stored (safetensors):
 
 `--check FIXTURE` recomputes an existing fixture (the shared `ponnet_train_io`) from its own
 inputs and prints the largest difference per stored tensor: that is how this generator is
-shown to implement the same network as the independent one.
+shown to implement the same network as the independent one. With `--float32` it computes
+in float32: how far a correct f32 implementation lands from the stored values.
 
     python train_fixture.py --weights ../../../shared/fixtures/ponnet.safetensors \
         --seed 11 --size 64 --out ../../tests/fixtures/train/seed11-64.safetensors
 """
 import argparse
+import copy
 
 import torch
 import torch.nn as nn
@@ -28,6 +31,9 @@ from safetensors.torch import load_file, save_file
 
 FULL = 16384
 FULL_SAMPLE = 1024
+# The test's tolerance is 1e-3 of a tensor's largest value; draws where float32 itself
+# strays more than a tenth of that are skipped (see `conditioned_inputs`).
+WELL_CONDITIONED = 1e-4
 
 
 class PreActBlock(nn.Module):
@@ -106,9 +112,9 @@ class PonNet(nn.Module):
         return self.head(torch.cat([m, x_h], 1)), l_r, l_d
 
 
-def model(weights):
-    net = PonNet().double()
-    state = {k: v.double() if v.is_floating_point() else v for k, v in load_file(weights).items()}
+def model(weights, dtype=torch.float64):
+    net = PonNet().to(dtype)
+    state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in load_file(weights).items()}
     net.load_state_dict(state, strict=True)
     return net.train()
 
@@ -133,8 +139,11 @@ def draw_inputs(seed, batch, size):
 
 
 def step(net, inputs):
-    """loss_total, {param: grad}, {buffer: value after} of one train-mode step in float64."""
-    x = [inputs[k].double() for k in ("x_r", "x_d", "x_h")]
+    """loss_total, {param: grad}, {buffer: value after} of one train-mode step, on a copy of
+    `net` (its running statistics stay those of the weights file)."""
+    net = copy.deepcopy(net)
+    dtype = next(net.parameters()).dtype
+    x = [inputs[k].to(dtype) for k in ("x_r", "x_d", "x_h")]
     y = inputs["y"]
     logits_p, logits_r, logits_d = net(*x)
     loss = F.cross_entropy(logits_r, y) + F.cross_entropy(logits_d, y) + 0.3 * F.cross_entropy(logits_p, y)
@@ -163,6 +172,35 @@ def fixture(net, inputs, seed):
     return out
 
 
+def f32_deviation(f64_net, f32_net, inputs):
+    """Largest |f32 − f64| of the step relative to each tensor's largest |f64| value, over
+    the loss, every gradient (but those zero by construction) and every running statistic."""
+    a, b = step(f64_net, inputs), step(f32_net, inputs)
+    pairs = [(a[0], b[0])] + [(a[1][k], b[1][k]) for k in a[1]] + [(a[2][k], b[2][k]) for k in a[2]]
+    largest = max(g.abs().max().item() for g in a[1].values())
+    worst = 0.0
+    for x, y in pairs:
+        scale = x.abs().max().item()
+        if scale > 1e-6 * largest:
+            worst = max(worst, (x - y.double()).abs().max().item() / scale)
+    return worst
+
+
+def conditioned_inputs(f64_net, f32_net, seed, batch, size):
+    """The first draw (seed, seed + 1000, …) on which PyTorch's own float32 step stays within
+    `WELL_CONDITIONED` of the float64 one. On most draws a pre-activation or a pooling
+    window sits so close to a ReLU's or max's switch that float32 rounding flips it, and a
+    correct f32 step then differs from the f64 one by up to 17 % of a gradient's largest
+    value (seen on 5 of 9 draws): such a fixture cannot tell a bug from rounding."""
+    for k in range(50):
+        inputs = draw_inputs(seed + 1000 * k, batch, size)
+        dev = f32_deviation(f64_net, f32_net, inputs)
+        print(f"draw seed {seed + 1000 * k}: torch float32 within {dev:.2e} of float64")
+        if dev <= WELL_CONDITIONED:
+            return inputs, seed + 1000 * k, dev
+    raise SystemExit(f"no well-conditioned draw from seed {seed} in 50 tries")
+
+
 def check(net, path):
     stored = load_file(path)
     inputs = {k: stored[k] for k in ("x_r", "x_d", "x_h", "y")}
@@ -174,7 +212,12 @@ def check(net, path):
     for k, want in sorted(stored.items()):
         if k in inputs:
             continue
+        if k.startswith("index."):
+            continue
         got = mine[k].float()
+        index = stored.get("index." + k[len("grad."):])
+        if index is not None:
+            got = got.reshape(-1)[index]
         diff = (got - want).abs().max().item()
         scale = want.abs().max().item()
         worst = max(worst, diff / max(scale, 1e-30))
@@ -190,16 +233,20 @@ def main():
     p.add_argument("--batch", type=int, default=4)
     p.add_argument("--out")
     p.add_argument("--check")
+    p.add_argument("--float32", action="store_true", help="with --check: compute in float32 (how far torch's own f32 is)")
     a = p.parse_args()
     torch.set_num_threads(2)
-    net = model(a.weights)
+    net = model(a.weights, torch.float32 if a.float32 else torch.float64)
     if a.check:
         check(net, a.check)
         return
     if not a.out:
         p.error("--out or --check")
-    save_file(fixture(net, draw_inputs(a.seed, a.batch, a.size), a.seed), a.out)
-    print(f"wrote {a.out}")
+    inputs, draw, dev = conditioned_inputs(net, model(a.weights, torch.float32), a.seed, a.batch, a.size)
+    meta = {"seed": str(a.seed), "draw_seed": str(draw), "torch_float32_deviation": f"{dev:.3e}",
+            "torch": torch.__version__}
+    save_file(fixture(net, inputs, draw), a.out, metadata=meta)
+    print(f"wrote {a.out} (draw seed {draw}, float32 within {dev:.2e})")
 
 
 if __name__ == "__main__":
