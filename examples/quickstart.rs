@@ -86,7 +86,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let run = out.join("run");
     println!(
         "quickstart: {samples} simulated scenes at {}x{} (train/valid/test {split}), PonNet `small` \
-         (64x64) for {epochs} epochs on the CPU; README \"Two commands\" gives each phase's time",
+         (64x64) for {epochs} epochs on the CPU; by default about 4.5 min on 2 cores (README, \
+         \"Two commands\", has each phase's time)",
         frame.width, frame.height
     );
 
@@ -139,9 +140,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rep = report::finish(&data, &run, &outcome.state, &device)?;
     let splits = ponnet::data::Splits::open(&data, ponnet::data::DEFAULT_SPLIT_SEED)?;
     // The rule is tuned on valid, then scored on test: progress counts both.
-    let scored = splits.records(ponnet::data::Split::Valid).len() + splits.records(ponnet::data::Split::Test).len();
+    let scored = splits.records(ponnet::data::Split::Valid).len()
+        + splits.records(ponnet::data::Split::Test).len();
     let bar = ponnet::train::bar(true, scored as u64, "baseline");
-    let base = ponnet::baseline::run_baseline(&splits, ponnet::data::Split::Test, |n| bar.inc(n as u64))?;
+    let base =
+        ponnet::baseline::run_baseline(&splits, ponnet::data::Split::Test, |n| bar.inc(n as u64))?;
     bar.finish_and_clear();
     let mut md = std::fs::read_to_string(run.join("report.md"))?;
     md += &format!(

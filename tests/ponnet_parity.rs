@@ -116,7 +116,11 @@ fn train_fixtures() -> Vec<(String, Fixture)> {
         let name = path.file_stem().unwrap().to_string_lossy().into_owned();
         all.push((name, Fixture::open_path(&path)));
     }
-    assert!(all.len() >= 8, "the shared fixture and the project's own ({})", dir.display());
+    assert!(
+        all.len() >= 8,
+        "the shared fixture and the project's own ({})",
+        dir.display()
+    );
     all
 }
 
@@ -165,7 +169,11 @@ fn check_train_step(name: &str, io: &Fixture, device: &Device) {
     // Such a tensor must stay below ZERO of the fixture's largest gradient, both sides.
     const ZERO: f32 = 1e-6;
     const GRAD_L2: f64 = 2e-2;
-    let grad_keys: Vec<String> = io.keys().into_iter().filter(|k| k.starts_with("grad.")).collect();
+    let grad_keys: Vec<String> = io
+        .keys()
+        .into_iter()
+        .filter(|k| k.starts_with("grad."))
+        .collect();
     let largest = grad_keys
         .iter()
         .flat_map(|k| io.f32(k).1)
@@ -181,8 +189,14 @@ fn check_train_step(name: &str, io: &Fixture, device: &Device) {
         let max = |v: &[f32]| v.iter().fold(0f32, |m, x| m.max(x.abs()));
         if max(&want) <= ZERO * largest {
             let floor = ZERO * largest;
-            assert!(max(&g) <= floor, "{name} {key}: zero by construction, got max |{}| > {floor:e}", max(&g));
-        } else if io.has("index.backbone.layer4.1.conv2.weight") || io.has("grad.backbone.bn1.weight") {
+            assert!(
+                max(&g) <= floor,
+                "{name} {key}: zero by construction, got max |{}| > {floor:e}",
+                max(&g)
+            );
+        } else if io.has("index.backbone.layer4.1.conv2.weight")
+            || io.has("grad.backbone.bn1.weight")
+        {
             // The project's fixtures: on random draws f32 rounding flips a few ReLU and max
             // switches, and the small, heavily cancelling BatchNorm β gradients of the
             // attention blocks part from the f64 step by up to 1.3 % (L2) on NdArray and on
@@ -190,7 +204,10 @@ fn check_train_step(name: &str, io: &Fixture, device: &Device) {
             // largest value on unscreened draws). A wrong layer is off by O(1).
             let err = relative_l2(&g, &want);
             eprintln!("{name} {key}: relative L2 error {err:.2e}");
-            assert!(err <= GRAD_L2, "{name} {key}: relative L2 error {err:e} > {GRAD_L2}");
+            assert!(
+                err <= GRAD_L2,
+                "{name} {key}: relative L2 error {err:e} > {GRAD_L2}"
+            );
         } else {
             // Fixture README: rtol 1e-2 is acceptable for gradients through batch-stat BN.
             assert_close(&format!("{name} {key}"), &g, &want, 1e-2, 1e-3);
@@ -198,7 +215,11 @@ fn check_train_step(name: &str, io: &Fixture, device: &Device) {
         checked += 1;
     }
     // The shared fixture stores ten gradients; the project's own every parameter's.
-    assert!(checked == 10 || checked == got.len(), "{name}: {checked} of {} gradients", got.len());
+    assert!(
+        checked == 10 || checked == got.len(),
+        "{name}: {checked} of {} gradients",
+        got.len()
+    );
     // Running statistics after the forward, read back through the checkpoint writer.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("after.safetensors");

@@ -192,7 +192,12 @@ pub fn grads_by_torch_name<M: Module>(
         // Every 2-D parameter here is a Linear weight: Burn [in, out] → PyTorch [out, in],
         // square ones (fusion's 256×256) too, where the shapes alone cannot tell.
         let g = if shape.len() == 2 {
-            assert_eq!([shape[1], shape[0]], torch_shape[..], "{}: a 2-D parameter that is not a Linear weight", t.name);
+            assert_eq!(
+                [shape[1], shape[0]],
+                torch_shape[..],
+                "{}: a 2-D parameter that is not a Linear weight",
+                t.name
+            );
             let (r, c) = (shape[0], shape[1]);
             (0..c)
                 .flat_map(|j| (0..r).map(move |i| (i, j)))

@@ -49,7 +49,12 @@ pub fn bar(show: bool, len: u64, what: &str) -> Progress {
     if std::io::stderr().is_terminal() {
         return Progress::terminal(len, what);
     }
-    Progress::lines(len, what, LINE_INTERVAL, Arc::new(Mutex::new(std::io::stderr())))
+    Progress::lines(
+        len,
+        what,
+        LINE_INTERVAL,
+        Arc::new(Mutex::new(std::io::stderr())),
+    )
 }
 
 impl Progress {
@@ -139,8 +144,16 @@ impl Progress {
         }
         state.last_line = now;
         // A line close below a step's share stands for it (no 9 % line then a 10 % one).
-        state.next_percent = ((percent + LINE_PERCENT_STEP / 2) / LINE_PERCENT_STEP + 1) * LINE_PERCENT_STEP;
-        let line = line(&lines.what, pos, len, now.duration_since(state.start), &state.message, last);
+        state.next_percent =
+            ((percent + LINE_PERCENT_STEP / 2) / LINE_PERCENT_STEP + 1) * LINE_PERCENT_STEP;
+        let line = line(
+            &lines.what,
+            pos,
+            len,
+            now.duration_since(state.start),
+            &state.message,
+            last,
+        );
         drop(state);
         // A log that cannot be written to must not stop the work it reports on.
         let _ = writeln!(lock(&lines.sink), "{line}");
@@ -169,7 +182,11 @@ fn line(what: &str, pos: u64, len: u64, elapsed: Duration, message: &str, last: 
     } else {
         "ETA ?".to_string()
     };
-    let note = if message.is_empty() { String::new() } else { format!(", {message}") };
+    let note = if message.is_empty() {
+        String::new()
+    } else {
+        format!(", {message}")
+    };
     format!("{what}: {pos}/{len} ({percent} %), {rate:.1}/s, {timing}{note}")
 }
 
@@ -215,10 +232,22 @@ mod tests {
         let lines: Vec<&str> = out.lines().collect();
         // 10 %, 20 %, …, 100 % and the closing line.
         assert_eq!(lines.len(), 11, "{out}");
-        assert!(lines[0].starts_with("simulate: 20/200 (10 %), "), "{}", lines[0]);
+        assert!(
+            lines[0].starts_with("simulate: 20/200 (10 %), "),
+            "{}",
+            lines[0]
+        );
         assert!(lines[0].contains("ETA "), "{}", lines[0]);
-        assert!(lines[9].starts_with("simulate: 200/200 (100 %)"), "{}", lines[9]);
-        assert!(lines[10].contains("done in ") && lines[10].ends_with(", DC 50 %"), "{}", lines[10]);
+        assert!(
+            lines[9].starts_with("simulate: 200/200 (100 %)"),
+            "{}",
+            lines[9]
+        );
+        assert!(
+            lines[10].contains("done in ") && lines[10].ends_with(", DC 50 %"),
+            "{}",
+            lines[10]
+        );
     }
 
     #[test]
@@ -229,7 +258,13 @@ mod tests {
         p.set_position(4);
         let out = text(&buf);
         assert_eq!(out.lines().count(), 2, "{out}");
-        assert!(out.lines().nth(1).unwrap().starts_with("train: 4/1000 (0 %)"), "{out}");
+        assert!(
+            out.lines()
+                .nth(1)
+                .unwrap()
+                .starts_with("train: 4/1000 (0 %)"),
+            "{out}"
+        );
     }
 
     #[test]
@@ -237,7 +272,13 @@ mod tests {
         let (s, buf) = sink();
         let p = Progress::lines(100, "simulate", Duration::ZERO, s);
         p.set_position(9); // due by time (interval 0): printed, and stands for 10 %
-        let p = Progress { lines: p.lines.map(|mut l| { l.interval = Duration::from_secs(3600); l }), ..p };
+        let p = Progress {
+            lines: p.lines.map(|mut l| {
+                l.interval = Duration::from_secs(3600);
+                l
+            }),
+            ..p
+        };
         p.set_position(10);
         p.set_position(20);
         let out = text(&buf);

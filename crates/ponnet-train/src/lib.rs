@@ -30,11 +30,11 @@ pub mod stats;
 mod trainer;
 
 pub use adam::FusedAdam;
+pub use bar::{LINE_INTERVAL, LINE_PERCENT_STEP, LineSink, Progress, bar};
 pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
 pub use config::{BN_RECALIBRATION_BATCHES, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
-pub use bar::{LINE_INTERVAL, LINE_PERCENT_STEP, LineSink, Progress, bar};
 pub use progress::{ConsoleProgress, TrainEvent};
 pub use trainer::{
     RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, epoch_order,
