@@ -53,12 +53,12 @@ class AttentionBranch(nn.Module):
 class Fusion(nn.Module):
     def __init__(self, d=256):
         super().__init__()
-        self.w_r = nn.Linear(d, d)
-        self.w_d = nn.Linear(d, d)
+        self.w_rgb = nn.Linear(d, d)
+        self.w_depth = nn.Linear(d, d)
         self.v = nn.Linear(d, 1, bias=False)
 
     def forward(self, o_r, o_d):
-        e = torch.cat([self.v(torch.tanh(self.w_r(o_r))), self.v(torch.tanh(self.w_d(o_d)))], 1)
+        e = torch.cat([self.v(torch.tanh(self.w_rgb(o_r))), self.v(torch.tanh(self.w_depth(o_d)))], 1)
         alpha = torch.softmax(e, 1)
         return alpha[:, :1] * o_r + alpha[:, 1:] * o_d, alpha
 

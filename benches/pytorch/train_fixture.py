@@ -29,57 +29,14 @@ import torch.nn.functional as F
 import torchvision
 from safetensors.torch import load_file, save_file
 
+# The blocks of the timing reference (run from this folder, as the docstring says).
+from ponnet_torch import AttentionBranch, Fusion
+
 FULL = 16384
 FULL_SAMPLE = 1024
 # The test's tolerance is 1e-3 of a tensor's largest value; draws where float32 itself
 # strays more than a tenth of that are skipped (see `conditioned_inputs`).
 WELL_CONDITIONED = 1e-4
-
-
-class PreActBlock(nn.Module):
-    def __init__(self, c):
-        super().__init__()
-        self.bn1 = nn.BatchNorm2d(c)
-        self.conv1 = nn.Conv2d(c, c, 3, padding=1, bias=False)
-        self.bn2 = nn.BatchNorm2d(c)
-        self.conv2 = nn.Conv2d(c, c, 3, padding=1, bias=False)
-
-    def forward(self, x):
-        h = self.conv1(F.relu(self.bn1(x)))
-        h = self.conv2(F.relu(self.bn2(h)))
-        return x + h
-
-
-class AttentionBranch(nn.Module):
-    def __init__(self, c=256, k=2, blocks=3):
-        super().__init__()
-        self.blocks = nn.Sequential(*[PreActBlock(c) for _ in range(blocks)])
-        self.bn_att = nn.BatchNorm2d(c)
-        self.att_conv = nn.Conv2d(c, k, 1, bias=False)
-        self.bn_att2 = nn.BatchNorm2d(k)
-        self.att_conv2 = nn.Conv2d(k, k, 1, bias=False)
-        self.att_conv3 = nn.Conv2d(k, 1, 3, padding=1, bias=False)
-        self.bn_att3 = nn.BatchNorm2d(1)
-
-    def forward(self, f):
-        x = self.blocks(f)
-        h = F.relu(self.bn_att2(self.att_conv(self.bn_att(x))))
-        logits = self.att_conv2(h).mean(dim=(2, 3))
-        a = torch.sigmoid(self.bn_att3(self.att_conv3(h)))
-        return logits, f * (1 + a)
-
-
-class Fusion(nn.Module):
-    def __init__(self, d=256):
-        super().__init__()
-        self.w_rgb = nn.Linear(d, d)
-        self.w_depth = nn.Linear(d, d)
-        self.v = nn.Linear(d, 1, bias=False)
-
-    def forward(self, o_r, o_d):
-        e = torch.cat([self.v(torch.tanh(self.w_rgb(o_r))), self.v(torch.tanh(self.w_depth(o_d)))], 1)
-        alpha = torch.softmax(e, 1)
-        return alpha[:, :1] * o_r + alpha[:, 1:] * o_d
 
 
 class PonNet(nn.Module):
@@ -106,9 +63,9 @@ class PonNet(nn.Module):
 
     def forward(self, x_r, x_d, x_h):
         # One backbone call per stream (RGB first): each backbone BN is updated twice.
-        l_r, w_r = self.att_rgb(self.pre(x_r))
-        l_d, w_d = self.att_depth(self.pre(x_d))
-        m = self.fusion(self.fc_rgb(self.post(w_r)), self.fc_depth(self.post(w_d)))
+        l_r, _, w_r = self.att_rgb(self.pre(x_r))
+        l_d, _, w_d = self.att_depth(self.pre(x_d))
+        m, _ = self.fusion(self.fc_rgb(self.post(w_r)), self.fc_depth(self.post(w_d)))
         return self.head(torch.cat([m, x_h], 1)), l_r, l_d
 
 
