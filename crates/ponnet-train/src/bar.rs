@@ -148,8 +148,7 @@ impl Progress {
             ((percent + LINE_PERCENT_STEP / 2) / LINE_PERCENT_STEP + 1) * LINE_PERCENT_STEP;
         let line = line(
             &lines.what,
-            pos,
-            len,
+            (pos, len, percent),
             now.duration_since(state.start),
             &state.message,
             last,
@@ -171,10 +170,15 @@ impl std::fmt::Debug for Progress {
 }
 
 /// `what: done/total (p %), rate/s, ETA 1m 05s[, message]`, or the closing `… done in`.
-fn line(what: &str, pos: u64, len: u64, elapsed: Duration, message: &str, last: bool) -> String {
+fn line(
+    what: &str,
+    (pos, len, percent): (u64, u64, u64),
+    elapsed: Duration,
+    message: &str,
+    last: bool,
+) -> String {
     let secs = elapsed.as_secs_f64();
     let rate = if secs > 0.0 { pos as f64 / secs } else { 0.0 };
-    let percent = (pos * 100).checked_div(len).unwrap_or(100);
     let timing = if last {
         format!("done in {}", clock(secs))
     } else if rate > 0.0 {
