@@ -197,11 +197,12 @@ fn check_train_step(name: &str, io: &Fixture, device: &Device) {
         } else if io.has("index.backbone.layer4.1.conv2.weight")
             || io.has("grad.backbone.bn1.weight")
         {
-            // The project's fixtures: on random draws f32 rounding flips a few ReLU and max
-            // switches, and the small, heavily cancelling BatchNorm β gradients of the
-            // attention blocks part from the f64 step by up to 1.3 % (L2) on NdArray and on
-            // wgpu (two independent op sets; torch's own f32 by up to 17 % of a tensor's
-            // largest value on unscreened draws). A wrong layer is off by O(1).
+            // The project's fixtures: f32 rounding still flips a few ReLU switches on the
+            // large maps the generator does not screen (one in layer1 of seed15-64 moves
+            // that block's BatchNorm β gradient by 1.4 % in L2 on Flex and NdArray alike);
+            // on the small maps a single flip moves whole tensors by a few per cent, and
+            // the generator keeps every switch there 5e-6 std from flipping. A wrong
+            // layer is off by O(1).
             let err = relative_l2(&g, &want);
             eprintln!("{name} {key}: relative L2 error {err:.2e}");
             assert!(
@@ -241,28 +242,15 @@ fn check_train_step(name: &str, io: &Fixture, device: &Device) {
     assert!(checked >= 5, "{name}: {checked} buffers compared");
 }
 
+/// Every train-step fixture on every CPU device: Flex (the project's kernels and their
+/// backward passes) and NdArray (Burn's own ops).
 #[test]
 fn train_step_matches_the_reference_loss_gradients_and_running_stats() {
     let fixtures = train_fixtures();
-    let (shared, own) = fixtures.split_first().unwrap();
     for (name, device) in cpu_devices() {
-        check_train_step(&format!("{name} {}", shared.0), &shared.1, &device);
-    }
-    #[allow(deprecated)] // NdArray: Burn's own ops, the yardstick of the project's kernels.
-    let ndarray = Device::ndarray();
-    for (fixture, io) in own {
-        check_train_step(&format!("ndarray {fixture}"), io, &ndarray);
-    }
-}
-
-/// Flex on the project's fixtures: fails today (issue "CPU kernels", item 0) on seed12-64,
-/// where `att_rgb.blocks.0.conv1.weight`'s gradient is 4.4e-2 off in L2 on Flex against
-/// 5.6e-6 on NdArray and 5.2e-6 on wgpu; run it with `--ignored` while fixing that.
-#[test]
-#[ignore = "Flex's training kernels part from the reference on seed12-64 (issue: CPU kernels, item 0)"]
-fn flex_train_step_matches_every_project_fixture() {
-    for (fixture, io) in train_fixtures().iter().skip(1) {
-        check_train_step(&format!("flex {fixture}"), io, &Device::flex());
+        for (fixture, io) in &fixtures {
+            check_train_step(&format!("{name} {fixture}"), io, &device);
+        }
     }
 }
 

@@ -37,6 +37,15 @@ FULL_SAMPLE = 1024
 # The test's tolerance is 1e-3 of a tensor's largest value; draws where float32 itself
 # strays more than a tenth of that are skipped (see `conditioned_inputs`).
 WELL_CONDITIONED = 1e-4
+TRIES = 400
+# ReLU inputs (and max-pool runner-up gaps) closer to the switch than this, in units of the
+# tensor's standard deviation, are within float32's reach: f32 BatchNorm outputs of the
+# attention blocks sit up to 2e-5 from f64 ones. Checked where one element carries at least
+# 1/SMALL_MAP of a channel's batch statistics (the attention branch, layer3, layer4, the head),
+# where one flipped switch moves whole gradient tensors by a few per cent (seed12-64 had an
+# `att_rgb.blocks.0.bn2` output 3.1e-6 from 0: flipping it in float64 gives Flex's 2.6-3.5e-2).
+SWITCH_MARGIN = 5e-6
+SMALL_MAP = 256
 
 
 class PonNet(nn.Module):
@@ -143,19 +152,63 @@ def f32_deviation(f64_net, f32_net, inputs):
     return worst
 
 
+def switch_margin(f64_net, inputs):
+    """The smallest distance of a ReLU input from 0 (and of a max-pool window's maximum from
+    its runner-up, where the maximum is positive), over the tensor's standard deviation, in
+    the float64 forward of `inputs`, over tensors with at most `SMALL_MAP` elements per
+    channel."""
+    found = []
+    relu, max_pool = F.relu, F.max_pool2d
+
+    def per_channel(t):
+        return t.numel() // t.shape[1]
+
+    def watched_relu(t, *args, **kwargs):
+        if per_channel(t) <= SMALL_MAP:
+            found.append((t.abs().min() / t.std()).item())
+        return relu(t, *args, **kwargs)
+
+    def watched_max_pool(t, kernel_size, stride=None, padding=0, *args, **kwargs):
+        if per_channel(t) <= SMALL_MAP:
+            k, st = kernel_size, stride or kernel_size
+            padded = F.pad(t, (padding,) * 4, value=float("-inf"))
+            windows = padded.unfold(2, k, st).unfold(3, k, st).flatten(-2)
+            top = windows.topk(2, dim=-1).values
+            gap = (top[..., 0] - top[..., 1])[top[..., 0] > 0]
+            if gap.numel():
+                found.append((gap.min() / t.std()).item())
+        return max_pool(t, kernel_size, stride, padding, *args, **kwargs)
+
+    F.relu, F.max_pool2d = watched_relu, watched_max_pool
+    try:
+        with torch.no_grad():
+            net = copy.deepcopy(f64_net)
+            net(*[inputs[k].to(torch.float64) for k in ("x_r", "x_d", "x_h")])
+    finally:
+        F.relu, F.max_pool2d = relu, max_pool
+    return min(found)
+
+
 def conditioned_inputs(f64_net, f32_net, seed, batch, size):
     """The first draw (seed, seed + 1000, …) on which PyTorch's own float32 step stays within
     `WELL_CONDITIONED` of the float64 one. On most draws a pre-activation or a pooling
     window sits so close to a ReLU's or max's switch that float32 rounding flips it, and a
     correct f32 step then differs from the f64 one by up to 17 % of a gradient's largest
-    value (seen on 5 of 9 draws): such a fixture cannot tell a bug from rounding."""
-    for k in range(50):
+    value (seen on 5 of 9 draws): such a fixture cannot tell a bug from rounding. Torch's f32
+    lands on the f64 side of most near switches by chance, another f32 implementation need
+    not: draws with a switch nearer than `SWITCH_MARGIN` (see `switch_margin`) are skipped
+    first."""
+    for k in range(TRIES):
         inputs = draw_inputs(seed + 1000 * k, batch, size)
+        margin = switch_margin(f64_net, inputs)
+        if margin < SWITCH_MARGIN:
+            print(f"draw seed {seed + 1000 * k}: a switch {margin:.1e} std from flipping")
+            continue
         dev = f32_deviation(f64_net, f32_net, inputs)
         print(f"draw seed {seed + 1000 * k}: torch float32 within {dev:.2e} of float64")
         if dev <= WELL_CONDITIONED:
-            return inputs, seed + 1000 * k, dev
-    raise SystemExit(f"no well-conditioned draw from seed {seed} in 50 tries")
+            return inputs, seed + 1000 * k, dev, margin
+    raise SystemExit(f"no well-conditioned draw from seed {seed} in {TRIES} tries")
 
 
 def check(net, path):
@@ -199,9 +252,9 @@ def main():
         return
     if not a.out:
         p.error("--out or --check")
-    inputs, draw, dev = conditioned_inputs(net, model(a.weights, torch.float32), a.seed, a.batch, a.size)
+    inputs, draw, dev, margin = conditioned_inputs(net, model(a.weights, torch.float32), a.seed, a.batch, a.size)
     meta = {"seed": str(a.seed), "draw_seed": str(draw), "torch_float32_deviation": f"{dev:.3e}",
-            "torch": torch.__version__}
+            "switch_margin": f"{margin:.3e}", "torch": torch.__version__}
     save_file(fixture(net, inputs, draw), a.out, metadata=meta)
     print(f"wrote {a.out} (draw seed {draw}, float32 within {dev:.2e})")
 

@@ -735,3 +735,125 @@ pub(crate) fn with_buffer<R>(
         Err(_) => f(&mut vec![0f32; len]),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    //! The kernels against the definition of a convolution, summed in `f64`, at the stem's
+    //! geometry and the strided 3×3, at odd and even map sizes, over every kernel path
+    //! (per image, batched, the turned-kernel input gradient).
+
+    use super::*;
+
+    /// A deterministic value in [-1, 1) per index (no tie structure, reproducible).
+    fn values(n: usize, salt: u64) -> Vec<f32> {
+        let mut s = salt.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+            })
+            .collect()
+    }
+
+    /// `f(x index, weight index, y index)` for every weight tap of every output pixel that
+    /// reads an input pixel (padding excluded).
+    fn taps(g: &ConvGeometry, mut f: impl FnMut(usize, usize, usize)) {
+        let [oh, ow] = g.out();
+        let ([h, w], [kh, kw], [sh, sw]) = (g.input, g.kernel, g.stride);
+        let [pt, pl, ..] = g.padding;
+        for b in 0..g.batch {
+            for co in 0..g.c_out {
+                for (oy, ox) in (0..oh).flat_map(|y| (0..ow).map(move |x| (y, x))) {
+                    for ci in 0..g.c_in {
+                        for (ky, kx) in (0..kh).flat_map(|y| (0..kw).map(move |x| (y, x))) {
+                            let (y, x) = (
+                                (oy * sh + ky) as isize - pt as isize,
+                                (ox * sw + kx) as isize - pl as isize,
+                            );
+                            if y < 0 || x < 0 || y >= h as isize || x >= w as isize {
+                                continue;
+                            }
+                            let xi = ((b * g.c_in + ci) * h + y as usize) * w + x as usize;
+                            let wi = ((co * g.c_in + ci) * kh + ky) * kw + kx;
+                            let yi = ((b * g.c_out + co) * oh + oy) * ow + ox;
+                            f(xi, wi, yi);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// `(y, dx, dW)` of the definition in `f64`.
+    fn definition(g: &ConvGeometry, x: &[f32], w: &[f32], dy: &[f32]) -> [Vec<f64>; 3] {
+        let [oh, ow] = g.out();
+        let mut y = vec![0f64; g.batch * g.c_out * oh * ow];
+        let mut dx = vec![0f64; x.len()];
+        let mut dw = vec![0f64; w.len()];
+        taps(g, |xi, wi, yi| {
+            y[yi] += x[xi] as f64 * w[wi] as f64;
+            dx[xi] += dy[yi] as f64 * w[wi] as f64;
+            dw[wi] += dy[yi] as f64 * x[xi] as f64;
+        });
+        [y, dx, dw]
+    }
+
+    /// Largest |got − want| over the largest |want|.
+    fn relative(got: &[f32], want: &[f64]) -> f64 {
+        assert_eq!(got.len(), want.len());
+        let scale = want.iter().fold(0f64, |m, v| m.max(v.abs()));
+        let diff = got
+            .iter()
+            .zip(want)
+            .fold(0f64, |m, (g, w)| m.max((*g as f64 - w).abs()));
+        diff / scale
+    }
+
+    #[test]
+    fn forward_and_gradients_match_the_definition_at_the_stem_and_strided_geometries() {
+        // (kernel, stride, padding, channels): the stem's 7×7/2 and layer2-4's strided 3×3.
+        let kinds = [(7, 2, 3, [3, 4]), (3, 2, 1, [4, 5])];
+        let mut checked = 0;
+        for (kernel, stride, pad, [c_in, c_out]) in kinds {
+            // Odd and even maps; batch 1 (per-image GEMMs) and 3 (the batched GEMM below
+            // BATCHED_BELOW output pixels, per image above it: the 66×64 map, 33×32 out).
+            for input in [[22, 20], [23, 21], [9, 10], [66, 64]] {
+                for batch in [1, 3] {
+                    let g = ConvGeometry {
+                        batch,
+                        c_in,
+                        c_out,
+                        input,
+                        kernel: [kernel; 2],
+                        stride: [stride; 2],
+                        padding: [pad; 4],
+                    };
+                    let [oh, ow] = g.out();
+                    let x = values(batch * c_in * input[0] * input[1], 1);
+                    let w = values(c_out * c_in * kernel * kernel, 2);
+                    let dy = values(batch * c_out * oh * ow, 3);
+                    let [y, dx, dw] = definition(&g, &x, &w, &dy);
+                    let case = format!("{kernel}x{kernel}/{stride} on {input:?}, batch {batch}");
+                    let got = [
+                        forward(&g, &x, &w, Epilogue::default()),
+                        input_grad(&g, &w, &dy),
+                        weight_grad(&g, &x, &dy),
+                    ];
+                    for (what, (got, want)) in
+                        ["y", "dx", "dW"].iter().zip(got.iter().zip([&y, &dx, &dw]))
+                    {
+                        let err = relative(got, want);
+                        assert!(
+                            err < 1e-5,
+                            "{case}: {what} off by {err:e} of its largest value"
+                        );
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 16);
+    }
+}

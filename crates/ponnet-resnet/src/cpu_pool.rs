@@ -119,3 +119,52 @@ mod tests {
         assert!(max_pool_relu(&pool, x).is_err());
     }
 }
+
+#[cfg(test)]
+mod training_tests {
+    //! The stem's max pool in training (Burn's pool under autodiff, what the trainer runs on
+    //! every device) against its definition: each window's gradient goes to its maximum.
+
+    use burn::nn::pool::MaxPool2dConfig;
+    use burn::tensor::{Device, Distribution};
+
+    use super::*;
+
+    #[test]
+    fn stem_pool_gradient_goes_to_each_windows_maximum_on_odd_and_even_maps() {
+        let pool = MaxPool2dConfig::new([3, 3])
+            .with_strides([2, 2])
+            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+            .init();
+        let ad = Device::flex().autodiff();
+        for [h, w] in [[16, 16], [17, 15], [11, 12], [2, 3]] {
+            let x = Tensor::<4>::random([2, 3, h, w], Distribution::Normal(0.0, 1.0), &ad)
+                .require_grad();
+            let y = pool.forward(x.clone());
+            let [_, _, oh, ow] = y.dims();
+            let r = Tensor::<4>::random(y.dims(), Distribution::Normal(0.0, 1.0), &ad);
+            let grads = (y * r.clone()).sum().backward();
+            let got = host(x.grad(&grads).expect("x is tracked").into());
+            let (xs, rs) = (host(x.inner().into()), host(r.inner().into()));
+            let mut want = vec![0f64; xs.len()];
+            for plane in 0..6 {
+                for (oy, ox) in (0..oh).flat_map(|y| (0..ow).map(move |x| (y, x))) {
+                    // The window's rows and columns, clipped to the map (padding is −∞).
+                    let rows = (2 * oy).saturating_sub(1)..(2 * oy + 2).min(h);
+                    let cols = (2 * ox).saturating_sub(1)..(2 * ox + 2).min(w);
+                    let at = rows
+                        .flat_map(|y| cols.clone().map(move |x| plane * h * w + y * w + x))
+                        .max_by(|&a, &b| xs[a].total_cmp(&xs[b]))
+                        .expect("every window holds a pixel");
+                    want[at] += rs[plane * oh * ow + oy * ow + ox] as f64;
+                }
+            }
+            for (i, (g, e)) in got.iter().zip(&want).enumerate() {
+                assert!(
+                    (*g as f64 - e).abs() <= 1e-5,
+                    "{h}x{w}: dx[{i}] = {g}, want {e}"
+                );
+            }
+        }
+    }
+}
