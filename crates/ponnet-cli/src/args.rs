@@ -69,6 +69,9 @@ pub struct TrainArgs {
     /// Random horizontal flips (normals mirrored with them).
     #[arg(long)]
     pub flip: bool,
+    /// Train on the first N samples of the train split only (valid and test stay whole).
+    #[arg(long, value_name = "N")]
+    pub train_samples: Option<usize>,
 }
 
 /// `ponnet evaluate`.
@@ -206,6 +209,10 @@ pub struct AblateArgs {
     /// Rows to run (comma-separated presets); default: every row of the paper's table.
     #[arg(long, value_delimiter = ',')]
     pub rows: Vec<Preset>,
+    /// Train every row on the first N samples of the train split only (a learning curve's
+    /// point; valid and test stay whole).
+    #[arg(long, value_name = "N")]
+    pub train_samples: Option<usize>,
     /// Continue the ablation in --out: finished trials are kept, an interrupted one resumes
     /// from its last epoch. Results files of other machines (other --rows, same plan) can
     /// be appended to OUT/results.jsonl first.

@@ -65,6 +65,7 @@ pub fn train(a: &TrainArgs) -> ExitCode {
         resume,
         force,
         flip,
+        train_samples,
     } = a;
     let device_choice = &device_arg.choice;
     let mut model = preset.config();
@@ -81,6 +82,7 @@ pub fn train(a: &TrainArgs) -> ExitCode {
     cfg.epochs = epochs.unwrap_or(cfg.epochs);
     cfg.batch_size = batch.unwrap_or(cfg.batch_size);
     cfg.learning_rate = lr.unwrap_or(cfg.learning_rate);
+    cfg.train_samples = train_samples;
     let opts = TrainOptions {
         resume,
         force,
@@ -357,6 +359,7 @@ pub fn ablate(a: &AblateArgs) -> ExitCode {
         let plan = Ablation {
             epochs: a.epochs,
             input_size: a.size,
+            train_samples: a.train_samples,
             resume: a.resume,
             time_limit,
             ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)

@@ -202,6 +202,24 @@ impl Splits {
             .unwrap_or_default()
     }
 
+    /// Keeps only the first `n` training records (in manifest order), for learning curves on
+    /// one dataset: valid and test stay whole. An error naming the manifest when the train
+    /// split has fewer than `n`.
+    pub fn limit_train(&mut self, n: usize) -> Result<(), DataError> {
+        let train = self.by_split.entry(Split::Train).or_default();
+        if train.len() < n {
+            return Err(DataError::Invalid {
+                path: self.root.join(MANIFEST),
+                reason: InvalidReason::Value(format!(
+                    "--train-samples {n}: the train split has only {} samples",
+                    train.len()
+                )),
+            });
+        }
+        train.truncate(n);
+        Ok(())
+    }
+
     /// The records of `split`, or an error naming the manifest when the split is empty;
     /// `why` says what needs it (e.g. "the baseline is tuned on valid").
     pub fn require(&self, split: Split, why: &str) -> Result<&[(usize, SampleRecord)], DataError> {

@@ -31,6 +31,10 @@ pub struct TrainConfig {
     /// weights; "precise BN"); 0 keeps the running averages of the training steps.
     #[serde(default = "default_bn_recalibration")]
     pub bn_recalibration_batches: usize,
+    /// Train on the first this many training samples only (a learning curve's point);
+    /// `None`: the whole train split. Valid and test are never cut.
+    #[serde(default)]
+    pub train_samples: Option<usize>,
 }
 
 /// Training batches of the end-of-epoch BatchNorm re-estimation by default.
@@ -54,6 +58,7 @@ impl TrainConfig {
             flip: false,
             cache: true,
             bn_recalibration_batches: BN_RECALIBRATION_BATCHES,
+            train_samples: None,
         }
     }
 
@@ -97,6 +102,9 @@ impl TrainConfig {
                 "learning rate {} must be finite, > 0 and ≤ 1 (--lr)",
                 self.learning_rate
             ));
+        }
+        if self.train_samples == Some(0) {
+            return Err("train samples 0: at least 1 is needed (--train-samples)".into());
         }
         for (name, b) in [("beta_1", self.beta_1), ("beta_2", self.beta_2)] {
             if !(b.is_finite() && (0.0..1.0).contains(&b)) {

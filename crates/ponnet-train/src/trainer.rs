@@ -219,6 +219,10 @@ fn record_bytes(model: &PonNet) -> Result<Vec<u8>, TrainError> {
 /// device; autodiff is added here), reporting to `progress` as it goes (see
 /// [`ConsoleProgress`](crate::ConsoleProgress) for bars on stderr). Each finished epoch is
 /// validated and saved (checkpoint, metrics, best model) before the next begins.
+///
+/// The device's random number generator is seeded with `cfg.seed` first; it is one per
+/// backend and process, so two trainings running at once in one process draw from it in
+/// turn and neither reproduces its seed's run.
 pub fn train(
     data: &Path,
     run: &Path,
@@ -232,7 +236,10 @@ pub fn train(
         root: run.to_path_buf(),
     };
     let (_lock, resuming) = claim_run(&paths, opts)?;
-    let splits = Splits::open(data, SPLIT_SEED)?;
+    let mut splits = Splits::open(data, SPLIT_SEED)?;
+    if let Some(n) = cfg.train_samples {
+        splits.limit_train(n)?;
+    }
     let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;

@@ -3,8 +3,9 @@
 
 mod common;
 
+use burn::data::dataset::Dataset;
 use burn::tensor::Device;
-use common::tiny_dataset;
+use common::{one_training_at_a_time, tiny_dataset};
 use ponnet_model::PonNetConfig;
 use ponnet_train::*;
 
@@ -26,11 +27,69 @@ fn tiny_config() -> TrainConfig {
         flip: true,
         cache: true,
         bn_recalibration_batches: 2,
+        train_samples: None,
     }
 }
 
 #[test]
+fn train_samples_cuts_the_train_split_only_and_names_the_flag_when_too_many() {
+    let _serial = one_training_at_a_time();
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let device = Device::flex();
+    let cfg = TrainConfig {
+        epochs: 1,
+        train_samples: Some(12),
+        ..tiny_config()
+    };
+    let run = tempfile::tempdir().unwrap();
+    let out = train(
+        data.path(),
+        run.path(),
+        &cfg,
+        &device,
+        &TrainOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    let epoch = &out.state.history[0];
+    assert_eq!(epoch.train.samples, 12);
+    let whole = open_split(data.path(), ponnet_data::Split::Valid, 32, None).unwrap();
+    assert_eq!(
+        epoch.valid.samples,
+        whole.len() as u64,
+        "valid is never cut"
+    );
+
+    let too_many = TrainConfig {
+        train_samples: Some(1000),
+        ..cfg.clone()
+    };
+    let other = tempfile::tempdir().unwrap();
+    let err = train(
+        data.path(),
+        other.path(),
+        &too_many,
+        &device,
+        &TrainOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("--train-samples 1000") && err.contains("manifest.jsonl"),
+        "{err}"
+    );
+    let zero = TrainConfig {
+        train_samples: Some(0),
+        ..cfg
+    };
+    assert!(zero.check().unwrap_err().contains("--train-samples"));
+}
+
+#[test]
 fn training_resume_and_determinism() {
+    let _serial = one_training_at_a_time();
     let data = tempfile::tempdir().unwrap();
     tiny_dataset(data.path());
     let device = Device::flex();

@@ -19,7 +19,8 @@ pub const RESULTS: &str = "results.jsonl";
 /// The row name of the plane-detection baseline.
 pub const BASELINE_ROW: &str = "plane";
 
-/// What makes two results comparable: the same dataset, scale, input size and epochs.
+/// What makes two results comparable: the same dataset, scale, input size, epochs and
+/// training samples.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlanKey {
     /// The dataset's fingerprint (files, labels, preprocessing), hex.
@@ -30,6 +31,10 @@ pub struct PlanKey {
     pub input_size: usize,
     /// Epochs per run.
     pub epochs: usize,
+    /// Training samples per run (the first of the train split), when cut: a learning
+    /// curve's point. Absent in lines written before learning curves.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_samples: Option<usize>,
 }
 
 /// One finished (row, trial): its test figures and per-sample correctness.

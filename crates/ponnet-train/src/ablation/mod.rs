@@ -62,6 +62,7 @@ impl AblationScale {
         TrainConfig {
             batch_size: batch,
             seed,
+            train_samples: plan.train_samples,
             ..cfg
         }
     }
@@ -102,6 +103,9 @@ pub struct Ablation {
     pub epochs: Option<usize>,
     /// Input size, overriding the scale's.
     pub input_size: Option<usize>,
+    /// Train every row on the first this many training samples only (a learning curve's
+    /// point); `None`: the whole train split.
+    pub train_samples: Option<usize>,
     /// Continue the results (and the unfinished run) already in the output folder; without
     /// it an output folder holding results is an error.
     pub resume: bool,
@@ -120,6 +124,7 @@ impl Ablation {
             scale,
             epochs: None,
             input_size: None,
+            train_samples: None,
             resume: false,
             time_limit: None,
             max_steps: None,
@@ -171,6 +176,7 @@ pub fn ablate(
         scale: plan.scale.to_string(),
         input_size: plan.input_size.unwrap_or(size),
         epochs: plan.epochs.unwrap_or(epochs),
+        train_samples: plan.train_samples,
     };
     let results = log::results_path(out);
     if results.exists() && !plan.resume {

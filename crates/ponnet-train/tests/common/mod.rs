@@ -26,3 +26,12 @@ pub fn simulated_dataset(dir: &Path, samples: u64, seed: u64) {
 pub fn tiny_dataset(dir: &Path) {
     simulated_dataset(dir, 48, 21);
 }
+
+/// Held by each test of a binary that trains: training seeds the backend's random number
+/// generator, which is one per process, so two trainings at once would interleave their
+/// draws and the determinism checks would compare different initialisations.
+#[allow(dead_code)] // binaries with a single training test do not need it
+pub fn one_training_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
