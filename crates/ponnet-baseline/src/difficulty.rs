@@ -10,8 +10,9 @@ use ponnet_domain::{CollisionType, DataError, SampleRecord, Split, Splits};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::depth_stats::{DepthStats, TALL};
 use crate::free_area::{FreeAreaRule, MARGINS, Placement};
-use crate::rules::{Logistic, Threshold, free_distance};
+use crate::rules::{ABOVE_PLANE, Logistic, Threshold};
 use crate::run::frame_scores;
 
 /// Width of a peak-speed histogram bin, m/s.
@@ -135,7 +136,7 @@ pub fn difficulty(
 
     let mut rules = Vec::new();
     let labels = |v: &[&SampleRecord]| v.iter().map(|r| r.labels.any).collect::<Vec<u8>>();
-    let (y_train, y_valid, y_test) = (labels(&train), labels(&valid), labels(&test));
+    let (y_train, y_test) = (labels(&train), labels(&test));
     // Majority class of train.
     let dc_train = y_train.iter().filter(|&&y| y == 1).count();
     let majority = 2 * dc_train > y_train.len();
@@ -153,12 +154,7 @@ pub fn difficulty(
         detail: "logistic regression on target size and camera height, fit on train".into(),
     });
     rules.push(kinds_rule(&all, &train, &test, &y_train));
-    rules.extend(depth_rules(
-        root,
-        (&valid, &test),
-        (&y_valid, &y_test),
-        &progress,
-    )?);
+    rules.extend(depth_rules(root, (&train, &valid, &test), &progress)?);
     // The oracle: the swept path meets an obstacle (true geometry).
     let swept: Option<Vec<bool>> = test
         .iter()
@@ -260,61 +256,134 @@ fn kinds_rule(
     }
 }
 
-/// The plane baseline and the free distance, both tuned on valid and scored on test.
+/// Training samples the depth rules fit on (the first of the train split): segmenting a
+/// frame costs tens of milliseconds, and a stump or a regression of a few features is fit
+/// as well on this many as on 30,000.
+pub const DEPTH_FIT_SAMPLES: usize = 3000;
+
+/// The plane baseline's scores and the depth statistics of each record's frame.
+fn depth_features(
+    root: &Path,
+    recs: &[&SampleRecord],
+    progress: &(impl Fn() + Send + Sync),
+) -> Result<Vec<([f32; MARGINS.len()], DepthStats)>, DataError> {
+    recs.par_iter()
+        .map(|r| {
+            let (scores, seg, _) = frame_scores(root, r)?;
+            let place = Placement {
+                roi: r.roi,
+                intrinsics: r.intrinsics,
+                footprint: (r.target.w, r.target.l),
+            };
+            progress();
+            Ok((scores, DepthStats::of(&seg, &place)))
+        })
+        .collect()
+}
+
+/// The plane baseline and the free distance (tuned on valid, as the paper's baseline is),
+/// then the strongest simple depth rules, fit on the first [`DEPTH_FIT_SAMPLES`] training
+/// samples: a stump on the whole frame's free distance and logistic regressions on the
+/// depth statistics (with and without the target size and camera height); all scored on
+/// test.
 fn depth_rules(
     root: &Path,
-    (valid, test): (&[&SampleRecord], &[&SampleRecord]),
-    (y_valid, y_test): (&[u8], &[u8]),
+    (train, valid, test): (&[&SampleRecord], &[&SampleRecord], &[&SampleRecord]),
     progress: &(impl Fn() + Send + Sync),
-) -> Result<[RuleResult; 2], DataError> {
-    let depth_features =
-        |recs: &[&SampleRecord]| -> Result<Vec<([f32; MARGINS.len()], f32)>, DataError> {
-            recs.par_iter()
-                .map(|r| {
-                    let (scores, seg, _) = frame_scores(root, r)?;
-                    let place = Placement {
-                        roi: r.roi,
-                        intrinsics: r.intrinsics,
-                        footprint: (r.target.w, r.target.l),
-                    };
-                    progress();
-                    Ok((scores, free_distance(&seg, &place)))
-                })
-                .collect()
-        };
-    if valid.is_empty() || test.is_empty() {
-        return Ok(
-            ["plane baseline", "free distance (depth)"].map(|rule| RuleResult {
+) -> Result<Vec<RuleResult>, DataError> {
+    const RULES: [&str; 5] = [
+        "plane baseline",
+        "free distance (depth)",
+        "free-distance stump (whole frame)",
+        "depth statistics (logistic)",
+        "depth statistics + x_h (logistic)",
+    ];
+    if train.is_empty() || valid.is_empty() || test.is_empty() {
+        return Ok(RULES
+            .map(|rule| RuleResult {
                 rule,
                 accuracy: None,
-                detail: "needs samples in the valid and test splits".into(),
-            }),
-        );
+                detail: "needs samples in the train, valid and test splits".into(),
+            })
+            .into());
     }
-    {
-        let (fv, ft) = (depth_features(&valid)?, depth_features(&test)?);
-        let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), y_valid);
-        let plane_rule = RuleResult {
-            rule: "plane baseline",
-            accuracy: accuracy(ft.iter().zip(y_test).map(|(f, &y)| (plane.decide(&f.0), y))),
+    let labels = |v: &[&SampleRecord]| v.iter().map(|r| r.labels.any).collect::<Vec<u8>>();
+    let fit_on = &train[..train.len().min(DEPTH_FIT_SAMPLES)];
+    let (y_fit, y_valid, y_test) = (labels(fit_on), labels(valid), labels(test));
+    let fr = depth_features(root, fit_on, progress)?;
+    let (fv, ft) = (
+        depth_features(root, valid, progress)?,
+        depth_features(root, test, progress)?,
+    );
+    let score =
+        |decide: &dyn Fn(usize) -> bool| accuracy((0..ft.len()).map(|i| (decide(i), y_test[i])));
+
+    let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), &y_valid);
+    let cut = Threshold::tune(
+        &fv.iter().map(|f| f.1.free_distance_roi).collect::<Vec<_>>(),
+        &y_valid,
+    );
+    let stump = Threshold::tune(
+        &fr.iter()
+            .map(|f| f.1.free_distance_frame)
+            .collect::<Vec<_>>(),
+        &y_fit,
+    );
+    let stats = |f: &([f32; MARGINS.len()], DepthStats)| [f.1.row(), f.0.to_vec()].concat();
+    let with_xh = |f: &([f32; MARGINS.len()], DepthStats), r: &SampleRecord| {
+        [
+            stats(f),
+            vec![r.target.w, r.target.h, r.target.l, r.camera_height],
+        ]
+        .concat()
+    };
+    let logistic = Logistic::fit(&fr.iter().map(stats).collect::<Vec<_>>(), &y_fit);
+    let rows: Vec<Vec<f32>> = fr.iter().zip(fit_on).map(|(f, r)| with_xh(f, r)).collect();
+    let logistic_xh = Logistic::fit(&rows, &y_fit);
+    let n = fit_on.len();
+    let side = |t: &Threshold| if t.below { "closer than" } else { "at least" };
+    Ok(vec![
+        RuleResult {
+            rule: RULES[0],
+            accuracy: score(&|i| plane.decide(&ft[i].0)),
             detail: format!(
                 "free-area rule (margin {} m, threshold {}) tuned on valid",
                 plane.margin, plane.threshold
             ),
-        };
-        let cut = Threshold::tune(&fv.iter().map(|f| f.1).collect::<Vec<_>>(), y_valid);
-        let distance_rule = RuleResult {
-            rule: "free distance (depth)",
-            accuracy: accuracy(ft.iter().zip(y_test).map(|(f, &y)| (cut.decide(f.1), y))),
+        },
+        RuleResult {
+            rule: RULES[1],
+            accuracy: score(&|i| cut.decide(ft[i].1.free_distance_roi)),
             detail: format!(
-                "DC when the nearest pixel {} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
-                crate::rules::ABOVE_PLANE,
-                if cut.below { "closer than" } else { "at least" },
+                "DC when the nearest ROI pixel {ABOVE_PLANE} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
+                side(&cut),
                 cut.value
             ),
-        };
-        Ok([plane_rule, distance_rule])
-    }
+        },
+        RuleResult {
+            rule: RULES[2],
+            accuracy: score(&|i| stump.decide(ft[i].1.free_distance_frame)),
+            detail: format!(
+                "DC when the nearest point of the frame {ABOVE_PLANE} m above the support plane is {} {:.3} m from the placing point; tuned on {n} training samples",
+                side(&stump),
+                stump.value
+            ),
+        },
+        RuleResult {
+            rule: RULES[3],
+            accuracy: score(&|i| logistic.decide(&stats(&ft[i]))),
+            detail: format!(
+                "free distances (frame, ROI), shares of the ROI above {ABOVE_PLANE} and {TALL} m, its highest point, the plane rule's four scores; fit on {n} training samples"
+            ),
+        },
+        RuleResult {
+            rule: RULES[4],
+            accuracy: score(&|i| logistic_xh.decide(&with_xh(&ft[i], test[i]))),
+            detail: format!(
+                "the same with the target size and camera height; fit on {n} training samples"
+            ),
+        },
+    ])
 }
 
 impl DifficultyReport {

@@ -7,12 +7,14 @@
 
 #![warn(missing_docs)]
 
+pub mod depth_stats;
 pub mod difficulty;
 pub mod free_area;
 pub mod planes;
 pub mod rules;
 pub mod run;
 
+pub use depth_stats::DepthStats;
 pub use difficulty::{DifficultyReport, RuleResult, difficulty};
 pub use free_area::{
     FootprintFrame, FootprintScore, FreeAreaRule, MARGINS, Placement, footprint_frame,

@@ -3,7 +3,8 @@
 //! "free distance" (from the placing point to the nearest pixel standing above the support
 //! plane).
 
-use crate::free_area::{Placement, footprint_frame, support_plane};
+use crate::depth_stats::DepthStats;
+use crate::free_area::Placement;
 use crate::planes::Segmentation;
 
 /// A logistic regression over standardised features, fit by gradient descent.
@@ -136,30 +137,5 @@ pub const ABOVE_PLANE: f32 = 0.01;
 /// more than [`ABOVE_PLANE`] above the plane, m; the ROI's half-diagonal on the plane when
 /// none stands out, 0 when no support plane is found.
 pub fn free_distance(seg: &Segmentation, place: &Placement) -> f32 {
-    let Some(k) = support_plane(seg, place.roi) else {
-        return 0.0;
-    };
-    let plane = &seg.planes[k];
-    let Some(frame) = footprint_frame(plane, place) else {
-        return 0.0;
-    };
-    let r = place.roi;
-    let mut best = f32::MAX;
-    let mut far = 0f32;
-    for v in r.y as usize..(r.y + r.h) as usize {
-        for u in r.x as usize..(r.x + r.w) as usize {
-            let Some(q) = seg.points[v * seg.width + u] else {
-                continue;
-            };
-            let rel = [0, 1, 2].map(|c| q[c] - frame.p0[c]);
-            let a = rel[0] * frame.e1[0] + rel[1] * frame.e1[1] + rel[2] * frame.e1[2];
-            let b = rel[0] * frame.e2[0] + rel[1] * frame.e2[1] + rel[2] * frame.e2[2];
-            let d = (a * a + b * b).sqrt();
-            far = far.max(d);
-            if plane.distance(q) > ABOVE_PLANE {
-                best = best.min(d);
-            }
-        }
-    }
-    if best == f32::MAX { far } else { best }
+    DepthStats::of(seg, place).free_distance_roi
 }

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use ponnet_domain::format::{DATASET_JSON, MANIFEST};
-use ponnet_domain::{DataError, Splits};
+use ponnet_domain::{DataError, Split, Splits};
 
 /// Bumped whenever preprocessing changes what a sample turns into.
 pub const PREPROCESS_VERSION: u64 = 1;
@@ -28,32 +28,43 @@ impl Fnv {
     }
 }
 
-/// The fingerprint of the dataset `splits` was read from: `dataset.json`,
-/// `manifest.jsonl`, and the length and modification time of every file the manifest
-/// names, with [`PREPROCESS_VERSION`].
+/// The fingerprint of what `splits` holds: `dataset.json`, then per split (train, valid,
+/// test) each record and the length and modification time of its files, with
+/// [`PREPROCESS_VERSION`]. Only the records in the splits count: a train split cut to its
+/// first N (`--train-samples`) keeps its fingerprint while records are appended to the
+/// manifest.
 pub fn dataset_fingerprint(splits: &Splits) -> Result<u64, DataError> {
     let root = splits.root();
     let mut h = Fnv::new();
     h.u64(PREPROCESS_VERSION);
-    for name in [DATASET_JSON, MANIFEST] {
-        let path = root.join(name);
-        h.bytes(&crate::decode::read_file_bounded(&path)?);
-    }
-    for (_, r) in &splits.manifest().records {
-        for file in [&r.rgb, &r.depth] {
-            let path = root.join(file);
-            let meta = std::fs::metadata(&path).map_err(|e| DataError::Missing {
-                path: path.clone(),
-                message: e.to_string(),
+    h.bytes(&crate::decode::read_file_bounded(&root.join(DATASET_JSON))?);
+    for (tag, split) in [Split::Train, Split::Valid, Split::Test]
+        .into_iter()
+        .enumerate()
+    {
+        h.u64(tag as u64);
+        for (line, r) in splits.records(split) {
+            let bytes = serde_json::to_vec(r).map_err(|e| DataError::Malformed {
+                path: root.join(MANIFEST),
+                line: *line,
+                message: format!("record '{}' does not serialise: {e}", r.id),
             })?;
-            h.bytes(file.as_os_str().as_encoded_bytes());
-            h.u64(meta.len());
-            let mtime = meta
-                .modified()
-                .ok()
-                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-                .map_or(0, |d| d.as_nanos() as u64);
-            h.u64(mtime);
+            h.bytes(&bytes);
+            for file in [&r.rgb, &r.depth] {
+                let path = root.join(file);
+                let meta = std::fs::metadata(&path).map_err(|e| DataError::Missing {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
+                h.bytes(file.as_os_str().as_encoded_bytes());
+                h.u64(meta.len());
+                let mtime = meta
+                    .modified()
+                    .ok()
+                    .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                    .map_or(0, |d| d.as_nanos() as u64);
+                h.u64(mtime);
+            }
         }
     }
     Ok(h.0)

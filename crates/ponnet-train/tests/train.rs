@@ -87,6 +87,56 @@ fn train_samples_cuts_the_train_split_only_and_names_the_flag_when_too_many() {
     assert!(zero.check().unwrap_err().contains("--train-samples"));
 }
 
+/// The story of a learning curve on a dataset still being simulated: a run cut to its first
+/// training samples resumes after the simulator appended more records to the manifest (its
+/// data, and so its fingerprint, did not change), and the whole train split's does change.
+#[test]
+fn a_cut_run_resumes_while_the_simulator_appends_records() {
+    let _serial = one_training_at_a_time();
+    let data = tempfile::tempdir().unwrap();
+    let sim = ponnet_sim::SimConfig {
+        width: 96,
+        height: 72,
+        split: Some("40,4,4".parse().unwrap()),
+        ..Default::default()
+    };
+    let shard = |part, mode| {
+        ponnet_sim::generate(data.path(), 48, 21, (part, 2), &sim, mode, |_| {}).unwrap();
+    };
+    shard(1, ponnet_sim::WriteMode::New); // train samples 24..40, valid and test
+    let cut = |splits: &mut ponnet_data::Splits| splits.limit_train(12).unwrap();
+    let open = || ponnet_data::Splits::open(data.path(), 0).unwrap();
+    let (mut before, whole_before) = (open(), open());
+    cut(&mut before);
+    let cfg = TrainConfig {
+        epochs: 2,
+        train_samples: Some(12),
+        ..tiny_config()
+    };
+    let run = tempfile::tempdir().unwrap();
+    let killed = TrainOptions {
+        max_steps: Some(2),
+        ..Default::default()
+    };
+    let device = Device::flex();
+    let first = train(data.path(), run.path(), &cfg, &device, &killed, &mut |_| {}).unwrap();
+    assert!(!first.finished);
+
+    shard(0, ponnet_sim::WriteMode::Resume); // train samples 0..24, after them in the manifest
+    let (mut after, whole_after) = (open(), open());
+    cut(&mut after);
+    let fingerprint = |s: &ponnet_data::Splits| ponnet_data::dataset_fingerprint(s).unwrap();
+    assert_eq!(fingerprint(&before), fingerprint(&after));
+    assert_ne!(fingerprint(&whole_before), fingerprint(&whole_after));
+    let resume = TrainOptions {
+        resume: true,
+        ..Default::default()
+    };
+    let done = train(data.path(), run.path(), &cfg, &device, &resume, &mut |_| {}).unwrap();
+    assert!(done.finished);
+    assert!(done.state.history.iter().all(|e| e.train.samples == 12));
+}
+
 #[test]
 fn training_resume_and_determinism() {
     let _serial = one_training_at_a_time();
