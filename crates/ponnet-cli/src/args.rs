@@ -226,6 +226,20 @@ pub struct AblateArgs {
     pub device: DeviceArg,
 }
 
+/// `ponnet curve`.
+#[derive(clap::Args, Debug)]
+pub struct CurveArgs {
+    /// Ablation folders (comma-separated), one per --train-samples, of one dataset.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub ablations: Vec<PathBuf>,
+    /// Output folder (curve.md, curve.json, curve.png; created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Title of the plot (say which data and which machine).
+    #[arg(long, default_value = "learning curve")]
+    pub title: String,
+}
+
 /// `ponnet visualize`.
 #[derive(clap::Args, Debug)]
 pub struct VisualizeArgs {

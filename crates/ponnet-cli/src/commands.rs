@@ -13,8 +13,8 @@ use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
 
 use crate::args::{
-    AblateArgs, BaselineArgs, CalibrateArgs, EvaluateArgs, LiveFrame, ModelOnData, PredictArgs,
-    RankArgs, TrainArgs, VisualizeArgs,
+    AblateArgs, BaselineArgs, CalibrateArgs, CurveArgs, EvaluateArgs, LiveFrame, ModelOnData,
+    PredictArgs, RankArgs, TrainArgs, VisualizeArgs,
 };
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
@@ -379,6 +379,26 @@ pub fn ablate(a: &AblateArgs) -> ExitCode {
             });
         console.finish();
         print!("{}", table?.markdown());
+        Ok(())
+    };
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+/// `ponnet curve`: the learning curve of finished ablations.
+pub fn curve(a: &CurveArgs) -> ExitCode {
+    let run = || -> Result<(), String> {
+        let curve = ponnet_train::ablation::LearningCurve::read(&a.ablations)?;
+        std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+        let md = curve.markdown();
+        ponnet_fs::write_bytes_atomic(&a.out.join("curve.md"), &md)?;
+        let json = serde_json::to_string_pretty(&curve).map_err(|e| e.to_string())?;
+        ponnet_fs::write_bytes_atomic(&a.out.join("curve.json"), json)?;
+        curve.plot(&a.out.join("curve.png"), &a.title)?;
+        print!("{md}");
+        eprintln!("wrote {}/curve.{{md,json,png}}", a.out.display());
         Ok(())
     };
     match run() {

@@ -37,6 +37,9 @@ enum Command {
     Baseline(BaselineArgs),
     /// The paper's Table "results": plane baseline, type1–type4 and PonNet, mean ± std over trials.
     Ablate(AblateArgs),
+    /// A learning curve from ablations that differ in --train-samples: OUT/curve.md,
+    /// curve.json and curve.png (test accuracy against training samples, with intervals).
+    Curve(CurveArgs),
     /// Attention overlays for true/false positives/negatives of the test split.
     Visualize(VisualizeArgs),
     /// List the devices `--device` accepts, with every wgpu adapter (name, API, kind).
@@ -73,6 +76,7 @@ fn main() -> ExitCode {
         Command::Rank(a) => commands::rank(a),
         Command::Ablate(a) => commands::ablate(a),
         Command::Baseline(a) => commands::baseline(a),
+        Command::Curve(a) => commands::curve(a),
         Command::Visualize(a) => commands::visualize(a),
         Command::Devices => commands::devices(),
         Command::Simulate(a) => simulate(a),

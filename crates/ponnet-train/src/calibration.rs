@@ -301,10 +301,12 @@ pub fn write_plots(
                 name,
                 points: [bins, roc_points, pr_points][pick],
                 dots: pick == 0,
+                intervals: None,
             })
             .collect();
         if pick < 2 {
             series.push(Series {
+                intervals: None,
                 name: "chance / perfect calibration",
                 points: &diagonal,
                 dots: false,

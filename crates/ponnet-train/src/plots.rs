@@ -172,6 +172,8 @@ pub struct Series<'a> {
     pub points: &'a [(f64, f64)],
     /// Draw the points as dots instead of a line.
     pub dots: bool,
+    /// A vertical interval `(low, high)` per point (error bars), when given.
+    pub intervals: Option<&'a [(f64, f64)]>,
 }
 
 /// Draws `series` over `x_range × y_range` into a PNG with a title, axis labels, a grid,
@@ -245,6 +247,12 @@ pub fn xy_plot(
                     c,
                     3,
                 );
+            }
+        }
+        for (&(x, _), &(low, high)) in s.points.iter().zip(s.intervals.unwrap_or_default()) {
+            line(&mut img, (px(x), py(low)), (px(x), py(high)), c, 1);
+            for y in [low, high] {
+                line(&mut img, (px(x) - 4.0, py(y)), (px(x) + 4.0, py(y)), c, 1);
             }
         }
         let (lx, ly) = (l, (axis_bottom + 52) as f64 + 16.0 * k as f64);

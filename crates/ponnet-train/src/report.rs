@@ -60,6 +60,7 @@ pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, Stri
             name,
             points,
             dots: points.len() == 1,
+            intervals: None,
         }
     }
     let (tl, vl) = (points(&tl), points(&vl));

@@ -27,6 +27,25 @@ pub struct PairedTest {
     pub p_value: f64,
 }
 
+impl PairedTest {
+    /// The difference and its interval in percentage points, `+1.25 (-1.75, +4.38)`, and the
+    /// p-value to the bootstrap's resolution with [`RESAMPLES`] resamples (`< 0.0002`).
+    pub fn markdown(&self) -> (String, String) {
+        let delta = format!(
+            "{:+.2} ({:+.2}, {:+.2})",
+            100.0 * self.difference,
+            100.0 * self.ci_low,
+            100.0 * self.ci_high
+        );
+        let floor = 2.0 / RESAMPLES as f64;
+        let p = match self.p_value {
+            p if p < floor => format!("< {floor:.4}"),
+            p => format!("{p:.4}"),
+        };
+        (delta, p)
+    }
+}
+
 /// The 95 % Wilson score interval of an accuracy of `correct` out of `n` (it stays inside
 /// [0, 1] and is honest at small `n` and near 0 or 1, where the normal one is not).
 pub fn wilson_interval(correct: u64, n: u64) -> (f64, f64) {

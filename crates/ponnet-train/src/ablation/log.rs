@@ -74,6 +74,33 @@ pub struct ResultsLog {
     pub repaired: bool,
 }
 
+/// Every record of `path` (missing = empty) in file order, whatever its plan: for readers
+/// of finished ablations (a learning curve). A torn last line is skipped, not cut off.
+pub fn read_any(path: &Path) -> Result<Vec<TrialRecord>, String> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let complete = match text.rfind('\n') {
+        Some(end) => &text[..end],
+        None => "",
+    };
+    complete
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, line)| {
+            serde_json::from_str(line).map_err(|e| {
+                format!(
+                    "{}: line {}: not a trial record: {e}",
+                    path.display(),
+                    i + 1
+                )
+            })
+        })
+        .collect()
+}
+
 /// Reads `path` (missing = empty), cutting a torn last line off the file. Every line must
 /// belong to `plan`; the same (row, trial) twice must be the same record (concatenated
 /// files may repeat one). Errors name the file, the line and the rule.

@@ -5,10 +5,12 @@
 //! - [`log`]: `OUT/results.jsonl`, one synced line per finished (row, trial), so that a
 //!   killed or time-limited run resumes where it stopped (`--resume`) and several machines
 //!   can split the rows (`--rows`) and concatenate their files.
+//! - [`curve`]: a learning curve from ablations that differ in `--train-samples`.
 //! - [`table`]: mean ± std per row, a paired bootstrap against PonNet, the majority rate,
 //!   per-collision-type detection, per-type heads, per-branch confusion matrices
 //!   (`OUT/table.md`, `OUT/table.json`).
 
+pub mod curve;
 pub mod log;
 pub mod table;
 
@@ -25,6 +27,7 @@ use ponnet_model::Preset;
 use crate::config::TrainConfig;
 use crate::progress::TrainEvent;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
+pub use curve::{CurvePoint, LearningCurve};
 pub use log::{BASELINE_ROW, PlanKey, TrialRecord};
 pub use table::{AblationRow, AblationTable, mean_std};
 

@@ -182,23 +182,9 @@ impl AblationTable {
                 Some(sd) => format!("{} ± {}", pct(r.mean), pct(sd)),
                 None => pct(r.mean),
             };
-            let (delta, p) = match &r.vs_ponnet {
-                Some(t) => (
-                    format!(
-                        "{:+.2} ({:+.2}, {:+.2})",
-                        100.0 * t.difference,
-                        100.0 * t.ci_low,
-                        100.0 * t.ci_high
-                    ),
-                    match t.p_value {
-                        p if p < 1.0 / RESAMPLES as f64 * 2.0 => {
-                            format!("< {:.4}", 2.0 / RESAMPLES as f64)
-                        }
-                        p => format!("{p:.4}"),
-                    },
-                ),
-                None => ("–".into(), "–".into()),
-            };
+            let (delta, p) = r
+                .vs_ponnet
+                .map_or(("–".into(), "–".into()), |t| t.markdown());
             md += &format!(
                 "| {} | {} | {acc} | {delta} | {p} |\n",
                 label(&r.row),

@@ -1,0 +1,321 @@
+//! A learning curve: several ablations of one dataset that differ in `--train-samples`,
+//! read from their `results.jsonl` and summarised per row and training-set size — the mean
+//! test accuracy, its 95 % interval, the paired difference to the plane baseline (the same
+//! test samples) and the CPU time of a trial — as Markdown and as a plot.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::log::{BASELINE_ROW, TrialRecord, read_any, results_path};
+use super::table::mean_std;
+use crate::plots::{Series, xy_plot};
+use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
+
+/// One row at one training-set size.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CurvePoint {
+    /// A preset's name.
+    pub row: String,
+    /// Training samples of its runs.
+    pub train_samples: usize,
+    /// Test accuracy of each trial.
+    pub accuracies: Vec<f64>,
+    /// Their mean.
+    pub mean: f64,
+    /// 95 % bootstrap interval of the mean over the test samples.
+    pub interval: (f64, f64),
+    /// The row minus the plane baseline, paired over the test samples.
+    pub vs_plane: Option<PairedTest>,
+    /// Mean wall time of a trial (training and evaluation), seconds.
+    pub seconds: f64,
+}
+
+/// The curve of every row found, with the plane baseline they are compared with.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LearningCurve {
+    /// Test samples (the same in every ablation).
+    pub test_samples: usize,
+    /// Test accuracy of the plane baseline.
+    pub plane: f64,
+    /// By row, then training samples.
+    pub points: Vec<CurvePoint>,
+}
+
+/// Per test sample, the share of `trials` that got it right.
+fn per_sample(trials: &[&TrialRecord]) -> Vec<f64> {
+    let n = trials[0].correct.len();
+    let mut acc = vec![0.0; n];
+    for t in trials {
+        for (a, c) in acc.iter_mut().zip(t.correct.bytes()) {
+            *a += (c == b'1') as u8 as f64 / trials.len() as f64;
+        }
+    }
+    acc
+}
+
+impl LearningCurve {
+    /// The curve of the ablations in `dirs`, each cut to its own `--train-samples`. Errors
+    /// name the folder and the rule: a folder without a cut, two of one size, ablations
+    /// whose plane baselines disagree (so not the same test split).
+    pub fn read(dirs: &[PathBuf]) -> Result<Self, String> {
+        let mut by_size: BTreeMap<usize, Vec<TrialRecord>> = BTreeMap::new();
+        let mut plane: Option<(PathBuf, TrialRecord)> = None;
+        for dir in dirs {
+            let records = read_any(&results_path(dir))?;
+            let size = records
+                .iter()
+                .find(|r| r.row != BASELINE_ROW)
+                .map(|r| r.plan.train_samples);
+            let Some(size) = size else { continue };
+            let Some(size) = size else {
+                return Err(format!(
+                    "{}: an ablation without --train-samples is not a learning curve's point",
+                    dir.display()
+                ));
+            };
+            if by_size.contains_key(&size) {
+                return Err(format!(
+                    "{}: a second ablation at {size} training samples",
+                    dir.display()
+                ));
+            }
+            let (base, rows): (Vec<_>, Vec<_>) =
+                records.into_iter().partition(|r| r.row == BASELINE_ROW);
+            for b in base {
+                match &plane {
+                    Some((first, p)) if p.correct != b.correct => {
+                        return Err(format!(
+                            "{}: its plane baseline differs from that of {}: not the same test split",
+                            dir.display(),
+                            first.display()
+                        ));
+                    }
+                    Some(_) => {}
+                    None => plane = Some((dir.clone(), b)),
+                }
+            }
+            by_size.insert(size, rows);
+        }
+        let Some((_, plane)) = plane else {
+            return Err("none of the ablations has a plane baseline and a finished trial".into());
+        };
+        Ok(Self::build(&plane, &by_size))
+    }
+
+    /// The points of `by_size`'s records against `plane`.
+    fn build(plane: &TrialRecord, by_size: &BTreeMap<usize, Vec<TrialRecord>>) -> Self {
+        let reference = per_sample(&[plane]);
+        let mut points = Vec::new();
+        for (&size, records) in by_size {
+            let mut rows: Vec<&str> = records.iter().map(|r| r.row.as_str()).collect();
+            rows.dedup();
+            for row in rows {
+                let trials: Vec<&TrialRecord> = records.iter().filter(|r| r.row == row).collect();
+                let acc = per_sample(&trials);
+                let accuracies: Vec<f64> = trials.iter().map(|t| t.accuracy).collect();
+                let zeros = vec![0.0; acc.len()];
+                let own = paired_bootstrap(&acc, &zeros, RESAMPLES, 0);
+                points.push(CurvePoint {
+                    row: row.to_string(),
+                    train_samples: size,
+                    mean: mean_std(&accuracies).0,
+                    interval: own.map_or((0.0, 1.0), |t| (t.ci_low, t.ci_high)),
+                    vs_plane: paired_bootstrap(&acc, &reference, RESAMPLES, 0),
+                    seconds: mean_std(&trials.iter().map(|t| t.seconds).collect::<Vec<_>>()).0,
+                    accuracies,
+                });
+            }
+        }
+        points.sort_by(|a, b| (&a.row, a.train_samples).cmp(&(&b.row, b.train_samples)));
+        Self {
+            test_samples: reference.len(),
+            plane: plane.accuracy,
+            points,
+        }
+    }
+
+    /// The curve as a Markdown table (accuracies and differences in percentage points).
+    pub fn markdown(&self) -> String {
+        let pct = |v: f64| format!("{:.2}", 100.0 * v);
+        let mut s = format!(
+            "Test split: {} samples; plane baseline {} %. Interval: 95 % bootstrap over test samples; Δ: row − plane, paired.\n\n",
+            self.test_samples,
+            pct(self.plane)
+        );
+        s += "| row | training samples | trials | test accuracy % (95 % CI) | Δ vs plane (95 % CI) | p | minutes per trial |\n";
+        s += "|---|---:|---:|---:|---:|---:|---:|\n";
+        for p in &self.points {
+            let vs = p
+                .vs_plane
+                .map_or(("–".into(), "–".into()), |t| t.markdown());
+            s += &format!(
+                "| {} | {} | {} | {} ({}–{}) | {} | {} | {:.1} |\n",
+                p.row,
+                p.train_samples,
+                p.accuracies.len(),
+                pct(p.mean),
+                pct(p.interval.0),
+                pct(p.interval.1),
+                vs.0,
+                vs.1,
+                p.seconds / 60.0
+            );
+        }
+        s
+    }
+
+    /// Test accuracy against log10(training samples), one line per row with its
+    /// intervals, and the plane baseline as a flat line; a PNG at `path`.
+    pub fn plot(&self, path: &Path, title: &str) -> Result<(), String> {
+        let mut rows: Vec<&str> = self.points.iter().map(|p| p.row.as_str()).collect();
+        rows.dedup();
+        let lines: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>)> = rows
+            .iter()
+            .map(|row| {
+                let of: Vec<&CurvePoint> = self.points.iter().filter(|p| p.row == *row).collect();
+                let xy = of
+                    .iter()
+                    .map(|p| ((p.train_samples as f64).log10(), p.mean))
+                    .collect();
+                (row.to_string(), xy, of.iter().map(|p| p.interval).collect())
+            })
+            .collect();
+        let xs = self.points.iter().map(|p| (p.train_samples as f64).log10());
+        let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+        let (x0, x1) = (x0 - 0.1, x1.max(x0 + 0.2) + 0.1);
+        let plane = [(x0, self.plane), (x1, self.plane)];
+        let mut series: Vec<Series<'_>> = lines
+            .iter()
+            .map(|(name, xy, iv)| Series {
+                name,
+                points: xy,
+                dots: xy.len() == 1,
+                intervals: Some(iv),
+            })
+            .collect();
+        series.push(Series {
+            name: "plane baseline",
+            points: &plane,
+            dots: false,
+            intervals: None,
+        });
+        let low = self
+            .points
+            .iter()
+            .map(|p| p.interval.0)
+            .fold(self.plane, f64::min);
+        let high = self
+            .points
+            .iter()
+            .map(|p| p.interval.1)
+            .fold(self.plane, f64::max);
+        let y = ((low - 0.02).max(0.0), (high + 0.02).min(1.0));
+        xy_plot(
+            path,
+            title,
+            ("log10 training samples", "test accuracy"),
+            &series,
+            ((x0, x1), y),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ablation::log::{PlanKey, append_result};
+    use crate::metrics::Confusion;
+
+    fn record(row: &str, trial: usize, train_samples: Option<usize>, correct: &str) -> TrialRecord {
+        let right = correct.bytes().filter(|&c| c == b'1').count();
+        TrialRecord {
+            plan: PlanKey {
+                dataset: format!("{train_samples:?}"),
+                scale: "small".into(),
+                input_size: 64,
+                epochs: 3,
+                train_samples,
+            },
+            row: row.into(),
+            trial,
+            best_epoch: (row != BASELINE_ROW).then_some(1),
+            accuracy: right as f64 / correct.len() as f64,
+            perception: Confusion::default(),
+            rgb: None,
+            depth: None,
+            types: Default::default(),
+            correct: correct.into(),
+            seconds: 60.0 * (trial + 1) as f64,
+        }
+    }
+
+    /// Ablation folders at two sizes sharing one plane baseline.
+    fn folders(plane_b: &str) -> (tempfile::TempDir, Vec<PathBuf>) {
+        let root = tempfile::tempdir().unwrap();
+        let plane = "1100110011";
+        let runs = [
+            (1000, plane, ["1000110011", "1100100011"]),
+            (3000, plane_b, ["1110111011", "1111110111"]),
+        ];
+        let mut dirs = Vec::new();
+        for (n, plane, trials) in runs {
+            let dir = root.path().join(format!("n{n}"));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = results_path(&dir);
+            append_result(&path, &record(BASELINE_ROW, 0, Some(n), plane)).unwrap();
+            for (t, c) in trials.iter().enumerate() {
+                append_result(&path, &record("ponnet", t, Some(n), c)).unwrap();
+            }
+            dirs.push(dir);
+        }
+        (root, dirs)
+    }
+
+    #[test]
+    fn points_per_size_against_the_shared_plane_baseline() {
+        let (_root, dirs) = folders("1100110011");
+        let curve = LearningCurve::read(&dirs).unwrap();
+        assert_eq!(curve.test_samples, 10);
+        assert!((curve.plane - 0.6).abs() < 1e-12);
+        let sizes: Vec<usize> = curve.points.iter().map(|p| p.train_samples).collect();
+        assert_eq!(sizes, [1000, 3000]);
+        let (small, large) = (&curve.points[0], &curve.points[1]);
+        assert!((small.mean - 0.5).abs() < 1e-12 && (large.mean - 0.85).abs() < 1e-12);
+        assert!(
+            (small.seconds - 90.0).abs() < 1e-9,
+            "mean of 60 s and 120 s"
+        );
+        let d = large.vs_plane.unwrap();
+        assert!((d.difference - 0.25).abs() < 1e-12, "{d:?}");
+        assert!(large.interval.0 <= large.mean && large.mean <= large.interval.1);
+        assert!(curve.markdown().contains("| ponnet | 3000 | 2 | 85.00"));
+        let png = _root.path().join("curve.png");
+        curve.plot(&png, "test curve").unwrap();
+        assert!(png.is_file());
+    }
+
+    #[test]
+    fn ablations_of_another_test_split_or_without_a_cut_are_errors() {
+        let (_root, dirs) = folders("1100110010");
+        let err = LearningCurve::read(&dirs).unwrap_err();
+        assert!(
+            err.contains("not the same test split") && err.contains("n3000"),
+            "{err}"
+        );
+
+        let uncut = _root.path().join("whole");
+        std::fs::create_dir_all(&uncut).unwrap();
+        append_result(
+            &results_path(&uncut),
+            &record("ponnet", 0, None, "1111111111"),
+        )
+        .unwrap();
+        let err = LearningCurve::read(&[dirs[0].clone(), uncut]).unwrap_err();
+        assert!(
+            err.contains("without --train-samples") && err.contains("whole"),
+            "{err}"
+        );
+    }
+}
