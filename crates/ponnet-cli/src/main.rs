@@ -232,6 +232,14 @@ fn validate(a: &ValidateArgs) -> ExitCode {
             println!("  {kind}: {n}");
         }
     }
+    if report.total == 0 {
+        // A dataset without samples is valid for nothing: no split can train or score.
+        eprintln!(
+            "error: {}: the manifest lists no samples",
+            data.join(ponnet_data::format::MANIFEST).display()
+        );
+        return ExitCode::FAILURE;
+    }
     if report.invalid.is_empty() {
         ExitCode::SUCCESS
     } else {

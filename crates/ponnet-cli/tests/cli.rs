@@ -60,6 +60,20 @@ fn validate_lists_invalid_samples_and_exits_non_zero() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/definitely/not/here"));
+
+    // A manifest without samples is valid for nothing.
+    std::fs::write(dir.path().join("manifest.jsonl"), "").unwrap();
+    let out = ponnet()
+        .args(["validate", "--data"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("manifest.jsonl") && err.contains("no samples"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -115,5 +115,70 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
     let model = blocks.pop().expect("3 blocks");
     let state: TrainState =
         serde_json::from_slice(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
+    state.check().map_err(err)?;
     Ok((state, model, optim))
+}
+
+impl TrainState {
+    /// The state agrees with itself: no more epochs done than its configuration runs, one
+    /// history record per epoch done, the best epoch among them.
+    fn check(&self) -> Result<(), String> {
+        let (done, planned) = (self.epochs_done, self.config.epochs);
+        if done > planned {
+            return Err(format!(
+                "inconsistent state: {done} epochs done of a run configured for {planned}"
+            ));
+        }
+        if self.history.len() != done {
+            return Err(format!(
+                "inconsistent state: {done} epochs done but {} epoch records",
+                self.history.len()
+            ));
+        }
+        if self.best_epoch > done {
+            return Err(format!(
+                "inconsistent state: best epoch {} after the {done} epochs done",
+                self.best_epoch
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_that_contradicts_itself_is_refused_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.ponnet");
+        let config = TrainConfig::short_run(ponnet_model::PonNetConfig::preset("tiny").unwrap(), 2);
+        let fresh = TrainState::new(config, 7);
+        write_checkpoint(&path, &fresh, b"model", b"optim").unwrap();
+        let (back, model, _) = read_checkpoint(&path).unwrap();
+        assert_eq!((back.epochs_done, model.as_slice()), (0, &b"model"[..]));
+        let cases = [
+            TrainState {
+                epochs_done: 1_000_000,
+                ..fresh.clone()
+            },
+            TrainState {
+                epochs_done: 1,
+                ..fresh.clone()
+            },
+            TrainState {
+                best_epoch: 1,
+                ..fresh
+            },
+        ];
+        for state in cases {
+            write_checkpoint(&path, &state, b"model", b"optim").unwrap();
+            let e = read_checkpoint(&path).unwrap_err().to_string();
+            assert!(
+                e.contains("c.ponnet") && e.contains("inconsistent state"),
+                "{e}"
+            );
+        }
+    }
 }
