@@ -161,6 +161,11 @@ fn record_of(
     let dropped: BTreeMap<&str, u32> = rejected.iter().map(|(k, n)| (k.name(), *n)).collect();
     extras.insert("rejected".into(), serde_json::json!(dropped));
     let id = sample_id(index);
+    extras.insert("mask".into(), serde_json::json!(mask_path(&id)));
+    extras.insert(
+        "damaging_contacts".into(),
+        damaging_contacts(scene, outcome),
+    );
     SampleRecord {
         rgb: PathBuf::from(format!("rgb/{id}.png")),
         depth: PathBuf::from(format!("depth/{id}.png")),
@@ -186,6 +191,36 @@ fn record_of(
     }
 }
 
+/// The instance mask of sample `id`, relative to the dataset folder: an 8-bit PNG of
+/// [`Body::mask_code`](crate::Body::mask_code) per pixel.
+pub fn mask_path(id: &str) -> PathBuf {
+    PathBuf::from(format!("mask/{id}.png"))
+}
+
+/// The damaging contacts of `outcome` as the record's extras: type, bodies, world point
+/// (m), relative speed (m/s) and where the point projects in the frame (pixel column, row;
+/// it may lie outside the frame or behind an occluder).
+fn damaging_contacts(scene: &Scene, outcome: &Outcome) -> serde_json::Value {
+    let contacts: Vec<serde_json::Value> = outcome
+        .contacts
+        .iter()
+        .map(|c| {
+            let [x, y, z] = c.point;
+            let (u, v, _) = scene
+                .camera
+                .project(rapier3d::prelude::Vector::new(x, y, z));
+            serde_json::json!({
+                "type": c.kind,
+                "bodies": c.bodies,
+                "point": c.point,
+                "speed": c.speed,
+                "pixel": [u, v],
+            })
+        })
+        .collect();
+    serde_json::json!(contacts)
+}
+
 /// Writes a sample's PNGs under `root`.
 pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result<(), SimError> {
     let err = |p: &Path, e: String| SimError::Io {
@@ -194,7 +229,8 @@ pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result
     };
     let rgb_path = root.join(&s.record.rgb);
     let depth_path = root.join(&s.record.depth);
-    for p in [&rgb_path, &depth_path] {
+    let mask_path = root.join(mask_path(&s.record.id));
+    for p in [&rgb_path, &depth_path, &mask_path] {
         if let Some(dir) = p.parent() {
             std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
         }
@@ -203,6 +239,10 @@ pub fn write_sample_files(root: &Path, s: &SimSample, cfg: &SimConfig) -> Result
         .expect("frame size")
         .save(&rgb_path)
         .map_err(|e| err(&rgb_path, e.to_string()))?;
+    image::GrayImage::from_raw(cfg.width, cfg.height, s.frame.mask.clone())
+        .expect("frame size")
+        .save(&mask_path)
+        .map_err(|e| err(&mask_path, e.to_string()))?;
     let depth = DepthFrame {
         width: cfg.width,
         height: cfg.height,

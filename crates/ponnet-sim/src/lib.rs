@@ -1,5 +1,6 @@
 //! A procedural physics simulator (rapier3d) for BILA-12K-like placing datasets.
 //!
+//! - [`bodies`]: which body is which: the instance mask's codes, the damaging contacts.
 //! - [`catalog`]: 12 locations, 6 destination kinds, 28 obstacles, 15 targets, materials.
 //! - [`geometry`]: the one shape of each object, for physics and picture alike.
 //! - [`scene`]: random scenes (obstacles dropped in random orientations, the robot in
@@ -13,6 +14,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bodies;
 pub mod catalog;
 pub mod generate;
 pub mod geometry;
@@ -20,6 +22,7 @@ pub mod physics;
 pub mod render;
 pub mod scene;
 
+pub use bodies::{Body, DamagingContact};
 pub use generate::{
     MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, generate, make_sample,
     parse_shard, sample_id, shard_range,

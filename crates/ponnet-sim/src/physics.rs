@@ -13,6 +13,7 @@ use ponnet_domain::CollisionType;
 use rapier3d::parry::query::intersection_test;
 use rapier3d::prelude::*;
 
+use crate::bodies::{Body, ContactLog, DamagingContact};
 use crate::geometry::{collider, collider_shape};
 use crate::scene::Scene;
 
@@ -34,7 +35,7 @@ pub enum Role {
 
 impl Role {
     fn from_user_data(v: u128) -> Self {
-        match v {
+        match v & 0xff {
             1 => Self::Destination,
             2 => Self::Obstacle,
             3 => Self::Target,
@@ -150,6 +151,8 @@ pub struct Outcome {
     /// How far the target's bottom was above the destination's top when it was released, m
     /// (lowering ends at the release height, on the target's first support, or on a stall).
     pub release_height: f32,
+    /// The fastest contact above `v_dc` of each type and pair of bodies, fastest first.
+    pub contacts: Vec<DamagingContact>,
 }
 
 impl Outcome {
@@ -238,7 +241,8 @@ fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
     let obstacles = scene
         .obstacles
         .iter()
-        .map(|o| {
+        .enumerate()
+        .map(|(index, o)| {
             let body = RigidBodyBuilder::dynamic()
                 .pose(o.drop)
                 .angular_damping(0.3) // stands for rolling resistance
@@ -248,7 +252,7 @@ fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
                 collider(o.kind.shape, o.mass)
                     .friction(o.friction)
                     .restitution(o.restitution)
-                    .user_data(Role::Obstacle as u128),
+                    .user_data(Body::Obstacle(index).user_data()),
             )
             .0
         })
@@ -276,8 +280,13 @@ struct StepContacts {
 }
 
 /// Runs the step and records the peak relative speed of every typed contact (velocities
-/// from before the step: collision detection runs at its start).
-fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
+/// from before the step: collision detection runs at its start), and in `log` each contact
+/// faster than `v_dc`.
+fn step_and_measure(
+    w: &mut PhysicsWorld,
+    peak: &mut [f32; 4],
+    (log, v_dc): (&mut ContactLog, f32),
+) -> StepContacts {
     let dt = w.integration_parameters.dt;
     let before: std::collections::HashMap<RigidBodyHandle, Motion> = w
         .bodies
@@ -330,6 +339,14 @@ fn step_and_measure(w: &mut PhysicsWorld, peak: &mut [f32; 4]) -> StepContacts {
                 if let Some(k) = kind {
                     let e = &mut peak[k.index()];
                     *e = e.max(rel.length());
+                    if rel.length() > v_dc {
+                        log.record(DamagingContact {
+                            kind: k,
+                            bodies: [c1.user_data, c2.user_data].map(Body::from_user_data),
+                            point: [p.x, p.y, p.z],
+                            speed: rel.length(),
+                        });
+                    }
                 }
             }
         }
@@ -517,8 +534,9 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     let mut phase_peak = [[0f32; 4]; 5];
     let mut reference = p.start;
     let mut result = "placed";
+    let mut log = ContactLog::default();
     // One control step: follow the reference (velocity `v`) with a force-limited impulse.
-    let drive = |world: &mut World, reference: &mut Vector, v: Vector, peak: &mut [f32; 4]| {
+    let mut drive = |world: &mut World, reference: &mut Vector, v: Vector, peak: &mut [f32; 4]| {
         *reference += v * dt;
         let body = &mut world.w.bodies[robot];
         let error = *reference - body.translation();
@@ -527,7 +545,10 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         let impulse = ((wanted - body.linvel()) * body.mass()).clamp_length_max(cfg.max_force * dt);
         body.apply_impulse(impulse, true);
         let lag = error.length();
-        (step_and_measure(&mut world.w, peak), lag)
+        (
+            step_and_measure(&mut world.w, peak, (&mut log, cfg.v_dc)),
+            lag,
+        )
     };
     // Extend.
     let fwd = scene.forward();
@@ -591,6 +612,7 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         max_displacement,
         swept_hit,
         release_height,
+        contacts: log.contacts(),
     })
 }
 

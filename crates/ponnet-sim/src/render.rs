@@ -7,6 +7,7 @@
 use ponnet_domain::SplitMix64;
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
+use crate::bodies::Body;
 use crate::catalog::Material;
 use crate::geometry::{Geometry, collider_shape};
 use crate::physics::{BodyPose, FLOOR, destination_boxes};
@@ -29,10 +30,12 @@ pub struct Solid {
     pub surface: Surface,
     /// Can block light or the projector (the floor and walls bound the room and cannot).
     pub occluder: bool,
+    /// The body it is part of (the instance mask's label).
+    pub body: Body,
 }
 
 impl Solid {
-    fn new(pose: Pose, shape: &SharedShape, surface: Surface) -> Self {
+    fn new(pose: Pose, shape: &SharedShape, surface: Surface, body: Body) -> Self {
         let aabb = shape.compute_local_aabb();
         Self {
             pose,
@@ -40,6 +43,7 @@ impl Solid {
             half_height: (aabb.maxs.y - aabb.mins.y) / 2.0,
             surface,
             occluder: true,
+            body,
         }
     }
 
@@ -55,17 +59,21 @@ pub struct Rendered {
     pub rgb: Vec<u8>,
     /// z-depth in metres (0 = no reading).
     pub depth: Vec<f32>,
+    /// The instance mask: [`Body::mask_code`] of the body each pixel's centre ray meets
+    /// first (through glass: the glass), 0 where it meets nothing.
+    pub mask: Vec<u8>,
 }
 
 /// Everything the camera can see for a scene whose obstacles are at `obstacles`.
 pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
     let loc = scene.location;
     let dest = scene.destination;
-    let fixed = |c: Vector, h: Vector, surface: Surface| {
+    let fixed = |c: Vector, h: Vector, surface: Surface, body: Body| {
         Solid::new(
             Pose::from_translation(c),
             &SharedShape::cuboid(h.x, h.y, h.z),
             surface,
+            body,
         )
     };
     let floor_pattern = if loc.tiles {
@@ -74,21 +82,29 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
         Pattern::Grain
     };
     let mut out = vec![
-        fixed(FLOOR.0, FLOOR.1, Surface::matte(loc.floor, floor_pattern)),
+        fixed(
+            FLOOR.0,
+            FLOOR.1,
+            Surface::matte(loc.floor, floor_pattern),
+            Body::Room,
+        ),
         fixed(
             Vector::new(0.0, 1.5, 2.0),
             Vector::new(6.0, 1.5, 0.05),
             Surface::matte(loc.wall, Pattern::Plain),
+            Body::Room,
         ),
         fixed(
             Vector::new(-3.0, 1.5, 0.0),
             Vector::new(0.05, 1.5, 6.0),
             Surface::matte(loc.wall, Pattern::Plain),
+            Body::Room,
         ),
         fixed(
             Vector::new(3.0, 1.5, 0.0),
             Vector::new(0.05, 1.5, 6.0),
             Surface::matte(loc.wall, Pattern::Plain),
+            Body::Room,
         ),
     ];
     for room in &mut out {
@@ -101,7 +117,12 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
         } else {
             Pattern::Plain
         };
-        out.push(fixed(c, h, Surface::matte(color, pattern)));
+        out.push(fixed(
+            c,
+            h,
+            Surface::matte(color, pattern),
+            Body::Destination,
+        ));
     }
     // Legs (or a solid base for the sofa): picture only.
     let (sx, sz) = dest.size;
@@ -111,6 +132,7 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
             Vector::new(0.0, dest.height / 2.0, 0.0),
             Vector::new(sx / 2.0, dest.height / 2.0 - 0.02, sz / 2.0),
             plain,
+            Body::Destination,
         ));
     } else {
         for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
@@ -122,12 +144,18 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
                 ),
                 Vector::new(0.025, dest.height / 2.0, 0.025),
                 plain,
+                Body::Destination,
             ));
         }
     }
     for b in obstacles {
         let o = &scene.obstacles[b.index];
-        out.push(Solid::new(b.pose, &collider_shape(o.kind.shape), o.surface));
+        out.push(Solid::new(
+            b.pose,
+            &collider_shape(o.kind.shape),
+            o.surface,
+            Body::Obstacle(b.index),
+        ));
     }
     out
 }
@@ -389,7 +417,11 @@ pub fn render(
     if structured {
         sensor_noise(&mut depth, w, h, fl, rng);
     }
-    Rendered { rgb, depth }
+    let mask = ids
+        .iter()
+        .map(|&s| solids.get(s).map_or(0, |s| s.body.mask_code()))
+        .collect();
+    Rendered { rgb, depth, mask }
 }
 
 /// Edge dropouts, random holes, z²-growing noise and disparity quantisation.

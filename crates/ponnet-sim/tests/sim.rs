@@ -473,3 +473,56 @@ fn vessels_dropped_in_any_orientation_come_to_rest() {
         );
     }
 }
+
+#[test]
+fn the_mask_names_the_obstacle_where_it_stands_and_the_table_around_it() {
+    // Two obstacles on the table: the pixel where each one's centre projects shows it, a
+    // pixel of bare table beside them shows the destination.
+    let obstacles = vec![upright("food tin", -0.15, 0.0), upright("book", 0.15, 0.05)];
+    let scene = hand_made(obstacles, (0.0, 0.0), 0.1);
+    let out = simulate(&scene, &PhysicsConfig::default()).unwrap();
+    let cam = scene.camera;
+    let frame = render(
+        &scene,
+        &solids(&scene, &out.settled),
+        &cam,
+        SensorModel::Exact,
+        &mut SplitMix64(0),
+    );
+    let at = |p: Vector| {
+        let (u, v, _) = cam.project(p);
+        frame.mask[v as usize * cam.width as usize + u as usize]
+    };
+    for b in &out.settled {
+        let code = Body::Obstacle(b.index).mask_code();
+        assert_eq!(at(b.pose.translation), code, "obstacle {}", b.index);
+    }
+    assert_eq!(at(Vector::new(0.0, TOP, -0.2)), Body::Destination.mask_code());
+    let codes: std::collections::BTreeSet<u8> = frame.mask.iter().copied().collect();
+    assert!(codes.is_superset(&[1, 2, 3].into()), "{codes:?}");
+}
+
+#[test]
+fn a_damaging_push_is_recorded_between_the_right_bodies_where_they_met() {
+    // A thick book in the path met at 0.14 m/s (the label test's damaging case): a TO or AO
+    // contact with obstacle 0, near the book, at the type's peak speed; every kept contact
+    // is above v_dc.
+    let cfg = PhysicsConfig::default();
+    let book = upright("thick book", 0.0, -0.1);
+    let out = simulate(&hand_made(vec![book], (0.0, 0.15), 0.14), &cfg).unwrap();
+    assert!(out.any(cfg.v_dc));
+    assert!(!out.contacts.is_empty());
+    assert!(out.contacts.iter().all(|c| c.speed > cfg.v_dc));
+    let first = out
+        .contacts
+        .iter()
+        .find(|c| matches!(c.kind, CollisionType::TO | CollisionType::AO))
+        .expect("the hand or the target met the book");
+    assert!(first.bodies.contains(&Body::Obstacle(0)), "{first:?}");
+    let peak = out.peak(first.kind);
+    assert!(out.contacts.iter().any(|c| c.kind == first.kind && c.speed == peak));
+    let settled = out.settled[0].pose.translation;
+    let [x, y, z] = first.point;
+    let reach = (Vector::new(x, y, z) - settled).length();
+    assert!(reach < 0.25, "contact {reach} m from the book's settled centre");
+}
