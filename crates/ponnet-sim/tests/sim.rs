@@ -497,7 +497,10 @@ fn the_mask_names_the_obstacle_where_it_stands_and_the_table_around_it() {
         let code = Body::Obstacle(b.index).mask_code();
         assert_eq!(at(b.pose.translation), code, "obstacle {}", b.index);
     }
-    assert_eq!(at(Vector::new(0.0, TOP, -0.2)), Body::Destination.mask_code());
+    assert_eq!(
+        at(Vector::new(0.0, TOP, -0.2)),
+        Body::Destination.mask_code()
+    );
     let codes: std::collections::BTreeSet<u8> = frame.mask.iter().copied().collect();
     assert!(codes.is_superset(&[1, 2, 3].into()), "{codes:?}");
 }
@@ -520,9 +523,16 @@ fn a_damaging_push_is_recorded_between_the_right_bodies_where_they_met() {
         .expect("the hand or the target met the book");
     assert!(first.bodies.contains(&Body::Obstacle(0)), "{first:?}");
     let peak = out.peak(first.kind);
-    assert!(out.contacts.iter().any(|c| c.kind == first.kind && c.speed == peak));
+    assert!(
+        out.contacts
+            .iter()
+            .any(|c| c.kind == first.kind && c.speed == peak)
+    );
     let settled = out.settled[0].pose.translation;
     let [x, y, z] = first.point;
     let reach = (Vector::new(x, y, z) - settled).length();
-    assert!(reach < 0.25, "contact {reach} m from the book's settled centre");
+    assert!(
+        reach < 0.25,
+        "contact {reach} m from the book's settled centre"
+    );
 }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::log::{BASELINE_ROW, TrialRecord, read_any, results_path};
-use super::table::mean_std;
+use super::table::{mean_std, per_sample};
 use crate::plots::{Series, xy_plot};
 use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
 
@@ -41,18 +41,6 @@ pub struct LearningCurve {
     pub plane: f64,
     /// By row, then training samples.
     pub points: Vec<CurvePoint>,
-}
-
-/// Per test sample, the share of `trials` that got it right.
-fn per_sample(trials: &[&TrialRecord]) -> Vec<f64> {
-    let n = trials[0].correct.len();
-    let mut acc = vec![0.0; n];
-    for t in trials {
-        for (a, c) in acc.iter_mut().zip(t.correct.bytes()) {
-            *a += (c == b'1') as u8 as f64 / trials.len() as f64;
-        }
-    }
-    acc
 }
 
 impl LearningCurve {
@@ -106,14 +94,14 @@ impl LearningCurve {
 
     /// The points of `by_size`'s records against `plane`.
     fn build(plane: &TrialRecord, by_size: &BTreeMap<usize, Vec<TrialRecord>>) -> Self {
-        let reference = per_sample(&[plane]);
+        let reference = per_sample(&[plane], plane.correct.len());
         let mut points = Vec::new();
         for (&size, records) in by_size {
             let mut rows: Vec<&str> = records.iter().map(|r| r.row.as_str()).collect();
             rows.dedup();
             for row in rows {
                 let trials: Vec<&TrialRecord> = records.iter().filter(|r| r.row == row).collect();
-                let acc = per_sample(&trials);
+                let acc = per_sample(&trials, reference.len());
                 let accuracies: Vec<f64> = trials.iter().map(|t| t.accuracy).collect();
                 let zeros = vec![0.0; acc.len()];
                 let own = paired_bootstrap(&acc, &zeros, RESAMPLES, 0);

@@ -65,7 +65,7 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
 }
 
 /// Per test sample, the share of `trials` that got it right.
-fn per_sample(trials: &[&TrialRecord], n: usize) -> Vec<f64> {
+pub(crate) fn per_sample(trials: &[&TrialRecord], n: usize) -> Vec<f64> {
     let mut acc = vec![0.0; n];
     for t in trials {
         for (a, c) in acc.iter_mut().zip(t.correct.bytes()) {
