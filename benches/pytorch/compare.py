@@ -1,11 +1,13 @@
 """Side-by-side CPU timing of PonNet: Burn (the `speed` example) vs PyTorch
-(`ponnet_torch.py`), interleaved round by round in one session so that drift hits both.
+(`ponnet_torch.py`) and, for inference, ONNX Runtime on the same reference network exported
+once (`ponnet_ort.py`), interleaved round by round in one session so that drift hits all.
 
     cargo build --release --example speed
-    python benches/pytorch/compare.py [--rounds 3] [--bin target/release/examples/speed]
+    python benches/pytorch/compare.py [--rounds 3] [--bin target/release/examples/speed] [--no-ort]
 
-Prints a Markdown table (medians over rounds of each round's median, min–max over rounds,
-ratio = Burn / PyTorch per round) and writes the raw JSON lines to --out.
+Prints the machine (CPU model and ISA from /proc/cpuinfo) and a Markdown table (medians over
+rounds of each round's median, min–max over rounds, ratio = Burn / PyTorch and Burn / ORT per
+round) and writes the raw JSON lines to --out.
 """
 import argparse
 import json
@@ -41,6 +43,7 @@ def main():
                    help="Burn train variants (burn-ops: Burn's own conv, BatchNorm and Adam)")
     p.add_argument("--cases", default="", help="comma list like forward-1-224,train-8-64")
     p.add_argument("--out", default="compare.jsonl")
+    p.add_argument("--no-ort", action="store_true", help="skip ONNX Runtime (forward cases)")
     a = p.parse_args()
     cases = CASES
     if a.cases:
@@ -56,6 +59,9 @@ def main():
                 entry = rows.setdefault(key, {})
                 jobs = [("pytorch", [sys.executable, os.path.join(HERE, "ponnet_torch.py"),
                                      case, str(b), str(s), "--reps", str(reps)])]
+                if case == "forward" and not a.no_ort:
+                    jobs.append(("ort", [sys.executable, os.path.join(HERE, "ponnet_ort.py"),
+                                         case, str(b), str(s), "--reps", str(reps)]))
                 for v in (variants if case == "forward" else train_variants):
                     jobs.append((f"burn-{v}", [a.bin, case, str(b), str(s), "--reps", str(reps),
                                                "--variant", v]))
@@ -69,24 +75,45 @@ def main():
                     entry.setdefault(name, []).append(res["median_ms"])
                     print(f"round {r} {case} b{b} {s}²: {name} {res['median_ms']:.1f} ms",
                           file=sys.stderr)
-    print(f"\nMachine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
+    print(f"\nMachine: {cpu()}, {os.cpu_count()} CPUs; "
           f"{time.strftime('%Y-%m-%d')}; {a.rounds} interleaved rounds; ms = median of the "
           f"per-round medians (min–max over rounds).\n")
     names = [f"burn-{v}" for v in dict.fromkeys(variants + train_variants)]
-    head = "| case | PyTorch | " + " | ".join(f"{n} | ratio" for n in names) + " |"
+    head = "| case | PyTorch | ONNX Runtime | " + " | ".join(
+        f"{n} | / PyTorch | / ORT" for n in names) + " |"
     print(head)
-    print("|" + "---|" * (2 + 2 * len(names)))
+    print("|" + "---|" * (3 + 3 * len(names)))
     for (case, b, s), entry in rows.items():
-        torch_ms = entry["pytorch"]
-        cells = [f"{case} b{b} {s}²", fmt(torch_ms)]
+        torch_ms, ort_ms = entry["pytorch"], entry.get("ort")
+        cells = [f"{case} b{b} {s}²", fmt(torch_ms), fmt(ort_ms) if ort_ms else "–"]
         for n in names:
             if n not in entry:
-                cells += ["–", "–"]
+                cells += ["–", "–", "–"]
                 continue
-            ratios = [x / t for x, t in zip(entry[n], torch_ms)]
-            cells += [fmt(entry[n]), f"{statistics.median(ratios):.2f}× "
-                      f"({min(ratios):.2f}–{max(ratios):.2f})"]
+            cells += [fmt(entry[n]), ratio(entry[n], torch_ms),
+                      ratio(entry[n], ort_ms) if ort_ms else "–"]
         print("| " + " | ".join(cells) + " |")
+
+
+def ratio(ours, theirs):
+    """Median (min–max) over rounds of each round's ours / theirs."""
+    r = [x / t for x, t in zip(ours, theirs)]
+    return f"{statistics.median(r):.2f}× ({min(r):.2f}–{max(r):.2f})"
+
+
+def cpu():
+    """The CPU model and its widest x86 vector ISA, from /proc/cpuinfo where there is one."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            info = f.read()
+    except OSError:
+        return platform.processor() or platform.machine()
+    model = next((l.split(":", 1)[1].strip() for l in info.splitlines()
+                  if l.startswith("model name")), platform.machine())
+    flags = next((l.split(":", 1)[1].split() for l in info.splitlines()
+                  if l.startswith("flags")), [])
+    isa = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2"
+    return f"{model} ({isa})"
 
 
 def fmt(xs):

@@ -1,0 +1,95 @@
+"""PonNet's inference forward in ONNX Runtime (CPU provider): the reference network of
+`ponnet_torch.py` exported once to ONNX (BatchNorm folded by ORT's graph optimisation, as a
+robotics user deploys it), timed like `ponnet_torch.py forward`.
+
+    python benches/pytorch/ponnet_ort.py forward 1 224 [--reps 10] [--threads 2]
+
+Prints one JSON line: impl, case, batch, size, median_ms, min_ms, max_ms, reps. The exported
+model is cached under --cache (one file per batch and size).
+"""
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+import onnxruntime as ort
+import torch
+
+from ponnet_torch import PonNet
+
+
+def export(path, batch, size):
+    """The eval-mode reference network as ONNX at `batch` × 3 × `size`², outputs the
+    perception logits and both attention maps."""
+    torch.manual_seed(0)
+    model = PonNet().eval()
+
+    class Inference(torch.nn.Module):
+        def __init__(self, net):
+            super().__init__()
+            self.net = net
+
+        def forward(self, x_r, x_d, x_h):
+            out = self.net(x_r, x_d, x_h)
+            return out[0], out[3], out[4]
+
+    x = (torch.randn(batch, 3, size, size), torch.randn(batch, 3, size, size), torch.rand(batch, 4))
+    # eval() on the wrapper too: export restores the wrapper's mode, recursively.
+    net = Inference(model).eval()
+    # The TorchScript exporter (dynamo=False): no onnxscript needed.
+    torch.onnx.export(net, x, path, input_names=["x_r", "x_d", "x_h"],
+                      output_names=["logits", "att_r", "att_d"], opset_version=17, dynamo=False)
+    # The exported graph must compute what the reference computes (ORT folds BatchNorm).
+    session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+    got = session.run(None, dict(zip(["x_r", "x_d", "x_h"], (t.numpy() for t in x))))
+    with torch.inference_mode():
+        want = net(*x)
+    for name, g, w in zip(["logits", "att_r", "att_d"], got, want):
+        diff = float(np.abs(g - w.numpy()).max())
+        if diff > 1e-3 * max(1.0, float(w.abs().max())):
+            raise SystemExit(f"{path}: ONNX Runtime's {name} differs from PyTorch's by {diff}")
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("case", choices=["forward"])
+    p.add_argument("batch", type=int)
+    p.add_argument("size", type=int)
+    p.add_argument("--reps", type=int, default=10)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--cache", default=os.path.join(os.environ.get("TMPDIR", "/tmp"), "ponnet-onnx"))
+    a = p.parse_args()
+    os.makedirs(a.cache, exist_ok=True)
+    path = os.path.join(a.cache, f"ponnet-b{a.batch}-{a.size}.onnx")
+    if not os.path.exists(path):
+        export(path + ".tmp", a.batch, a.size)
+        os.replace(path + ".tmp", path)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = a.threads
+    options.inter_op_num_threads = 1
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(0)
+    b, s = a.batch, a.size
+    feed = {
+        "x_r": rng.standard_normal((b, 3, s, s), dtype=np.float32),
+        "x_d": rng.standard_normal((b, 3, s, s), dtype=np.float32),
+        "x_h": rng.random((b, 4), dtype=np.float32),
+    }
+    times = []
+    for i in range(a.reps + 2):
+        t = time.perf_counter()
+        session.run(None, feed)
+        if i >= 2:
+            times.append((time.perf_counter() - t) * 1e3)
+    times.sort()
+    print(json.dumps({
+        "impl": f"onnxruntime-{ort.__version__}", "case": a.case, "batch": b, "size": s,
+        "median_ms": round(times[len(times) // 2], 2), "min_ms": round(times[0], 2),
+        "max_ms": round(times[-1], 2), "reps": a.reps,
+    }))
+
+
+if __name__ == "__main__":
+    main()
