@@ -159,20 +159,27 @@ impl LearningCurve {
     pub fn plot(&self, path: &Path, title: &str) -> Result<(), String> {
         let mut rows: Vec<&str> = self.points.iter().map(|p| p.row.as_str()).collect();
         rows.dedup();
+        // Rows side by side at each size (a small dodge), so that their intervals show.
+        let dodge = |k: usize| 0.015 * (k as f64 - (rows.len() as f64 - 1.0) / 2.0);
         let lines: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>)> = rows
             .iter()
-            .map(|row| {
+            .enumerate()
+            .map(|(k, row)| {
                 let of: Vec<&CurvePoint> = self.points.iter().filter(|p| p.row == *row).collect();
                 let xy = of
                     .iter()
-                    .map(|p| ((p.train_samples as f64).log10(), p.mean))
+                    .map(|p| ((p.train_samples as f64).log10() + dodge(k), p.mean))
                     .collect();
                 (row.to_string(), xy, of.iter().map(|p| p.interval).collect())
             })
             .collect();
+        // Axes on round values: x in halves of a decade, y in steps of 0.05 (ticks at 0.01).
         let xs = self.points.iter().map(|p| (p.train_samples as f64).log10());
         let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
-        let (x0, x1) = (x0 - 0.1, x1.max(x0 + 0.2) + 0.1);
+        let (x0, x1) = (
+            ((x0 - 0.1) * 2.0).floor() / 2.0,
+            ((x1 + 0.1) * 2.0).ceil() / 2.0,
+        );
         let plane = [(x0, self.plane), (x1, self.plane)];
         let mut series: Vec<Series<'_>> = lines
             .iter()
@@ -199,7 +206,11 @@ impl LearningCurve {
             .iter()
             .map(|p| p.interval.1)
             .fold(self.plane, f64::max);
-        let y = ((low - 0.02).max(0.0), (high + 0.02).min(1.0));
+        let y0 = ((low - 0.01) * 20.0).floor() / 20.0;
+        let y = (
+            y0.max(0.0),
+            (y0 + ((high + 0.01 - y0) * 20.0).ceil() / 20.0).min(1.0),
+        );
         xy_plot(
             path,
             title,
