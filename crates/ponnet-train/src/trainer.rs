@@ -375,7 +375,7 @@ fn resume(
     };
     if state.dataset_fingerprint.is_some_and(|f| f != fingerprint) {
         return Err(TrainError::Other(format!(
-            "{}: the run was trained on another dataset (or it changed since); resume it on the same data",
+            "{}: the run was trained on another dataset (or it changed since, or an older ponnet keyed its data differently); resume it on the same data, or start afresh with --force",
             checkpoint.display(),
         )));
     }
