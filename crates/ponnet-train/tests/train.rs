@@ -108,6 +108,15 @@ fn a_cut_run_resumes_while_the_simulator_appends_records() {
     let open = || ponnet_data::Splits::open(data.path(), 0).unwrap();
     let (mut before, whole_before) = (open(), open());
     cut(&mut before);
+    // An ablation's results are keyed on the same data: its plan key holds too.
+    let plan = |train_samples| ablation::Ablation {
+        train_samples,
+        ..ablation::Ablation::new(vec![], 1, ablation::AblationScale::Small)
+    };
+    let keys = |splits: &ponnet_data::Splits| {
+        [Some(12), None].map(|n| ablation::plan_key(splits, &plan(n)).unwrap())
+    };
+    let keys_before = keys(&whole_before);
     let cfg = TrainConfig {
         epochs: 2,
         train_samples: Some(12),
@@ -128,6 +137,9 @@ fn a_cut_run_resumes_while_the_simulator_appends_records() {
     let fingerprint = |s: &ponnet_data::Splits| ponnet_data::dataset_fingerprint(s).unwrap();
     assert_eq!(fingerprint(&before), fingerprint(&after));
     assert_ne!(fingerprint(&whole_before), fingerprint(&whole_after));
+    let keys_after = keys(&whole_after);
+    assert_eq!(keys_before[0], keys_after[0], "the cut plan's key");
+    assert_ne!(keys_before[1], keys_after[1], "the whole split's key");
     let resume = TrainOptions {
         resume: true,
         ..Default::default()

@@ -172,15 +172,7 @@ pub fn ablate(
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let splits = Splits::open(data, SPLIT_SEED).map_err(|e| e.to_string())?;
-    let fingerprint = ponnet_data::dataset_fingerprint(&splits).map_err(|e| e.to_string())?;
-    let (size, epochs, _) = plan.scale.defaults();
-    let key = PlanKey {
-        dataset: format!("{fingerprint:016x}"),
-        scale: plan.scale.to_string(),
-        input_size: plan.input_size.unwrap_or(size),
-        epochs: plan.epochs.unwrap_or(epochs),
-        train_samples: plan.train_samples,
-    };
+    let key = plan_key(&splits, plan)?;
     let results = log::results_path(out);
     if results.exists() && !plan.resume {
         return Err(format!(
@@ -301,6 +293,25 @@ pub fn ablate(
     let json = serde_json::to_string_pretty(&table).map_err(|e| e.to_string())?;
     ponnet_fs::write_bytes_atomic(&out.join("table.json"), json)?;
     Ok(table)
+}
+
+/// What the results of `plan` on `splits` are keyed on: the fingerprint of the data its runs
+/// use (the train split cut to `train_samples`, as the trainer cuts it, so that records
+/// appended to the manifest later do not change it), scale, input size, epochs and the cut.
+pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, String> {
+    let mut used = splits.clone();
+    if let Some(n) = plan.train_samples {
+        used.limit_train(n).map_err(|e| e.to_string())?;
+    }
+    let fingerprint = ponnet_data::dataset_fingerprint(&used).map_err(|e| e.to_string())?;
+    let (size, epochs, _) = plan.scale.defaults();
+    Ok(PlanKey {
+        dataset: format!("{fingerprint:016x}"),
+        scale: plan.scale.to_string(),
+        input_size: plan.input_size.unwrap_or(size),
+        epochs: plan.epochs.unwrap_or(epochs),
+        train_samples: plan.train_samples,
+    })
 }
 
 /// `1`/`0` per test id, in the split's order; a missing id is an error (the evaluation
