@@ -17,33 +17,34 @@ use crate::bodies::{Body, ContactLog, DamagingContact};
 use crate::geometry::{collider, collider_shape};
 use crate::scene::Scene;
 
-/// What a collider is, for typing contacts.
+/// What a collider is, for typing contacts: its [`Body`] without the obstacle's index.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-#[repr(u8)]
 pub enum Role {
     /// Floor or walls.
-    Floor = 0,
+    Floor,
     /// The furniture the target goes on.
-    Destination = 1,
+    Destination,
     /// An obstacle.
-    Obstacle = 2,
+    Obstacle,
     /// The held target.
-    Target = 3,
+    Target,
     /// The robot arm and hand.
-    Arm = 4,
+    Arm,
+}
+
+impl From<Body> for Role {
+    fn from(b: Body) -> Self {
+        match b {
+            Body::Room => Self::Floor,
+            Body::Destination => Self::Destination,
+            Body::Obstacle(_) => Self::Obstacle,
+            Body::Target => Self::Target,
+            Body::Arm => Self::Arm,
+        }
+    }
 }
 
 impl Role {
-    fn from_user_data(v: u128) -> Self {
-        match v & 0xff {
-            1 => Self::Destination,
-            2 => Self::Obstacle,
-            3 => Self::Target,
-            4 => Self::Arm,
-            _ => Self::Floor,
-        }
-    }
-
     /// Furniture or floor: what the target is lowered onto.
     fn supports(self) -> bool {
         matches!(self, Self::Destination | Self::Floor)
@@ -215,13 +216,13 @@ pub fn destination_boxes(scene: &Scene) -> Vec<(Vector, Vector)> {
 /// The floor slab `(centre, half extents)`.
 pub const FLOOR: (Vector, Vector) = (Vector::new(0.0, -0.05, 0.0), Vector::new(6.0, 0.05, 6.0));
 
-fn fixed_box(w: &mut PhysicsWorld, center: Vector, half: Vector, role: Role) {
+fn fixed_box(w: &mut PhysicsWorld, center: Vector, half: Vector, body: Body) {
     w.insert(
         RigidBodyBuilder::fixed().translation(center),
         ColliderBuilder::cuboid(half.x, half.y, half.z)
             .friction(0.6)
             .restitution(0.05)
-            .user_data(role as u128),
+            .user_data(body.user_data()),
     );
 }
 
@@ -234,9 +235,9 @@ fn build_world(scene: &Scene, cfg: &PhysicsConfig) -> World {
     let mut w = PhysicsWorld::default();
     w.integration_parameters.dt = cfg.dt;
     w.integration_parameters.contact_recycling = false;
-    fixed_box(&mut w, FLOOR.0, FLOOR.1, Role::Floor);
+    fixed_box(&mut w, FLOOR.0, FLOOR.1, Body::Room);
     for (c, h) in destination_boxes(scene) {
-        fixed_box(&mut w, c, h, Role::Destination);
+        fixed_box(&mut w, c, h, Body::Destination);
     }
     let obstacles = scene
         .obstacles
@@ -312,10 +313,8 @@ fn step_and_measure(
         ) else {
             continue;
         };
-        let (r1, r2) = (
-            Role::from_user_data(c1.user_data),
-            Role::from_user_data(c2.user_data),
-        );
+        let bodies = [c1.user_data, c2.user_data].map(Body::from_user_data);
+        let [r1, r2] = bodies.map(Role::from);
         let kind = collision_type(r1, r2);
         let on_support =
             (r1 == Role::Target && r2.supports()) || (r2 == Role::Target && r1.supports());
@@ -342,7 +341,7 @@ fn step_and_measure(
                     if rel.length() > v_dc {
                         log.record(DamagingContact {
                             kind: k,
-                            bodies: [c1.user_data, c2.user_data].map(Body::from_user_data),
+                            bodies,
                             point: [p.x, p.y, p.z],
                             speed: rel.length(),
                         });
@@ -407,8 +406,8 @@ fn settle(world: &mut World, scene: &Scene, cfg: &PhysicsConfig) -> Result<f32, 
 }
 
 /// The robot's colliders in its body frame (origin at the held target's centre, +z
-/// forward): `(local pose, shape, role, mass)`.
-fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Role, f32)> {
+/// forward): `(local pose, shape, body, mass)`.
+fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Body, f32)> {
     let t = scene.target;
     let th = t.kind.shape.height();
     let (tw, tl) = t.kind.shape.footprint();
@@ -417,7 +416,7 @@ fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Role, f32)> {
     let mut parts = vec![(
         Pose::IDENTITY,
         collider_shape(t.kind.shape),
-        Role::Target,
+        Body::Target,
         t.mass,
     )];
     // A part of half-height `half` centred at `y`, raised to end 2 mm above the target's
@@ -431,14 +430,14 @@ fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Role, f32)> {
                 0.0,
             )),
             SharedShape::cuboid(finger.0, finger.1, finger.2),
-            Role::Arm,
+            Body::Arm,
             0.05,
         ));
     }
     parts.push((
         Pose::from_translation(Vector::new(0.0, above(0.03, grip), -(tl / 2.0 + 0.017))),
         SharedShape::cuboid(tw / 2.0 + 0.017, 0.03, 0.015),
-        Role::Arm,
+        Body::Arm,
         0.3,
     ));
     parts.push((
@@ -448,7 +447,7 @@ fn robot_parts(scene: &Scene) -> Vec<(Pose, SharedShape, Role, f32)> {
             -(tl / 2.0 + 0.032 + 0.22),
         )),
         SharedShape::cuboid(0.045, 0.035, 0.22),
-        Role::Arm,
+        Body::Arm,
         1.6,
     ));
     parts
@@ -632,8 +631,8 @@ fn insert_robot(
             .can_sleep(false),
     );
     let mut target_collider = None;
-    for (local, shape, role, mass) in robot_parts(scene) {
-        let part = if role == Role::Target {
+    for (local, shape, body, mass) in robot_parts(scene) {
+        let part = if body == Body::Target {
             collider(scene.target.kind.shape, mass)
         } else {
             ColliderBuilder::new(shape).mass(mass)
@@ -642,8 +641,8 @@ fn insert_robot(
             .position(local)
             .friction(0.6)
             .restitution(0.05)
-            .user_data(role as u128);
-        if role == Role::Arm {
+            .user_data(body.user_data());
+        if body == Body::Arm {
             // The gripper opens at release: hand and fingers never touch the released target.
             part = part.collision_groups(InteractionGroups::new(
                 Group::GROUP_1,
@@ -652,7 +651,7 @@ fn insert_robot(
             ));
         }
         let h = world.w.insert_collider(part, Some(robot));
-        if role == Role::Target {
+        if body == Body::Target {
             target_collider = Some(h);
         }
     }
@@ -685,7 +684,7 @@ fn release_target(
             collider(t.kind.shape, t.mass)
                 .friction(0.6)
                 .restitution(0.05)
-                .user_data(Role::Target as u128)
+                .user_data(Body::Target.user_data())
                 .collision_groups(InteractionGroups::new(
                     RELEASED,
                     Group::ALL,
