@@ -203,9 +203,10 @@ impl Splits {
     }
 
     /// Keeps only the first `n` training records (in manifest order), for learning curves on
-    /// one dataset: valid and test stay whole. An error naming the manifest when the train
-    /// split has fewer than `n`.
-    pub fn limit_train(&mut self, n: usize) -> Result<(), DataError> {
+    /// one dataset (`--train-samples`; `None` keeps them all): valid and test stay whole. An
+    /// error naming the manifest when the train split has fewer than `n`.
+    pub fn limit_train(&mut self, n: Option<usize>) -> Result<(), DataError> {
+        let Some(n) = n else { return Ok(()) };
         let train = self.by_split.entry(Split::Train).or_default();
         if train.len() < n {
             return Err(DataError::Invalid {

@@ -237,9 +237,7 @@ pub fn train(
     };
     let (_lock, resuming) = claim_run(&paths, opts)?;
     let mut splits = Splits::open(data, SPLIT_SEED)?;
-    if let Some(n) = cfg.train_samples {
-        splits.limit_train(n)?;
-    }
+    splits.limit_train(cfg.train_samples)?;
     let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
     let ad = device.clone().autodiff();
     let size = cfg.model.input_size;

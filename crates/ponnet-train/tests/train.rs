@@ -104,7 +104,7 @@ fn a_cut_run_resumes_while_the_simulator_appends_records() {
         ponnet_sim::generate(data.path(), 48, 21, (part, 2), &sim, mode, |_| {}).unwrap();
     };
     shard(1, ponnet_sim::WriteMode::New); // train samples 24..40, valid and test
-    let cut = |splits: &mut ponnet_data::Splits| splits.limit_train(12).unwrap();
+    let cut = |splits: &mut ponnet_data::Splits| splits.limit_train(Some(12)).unwrap();
     let open = || ponnet_data::Splits::open(data.path(), 0).unwrap();
     let (mut before, whole_before) = (open(), open());
     cut(&mut before);

@@ -74,44 +74,40 @@ pub struct ResultsLog {
     pub repaired: bool,
 }
 
-/// Every record of `path` (missing = empty) in file order, whatever its plan: for readers
-/// of finished ablations (a learning curve). A torn last line is skipped, not cut off.
+/// Every record of `path` (missing = empty), whatever its plan, by (row, trial): for readers
+/// of finished ablations (a learning curve). A torn last line is skipped, not cut off; the
+/// other rules are [`read_results`]'s.
 pub fn read_any(path: &Path) -> Result<Vec<TrialRecord>, String> {
     if !path.exists() {
         return Ok(Vec::new());
     }
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let complete = match text.rfind('\n') {
-        Some(end) => &text[..end],
-        None => "",
-    };
-    complete
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, line)| {
-            serde_json::from_str(line).map_err(|e| {
-                format!(
-                    "{}: line {}: not a trial record: {e}",
-                    path.display(),
-                    i + 1
-                )
-            })
-        })
-        .collect()
+    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
+    Ok(parse(path, complete, None)?.into_values().collect())
 }
 
 /// Reads `path` (missing = empty), cutting a torn last line off the file. Every line must
 /// belong to `plan`; the same (row, trial) twice must be the same record (concatenated
 /// files may repeat one). Errors name the file, the line and the rule.
 pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, String> {
-    let name = |line: usize| format!("{}: line {line}", path.display());
     if !path.exists() {
         return Ok(ResultsLog::default());
     }
     let repaired =
         ponnet_fs::cut_torn_tail(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let records = parse(path, &text, Some(plan))?;
+    Ok(ResultsLog { records, repaired })
+}
+
+/// The records of `text` (the lines of `path`) by (row, trial), each line of `plan` when one
+/// is given; a (row, trial) repeated must repeat the same record.
+fn parse(
+    path: &Path,
+    text: &str,
+    plan: Option<&PlanKey>,
+) -> Result<BTreeMap<(String, usize), TrialRecord>, String> {
+    let name = |line: usize| format!("{}: line {line}", path.display());
     let mut records = BTreeMap::new();
     for (i, line) in text
         .lines()
@@ -120,7 +116,7 @@ pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, String> {
     {
         let r: TrialRecord = serde_json::from_str(line)
             .map_err(|e| format!("{}: not a trial record: {e}", name(i + 1)))?;
-        if &r.plan != plan {
+        if let Some(plan) = plan.filter(|p| **p != r.plan) {
             return Err(format!(
                 "{}: made under another plan ({:?}) than this run's ({plan:?}): use another --out, or the same dataset, scale, size and epochs",
                 name(i + 1),
@@ -143,7 +139,7 @@ pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, String> {
             }
         }
     }
-    Ok(ResultsLog { records, repaired })
+    Ok(records)
 }
 
 /// Appends `record` to `path` as one synced line.

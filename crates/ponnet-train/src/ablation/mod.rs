@@ -300,9 +300,8 @@ pub fn ablate(
 /// appended to the manifest later do not change it), scale, input size, epochs and the cut.
 pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, String> {
     let mut used = splits.clone();
-    if let Some(n) = plan.train_samples {
-        used.limit_train(n).map_err(|e| e.to_string())?;
-    }
+    used.limit_train(plan.train_samples)
+        .map_err(|e| e.to_string())?;
     let fingerprint = ponnet_data::dataset_fingerprint(&used).map_err(|e| e.to_string())?;
     let (size, epochs, _) = plan.scale.defaults();
     Ok(PlanKey {
