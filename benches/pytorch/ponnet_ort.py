@@ -8,7 +8,6 @@ Prints one JSON line: impl, case, batch, size, median_ms, min_ms, max_ms, reps. 
 model is cached under --cache (one file per batch and size).
 """
 import argparse
-import json
 import os
 import time
 
@@ -16,7 +15,7 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from ponnet_torch import PonNet
+from ponnet_torch import PonNet, report
 
 
 def export(path, batch, size):
@@ -83,12 +82,7 @@ def main():
         session.run(None, feed)
         if i >= 2:
             times.append((time.perf_counter() - t) * 1e3)
-    times.sort()
-    print(json.dumps({
-        "impl": f"onnxruntime-{ort.__version__}", "case": a.case, "batch": b, "size": s,
-        "median_ms": round(times[len(times) // 2], 2), "min_ms": round(times[0], 2),
-        "max_ms": round(times[-1], 2), "reps": a.reps,
-    }))
+    report(f"onnxruntime-{ort.__version__}", a.case, b, s, times)
 
 
 if __name__ == "__main__":

@@ -86,6 +86,16 @@ class PonNet(nn.Module):
         return self.head(torch.cat([m, x_h], 1)), l_r, l_d, a_r, a_d, alpha
 
 
+def report(impl, case, batch, size, times):
+    """The one JSON line `compare.py` reads: median, min and max of `times` (ms)."""
+    times = sorted(times)
+    print(json.dumps({
+        "impl": impl, "case": case, "batch": batch, "size": size,
+        "median_ms": round(times[len(times) // 2], 2), "min_ms": round(times[0], 2),
+        "max_ms": round(times[-1], 2), "reps": len(times),
+    }))
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("case", choices=["forward", "train"])
@@ -122,12 +132,7 @@ def main():
             opt.step()
             if i >= 2:
                 times.append((time.perf_counter() - t) * 1e3)
-    times.sort()
-    print(json.dumps({
-        "impl": f"pytorch-{torch.__version__}", "case": a.case, "batch": b, "size": s,
-        "median_ms": round(times[len(times) // 2], 2), "min_ms": round(times[0], 2),
-        "max_ms": round(times[-1], 2), "reps": a.reps,
-    }))
+    report(f"pytorch-{torch.__version__}", a.case, b, s, times)
 
 
 if __name__ == "__main__":
