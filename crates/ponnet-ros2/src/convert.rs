@@ -47,6 +47,11 @@ pub enum ConvertError {
     CameraInfo(String),
 }
 
+/// The `stream` of the errors about RGB images.
+pub const RGB_STREAM: &str = "RGB";
+/// The `stream` of the errors about depth images.
+pub const DEPTH_STREAM: &str = "depth";
+
 /// Accepted RGB encodings.
 pub const RGB_ENCODINGS: &str = "rgb8, bgr8, rgba8, bgra8";
 /// Accepted depth encodings.
@@ -87,7 +92,7 @@ fn rows<'a>(
 
 /// An RGB frame from an `rgb8`, `bgr8`, `rgba8` or `bgra8` image (row padding allowed).
 pub fn rgb_frame(image: &Image) -> Result<RgbFrame, ConvertError> {
-    const STREAM: &str = "RGB";
+    const STREAM: &str = RGB_STREAM;
     let (channels, order): (usize, [usize; 3]) = match image.encoding.as_str() {
         "rgb8" => (3, [0, 1, 2]),
         "bgr8" => (3, [2, 1, 0]),
@@ -118,7 +123,7 @@ pub fn rgb_frame(image: &Image) -> Result<RgbFrame, ConvertError> {
 /// a `32FC1` image in metres. In `32FC1`, NaN and ±∞ mean "no measurement" (REP 118) and
 /// become 0; a negative depth is an error.
 pub fn depth_frame(image: &Image) -> Result<DepthFrame, ConvertError> {
-    const STREAM: &str = "depth";
+    const STREAM: &str = DEPTH_STREAM;
     let big = image.is_bigendian != 0;
     let mut data = Vec::new();
     match image.encoding.as_str() {
@@ -295,7 +300,7 @@ mod tests {
             matches!(
                 e,
                 ConvertError::Encoding {
-                    stream: "depth",
+                    stream: DEPTH_STREAM,
                     ..
                 }
             ),

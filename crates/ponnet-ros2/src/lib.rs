@@ -4,7 +4,7 @@
 //! needed to build or run it). It subscribes to an RGB and a registered depth
 //! `sensor_msgs/Image` and the RGB `CameraInfo`, pairs RGB and depth by nearest stamp, and
 //! for each pair publishes the calibrated p(damaging collision) with the decision at the
-//! checkpoint's operating point (`ponnet_msgs/CollisionRisk`, see `msg/CollisionRisk.msg`)
+//! checkpoint's operating point (`ponnet_msgs/CollisionRisk`, see `ponnet_msgs/msg/CollisionRisk.msg`)
 //! and the two attention maps as `mono8` images (optionally blended over the ROI). What is
 //! placed where comes from the command line or a `ponnet_msgs/PlacingRequest` message.
 //!

@@ -123,8 +123,9 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             stamp,
             risk,
             latency,
+            dropped,
         } => eprintln!(
-            "{}.{:09}: p(DC) = {:.4} → {} ({:.1} ms)",
+            "{}.{:09}: p(DC) = {:.4} → {} ({:.1} ms{})",
             stamp.sec,
             stamp.nanosec,
             risk.p_dc,
@@ -133,7 +134,11 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             } else {
                 "place"
             },
-            latency.as_secs_f64() * 1e3
+            latency.as_secs_f64() * 1e3,
+            match dropped {
+                0 => String::new(),
+                n => format!("; {n} stale pairs dropped"),
+            }
         ),
         NodeEvent::Rejected { topic, error } => eprintln!("{topic}: {error}"),
         NodeEvent::CameraInfo if !camera_info_seen => {

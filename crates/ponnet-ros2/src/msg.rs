@@ -100,7 +100,7 @@ pub struct CameraInfo {
     pub roi: RegionOfInterest,
 }
 
-/// `ponnet_msgs/msg/CollisionRisk` (definition in `msg/CollisionRisk.msg` of this crate):
+/// `ponnet_msgs/msg/CollisionRisk` (definition in `ponnet_msgs/msg/CollisionRisk.msg` of this crate):
 /// the node's answer for one RGB-D pair.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct CollisionRisk {
@@ -116,7 +116,7 @@ pub struct CollisionRisk {
     pub roi: RegionOfInterest,
 }
 
-/// `ponnet_msgs/msg/PlacingRequest` (definition in `msg/PlacingRequest.msg`): what the
+/// `ponnet_msgs/msg/PlacingRequest` (definition in `ponnet_msgs/msg/PlacingRequest.msg`): what the
 /// robot is about to place and where; it holds for every following frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct PlacingRequest {

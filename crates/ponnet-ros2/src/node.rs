@@ -11,6 +11,7 @@ use ros2_client::dds::{Context, Node, Publisher, Subscription};
 use ros2_client::qos::History;
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 
+use crate::convert;
 use crate::msg::{CameraInfo, CollisionRisk, Image, PlacingRequest, Time};
 use crate::risk::{RiskError, RiskMessages, RiskNode};
 
@@ -102,6 +103,8 @@ pub enum NodeEvent {
         risk: CollisionRisk,
         /// From taking the completing image to the last publish.
         latency: Duration,
+        /// Older pairs that completed in the same wake-up and were not scored (stale).
+        dropped: usize,
     },
     /// A message or pair got no answer.
     Rejected {
@@ -326,8 +329,7 @@ impl RosRiskNode {
             // Edge-triggered: drain every stream on each wake-up (cheap when empty).
             self.drain_requests(&mut on_event);
             self.drain_camera_info(&mut on_event);
-            self.drain_images(true, &mut on_event);
-            self.drain_images(false, &mut on_event);
+            self.drain_images(&mut on_event);
         }
         Ok(())
     }
@@ -369,54 +371,88 @@ impl RosRiskNode {
         }
     }
 
-    fn drain_images(&mut self, rgb: bool, on_event: &mut impl FnMut(NodeEvent)) {
-        let topic = if rgb {
+    /// Takes every queued image of both streams, pairs them, and answers the newest pair
+    /// only: pairs that queued up during the last inference are stale and dropped (counted
+    /// in the answer's event), so the answer latency stays one inference behind the camera.
+    fn drain_images(&mut self, on_event: &mut impl FnMut(NodeEvent)) {
+        let mut pairs = Vec::new();
+        let mut completing = None;
+        for rgb in [true, false] {
+            loop {
+                let taken = if rgb {
+                    self.rgb.take()
+                } else {
+                    self.depth.take()
+                };
+                let image = match taken {
+                    Ok(Some((image, _))) => image,
+                    Ok(None) => break,
+                    Err(e) => {
+                        on_event(NodeEvent::Rejected {
+                            topic: self.stream_topic(rgb).to_string(),
+                            error: format!("cannot read the message: {e:?}"),
+                        });
+                        continue;
+                    }
+                };
+                let start = Instant::now();
+                let pair = if rgb {
+                    self.risk.pair_rgb(image)
+                } else {
+                    self.risk.pair_depth(image)
+                };
+                if let Some(pair) = pair {
+                    pairs.push(pair);
+                    completing = Some((rgb, start));
+                }
+            }
+        }
+        let Some((rgb, start)) = completing else {
+            return;
+        };
+        // The newest pair by the RGB stamp; the others are stale.
+        pairs.sort_by_key(|(image, _)| image.header.stamp);
+        let dropped = pairs.len() - 1;
+        let (rgb_image, depth_image) = pairs.pop().expect("a pair completed");
+        let event = match self.risk.process(&rgb_image, &depth_image) {
+            Err(e) => rejected(self.error_topic(rgb, &e), &e),
+            Ok(answer) => {
+                let risk = answer.risk.clone();
+                match self.outputs.publish(answer) {
+                    Ok(()) => NodeEvent::Published {
+                        stamp: risk.header.stamp,
+                        risk,
+                        latency: start.elapsed(),
+                        dropped,
+                    },
+                    Err(e) => NodeEvent::Rejected {
+                        topic: self.topics.output_prefix.clone(),
+                        error: format!("publishing: {e}"),
+                    },
+                }
+            }
+        };
+        on_event(event);
+    }
+
+    /// The topic whose message broke the rule: the image's (or camera info's) that the
+    /// error names, else that of the image that completed the pair.
+    fn error_topic(&self, completing_rgb: bool, error: &RiskError) -> &str {
+        use crate::convert::ConvertError::{CameraInfo, Encoding, Invalid, Layout};
+        match error {
+            RiskError::Convert(
+                Encoding { stream, .. } | Layout { stream, .. } | Invalid { stream, .. },
+            ) => self.stream_topic(*stream == convert::RGB_STREAM),
+            RiskError::Convert(CameraInfo(_)) | RiskError::NoCameraInfo => &self.topics.camera_info,
+            _ => self.stream_topic(completing_rgb),
+        }
+    }
+
+    fn stream_topic(&self, rgb: bool) -> &str {
+        if rgb {
             &self.topics.rgb
         } else {
             &self.topics.depth
-        };
-        loop {
-            let taken = if rgb {
-                self.rgb.take()
-            } else {
-                self.depth.take()
-            };
-            let image = match taken {
-                Ok(Some((image, _))) => image,
-                Ok(None) => break,
-                Err(e) => {
-                    on_event(NodeEvent::Rejected {
-                        topic: topic.clone(),
-                        error: format!("cannot read the message: {e:?}"),
-                    });
-                    continue;
-                }
-            };
-            let start = Instant::now();
-            let answer = if rgb {
-                self.risk.on_rgb(image)
-            } else {
-                self.risk.on_depth(image)
-            };
-            let event = match answer {
-                None => continue,
-                Some(Err(e)) => rejected(topic, &e),
-                Some(Ok(answer)) => {
-                    let risk = answer.risk.clone();
-                    match self.outputs.publish(answer) {
-                        Ok(()) => NodeEvent::Published {
-                            stamp: risk.header.stamp,
-                            risk,
-                            latency: start.elapsed(),
-                        },
-                        Err(e) => NodeEvent::Rejected {
-                            topic: self.topics.output_prefix.clone(),
-                            error: format!("publishing: {e}"),
-                        },
-                    }
-                }
-            };
-            on_event(event);
         }
     }
 }

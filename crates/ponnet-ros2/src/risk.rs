@@ -172,16 +172,27 @@ impl RiskNode {
 
     /// An RGB image: the answer if it completes a pair.
     pub fn on_rgb(&mut self, image: Image) -> Option<Result<RiskMessages, RiskError>> {
-        let stamp = image.header.stamp.as_nanos();
-        let (rgb, depth) = self.sync.push_a(stamp, image)?;
+        let (rgb, depth) = self.pair_rgb(image)?;
         Some(self.process(&rgb, &depth))
     }
 
     /// A depth image: the answer if it completes a pair.
     pub fn on_depth(&mut self, image: Image) -> Option<Result<RiskMessages, RiskError>> {
-        let stamp = image.header.stamp.as_nanos();
-        let (rgb, depth) = self.sync.push_b(stamp, image)?;
+        let (rgb, depth) = self.pair_depth(image)?;
         Some(self.process(&rgb, &depth))
+    }
+
+    /// An RGB image: the `(rgb, depth)` pair it completes, if any, not yet scored (the
+    /// transport scores only the newest of the pairs that queued up during an inference).
+    pub fn pair_rgb(&mut self, image: Image) -> Option<(Image, Image)> {
+        let stamp = image.header.stamp.as_nanos();
+        self.sync.push_a(stamp, image)
+    }
+
+    /// A depth image: the pair it completes, if any, not yet scored.
+    pub fn pair_depth(&mut self, image: Image) -> Option<(Image, Image)> {
+        let stamp = image.header.stamp.as_nanos();
+        self.sync.push_b(stamp, image)
     }
 
     /// The whole path for one pair: decode, preprocess, forward, answer messages.

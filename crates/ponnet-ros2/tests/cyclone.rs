@@ -1,0 +1,632 @@
+//! The node (the `ponnet-ros2` binary) against an independent DDS stack: a camera driver
+//! and a planner on Eclipse Cyclone DDS (`tests/cyclone/peer.py`, its Python binding), with
+//! ROS 2's topic and type names, XCDR1 and QoS, on the loopback interface only.
+//!
+//! - `interop_with_cyclone_dds`: discovery, the answer's stamp, p(DC) equal to the library's
+//!   `predict` on the same frame for `rgb8`/`bgr8` × `16UC1`/`32FC1`, both maps `mono8` at
+//!   the model's size, a request re-targeting the next answer, and every bad message
+//!   (unsupported encoding, a header that lies about the size, a depth of another size, a
+//!   negative size in a request) reported in the node's log and unanswered while the node
+//!   keeps answering.
+//! - `load_from_a_cyclone_camera`: 30 Hz for a minute, then a burst as fast as the writers
+//!   go: the node answers the newest pair, drops and counts the stale ones, its memory stays
+//!   bounded, and the answer latency stays within one inference plus a bound.
+//!
+//! The peer needs Python with `cyclonedds` (`PONNET_DDS_PYTHON`, else `python3`). Without
+//! it the tests say so and pass — unless `PONNET_REQUIRE_CYCLONEDDS` is set, as `.ci/run`
+//! sets it (and installs the binding): there they fail.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use burn::tensor::Device;
+use ponnet_data::{DepthFrame, Frame, RgbFrame, live_input, map_values};
+use ponnet_model::{PonNet, PonNetConfig};
+use ponnet_ros2::{PlacingParams, Topics};
+use serde_json::{Value, json};
+
+use common::{intrinsics, params, scope};
+
+const W: u32 = 96;
+const H: u32 = 72;
+const ROI: &str = "24,16,48,48";
+const TARGET: &str = "0.07,0.12,0.07";
+const CAMERA_HEIGHT: f32 = 1.1;
+const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/cyclone/peer.py");
+const MSG_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/ponnet_msgs/msg");
+
+/// One Cyclone test at a time: the load test's latency must not share the two cores.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// The Python that imports `cyclonedds`, or `None` (with the reason on stderr) where it is
+/// missing and not required.
+fn dds_python() -> Option<PathBuf> {
+    let python = std::env::var_os("PONNET_DDS_PYTHON").map_or("python3".into(), PathBuf::from);
+    let ok = Command::new(&python)
+        .args(["-c", "import cyclonedds.domain"])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if ok {
+        return Some(python);
+    }
+    let why = format!(
+        "{} cannot import cyclonedds (pip install cyclonedds==11.0.1 into a venv and set \
+         PONNET_DDS_PYTHON to its python)",
+        python.display()
+    );
+    assert!(
+        std::env::var_os("PONNET_REQUIRE_CYCLONEDDS").is_none(),
+        "PONNET_REQUIRE_CYCLONEDDS is set but {why}"
+    );
+    eprintln!("skipped: {why}");
+    None
+}
+
+/// A tiny PonNet saved as a checkpoint in `dir`, and the model as the node loads it.
+fn checkpoint(dir: &Path) -> (PathBuf, PonNet) {
+    let device = Device::flex();
+    let path = dir.join("tiny.safetensors");
+    let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+    model.save_reference(&path).unwrap();
+    let loaded = PonNet::from_checkpoint(&path, None, &device).unwrap();
+    (path, loaded)
+}
+
+/// The `ponnet-ros2` binary serving `topics` in `domain`, its stderr in `log`; killed on drop.
+struct NodeProcess {
+    child: Child,
+    log: PathBuf,
+}
+
+impl NodeProcess {
+    fn start(args: &[String], log: PathBuf) -> Self {
+        let child = Command::new(env!("CARGO_BIN_EXE_ponnet-ros2"))
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .expect("starting target/…/ponnet-ros2");
+        Self { child, log }
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Panics with the log if the node has exited.
+    fn assert_running(&mut self) {
+        if let Ok(Some(status)) = self.child.try_wait() {
+            panic!("the node exited ({status}):\n{}", self.log());
+        }
+    }
+}
+
+impl Drop for NodeProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The node's command line: the tiny checkpoint, placement `ROI`/`TARGET`/`CAMERA_HEIGHT`,
+/// loopback DDS in `domain`, on `topics`.
+fn node_args(checkpoint: &Path, domain: u16, topics: &Topics) -> Vec<String> {
+    let pairs = [
+        ("--checkpoint", checkpoint.display().to_string()),
+        ("--roi", ROI.into()),
+        ("--target", TARGET.into()),
+        ("--camera-height", CAMERA_HEIGHT.to_string()),
+        ("--network", "loopback".into()),
+        ("--domain-id", domain.to_string()),
+        ("--rgb-topic", topics.rgb.clone()),
+        ("--depth-topic", topics.depth.clone()),
+        ("--camera-info-topic", topics.camera_info.clone()),
+        ("--output-prefix", topics.output_prefix.clone()),
+    ];
+    pairs
+        .into_iter()
+        .flat_map(|(k, v)| [k.to_string(), v])
+        .collect()
+}
+
+/// The test frame: RGB bytes (rgb8) and depth in metres, as `common::frame` makes them.
+fn frame_data(width: u32, height: u32) -> (Vec<u8>, Vec<f32>) {
+    let (rgb, depth) = common::frame(width, height, Default::default(), "rgb8");
+    let metres = depth
+        .data
+        .chunks_exact(2)
+        .map(|b| u16::from_le_bytes([b[0], b[1]]) as f32 * 0.001)
+        .collect();
+    (rgb.data, metres)
+}
+
+/// The library's `predict` on the frame: p(DC) and the two maps.
+fn reference(model: &PonNet, rgb: &[u8], depth: &[f32], p: &PlacingParams) -> (f32, usize) {
+    let device = Device::flex();
+    let rgb = RgbFrame::new(W, H, rgb.to_vec()).unwrap();
+    let depth = DepthFrame::new(W, H, depth.to_vec()).unwrap();
+    let frame = Frame {
+        rgb: &rgb,
+        depth: &depth,
+        intrinsics: intrinsics(W, H),
+        roi: p.roi,
+        target: p.target,
+        camera_height: p.camera_height,
+    };
+    let size = model.config().input_size;
+    let input = live_input(&frame, size, &device).unwrap();
+    let out = model.clone().into_inference().predict(input);
+    assert!(map_values(out.att_r).is_some() && map_values(out.att_d).is_some());
+    (out.p_dc.into_scalar(), size)
+}
+
+/// Resident memory of process `pid` now, in MiB, from /proc (Linux).
+fn rss_mib(pid: u32) -> Option<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Image files of the frames the peer sends, in `dir`, and their descriptions.
+struct Images {
+    dir: PathBuf,
+}
+
+impl Images {
+    /// Writes `data` as `name` and describes it as an image of `encoding`.
+    fn image(&self, name: &str, encoding: &str, width: u32, height: u32, data: &[u8]) -> Value {
+        std::fs::write(self.dir.join(name), data).unwrap();
+        let step = if height == 0 {
+            0
+        } else {
+            (data.len() as u32 / height).max(width)
+        };
+        json!({"file": name, "encoding": encoding, "width": width, "height": height, "step": step})
+    }
+}
+
+fn rgb8_to_bgr8(rgb: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3)
+        .flat_map(|p| [p[2], p[1], p[0]])
+        .collect()
+}
+
+fn depth_16uc1(metres: &[f32]) -> Vec<u8> {
+    metres
+        .iter()
+        .flat_map(|m| ((m * 1000.0).round() as u16).to_le_bytes())
+        .collect()
+}
+
+fn depth_32fc1(metres: &[f32]) -> Vec<u8> {
+    metres.iter().flat_map(|m| m.to_le_bytes()).collect()
+}
+
+/// The peer's scenario: domain, ROS topic names, camera info and steps.
+fn scenario(domain: u16, topics: &Topics, steps: Vec<Value>) -> Value {
+    let k = intrinsics(W, H);
+    let (fx, fy, cx, cy) = (k.fx as f64, k.fy as f64, k.cx as f64, k.cy as f64);
+    json!({
+        "domain": domain,
+        "msg_dir": MSG_DIR,
+        "discovery_timeout_s": 30,
+        "topics": {
+            "rgb": topics.rgb, "depth": topics.depth, "camera_info": topics.camera_info,
+            "request": topics.output("request"),
+            "collision_risk": topics.output("collision_risk"),
+            "attention_rgb": topics.output("attention_rgb"),
+            "attention_depth": topics.output("attention_depth"),
+        },
+        "camera_info": {"width": W, "height": H, "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]},
+        "steps": steps,
+    })
+}
+
+/// Runs the peer on `scenario` in `dir` (bounded by `limit`) and returns its results.
+fn run_peer(python: &Path, dir: &Path, scenario: &Value, limit: Duration) -> Value {
+    let (input, output) = (dir.join("scenario.json"), dir.join("results.json"));
+    std::fs::write(&input, serde_json::to_vec_pretty(scenario).unwrap()).unwrap();
+    let mut child = Command::new(python)
+        .arg(PEER)
+        .arg(&input)
+        .arg(&output)
+        .spawn()
+        .expect("starting the Cyclone DDS peer");
+    let start = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            panic!("the Cyclone DDS peer ran past {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "the Cyclone DDS peer failed: {status}");
+    serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap()
+}
+
+/// The result of the step called `name`.
+fn step<'a>(results: &'a Value, name: &str) -> &'a Value {
+    results["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("no result for step {name}: {results}"))
+}
+
+fn frame_step(name: &str, sec: i32, rgb: &Value, depth: &Value, expect_answer: bool) -> Value {
+    json!({"op": "frame", "name": name, "stamp": [sec, 7], "rgb": rgb, "depth": depth,
+           "expect_answer": expect_answer, "resend_ms": 300, "timeout_s": 30, "quiet_s": 1.5})
+}
+
+/// Checks an answered frame step: the stamp, p(DC) against `want`, the ROI, both maps.
+fn check_answer(result: &Value, sec: i32, want: f32, roi: [u32; 4], size: usize, threshold: f64) {
+    let name = &result["name"];
+    let answer = &result["answer"];
+    assert!(answer.is_object(), "{name}: no answer: {result}");
+    assert_eq!(
+        answer["stamp"],
+        json!([sec, 7]),
+        "{name}: the answer's stamp"
+    );
+    assert_eq!(answer["frame_id"], "camera_color_optical_frame", "{name}");
+    let p = answer["p_dc"].as_f64().unwrap() as f32;
+    assert!(
+        (p - want).abs() <= 1e-6,
+        "{name}: node p(DC) {p} vs predict {want}"
+    );
+    assert_eq!(answer["damaging_collision"], json!(p as f64 >= threshold));
+    assert_eq!(answer["roi"], json!(roi), "{name}: the scored ROI");
+    for leaf in ["attention_rgb", "attention_depth"] {
+        let map = &result["maps"][leaf];
+        assert_eq!(map["encoding"], "mono8", "{name}: {leaf}: {map}");
+        assert_eq!(
+            (map["width"].as_u64(), map["height"].as_u64()),
+            (Some(size as u64), Some(size as u64))
+        );
+        assert_eq!(
+            map["len"].as_u64(),
+            Some((size * size) as u64),
+            "{name}: {leaf}"
+        );
+    }
+}
+
+#[test]
+fn interop_with_cyclone_dds() {
+    let Some(python) = dds_python() else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (ckpt, model) = checkpoint(dir.path());
+    let (domain, topics) = scope("cyclone");
+    let mut node = NodeProcess::start(
+        &node_args(&ckpt, domain, &topics),
+        dir.path().join("node.log"),
+    );
+
+    let (rgb, depth) = frame_data(W, H);
+    let files = Images {
+        dir: dir.path().to_path_buf(),
+    };
+    let rgb8 = files.image("rgb8.bin", "rgb8", W, H, &rgb);
+    let bgr8 = files.image("bgr8.bin", "bgr8", W, H, &rgb8_to_bgr8(&rgb));
+    let mm = files.image("16uc1.bin", "16UC1", W, H, &depth_16uc1(&depth));
+    let metres = files.image("32fc1.bin", "32FC1", W, H, &depth_32fc1(&depth));
+    let yuv = files.image("yuv.bin", "yuv422", W, H, &vec![0u8; (W * H * 2) as usize]);
+    let liar = files.image("liar.bin", "rgb8", 100_000, 100_000, &[0u8; 12]);
+    let small = files.image(
+        "small.bin",
+        "16UC1",
+        W / 2,
+        H / 2,
+        &vec![0u8; (W * H / 2) as usize],
+    );
+    let moved = params("8,8,64,56", "0.05,0.2,0.1", 0.9);
+    let request = |name: &str, target: [f32; 3]| {
+        json!({"op": "request", "name": name, "roi": [8, 8, 64, 56], "target": target,
+               "camera_height": moved.camera_height})
+    };
+    let steps = vec![
+        frame_step("rgb8+16UC1", 100, &rgb8, &mm, true),
+        frame_step("bgr8+32FC1", 101, &bgr8, &metres, true),
+        request("request", [moved.target.w, moved.target.h, moved.target.l]),
+        frame_step("re-targeted", 102, &rgb8, &mm, true),
+        frame_step("yuv422", 103, &yuv, &mm, false),
+        frame_step("lying header", 104, &liar, &mm, false),
+        frame_step("depth of another size", 105, &rgb8, &small, false),
+        request("negative size", [-0.05, moved.target.h, moved.target.l]),
+        frame_step("after the bad ones", 106, &bgr8, &mm, true),
+    ];
+    let results = run_peer(
+        &python,
+        dir.path(),
+        &scenario(domain, &topics, steps),
+        Duration::from_secs(240),
+    );
+    node.assert_running();
+    let log = node.log();
+    let discovery = results["discovery_s"].as_f64();
+    assert!(
+        discovery.is_some_and(|s| s < 30.0),
+        "no discovery within 30 s:\n{log}"
+    );
+    eprintln!(
+        "Cyclone DDS ↔ ponnet-ros2 discovery: {:.2} s",
+        discovery.unwrap()
+    );
+
+    let threshold = model.config().threshold;
+    let (want, size) = reference(&model, &rgb, &depth, &params(ROI, TARGET, CAMERA_HEIGHT));
+    let (want_moved, _) = reference(&model, &rgb, &depth, &moved);
+    check_answer(
+        step(&results, "rgb8+16UC1"),
+        100,
+        want,
+        [24, 16, 48, 48],
+        size,
+        threshold,
+    );
+    check_answer(
+        step(&results, "bgr8+32FC1"),
+        101,
+        want,
+        [24, 16, 48, 48],
+        size,
+        threshold,
+    );
+    assert_eq!(
+        step(&results, "request")["acked"],
+        true,
+        "the planner's request was not acknowledged"
+    );
+    check_answer(
+        step(&results, "re-targeted"),
+        102,
+        want_moved,
+        [8, 8, 64, 56],
+        size,
+        threshold,
+    );
+    // The bad ones: no answer, and a line in the node's log naming the rule.
+    for (name, said) in [
+        (
+            "yuv422",
+            format!(
+                "{}: RGB image: encoding \"yuv422\" is not supported",
+                topics.rgb
+            ),
+        ),
+        (
+            "lying header",
+            format!(
+                "{}: RGB image (100000x100000, step 100000, 12 bytes)",
+                topics.rgb
+            ),
+        ),
+        (
+            "depth of another size",
+            format!(
+                "{}: frame 105000000007 ns: depth is (48, 36) but RGB is (96, 72)",
+                topics.depth
+            ),
+        ),
+    ] {
+        let result = step(&results, name);
+        assert!(result["answer"].is_null(), "{name} got an answer: {result}");
+        assert!(
+            log.contains(&said),
+            "the log does not report {name} ({said:?}):\n{log}"
+        );
+    }
+    let said = format!("{}: target width -0.05 m", topics.output("request"));
+    assert!(
+        log.contains(&said),
+        "the negative size is not reported ({said:?}):\n{log}"
+    );
+    // Still answering, for the placement of the good request.
+    check_answer(
+        step(&results, "after the bad ones"),
+        106,
+        want_moved,
+        [8, 8, 64, 56],
+        size,
+        threshold,
+    );
+}
+
+/// Resident memory of the node sampled every 100 ms on a thread until `stop`.
+fn sample_rss(
+    pid: u32,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<Vec<f64>> {
+    std::thread::spawn(move || {
+        let mut samples = Vec::new();
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if let Some(rss) = rss_mib(pid) {
+                samples.push(rss);
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        samples
+    })
+}
+
+/// Nanoseconds of a `[sec, nanosec]` stamp.
+fn stamp_ns(stamp: &Value) -> i64 {
+    stamp[0].as_i64().unwrap() * 1_000_000_000 + stamp[1].as_i64().unwrap()
+}
+
+/// The `(x ms` processing times and `; n stale pairs dropped` counts of the node's log lines
+/// for answers with stamps in `from..to` (nanoseconds).
+fn answered_lines(log: &str, from: i64, to: i64) -> (Vec<f64>, usize) {
+    let (mut ms, mut dropped) = (Vec::new(), 0);
+    for line in log.lines().filter(|l| l.contains(": p(DC) = ")) {
+        let Some((sec, rest)) = line.split_once('.') else {
+            continue;
+        };
+        let nanosec = rest.split(':').next().unwrap_or("");
+        let (Ok(sec), Ok(nanosec)) = (sec.parse::<i64>(), nanosec.parse::<i64>()) else {
+            continue;
+        };
+        if !(from..to).contains(&(sec * 1_000_000_000 + nanosec)) {
+            continue;
+        }
+        let inside = line
+            .rsplit_once('(')
+            .map(|(_, r)| r.trim_end_matches(')'))
+            .unwrap_or("");
+        let mut parts = inside.split("; ");
+        if let Some(t) = parts.next().and_then(|t| t.strip_suffix(" ms")) {
+            ms.push(t.parse().unwrap());
+        }
+        if let Some(n) = parts
+            .next()
+            .and_then(|d| d.strip_suffix(" stale pairs dropped"))
+        {
+            dropped += n.parse::<usize>().unwrap();
+        }
+    }
+    (ms, dropped)
+}
+
+fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+#[test]
+fn load_from_a_cyclone_camera() {
+    let Some(python) = dds_python() else { return };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (ckpt, _) = checkpoint(dir.path());
+    let (domain, topics) = scope("cyclone_load");
+    let mut node = NodeProcess::start(
+        &node_args(&ckpt, domain, &topics),
+        dir.path().join("node.log"),
+    );
+    let (rgb, depth) = frame_data(W, H);
+    let files = Images {
+        dir: dir.path().to_path_buf(),
+    };
+    let rgb8 = files.image("rgb8.bin", "rgb8", W, H, &rgb);
+    let mm = files.image("16uc1.bin", "16UC1", W, H, &depth_16uc1(&depth));
+    // Stamps as a camera's: 1/30 s apart at 30 Hz; a burst (a replayed bag) 1 ms apart.
+    let stream = |name: &str, sec: i32, hz: u32, seconds: u32, count: u32| {
+        let period_ns = if hz > 0 {
+            1_000_000_000 / hz
+        } else {
+            1_000_000
+        };
+        json!({"op": "stream", "name": name, "stamp": [sec, 0], "rgb": rgb8, "depth": mm,
+               "hz": hz, "seconds": seconds, "count": count, "period_ns": period_ns,
+               "drain_s": 3})
+    };
+    let steps = vec![
+        frame_step("warm-up", 200, &rgb8, &mm, true),
+        stream("30 Hz", 1000, 30, 60, 0),
+        stream("burst", 2000, 0, 0, 500),
+        frame_step("after the burst", 3000, &rgb8, &mm, true),
+    ];
+    std::thread::sleep(Duration::from_secs(1));
+    let idle = rss_mib(node.child.id()).expect("the node's /proc status");
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let sampler = sample_rss(node.child.id(), stop.clone());
+    let results = run_peer(
+        &python,
+        dir.path(),
+        &scenario(domain, &topics, steps),
+        Duration::from_secs(300),
+    );
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let rss = sampler.join().unwrap();
+    node.assert_running();
+    let log = node.log();
+    assert!(results["discovery_s"].is_number(), "no discovery:\n{log}");
+
+    // 30 Hz: (almost) every frame answered, each within one inference plus a bound.
+    let at_30 = step(&results, "30 Hz");
+    let sent = at_30["sent"].as_array().unwrap().len();
+    let latency: Vec<f64> = serde_json::from_value(at_30["latency_ms"].clone()).unwrap();
+    let (inference, dropped_30) = answered_lines(&log, 1000_000_000_000, 2000_000_000_000);
+    assert!(
+        sent >= 1700,
+        "the camera sent {sent} frames in 60 s at 30 Hz"
+    );
+    // Frames that come while the node infers are stale and dropped: most are answered, and
+    // the answers keep up to the end (no backlog: the last frames are answered).
+    assert!(
+        latency.len() * 2 >= sent,
+        "{} of {sent} frames answered at 30 Hz",
+        latency.len()
+    );
+    let last_sent = stamp_ns(&at_30["sent"][sent - 1]);
+    let last_answered = at_30["answered"].as_array().unwrap().last().map(stamp_ns);
+    assert!(
+        last_answered.is_some_and(|s| s + 200_000_000 >= last_sent),
+        "the last 0.2 s of the 30 Hz stream got no answer: a backlog"
+    );
+    let (p50, p99, worst) = (
+        quantile(&latency, 0.5),
+        quantile(&latency, 0.99),
+        quantile(&latency, 1.0),
+    );
+    let (inf50, inf99) = (quantile(&inference, 0.5), quantile(&inference, 0.99));
+    eprintln!(
+        "30 Hz for {:.0} s: {sent} sent, {} answered, {dropped_30} stale pairs dropped; \
+         latency p50 {p50:.1} ms, p99 {p99:.1} ms, max {worst:.1} ms; node processing p50 \
+         {inf50:.1} ms, p99 {inf99:.1} ms",
+        at_30["send_s"].as_f64().unwrap(),
+        latency.len()
+    );
+    assert!(
+        p99 <= inf99 + 50.0,
+        "p99 latency {p99:.1} ms vs processing p99 {inf99:.1} ms + 50 ms"
+    );
+
+    // The burst: the newest pair answered, the stale ones dropped and counted.
+    let burst = step(&results, "burst");
+    let sent: Vec<Value> = serde_json::from_value(burst["sent"].clone()).unwrap();
+    let answered: Vec<Value> = serde_json::from_value(burst["answered"].clone()).unwrap();
+    let (_, dropped) = answered_lines(&log, 2000_000_000_000, 3000_000_000_000);
+    eprintln!(
+        "burst: {} frames in {:.2} s, {} answered, {dropped} stale pairs dropped by the node, \
+         {} lost before it (DDS keep-last)",
+        sent.len(),
+        burst["send_s"].as_f64().unwrap(),
+        answered.len(),
+        sent.len() - answered.len() - dropped
+    );
+    assert_eq!(
+        answered.last(),
+        sent.last(),
+        "the newest frame of the burst was not answered"
+    );
+    assert!(
+        dropped > 0 && answered.len() < sent.len(),
+        "nothing was dropped in the burst"
+    );
+    let peak = rss.iter().copied().fold(idle, f64::max);
+    eprintln!(
+        "node memory: {idle:.0} MiB idle, peak {peak:.0} MiB, last {:.0} MiB",
+        rss.last().unwrap_or(&idle)
+    );
+    assert!(
+        peak <= idle + 256.0,
+        "the node's memory grew from {idle:.0} to {peak:.0} MiB"
+    );
+    assert!(
+        step(&results, "after the burst")["answer"].is_object(),
+        "no answer after the burst"
+    );
+}
