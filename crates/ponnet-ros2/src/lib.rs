@@ -12,7 +12,8 @@
 //! - [`convert`]: images and camera info → checked frames and intrinsics, maps → images;
 //! - [`sync`]: pairing two streams by nearest stamp within a tolerance;
 //! - [`risk`]: the node's work without the transport ([`RiskNode`]);
-//! - [`node`]: the transport ([`RosRiskNode`]), loopback-only or LAN DDS.
+//! - [`node`]: the transport ([`RosRiskNode`]), loopback-only or LAN DDS;
+//! - [`ros_args`]: `--ros-args -p …`, `--params-file` and `-r __node:=` as the node's flags.
 
 #![warn(missing_docs)]
 
@@ -20,6 +21,7 @@ pub mod convert;
 pub mod msg;
 pub mod node;
 pub mod risk;
+pub mod ros_args;
 pub mod sync;
 
 pub use convert::ConvertError;

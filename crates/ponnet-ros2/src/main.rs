@@ -6,13 +6,19 @@ use std::str::FromStr;
 use std::sync::atomic::AtomicBool;
 
 use burn::tensor::Device;
-use clap::Parser;
+use clap::{CommandFactory, Parser};
 use ponnet_data::{Roi, TargetSize};
 use ponnet_model::PonNet;
+use ponnet_ros2::ros_args::{self, ParamSpec};
 use ponnet_ros2::{InputQos, Network, NodeEvent, PlacingParams, RiskNode, RosRiskNode, Topics};
+
+const DEFAULT_NODE_NAME: &str = "ponnet";
 
 /// PonNet as a ROS 2 node: RGB + registered depth images and camera info in, calibrated
 /// p(damaging collision), the decision and attention maps out.
+///
+/// Every flag is also a ROS 2 parameter of the same name (`--camera-height` is
+/// `camera_height`): `--ros-args -p camera_height:=1.1 --params-file ponnet.yaml`.
 #[derive(Parser, Debug)]
 #[command(name = "ponnet-ros2", version)]
 struct Args {
@@ -61,13 +67,19 @@ struct Args {
     #[arg(long, env = "ROS_DOMAIN_ID", default_value_t = 0,
           value_parser = clap::value_parser!(u16).range(0..=232))]
     domain_id: u16,
-    /// Node name.
-    #[arg(long, default_value = "ponnet")]
+    /// Node name (also `--ros-args -r __node:=NAME`).
+    #[arg(long, default_value = DEFAULT_NODE_NAME)]
     node_name: String,
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
+    let args = match ros_command_line() {
+        Ok(args) => Args::parse_from(args),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     match run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -75,6 +87,28 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The command line with its `--ros-args` part as the flags it sets (every flag is also a
+/// ROS parameter of the same name, `-` → `_`).
+fn ros_command_line() -> Result<Vec<String>, Box<dyn std::error::Error>> {
+    let args = std::env::args_os()
+        .map(|a| {
+            a.into_string()
+                .map_err(|a| format!("argument {a:?} is not UTF-8"))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let command = Args::command();
+    let params: Vec<ParamSpec> = command
+        .get_arguments()
+        .filter_map(|a| {
+            Some(ParamSpec {
+                name: a.get_long()?.replace('-', "_"),
+                takes_value: a.get_action().takes_values(),
+            })
+        })
+        .collect();
+    Ok(ros_args::expand(args, &params, DEFAULT_NODE_NAME)?)
 }
 
 fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {

@@ -113,14 +113,11 @@ impl Drop for NodeProcess {
     }
 }
 
-/// The node's command line: the tiny checkpoint, placement `ROI`/`TARGET`/`CAMERA_HEIGHT`,
-/// loopback DDS in `domain`, on `topics`.
+/// The node's command line: flags for the checkpoint, loopback DDS in `domain` and
+/// `topics`, and the placement (`ROI`, `TARGET`, `CAMERA_HEIGHT`) as ROS parameters.
 fn node_args(checkpoint: &Path, domain: u16, topics: &Topics) -> Vec<String> {
-    let pairs = [
+    let flags = [
         ("--checkpoint", checkpoint.display().to_string()),
-        ("--roi", ROI.into()),
-        ("--target", TARGET.into()),
-        ("--camera-height", CAMERA_HEIGHT.to_string()),
         ("--network", "loopback".into()),
         ("--domain-id", domain.to_string()),
         ("--rgb-topic", topics.rgb.clone()),
@@ -128,10 +125,40 @@ fn node_args(checkpoint: &Path, domain: u16, topics: &Topics) -> Vec<String> {
         ("--camera-info-topic", topics.camera_info.clone()),
         ("--output-prefix", topics.output_prefix.clone()),
     ];
-    pairs
+    let mut args: Vec<String> = flags
         .into_iter()
         .flat_map(|(k, v)| [k.to_string(), v])
-        .collect()
+        .collect();
+    args.push("--ros-args".into());
+    for param in [
+        format!("roi:=[{ROI}]"),
+        format!("target:=[{TARGET}]"),
+        format!("camera_height:={CAMERA_HEIGHT}"),
+    ] {
+        args.extend(["-p".to_string(), param]);
+    }
+    args.extend(["-r".into(), "__node:=ponnet_cyclone".into()]);
+    args
+}
+
+/// The same configuration as a ROS 2 parameters file in `dir`: `--ros-args --params-file`.
+fn params_file_args(dir: &Path, checkpoint: &Path, domain: u16, topics: &Topics) -> Vec<String> {
+    let path = dir.join("ponnet.yaml");
+    let yaml = format!(
+        "/**:\n  ros__parameters:\n    network: loopback\n    domain_id: {domain}\n\
+         ponnet:\n  ros__parameters:\n    checkpoint: {}\n    roi: [{ROI}]\n\
+         \x20   target: [{TARGET}]\n    camera_height: {CAMERA_HEIGHT}\n    rgb_topic: {}\n\
+         \x20   depth_topic: {}\n    camera_info_topic: {}\n    output_prefix: {}\n",
+        checkpoint.display(),
+        topics.rgb,
+        topics.depth,
+        topics.camera_info,
+        topics.output_prefix
+    );
+    std::fs::write(&path, yaml).unwrap();
+    ["--ros-args", "--params-file", path.to_str().unwrap()]
+        .map(str::to_string)
+        .to_vec()
 }
 
 /// The test frame: RGB bytes (rgb8) and depth in metres, as `common::frame` makes them.
@@ -182,11 +209,9 @@ impl Images {
     /// Writes `data` as `name` and describes it as an image of `encoding`.
     fn image(&self, name: &str, encoding: &str, width: u32, height: u32, data: &[u8]) -> Value {
         std::fs::write(self.dir.join(name), data).unwrap();
-        let step = if height == 0 {
-            0
-        } else {
-            (data.len() as u32 / height).max(width)
-        };
+        let step = (data.len() as u32)
+            .checked_div(height)
+            .map_or(0, |s| s.max(width));
         json!({"file": name, "encoding": encoding, "width": width, "height": height, "step": step})
     }
 }
@@ -364,6 +389,9 @@ fn interop_with_cyclone_dds() {
         discovery.unwrap()
     );
 
+    // Configured by ROS parameters and a node-name remapping.
+    let started = format!("node /ponnet_cyclone in domain {domain} (Loopback network)");
+    assert!(log.contains(&started), "{log}");
     let threshold = model.config().threshold;
     let (want, size) = reference(&model, &rgb, &depth, &params(ROI, TARGET, CAMERA_HEIGHT));
     let (want_moved, _) = reference(&model, &rgb, &depth, &moved);
@@ -512,7 +540,7 @@ fn load_from_a_cyclone_camera() {
     let (ckpt, _) = checkpoint(dir.path());
     let (domain, topics) = scope("cyclone_load");
     let mut node = NodeProcess::start(
-        &node_args(&ckpt, domain, &topics),
+        &params_file_args(dir.path(), &ckpt, domain, &topics),
         dir.path().join("node.log"),
     );
     let (rgb, depth) = frame_data(W, H);
@@ -523,11 +551,7 @@ fn load_from_a_cyclone_camera() {
     let mm = files.image("16uc1.bin", "16UC1", W, H, &depth_16uc1(&depth));
     // Stamps as a camera's: 1/30 s apart at 30 Hz; a burst (a replayed bag) 1 ms apart.
     let stream = |name: &str, sec: i32, hz: u32, seconds: u32, count: u32| {
-        let period_ns = if hz > 0 {
-            1_000_000_000 / hz
-        } else {
-            1_000_000
-        };
+        let period_ns = 1_000_000_000u32.checked_div(hz).unwrap_or(1_000_000);
         json!({"op": "stream", "name": name, "stamp": [sec, 0], "rgb": rgb8, "depth": mm,
                "hz": hz, "seconds": seconds, "count": count, "period_ns": period_ns,
                "drain_s": 3})
@@ -553,12 +577,19 @@ fn load_from_a_cyclone_camera() {
     node.assert_running();
     let log = node.log();
     assert!(results["discovery_s"].is_number(), "no discovery:\n{log}");
+    // Configured by the parameters file: the /** section's network and domain, the node's
+    // own section's topics.
+    let started = format!(
+        "node /ponnet in domain {domain} (Loopback network): {}",
+        topics.rgb
+    );
+    assert!(log.contains(&started), "{log}");
 
     // 30 Hz: (almost) every frame answered, each within one inference plus a bound.
     let at_30 = step(&results, "30 Hz");
     let sent = at_30["sent"].as_array().unwrap().len();
     let latency: Vec<f64> = serde_json::from_value(at_30["latency_ms"].clone()).unwrap();
-    let (inference, dropped_30) = answered_lines(&log, 1000_000_000_000, 2000_000_000_000);
+    let (inference, dropped_30) = answered_lines(&log, 1_000_000_000_000, 2_000_000_000_000);
     assert!(
         sent >= 1700,
         "the camera sent {sent} frames in 60 s at 30 Hz"
@@ -598,7 +629,7 @@ fn load_from_a_cyclone_camera() {
     let burst = step(&results, "burst");
     let sent: Vec<Value> = serde_json::from_value(burst["sent"].clone()).unwrap();
     let answered: Vec<Value> = serde_json::from_value(burst["answered"].clone()).unwrap();
-    let (_, dropped) = answered_lines(&log, 2000_000_000_000, 3000_000_000_000);
+    let (_, dropped) = answered_lines(&log, 2_000_000_000_000, 3_000_000_000_000);
     eprintln!(
         "burst: {} frames in {:.2} s, {} answered, {dropped} stale pairs dropped by the node, \
          {} lost before it (DDS keep-last)",

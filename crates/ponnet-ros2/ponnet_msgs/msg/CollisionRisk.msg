@@ -1,5 +1,5 @@
 # ponnet_msgs/msg/CollisionRisk: PonNet's answer for one RGB-D pair.
-# Build it into an interface package named ponnet_msgs to echo the topic with ROS tools.
+# Part of the ROS 2 interface package ponnet_msgs (this folder's parent): build it with colcon.
 
 # The RGB image's header (stamp and frame of the scored frame).
 std_msgs/Header header
