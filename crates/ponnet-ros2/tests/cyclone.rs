@@ -18,17 +18,21 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use burn::tensor::Device;
 use ponnet_data::{DepthFrame, Frame, RgbFrame, live_input, map_values};
-use ponnet_model::{PonNet, PonNetConfig};
+use ponnet_model::PonNet;
 use ponnet_ros2::{PlacingParams, Topics};
 use serde_json::{Value, json};
 
+use common::cyclone::{
+    Images, NodeProcess, answered_lines, checkpoint, dds_python, depth_16uc1, depth_32fc1,
+    frame_data, frame_step, quantile, rgb8_to_bgr8, rss_mib, run_peer, sample_rss, scenario,
+    stamp_ns, step,
+};
 use common::{intrinsics, params, scope};
 
 const W: u32 = 96;
@@ -36,82 +40,9 @@ const H: u32 = 72;
 const ROI: &str = "24,16,48,48";
 const TARGET: &str = "0.07,0.12,0.07";
 const CAMERA_HEIGHT: f32 = 1.1;
-const PEER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/cyclone/peer.py");
-const MSG_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/ponnet_msgs/msg");
 
 /// One Cyclone test at a time: the load test's latency must not share the two cores.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-/// The Python that imports `cyclonedds`, or `None` (with the reason on stderr) where it is
-/// missing and not required.
-fn dds_python() -> Option<PathBuf> {
-    let python = std::env::var_os("PONNET_DDS_PYTHON").map_or("python3".into(), PathBuf::from);
-    let ok = Command::new(&python)
-        .args(["-c", "import cyclonedds.domain"])
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if ok {
-        return Some(python);
-    }
-    let why = format!(
-        "{} cannot import cyclonedds (pip install cyclonedds==11.0.1 into a venv and set \
-         PONNET_DDS_PYTHON to its python)",
-        python.display()
-    );
-    assert!(
-        std::env::var_os("PONNET_REQUIRE_CYCLONEDDS").is_none(),
-        "PONNET_REQUIRE_CYCLONEDDS is set but {why}"
-    );
-    eprintln!("skipped: {why}");
-    None
-}
-
-/// A tiny PonNet saved as a checkpoint in `dir`, and the model as the node loads it.
-fn checkpoint(dir: &Path) -> (PathBuf, PonNet) {
-    let device = Device::flex();
-    let path = dir.join("tiny.safetensors");
-    let model = PonNetConfig::preset("tiny").unwrap().init(&device);
-    model.save_reference(&path).unwrap();
-    let loaded = PonNet::from_checkpoint(&path, None, &device).unwrap();
-    (path, loaded)
-}
-
-/// The `ponnet-ros2` binary serving `topics` in `domain`, its stderr in `log`; killed on drop.
-struct NodeProcess {
-    child: Child,
-    log: PathBuf,
-}
-
-impl NodeProcess {
-    fn start(args: &[String], log: PathBuf) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_ponnet-ros2"))
-            .args(args)
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log).unwrap())
-            .spawn()
-            .expect("starting target/…/ponnet-ros2");
-        Self { child, log }
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    /// Panics with the log if the node has exited.
-    fn assert_running(&mut self) {
-        if let Ok(Some(status)) = self.child.try_wait() {
-            panic!("the node exited ({status}):\n{}", self.log());
-        }
-    }
-}
-
-impl Drop for NodeProcess {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 /// The node's command line: flags for the checkpoint, loopback DDS in `domain` and
 /// `topics`, and the placement (`ROI`, `TARGET`, `CAMERA_HEIGHT`) as ROS parameters.
@@ -161,17 +92,6 @@ fn params_file_args(dir: &Path, checkpoint: &Path, domain: u16, topics: &Topics)
         .to_vec()
 }
 
-/// The test frame: RGB bytes (rgb8) and depth in metres, as `common::frame` makes them.
-fn frame_data(width: u32, height: u32) -> (Vec<u8>, Vec<f32>) {
-    let (rgb, depth) = common::frame(width, height, Default::default(), "rgb8");
-    let metres = depth
-        .data
-        .chunks_exact(2)
-        .map(|b| u16::from_le_bytes([b[0], b[1]]) as f32 * 0.001)
-        .collect();
-    (rgb.data, metres)
-}
-
 /// The library's `predict` on the frame: p(DC) and the two maps.
 fn reference(model: &PonNet, rgb: &[u8], depth: &[f32], p: &PlacingParams) -> (f32, usize) {
     let device = Device::flex();
@@ -190,107 +110,6 @@ fn reference(model: &PonNet, rgb: &[u8], depth: &[f32], p: &PlacingParams) -> (f
     let out = model.clone().into_inference().predict(input);
     assert!(map_values(out.att_r).is_some() && map_values(out.att_d).is_some());
     (out.p_dc.into_scalar(), size)
-}
-
-/// Resident memory of process `pid` now, in MiB, from /proc (Linux).
-fn rss_mib(pid: u32) -> Option<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// Image files of the frames the peer sends, in `dir`, and their descriptions.
-struct Images {
-    dir: PathBuf,
-}
-
-impl Images {
-    /// Writes `data` as `name` and describes it as an image of `encoding`.
-    fn image(&self, name: &str, encoding: &str, width: u32, height: u32, data: &[u8]) -> Value {
-        std::fs::write(self.dir.join(name), data).unwrap();
-        let step = (data.len() as u32)
-            .checked_div(height)
-            .map_or(0, |s| s.max(width));
-        json!({"file": name, "encoding": encoding, "width": width, "height": height, "step": step})
-    }
-}
-
-fn rgb8_to_bgr8(rgb: &[u8]) -> Vec<u8> {
-    rgb.chunks_exact(3)
-        .flat_map(|p| [p[2], p[1], p[0]])
-        .collect()
-}
-
-fn depth_16uc1(metres: &[f32]) -> Vec<u8> {
-    metres
-        .iter()
-        .flat_map(|m| ((m * 1000.0).round() as u16).to_le_bytes())
-        .collect()
-}
-
-fn depth_32fc1(metres: &[f32]) -> Vec<u8> {
-    metres.iter().flat_map(|m| m.to_le_bytes()).collect()
-}
-
-/// The peer's scenario: domain, ROS topic names, camera info and steps.
-fn scenario(domain: u16, topics: &Topics, steps: Vec<Value>) -> Value {
-    let k = intrinsics(W, H);
-    let (fx, fy, cx, cy) = (k.fx as f64, k.fy as f64, k.cx as f64, k.cy as f64);
-    json!({
-        "domain": domain,
-        "msg_dir": MSG_DIR,
-        "discovery_timeout_s": 30,
-        "topics": {
-            "rgb": topics.rgb, "depth": topics.depth, "camera_info": topics.camera_info,
-            "request": topics.output("request"),
-            "collision_risk": topics.output("collision_risk"),
-            "attention_rgb": topics.output("attention_rgb"),
-            "attention_depth": topics.output("attention_depth"),
-        },
-        "camera_info": {"width": W, "height": H, "k": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]},
-        "steps": steps,
-    })
-}
-
-/// Runs the peer on `scenario` in `dir` (bounded by `limit`) and returns its results.
-fn run_peer(python: &Path, dir: &Path, scenario: &Value, limit: Duration) -> Value {
-    let (input, output) = (dir.join("scenario.json"), dir.join("results.json"));
-    std::fs::write(&input, serde_json::to_vec_pretty(scenario).unwrap()).unwrap();
-    let mut child = Command::new(python)
-        .arg(PEER)
-        .arg(&input)
-        .arg(&output)
-        .spawn()
-        .expect("starting the Cyclone DDS peer");
-    let start = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().unwrap() {
-            break status;
-        }
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            panic!("the Cyclone DDS peer ran past {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    assert!(status.success(), "the Cyclone DDS peer failed: {status}");
-    serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap()
-}
-
-/// The result of the step called `name`.
-fn step<'a>(results: &'a Value, name: &str) -> &'a Value {
-    results["steps"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == name)
-        .unwrap_or_else(|| panic!("no result for step {name}: {results}"))
-}
-
-fn frame_step(name: &str, sec: i32, rgb: &Value, depth: &Value, expect_answer: bool) -> Value {
-    json!({"op": "frame", "name": name, "stamp": [sec, 7], "rgb": rgb, "depth": depth,
-           "expect_answer": expect_answer, "resend_ms": 300, "timeout_s": 30, "quiet_s": 1.5})
 }
 
 /// Checks an answered frame step: the stamp, p(DC) against `want`, the ROI, both maps.
@@ -331,7 +150,7 @@ fn interop_with_cyclone_dds() {
     let Some(python) = dds_python() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let (ckpt, model) = checkpoint(dir.path());
+    let (ckpt, model) = checkpoint(dir.path(), "tiny");
     let (domain, topics) = scope("cyclone");
     let mut node = NodeProcess::start(
         &node_args(&ckpt, domain, &topics),
@@ -374,7 +193,7 @@ fn interop_with_cyclone_dds() {
     let results = run_peer(
         &python,
         dir.path(),
-        &scenario(domain, &topics, steps),
+        &scenario(domain, &topics, (W, H), steps),
         Duration::from_secs(240),
     );
     node.assert_running();
@@ -471,73 +290,12 @@ fn interop_with_cyclone_dds() {
     );
 }
 
-/// Resident memory of the node sampled every 100 ms on a thread until `stop`.
-fn sample_rss(
-    pid: u32,
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-) -> std::thread::JoinHandle<Vec<f64>> {
-    std::thread::spawn(move || {
-        let mut samples = Vec::new();
-        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            if let Some(rss) = rss_mib(pid) {
-                samples.push(rss);
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        samples
-    })
-}
-
-/// Nanoseconds of a `[sec, nanosec]` stamp.
-fn stamp_ns(stamp: &Value) -> i64 {
-    stamp[0].as_i64().unwrap() * 1_000_000_000 + stamp[1].as_i64().unwrap()
-}
-
-/// The `(x ms` processing times and `; n stale pairs dropped` counts of the node's log lines
-/// for answers with stamps in `from..to` (nanoseconds).
-fn answered_lines(log: &str, from: i64, to: i64) -> (Vec<f64>, usize) {
-    let (mut ms, mut dropped) = (Vec::new(), 0);
-    for line in log.lines().filter(|l| l.contains(": p(DC) = ")) {
-        let Some((sec, rest)) = line.split_once('.') else {
-            continue;
-        };
-        let nanosec = rest.split(':').next().unwrap_or("");
-        let (Ok(sec), Ok(nanosec)) = (sec.parse::<i64>(), nanosec.parse::<i64>()) else {
-            continue;
-        };
-        if !(from..to).contains(&(sec * 1_000_000_000 + nanosec)) {
-            continue;
-        }
-        let inside = line
-            .rsplit_once('(')
-            .map(|(_, r)| r.trim_end_matches(')'))
-            .unwrap_or("");
-        let mut parts = inside.split("; ");
-        if let Some(t) = parts.next().and_then(|t| t.strip_suffix(" ms")) {
-            ms.push(t.parse().unwrap());
-        }
-        if let Some(n) = parts
-            .next()
-            .and_then(|d| d.strip_suffix(" stale pairs dropped"))
-        {
-            dropped += n.parse::<usize>().unwrap();
-        }
-    }
-    (ms, dropped)
-}
-
-fn quantile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
 #[test]
 fn load_from_a_cyclone_camera() {
     let Some(python) = dds_python() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let (ckpt, _) = checkpoint(dir.path());
+    let (ckpt, _) = checkpoint(dir.path(), "tiny");
     let (domain, topics) = scope("cyclone_load");
     let mut node = NodeProcess::start(
         &params_file_args(dir.path(), &ckpt, domain, &topics),
@@ -563,13 +321,13 @@ fn load_from_a_cyclone_camera() {
         frame_step("after the burst", 3000, &rgb8, &mm, true),
     ];
     std::thread::sleep(Duration::from_secs(1));
-    let idle = rss_mib(node.child.id()).expect("the node's /proc status");
+    let idle = rss_mib(node.pid()).expect("the node's /proc status");
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let sampler = sample_rss(node.child.id(), stop.clone());
+    let sampler = sample_rss(node.pid(), stop.clone());
     let results = run_peer(
         &python,
         dir.path(),
-        &scenario(domain, &topics, steps),
+        &scenario(domain, &topics, (W, H), steps),
         Duration::from_secs(300),
     );
     stop.store(true, std::sync::atomic::Ordering::Relaxed);

@@ -3,6 +3,8 @@
 //! of this process only, and the camera side of the conversation.
 #![allow(dead_code)] // each user takes what it needs
 
+pub mod cyclone;
+
 use std::time::{Duration, Instant};
 
 use ponnet_data::Intrinsics;

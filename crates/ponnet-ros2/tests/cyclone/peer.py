@@ -34,11 +34,37 @@ os.environ["CYCLONEDDS_URI"] = LOOPBACK_ONLY
 
 from cyclonedds.core import Policy, Qos  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.idl import IdlStruct, _machinery  # noqa: E402
 from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint8, uint32  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
+
+
+def _byte_sequences_in_one_write():
+    """The binding packs a sequence<uint8> with one struct.pack argument per byte (50 ms for
+    a 640x480 frame, which would cap the camera near 10 Hz); write and read it as one block
+    of bytes instead. The wire format is the same: a uint32 count, then the bytes."""
+    machine = _machinery.PlainCdrV2SequenceOfPrimitiveMachine
+    serialize, deserialize = machine.serialize, machine.deserialize
+
+    def fast_serialize(self, buffer, value, *args, **kwargs):
+        if self.code != "B" or not isinstance(value, (bytes, bytearray)):
+            return serialize(self, buffer, value, *args, **kwargs)
+        buffer.align(4)
+        buffer.write("I", 4, len(value))
+        buffer.write_bytes(value)
+
+    def fast_deserialize(self, buffer, *args, **kwargs):
+        if self.code != "B":
+            return deserialize(self, buffer, *args, **kwargs)
+        buffer.align(4)
+        return buffer.read_bytes(buffer.read("I", 4))
+
+    machine.serialize, machine.deserialize = fast_serialize, fast_deserialize
+
+
+_byte_sequences_in_one_write()
 
 
 @dataclass
@@ -264,7 +290,8 @@ def run_frame(peer, step, frame):
                 time.sleep(0.2)
                 with peer.received.lock:
                     maps = peer.received.maps.get(stamp, {})
-                return {"answer": answer, "maps": maps, "sent": sent}
+                return {"answer": answer, "maps": maps, "sent": sent,
+                        "round_trip_ms": (answer["received"] - start) * 1000}
             time.sleep(0.005)
     return {"answer": None, "sent": sent}
 
