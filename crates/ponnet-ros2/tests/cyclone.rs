@@ -1,6 +1,7 @@
 //! The node (the `ponnet-ros2` binary) against an independent DDS stack: a camera driver
 //! and a planner on Eclipse Cyclone DDS (`tests/cyclone/peer.py`, its Python binding), with
-//! ROS 2's topic and type names, XCDR1 and QoS, on the loopback interface only.
+//! ROS 2's topic and type names, XCDR1 and QoS, on the loopback interface only (no
+//! multicast group joined while they talk: checked in /proc/net/igmp).
 //!
 //! - `interop_with_cyclone_dds`: discovery, the answer's stamp, p(DC) equal to the library's
 //!   `predict` on the same frame for `rgb8`/`bgr8` × `16UC1`/`32FC1`, both maps `mono8` at

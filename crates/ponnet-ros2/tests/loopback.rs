@@ -20,7 +20,7 @@ use ponnet_ros2::{
 };
 use ros2_client::dds::Subscription;
 
-use common::{Camera, camera_info, frame, intrinsics, params, scope};
+use common::{Camera, camera_info, devices_in_group, frame, intrinsics, params, scope};
 
 const W: u32 = 96;
 const H: u32 = 72;
@@ -63,20 +63,6 @@ fn reference(
         map_values(out.att_r).unwrap(),
         map_values(out.att_d).unwrap(),
     )
-}
-
-/// The devices of /proc/net/igmp listing `group` (an IPv4 group, little-endian hex).
-fn devices_in_group(igmp: &str, group: &str) -> Vec<String> {
-    let mut device = String::new();
-    let mut out = Vec::new();
-    for line in igmp.lines().skip(1) {
-        if line.starts_with(char::is_numeric) {
-            device = line.split_whitespace().nth(1).unwrap_or("").to_string();
-        } else if line.split_whitespace().next() == Some(group) {
-            out.push(device.clone());
-        }
-    }
-    out
 }
 
 #[test]
@@ -175,17 +161,7 @@ fn node_answers_like_predict_over_loopback_dds() {
     let overlay = image_of(&overlay_sub, stamp, start);
     // Both participants are up: no interface joined the DDS multicast group 239.255.0.1,
     // except `lo` where a host made it multicast-capable (traffic still stays on it).
-    if let Ok(igmp) = std::fs::read_to_string("/proc/net/igmp") {
-        let joined = devices_in_group(&igmp, "0100FFEF");
-        let lo_multicast = std::fs::read_to_string("/sys/class/net/lo/flags")
-            .ok()
-            .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok())
-            .is_some_and(|flags| flags & 0x1000 != 0); // IFF_MULTICAST
-        assert!(
-            joined.iter().all(|d| lo_multicast && d == "lo"),
-            "DDS multicast group joined on {joined:?}:\n{igmp}"
-        );
-    }
+    common::assert_no_multicast_off_lo();
 
     // The same frame through the library's robot path.
     let p = params(ROI, "0.07,0.12,0.07", 1.1);

@@ -189,6 +189,11 @@ pub fn run_peer(python: &Path, dir: &Path, scenario: &Value, limit: Duration) ->
             let _ = child.kill();
             panic!("the Cyclone DDS peer ran past {limit:?}");
         }
+        // Both sides stay off multicast while they talk (the peer is configured so).
+        if let Some(e) = super::multicast_off_lo() {
+            let _ = child.kill();
+            panic!("{e}");
+        }
         std::thread::sleep(Duration::from_millis(50));
     };
     assert!(status.success(), "the Cyclone DDS peer failed: {status}");

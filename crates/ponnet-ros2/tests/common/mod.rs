@@ -209,3 +209,39 @@ fn subscription<M: 'static>(node: &mut Node, name: &str, t: MessageTypeName) -> 
     let topic = topic(node, name, t);
     node.create_subscription(&topic, None).unwrap()
 }
+
+/// The devices of /proc/net/igmp listing `group` (an IPv4 group, little-endian hex).
+pub fn devices_in_group(igmp: &str, group: &str) -> Vec<String> {
+    let mut device = String::new();
+    let mut out = Vec::new();
+    for line in igmp.lines().skip(1) {
+        if line.starts_with(char::is_numeric) {
+            device = line.split_whitespace().nth(1).unwrap_or("").to_string();
+        } else if line.split_whitespace().next() == Some(group) {
+            out.push(device.clone());
+        }
+    }
+    out
+}
+
+/// Panics if an interface joined the DDS multicast group 239.255.0.1 (see
+/// [`multicast_off_lo`]).
+pub fn assert_no_multicast_off_lo() {
+    if let Some(e) = multicast_off_lo() {
+        panic!("{e}");
+    }
+}
+
+/// What joined the DDS multicast group 239.255.0.1 on an interface other than `lo` (or on
+/// a `lo` that is not multicast-capable), if anything: this host's /proc/net/igmp, so every
+/// process's joins (Linux; elsewhere nothing is checked).
+pub fn multicast_off_lo() -> Option<String> {
+    let igmp = std::fs::read_to_string("/proc/net/igmp").ok()?;
+    let joined = devices_in_group(&igmp, "0100FFEF");
+    let lo_multicast = std::fs::read_to_string("/sys/class/net/lo/flags")
+        .ok()
+        .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok())
+        .is_some_and(|flags| flags & 0x1000 != 0); // IFF_MULTICAST
+    (!joined.iter().all(|d| lo_multicast && d == "lo"))
+        .then(|| format!("DDS multicast group joined on {joined:?}:\n{igmp}"))
+}
