@@ -82,7 +82,7 @@ fn conv_kernel(c: &mut Criterion) {
         b.iter(|| conv.forward(x.clone()).into_data())
     });
     group.bench_function("ponnet-ops-conv", |b| {
-        b.iter(|| conv_forward(&conv, x.clone(), None, false).into_data())
+        b.iter(|| conv_forward(&conv, x.clone(), ponnet::resnet::Fused::none()).into_data())
     });
     group.finish();
 }

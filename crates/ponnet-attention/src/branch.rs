@@ -7,7 +7,8 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use ponnet_resnet::{
-    BatchNorm, BatchNormConfig, Folded, Norm, conv_bn, conv_forward, fold_conv_bn, global_avg_pool,
+    BatchNorm, BatchNormConfig, Folded, Fused, Norm, conv_bn, conv_forward, fold_conv_bn,
+    global_avg_pool,
 };
 
 fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
@@ -70,9 +71,9 @@ impl PreActBlock {
 impl<N: Norm> PreActBlock<N> {
     /// `[B, C, H, W]` → `[B, C, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let h = self.bn1.forward_act(x.clone(), None, true);
-        let h = conv_bn(&self.conv1, &self.bn2, h, None, true);
-        conv_forward(&self.conv2, h, Some(x), false)
+        let h = self.bn1.forward_act(x.clone(), Fused::relu());
+        let h = conv_bn(&self.conv1, &self.bn2, h, Fused::relu());
+        conv_forward(&self.conv2, h, Fused::residual(x))
     }
 }
 
@@ -183,11 +184,10 @@ impl<N: Norm> AttentionBranch<N> {
             &self.att_conv,
             &self.bn_att2,
             self.bn_att.forward(x),
-            None,
-            true,
+            Fused::relu(),
         ); // [B, 2, H, W]
-        let pre_map = conv_bn(&self.att_conv3, &self.bn_att3, h.clone(), None, false); // [B, 1, H, W]
-        let logits = global_avg_pool(conv_forward(&self.att_conv2, h, None, false)); // [B, 2]
+        let pre_map = conv_bn(&self.att_conv3, &self.bn_att3, h.clone(), Fused::none()); // [B, 1, H, W]
+        let logits = global_avg_pool(conv_forward(&self.att_conv2, h, Fused::none())); // [B, 2]
         let map = sigmoid(pre_map); // [B, 1, H, W]
         let weighted = f * (map.clone() + 1.0); // broadcast over channels
         AttentionOutput {

@@ -14,7 +14,7 @@
 //! let x = Tensor::<4>::ones([1, 3, 8, 8], &device);
 //! let w = Tensor::<4>::ones([4, 3, 3, 3], &device);
 //! let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
-//! let y = ponnet_ops::conv2d(x, w, None, options, None, true); // [1, 4, 8, 8]
+//! let y = ponnet_ops::conv2d(x, w, None, options, ponnet_ops::Fused::relu()); // [1, 4, 8, 8]
 //! assert_eq!(y.dims(), [1, 4, 8, 8]);
 //! ```
 
@@ -32,5 +32,5 @@ mod winograd;
 pub use adam::AdamStep;
 pub use backend::{OptionalTensor, PonNetOps};
 pub use tensor::{
-    BatchNormTrain, adam_step, add_relu, batch_norm_train, conv2d, runs_extension, with_burn_ops,
+    BatchNormTrain, Fused, adam_step, batch_norm_train, conv2d, runs_extension, with_burn_ops,
 };

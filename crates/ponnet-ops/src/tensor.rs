@@ -45,45 +45,86 @@ pub fn runs_extension(device: &Device) -> bool {
     }
 }
 
-/// `conv2d(x, weight, bias) + residual`, then ReLU when `act`.
+/// What a fused op does to its result before writing it: `relu(y + residual)`, each part
+/// optional. The end of a ResNet block is `Fused::residual_relu(identity)`.
+#[derive(Debug, Clone)]
+pub struct Fused<const D: usize> {
+    /// Added element-wise; the result's shape.
+    pub residual: Option<Tensor<D>>,
+    /// Whether ReLU follows.
+    pub relu: bool,
+}
+
+impl<const D: usize> Fused<D> {
+    /// Nothing: the op's own result.
+    pub fn none() -> Self {
+        Self::relu_if(false)
+    }
+
+    /// ReLU of the result.
+    pub fn relu() -> Self {
+        Self::relu_if(true)
+    }
+
+    /// ReLU of the result when `relu`.
+    pub fn relu_if(relu: bool) -> Self {
+        Self {
+            residual: None,
+            relu,
+        }
+    }
+
+    /// `y + residual`.
+    pub fn residual(residual: Tensor<D>) -> Self {
+        Self {
+            residual: Some(residual),
+            relu: false,
+        }
+    }
+
+    /// `relu(y + residual)`.
+    pub fn residual_relu(residual: Tensor<D>) -> Self {
+        Self {
+            residual: Some(residual),
+            relu: true,
+        }
+    }
+
+    /// On Burn's ops: `y [+ residual]`, then ReLU if asked (where an op does not fuse it,
+    /// and after an evaluation-mode BatchNorm).
+    pub fn apply(self, y: Tensor<D>) -> Tensor<D> {
+        let y = match self.residual {
+            Some(r) => y + r,
+            None => y,
+        };
+        if self.relu { relu(y) } else { y }
+    }
+}
+
+/// `conv2d(x, weight, bias)`, then `then` (residual, ReLU).
 ///
-/// `x` `[B, C_in, H, W]`, `weight` `[C_out, C_in, kh, kw]`, `bias` `[C_out]`, `residual` and
-/// the result `[B, C_out, OH, OW]`. On Flex without autodiff the bias, residual and ReLU are
-/// applied in the convolution's own pass.
+/// `x` `[B, C_in, H, W]`, `weight` `[C_out, C_in, kh, kw]`, `bias` `[C_out]`, the residual
+/// and the result `[B, C_out, OH, OW]`. On Flex without autodiff the bias, residual and ReLU
+/// are applied in the convolution's own pass.
 pub fn conv2d(
     x: Tensor<4>,
     weight: Tensor<4>,
     bias: Option<Tensor<1>>,
     options: ConvOptions<2>,
-    residual: Option<Tensor<4>>,
-    act: bool,
+    then: Fused<4>,
 ) -> Tensor<4> {
     if runs_extension(&x.device()) {
         let y = <Dispatch as PonNetOps>::conv_forward(
             x.into_dispatch(),
             weight.into_dispatch(),
             bias.map(Tensor::into_dispatch).into(),
-            residual.map(Tensor::into_dispatch).into(),
+            then.residual.map(Tensor::into_dispatch).into(),
             options,
-            act,
+            then.relu,
         );
         return Tensor::from_dispatch(y);
     }
-    add_relu(
-        burn::tensor::module::conv2d(x, weight, bias, options),
-        residual,
-        act,
-    )
-}
-
-/// `y [+ residual]`, then ReLU when `act`, on Burn's ops (the epilogue of [`conv2d`] and
-/// [`batch_norm_train`] where it is not fused, and of an evaluation-mode BatchNorm).
-pub fn add_relu<const D: usize>(y: Tensor<D>, residual: Option<Tensor<D>>, act: bool) -> Tensor<D> {
-    let y = match residual {
-        Some(r) => y + r,
-        None => y,
-    };
-    if act { relu(y) } else { y }
+    then.apply(burn::tensor::module::conv2d(x, weight, bias, options))
 }
 
 /// The output and batch statistics of BatchNorm in training mode.
@@ -98,24 +139,23 @@ pub struct BatchNormTrain<const D: usize> {
 }
 
 /// BatchNorm with batch statistics, `γ·(x − μ)/√(σ² + ε) + β` per channel (dimension 1),
-/// then `+ residual` and ReLU when `act`: one pass forward and one backward on Flex (the
-/// end of a ResNet block, `relu(bn(·) + identity)`), Burn's ops elsewhere.
+/// then `then` (residual, ReLU): one pass forward and one backward on Flex (the end of a
+/// ResNet block, `relu(bn(·) + identity)`), Burn's ops elsewhere.
 pub fn batch_norm_train<const D: usize>(
     x: Tensor<D>,
     gamma: Tensor<1>,
     beta: Tensor<1>,
     epsilon: f64,
-    residual: Option<Tensor<D>>,
-    act: bool,
+    then: Fused<D>,
 ) -> BatchNormTrain<D> {
     if runs_extension(&x.device()) {
         let (output, mean, variance) = <Dispatch as PonNetOps>::norm_train(
             x.into_dispatch(),
             gamma.into_dispatch(),
             beta.into_dispatch(),
-            residual.map(Tensor::into_dispatch).into(),
+            then.residual.map(Tensor::into_dispatch).into(),
             epsilon,
-            act,
+            then.relu,
         );
         return BatchNormTrain {
             output: Tensor::from_dispatch(output),
@@ -125,7 +165,7 @@ pub fn batch_norm_train<const D: usize>(
     }
     let r = burn::tensor::module::batch_norm_train(x, gamma, beta, epsilon);
     BatchNormTrain {
-        output: add_relu(r.output, residual, act),
+        output: then.apply(r.output),
         mean: r.mean,
         variance: r.variance,
     }
@@ -158,4 +198,29 @@ pub fn adam_step<const D: usize>(
         Tensor::from_dispatch(m),
         Tensor::from_dispatch(v),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::TensorData;
+
+    use super::*;
+
+    fn values(t: Tensor<1>) -> Vec<f32> {
+        t.into_data().to_vec().unwrap()
+    }
+
+    #[test]
+    fn fused_adds_the_residual_then_applies_relu() {
+        let device = Device::flex();
+        let t = |v: [f32; 3]| Tensor::<1>::from_data(TensorData::from(v), &device);
+        let (y, r) = (t([-2.0, -0.5, 1.0]), t([1.0, 1.0, -3.0]));
+        assert_eq!(values(Fused::none().apply(y.clone())), [-2.0, -0.5, 1.0]);
+        assert_eq!(values(Fused::relu().apply(y.clone())), [0.0, 0.0, 1.0]);
+        assert_eq!(
+            values(Fused::residual(r.clone()).apply(y.clone())),
+            [-1.0, 0.5, -2.0]
+        );
+        assert_eq!(values(Fused::residual_relu(r).apply(y)), [0.0, 0.5, 0.0]);
+    }
 }

@@ -4,6 +4,7 @@
 use burn::backend::ops::ConvOptions;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Distribution, Tensor};
+use ponnet_ops::Fused;
 
 /// Largest |a − b| over the largest |b|, the scale floored at 1 (a tensor of one or two
 /// values can be near 0 by cancellation, where a relative error says nothing).
@@ -74,7 +75,16 @@ fn conv2d_forward_and_backward_match_burn_on_every_geometry() {
             let inputs = [x, wt, res, r];
             for act in [false, true] {
                 let ours = |x, w, b, res| {
-                    ponnet_ops::conv2d(x, w, Some(b), options.clone(), Some(res), act)
+                    ponnet_ops::conv2d(
+                        x,
+                        w,
+                        Some(b),
+                        options.clone(),
+                        Fused {
+                            residual: Some(res),
+                            relu: act,
+                        },
+                    )
                 };
                 let burn = |x, w, b, res| {
                     let y = burn::tensor::module::conv2d(x, w, Some(b), options.clone()) + res;
@@ -113,7 +123,7 @@ fn conv2d_without_bias_tracks_only_what_requires_a_gradient() {
     for ours in [true, false] {
         let x = x0.clone().detach().require_grad();
         let y = if ours {
-            ponnet_ops::conv2d(x.clone(), w.clone(), None, options.clone(), None, false)
+            ponnet_ops::conv2d(x.clone(), w.clone(), None, options.clone(), Fused::none())
         } else {
             burn::tensor::module::conv2d(x.clone(), w.clone(), None, options.clone())
         };
@@ -156,8 +166,10 @@ fn batch_norm_train_matches_burns_ops_with_and_without_residual_and_relu() {
                         gamma.clone(),
                         beta.clone(),
                         1e-5,
-                        residual,
-                        act,
+                        Fused {
+                            residual,
+                            relu: act,
+                        },
                     );
                     (o.output, o.mean, o.variance)
                 } else {
@@ -220,9 +232,9 @@ fn other_devices_take_burns_ops_through_the_same_call() {
     let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
     let x = random([2, 3, 6, 6], &flex);
     let w = random([4, 3, 3, 3], &flex);
-    let on_flex = ponnet_ops::conv2d(x.clone(), w.clone(), None, options.clone(), None, true);
+    let on_flex = ponnet_ops::conv2d(x.clone(), w.clone(), None, options.clone(), Fused::relu());
     let x_nd = x.to_device(&nd).autodiff().require_grad();
-    let on_nd = ponnet_ops::conv2d(x_nd.clone(), w.to_device(&nd), None, options, None, true);
+    let on_nd = ponnet_ops::conv2d(x_nd.clone(), w.to_device(&nd), None, options, Fused::relu());
     assert!(on_nd.is_autodiff());
     let grads = on_nd.clone().sum().backward();
     assert!(
@@ -236,8 +248,7 @@ fn other_devices_take_burns_ops_through_the_same_call() {
         random([3], &nd),
         random([3], &nd),
         1e-5,
-        None,
-        true,
+        Fused::relu(),
     );
     assert_eq!(bn.mean.dims(), [3]);
 }
@@ -254,7 +265,7 @@ fn runs_from_inside_rayon_tasks() {
     let want = burn::tensor::module::conv2d(x.clone(), w.clone(), None, options.clone());
     let outs: Vec<Tensor<4>> = (0..8)
         .into_par_iter()
-        .map(|_| ponnet_ops::conv2d(x.clone(), w.clone(), None, options.clone(), None, false))
+        .map(|_| ponnet_ops::conv2d(x.clone(), w.clone(), None, options.clone(), Fused::none()))
         .collect();
     for got in outs {
         let d = rel_diff(got, want.clone());

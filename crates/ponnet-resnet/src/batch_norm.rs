@@ -11,6 +11,7 @@ use burn::config::Config;
 use burn::module::{Flag, Module, Param, RunningState};
 use burn::nn::Initializer;
 use burn::tensor::{Device, Tensor};
+use ponnet_ops::Fused;
 
 /// Configuration of a [`BatchNorm`] layer (PyTorch defaults: eps 1e-5, momentum 0.1).
 #[derive(Config, Debug)]
@@ -78,19 +79,14 @@ impl BatchNorm {
     /// Normalises `input` `[B, C, ...]`: with batch statistics (and a running-statistics
     /// update) on an autodiff device in training mode, with the running statistics otherwise.
     pub fn forward<const D: usize>(&self, input: Tensor<D>) -> Tensor<D> {
-        self.forward_act(input, None, false)
+        self.forward_act(input, Fused::none())
     }
 
-    /// `act(forward(input) [+ residual])`, `act` = ReLU when `relu`: with batch statistics
-    /// the sum and the ReLU are part of the normalisation's own pass (forward and backward).
-    pub fn forward_act<const D: usize>(
-        &self,
-        input: Tensor<D>,
-        residual: Option<Tensor<D>>,
-        relu: bool,
-    ) -> Tensor<D> {
+    /// `forward(input)`, then `then` (residual, ReLU): with batch statistics the sum and
+    /// the ReLU are part of the normalisation's own pass (forward and backward).
+    pub fn forward_act<const D: usize>(&self, input: Tensor<D>, then: Fused<D>) -> Tensor<D> {
         if self.uses_batch_statistics(&input.device()) {
-            return self.forward_train(input, residual, relu);
+            return self.forward_train(input, then);
         }
         let device = input.device();
         let y = burn::tensor::module::batch_norm(
@@ -101,7 +97,7 @@ impl BatchNorm {
             self.running_var.value().to_device(&device),
             self.epsilon,
         );
-        ponnet_ops::add_relu(y, residual, relu)
+        then.apply(y)
     }
 
     /// Whether a forward on `device` normalises with batch statistics (and updates the
@@ -110,12 +106,7 @@ impl BatchNorm {
         self.batch_statistics || (device.is_autodiff() && self.training.is_enabled())
     }
 
-    fn forward_train<const D: usize>(
-        &self,
-        input: Tensor<D>,
-        residual: Option<Tensor<D>>,
-        relu: bool,
-    ) -> Tensor<D> {
+    fn forward_train<const D: usize>(&self, input: Tensor<D>, then: Fused<D>) -> Tensor<D> {
         let dims = input.dims();
         let count: usize = dims
             .iter()
@@ -130,8 +121,7 @@ impl BatchNorm {
             self.gamma.val(),
             self.beta.val(),
             self.epsilon,
-            residual,
-            relu,
+            then,
         );
         // PyTorch: running_var uses the unbiased variance σ²·n/(n−1).
         let unbiased = if count > 1 {

@@ -8,6 +8,7 @@ use burn::tensor::{Device, Tensor};
 use crate::batch_norm::{BatchNorm, BatchNormConfig};
 use crate::conv_bn::conv_bn;
 use crate::norm::Norm;
+use ponnet_ops::Fused;
 
 /// torchvision's conv initialisation: Kaiming normal, fan-out, ReLU gain, no bias.
 pub(crate) fn conv(
@@ -55,7 +56,7 @@ impl Downsample {
 impl<N: Norm> Downsample<N> {
     /// `[B, C_in, H, W]` → `[B, C_out, H/s, W/s]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        conv_bn(&self.conv, &self.bn, x, None, false)
+        conv_bn(&self.conv, &self.bn, x, Fused::none())
     }
 }
 
@@ -101,8 +102,8 @@ impl<N: Norm> BasicBlock<N> {
     /// `relu(bn2(conv2(relu(bn1(conv1 x)))) + shortcut(x))`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = shortcut(self.downsample.as_ref(), &x);
-        let out = conv_bn(&self.conv1, &self.bn1, x, None, true);
-        conv_bn(&self.conv2, &self.bn2, out, Some(identity), true)
+        let out = conv_bn(&self.conv1, &self.bn1, x, Fused::relu());
+        conv_bn(&self.conv2, &self.bn2, out, Fused::residual_relu(identity))
     }
 }
 
@@ -150,9 +151,9 @@ impl<N: Norm> Bottleneck<N> {
     /// The bottleneck residual function plus the shortcut, then ReLU.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = shortcut(self.downsample.as_ref(), &x);
-        let out = conv_bn(&self.conv1, &self.bn1, x, None, true);
-        let out = conv_bn(&self.conv2, &self.bn2, out, None, true);
-        conv_bn(&self.conv3, &self.bn3, out, Some(identity), true)
+        let out = conv_bn(&self.conv1, &self.bn1, x, Fused::relu());
+        let out = conv_bn(&self.conv2, &self.bn2, out, Fused::relu());
+        conv_bn(&self.conv3, &self.bn3, out, Fused::residual_relu(identity))
     }
 }
 

@@ -9,7 +9,7 @@ use burn::backend::ops::ConvOptions;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::tensor::Tensor;
-use ponnet_ops::add_relu;
+use ponnet_ops::Fused;
 
 #[cfg(doc)]
 use crate::norm::Folded;
@@ -30,28 +30,17 @@ fn options(conv: &Conv2d) -> Option<ConvOptions<2>> {
     })
 }
 
-/// `act(conv(x) [+ residual])`, `act` = ReLU when `relu`.
-pub fn conv_forward(
-    conv: &Conv2d,
-    x: Tensor<4>,
-    residual: Option<Tensor<4>>,
-    act: bool,
-) -> Tensor<4> {
+/// `conv(x)`, then `then` (residual, ReLU).
+pub fn conv_forward(conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
     let Some(options) = options(conv) else {
         // `Same` padding: Burn's module computes it from the input size.
-        return add_relu(conv.forward(x), residual, act);
+        return then.apply(conv.forward(x));
     };
     let bias = conv.bias.as_ref().map(|b| b.val());
-    ponnet_ops::conv2d(x, conv.weight.val(), bias, options, residual, act)
+    ponnet_ops::conv2d(x, conv.weight.val(), bias, options, then)
 }
 
-/// `act(norm(conv(x)) [+ residual])`: one fused convolution once the norm is [`Folded`].
-pub fn conv_bn<N: Norm>(
-    conv: &Conv2d,
-    norm: &N,
-    x: Tensor<4>,
-    residual: Option<Tensor<4>>,
-    act: bool,
-) -> Tensor<4> {
-    norm.conv_norm(conv, x, residual, act)
+/// `norm(conv(x))`, then `then`: one fused convolution once the norm is [`Folded`].
+pub fn conv_bn<N: Norm>(conv: &Conv2d, norm: &N, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+    norm.conv_norm(conv, x, then)
 }

@@ -38,6 +38,8 @@ pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
 pub use conv_bn::{conv_bn, conv_forward};
 pub use fold::fold_conv_bn;
 pub use norm::{Folded, Norm};
+/// What follows a convolution in its own pass (residual, ReLU): the `then` of [`conv_bn`].
+pub use ponnet_ops::Fused;
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
 pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};
 pub use weights::{TorchvisionLoad, torchvision_key_map};

@@ -8,7 +8,7 @@
 use burn::module::{Module, ModuleDisplay};
 use burn::nn::conv::Conv2d;
 use burn::tensor::{Device, Tensor};
-use ponnet_ops::add_relu;
+use ponnet_ops::Fused;
 
 use crate::batch_norm::BatchNorm;
 use crate::conv_bn::conv_forward;
@@ -16,17 +16,11 @@ use crate::conv_bn::conv_forward;
 /// What a layer applies to a convolution's output (or, before a 1×1 convolution, to its
 /// input).
 pub trait Norm: Module + ModuleDisplay + core::fmt::Debug {
-    /// `act(norm(conv(x)) [+ residual])`, `act` = ReLU when `relu`.
-    fn conv_norm(
-        &self,
-        conv: &Conv2d,
-        x: Tensor<4>,
-        residual: Option<Tensor<4>>,
-        relu: bool,
-    ) -> Tensor<4>;
+    /// `norm(conv(x))`, then `then` (residual, ReLU).
+    fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4>;
 
-    /// `act(norm(x) [+ residual])`.
-    fn norm_act(&self, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4>;
+    /// `norm(x)`, then `then`.
+    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4>;
 
     /// Whether a forward on `device` normalises with batch statistics (and updates the
     /// running ones).
@@ -41,18 +35,12 @@ pub trait Norm: Module + ModuleDisplay + core::fmt::Debug {
 }
 
 impl Norm for BatchNorm {
-    fn conv_norm(
-        &self,
-        conv: &Conv2d,
-        x: Tensor<4>,
-        residual: Option<Tensor<4>>,
-        relu: bool,
-    ) -> Tensor<4> {
-        self.forward_act(conv_forward(conv, x, None, false), residual, relu)
+    fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        self.forward_act(conv_forward(conv, x, Fused::none()), then)
     }
 
-    fn norm_act(&self, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
-        self.forward_act(x, residual, relu)
+    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        self.forward_act(x, then)
     }
 
     fn uses_batch_statistics(&self, device: &Device) -> bool {
@@ -91,18 +79,12 @@ impl Norm for BatchNorm {
 pub struct Folded;
 
 impl Norm for Folded {
-    fn conv_norm(
-        &self,
-        conv: &Conv2d,
-        x: Tensor<4>,
-        residual: Option<Tensor<4>>,
-        relu: bool,
-    ) -> Tensor<4> {
-        conv_forward(conv, x, residual, relu)
+    fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        conv_forward(conv, x, then)
     }
 
-    fn norm_act(&self, x: Tensor<4>, residual: Option<Tensor<4>>, relu: bool) -> Tensor<4> {
-        add_relu(x, residual, relu)
+    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        then.apply(x)
     }
 
     fn uses_batch_statistics(&self, _device: &Device) -> bool {

@@ -13,6 +13,7 @@ use crate::block::{BasicBlock, Bottleneck, ResidualBlock, bn, conv};
 use crate::conv_bn::conv_bn;
 use crate::cpu_pool::max_pool_relu;
 use crate::norm::Norm;
+use ponnet_ops::Fused;
 
 /// Which torchvision ResNet.
 #[derive(Config, Debug, Copy, PartialEq, Eq)]
@@ -162,7 +163,7 @@ impl<N: Norm> ResNet<N> {
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
         // The ReLU ends BatchNorm's pass in training and joins the max-pool's in inference.
         let in_bn = self.bn1.uses_batch_statistics(&x.device());
-        let x = conv_bn(&self.conv1, &self.bn1, x, None, in_bn); // [B, 64, H/2, W/2]
+        let x = conv_bn(&self.conv1, &self.bn1, x, Fused::relu_if(in_bn)); // [B, 64, H/2, W/2]
         let x = if in_bn {
             self.maxpool.forward(x)
         } else {
