@@ -20,7 +20,7 @@ use std::str::FromStr;
 use std::time::Instant;
 
 use ponnet::Device;
-use ponnet::PonNetConfig;
+use ponnet::Preset;
 use ponnet::data::SplitCounts;
 use ponnet::sim::{SimConfig, WriteMode, generate};
 use ponnet::train::stats::{RESAMPLES, paired_bootstrap, wilson_interval};
@@ -116,7 +116,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
 
     println!("[2/3] training the `small` preset (64x64) for {epochs} epochs on Flex …");
-    let mut cfg = TrainConfig::short_run(PonNetConfig::preset("small").expect("preset"), epochs);
+    let mut cfg = TrainConfig::short_run(Preset::Small.config(), epochs);
     cfg.batch_size = 16;
     let device = Device::flex();
     let mut console = ConsoleProgress::new();

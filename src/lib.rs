@@ -22,10 +22,10 @@
 //! The most used types are at the top level:
 //!
 //! ```
-//! use ponnet::{Device, PonNetConfig, PonNetInput, Tensor};
+//! use ponnet::{Device, PonNetInput, Preset, Tensor};
 //!
 //! let device = Device::flex();
-//! let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+//! let model = Preset::Tiny.config().init(&device);
 //! let out = model.predict(PonNetInput {
 //!     x_r: Tensor::zeros([2, 3, 32, 32], &device),
 //!     x_d: Tensor::zeros([2, 3, 32, 32], &device),
@@ -53,6 +53,6 @@ pub use ponnet_train as train;
 pub use burn::tensor::{Device, Tensor};
 pub use ponnet_model::{
     InferencePonNet, PonNet, PonNetConfig, PonNetInput, PonNetLoss, PonNetOutput, PonNetTargets,
-    Prediction,
+    Prediction, Preset,
 };
 pub use ponnet_resnet::{ResNet, ResNetConfig, WeightsError};

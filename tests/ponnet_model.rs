@@ -8,7 +8,7 @@ use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use common::values;
-use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets};
+use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, Preset};
 use ponnet_resnet::trainable_param_count;
 
 fn batch(b: usize, size: usize, device: &Device, seed_shift: f64) -> (PonNetInput, PonNetTargets) {
@@ -97,11 +97,8 @@ fn reached(grads: Vec<(String, Option<Vec<f32>>)>) -> Vec<(String, Vec<f32>)> {
 #[test]
 fn one_backward_reaches_every_trainable_parameter() {
     let device = Device::flex().autodiff();
-    for preset in ["ponnet", "ponnet-types"] {
-        let model = PonNetConfig::preset(preset)
-            .unwrap()
-            .with_input_size(64)
-            .init(&device);
+    for preset in [Preset::PonNet, Preset::PonNetTypes] {
+        let model = preset.config().with_input_size(64).init(&device);
         let (x, y) = batch(4, 64, &device, 0.3);
         let out = model.forward(x);
         let grads = model.loss(&out, &y).total.backward();
@@ -127,8 +124,9 @@ fn one_backward_reaches_every_trainable_parameter() {
 #[test]
 fn every_preset_runs_a_forward_and_a_loss_at_64() {
     let device = Device::flex();
-    for name in PonNetConfig::preset_names() {
-        let config = PonNetConfig::preset(name).unwrap().with_input_size(64);
+    for preset in Preset::all() {
+        let name = preset.name();
+        let config = preset.config().with_input_size(64);
         let model = config.init(&device);
         let (x, y) = batch(2, 64, &device, 0.0);
         let out = model.forward(x);
@@ -138,7 +136,7 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
         let two = config.two_stream();
         assert_eq!(
             out.alpha.is_some(),
-            two && *name != "type4",
+            two && preset != Preset::Type4,
             "{name}: alpha"
         );
         assert_eq!(
@@ -150,8 +148,6 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
             assert_eq!(t.dims(), [2, 4, 2]);
         }
     }
-    assert!(PonNetConfig::preset("type9").is_none());
-    assert!(PonNetConfig::preset("type1-infrared").is_none());
 }
 
 /// A tiny batch is overfit. Measured: the perception loss J_p falls to ~0 within 25 Adam steps
@@ -163,7 +159,7 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
 fn a_tiny_batch_is_overfit() {
     let device = Device::flex().autodiff();
     device.seed(1);
-    let mut model = PonNetConfig::preset("tiny").unwrap().init(&device);
+    let mut model = Preset::Tiny.config().init(&device);
     let mut optim = AdamConfig::new().init();
     let (x, y) = batch(4, 32, &device, 0.5);
     let mut history = Vec::new();
@@ -199,7 +195,7 @@ fn a_tiny_batch_is_overfit() {
 #[test]
 fn predict_gives_probabilities_and_input_sized_maps() {
     let device = Device::flex();
-    let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+    let model = Preset::Tiny.config().init(&device);
     let (x, _) = batch(3, 32, &device, 0.0);
     let p = model.predict(x);
     let probs = values(p.p_dc.clone());
@@ -218,8 +214,8 @@ fn predict_gives_probabilities_and_input_sized_maps() {
 
 #[test]
 fn config_round_trips_through_json() {
-    for name in PonNetConfig::preset_names() {
-        let c = PonNetConfig::preset(name).unwrap();
+    for preset in Preset::all() {
+        let (name, c) = (preset.name(), preset.config());
         let back: PonNetConfig = serde_json::from_str(&c.to_json()).unwrap();
         assert_eq!(back.to_json(), c.to_json(), "{name}");
     }
@@ -250,7 +246,7 @@ fn norm(v: impl Iterator<Item = f32>) -> f32 {
 fn training_on_the_fast_path_tracks_burns_path() {
     let host = Device::flex();
     host.seed(3);
-    let init = PonNetConfig::preset("tiny").unwrap().init(&host);
+    let init = Preset::Tiny.config().init(&host);
     let batches: Vec<_> = (0..3)
         .map(|i| batch(4, 64, &host, 0.2 * i as f64))
         .collect();

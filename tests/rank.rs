@@ -3,7 +3,7 @@
 
 use ponnet::data::{Frame, Manifest, RankError, RecordImages, grid_rois, prepare_frame, rank_rois};
 use ponnet::sim::{SimConfig, WriteMode, generate};
-use ponnet::{Device, PonNetConfig};
+use ponnet::{Device, Preset};
 
 #[test]
 fn candidates_of_a_simulated_frame_rank_by_their_own_predictions() {
@@ -27,10 +27,7 @@ fn candidates_of_a_simulated_frame_rank_by_their_own_predictions() {
     assert!(rois.len() > 4, "the grid covers the frame: {rois:?}");
 
     let device = Device::flex();
-    let model = PonNetConfig::preset("tiny")
-        .unwrap()
-        .init(&device)
-        .into_inference();
+    let model = Preset::Tiny.config().init(&device).into_inference();
     let ranked = rank_rois(&model, &frame, &rois, &device).unwrap();
     assert_eq!(ranked.len(), rois.len());
     assert!(

@@ -15,7 +15,7 @@ use ponnet::data::{
 };
 use ponnet::sim::{SimConfig, generate};
 use ponnet::train::{TrainConfig, TrainOptions, open_split, read_checkpoint, train};
-use ponnet::{PonNet, PonNetConfig};
+use ponnet::{PonNet, Preset};
 
 fn sim_config() -> SimConfig {
     SimConfig {
@@ -446,7 +446,7 @@ fn robot_frames_are_checked_before_use() {
 
 /// A freshly initialised `tiny` model saved as a reference checkpoint at `path`.
 fn save_tiny(path: &Path) {
-    let model = PonNetConfig::preset("tiny").unwrap().init(&Device::flex());
+    let model = Preset::Tiny.config().init(&Device::flex());
     model.save_reference(path).unwrap();
 }
 
@@ -583,7 +583,7 @@ fn the_cache_follows_the_data_and_refuses_out_of_range_reads() {
 }
 
 fn tiny_train_config() -> TrainConfig {
-    let mut cfg = TrainConfig::paper(PonNetConfig::preset("tiny").unwrap());
+    let mut cfg = TrainConfig::paper(Preset::Tiny.config());
     cfg.epochs = 1;
     cfg.batch_size = 8;
     cfg.learning_rate = 1e-3;

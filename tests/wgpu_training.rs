@@ -8,7 +8,7 @@ use std::path::Path;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use common::wgpu_device;
-use ponnet::{PonNet, PonNetConfig, PonNetInput, PonNetTargets};
+use ponnet::{PonNet, PonNetInput, PonNetTargets, Preset};
 
 const STEPS: usize = 4;
 const BATCH: usize = 4;
@@ -65,7 +65,7 @@ fn small_trains_on_wgpu_and_follows_flex() {
     let path = dir.path().join("small.safetensors");
     let cpu = Device::flex();
     cpu.seed(11);
-    let mut cfg = PonNetConfig::preset("small").unwrap();
+    let mut cfg = Preset::Small.config();
     cfg.input_size = SIZE;
     cfg.init(&cpu).save_reference(&path).unwrap();
 

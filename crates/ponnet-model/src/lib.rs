@@ -1,7 +1,7 @@
 //! PonNet (Magassouba et al.): predicting whether a robot's placing motion causes a
 //! damaging collision, from RGB, colourised depth and four heuristic numbers.
 //!
-//! - [`PonNetConfig`]: every option of the paper's ablations, with [presets](PonNetConfig::preset).
+//! - [`PonNetConfig`]: every option of the paper's ablations, with [presets](Preset).
 //! - [`PonNet`]: the network; [`PonNet::forward`] gives a [`PonNetOutput`],
 //!   [`PonNet::predict`] p(DC) and overlay-ready attention maps, [`PonNet::loss`] the
 //!   weighted loss.
@@ -13,11 +13,11 @@
 //!
 //! ```
 //! use burn::tensor::{Device, Tensor};
-//! use ponnet_model::{PonNetConfig, PonNetInput};
+//! use ponnet_model::{PonNetInput, Preset};
 //!
 //! let device = Device::flex();
 //! // BatchNorm folded into the convolutions: the same outputs, less work per call.
-//! let model = PonNetConfig::preset("tiny").unwrap().init(&device).into_inference();
+//! let model = Preset::Tiny.config().init(&device).into_inference();
 //! let input = PonNetInput {
 //!     x_r: Tensor::zeros([1, 3, 32, 32], &device),
 //!     x_d: Tensor::zeros([1, 3, 32, 32], &device),
@@ -46,4 +46,4 @@ pub use input::{PonNetInput, PonNetTargets};
 pub use loss::{PonNetLoss, cross_entropy};
 pub use ponnet::{PonNet, PonNetOutput};
 pub use predict::Prediction;
-pub use preset::Preset;
+pub use preset::{Preset, UnknownPreset};

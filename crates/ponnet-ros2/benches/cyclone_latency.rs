@@ -14,6 +14,7 @@ mod common;
 
 use std::time::Duration;
 
+use ponnet_model::Preset;
 use serde_json::{Value, json};
 
 use common::cyclone::{
@@ -29,7 +30,7 @@ const ROUND_TRIPS: i32 = 20;
 fn main() {
     let Some(python) = dds_python() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let (ckpt, _) = checkpoint(dir.path(), "ponnet");
+    let (ckpt, _) = checkpoint(dir.path(), Preset::PonNet);
     let (domain, topics) = scope("cyclone_bench");
     let flags = [
         ("--checkpoint", ckpt.display().to_string()),

@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use burn::tensor::Device;
 use criterion::{Criterion, criterion_group, criterion_main};
-use ponnet_model::PonNetConfig;
+use ponnet_model::Preset;
 use ponnet_ros2::{InputQos, Network, RiskNode, RosRiskNode, Time};
 
 use common::{Camera, camera_info, frame, params, scope};
@@ -25,10 +25,7 @@ const W: u32 = 640;
 const H: u32 = 480;
 
 fn risk_node(device: &Device) -> RiskNode {
-    let model = PonNetConfig::preset("ponnet")
-        .unwrap()
-        .init(device)
-        .into_inference();
+    let model = Preset::PonNet.config().init(device).into_inference();
     let mut node = RiskNode::new(
         model,
         Some(params("240,200,160,160", "0.07,0.12,0.07", 1.1)),

@@ -25,7 +25,7 @@ use std::time::Duration;
 
 use burn::tensor::Device;
 use ponnet_data::{DepthFrame, Frame, RgbFrame, live_input, map_values};
-use ponnet_model::PonNet;
+use ponnet_model::{PonNet, Preset};
 use ponnet_ros2::{PlacingParams, Topics};
 use serde_json::{Value, json};
 
@@ -151,7 +151,7 @@ fn interop_with_cyclone_dds() {
     let Some(python) = dds_python() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let (ckpt, model) = checkpoint(dir.path(), "tiny");
+    let (ckpt, model) = checkpoint(dir.path(), Preset::Tiny);
     let (domain, topics) = scope("cyclone");
     let mut node = NodeProcess::start(
         &node_args(&ckpt, domain, &topics),
@@ -296,7 +296,7 @@ fn load_from_a_cyclone_camera() {
     let Some(python) = dds_python() else { return };
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
-    let (ckpt, _) = checkpoint(dir.path(), "tiny");
+    let (ckpt, _) = checkpoint(dir.path(), Preset::Tiny);
     let (domain, topics) = scope("cyclone_load");
     let mut node = NodeProcess::start(
         &params_file_args(dir.path(), &ckpt, domain, &topics),

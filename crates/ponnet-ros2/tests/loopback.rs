@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use burn::tensor::Device;
 use ponnet_data::{DepthFrame, Frame, RgbFrame, live_input, map_values};
-use ponnet_model::PonNetConfig;
+use ponnet_model::Preset;
 use ponnet_ros2::{
     Image, InputQos, Network, NodeEvent, PlacingParams, RiskNode, RosRiskNode, Time,
 };
@@ -115,7 +115,7 @@ fn image_of(sub: &Subscription<Image>, stamp: Time, start: Instant) -> Image {
 #[test]
 fn node_answers_like_predict_over_loopback_dds() {
     let device = Device::flex();
-    let model = PonNetConfig::preset("tiny").unwrap().init(&device);
+    let model = Preset::Tiny.config().init(&device);
     let size = model.config().input_size;
     let (domain, topics) = scope("test");
 

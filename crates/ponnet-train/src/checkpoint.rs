@@ -153,7 +153,7 @@ mod tests {
     fn a_state_that_contradicts_itself_is_refused_naming_the_file() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.ponnet");
-        let config = TrainConfig::short_run(ponnet_model::PonNetConfig::preset("tiny").unwrap(), 2);
+        let config = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
         let fresh = TrainState::new(config, 7);
         write_checkpoint(&path, &fresh, b"model", b"optim").unwrap();
         let (back, model, _) = read_checkpoint(&path).unwrap();

@@ -7,7 +7,7 @@ mod common;
 use burn::data::dataset::Dataset;
 use burn::tensor::Device;
 use common::tiny_dataset;
-use ponnet_model::PonNetConfig;
+use ponnet_model::Preset;
 use ponnet_train::*;
 
 /// The running means of every BatchNorm, flattened.
@@ -38,7 +38,7 @@ fn batch_norm_recalibration_forgets_the_old_statistics() {
     let train_set = open_split(data.path(), ponnet_data::Split::Train, 32, None).unwrap();
     let cfg = TrainConfig {
         seed: 3,
-        ..TrainConfig::short_run(PonNetConfig::preset("tiny").unwrap(), 1)
+        ..TrainConfig::short_run(Preset::Tiny.config(), 1)
     };
     let fresh = init_model(&cfg, &device, None).unwrap();
     // The same weights with every running mean moved by 5.

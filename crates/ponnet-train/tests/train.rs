@@ -6,7 +6,7 @@ mod common;
 use burn::data::dataset::Dataset;
 use burn::tensor::Device;
 use common::{one_training_at_a_time, tiny_dataset};
-use ponnet_model::PonNetConfig;
+use ponnet_model::Preset;
 use ponnet_train::*;
 
 /// The train and valid metrics of each epoch (what two equivalent runs must share; the
@@ -17,7 +17,7 @@ fn metrics(history: &[EpochRecord]) -> Vec<(&SplitMetrics, &SplitMetrics)> {
 
 fn tiny_config() -> TrainConfig {
     TrainConfig {
-        model: PonNetConfig::preset("tiny").unwrap(),
+        model: Preset::Tiny.config(),
         epochs: 2,
         batch_size: 8,
         learning_rate: 1e-3,

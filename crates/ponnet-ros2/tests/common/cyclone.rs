@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use burn::tensor::Device;
-use ponnet_model::{PonNet, PonNetConfig};
+use ponnet_model::{PonNet, Preset};
 use ponnet_ros2::Topics;
 use serde_json::{Value, json};
 
@@ -45,10 +45,10 @@ pub fn dds_python() -> Option<PathBuf> {
 
 /// A PonNet of `preset` (random weights) saved as a checkpoint in `dir`, and the model as
 /// the node loads it.
-pub fn checkpoint(dir: &Path, preset: &str) -> (PathBuf, PonNet) {
+pub fn checkpoint(dir: &Path, preset: Preset) -> (PathBuf, PonNet) {
     let device = Device::flex();
     let path = dir.join(format!("{preset}.safetensors"));
-    let model = PonNetConfig::preset(preset).unwrap().init(&device);
+    let model = preset.config().init(&device);
     model.save_reference(&path).unwrap();
     let loaded = PonNet::from_checkpoint(&path, None, &device).unwrap();
     (path, loaded)
