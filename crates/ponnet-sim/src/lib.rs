@@ -6,6 +6,7 @@
 //! - [`scene`]: random scenes (obstacles dropped in random orientations, the robot in
 //!   front of the destination, the placing point and head camera fixed relative to it,
 //!   per-instance looks and lighting).
+//! - [`motion`]: the placing motion's phases and how it ended (placed or stalled).
 //! - [`physics`]: settling and validity, the force-limited follow-through placing motion,
 //!   and the labels from relative contact speeds (DC above `v_dc` = 0.1 m/s; AO, TO, OO, OD).
 //! - [`render`]: ray casting to RGB (glass, highlights, supersampled edges) and the depth of
@@ -18,6 +19,7 @@ pub mod bodies;
 pub mod catalog;
 pub mod generate;
 pub mod geometry;
+pub mod motion;
 pub mod physics;
 pub mod render;
 pub mod scene;
@@ -27,6 +29,7 @@ pub use generate::{
     MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, generate, make_sample,
     parse_shard, sample_id, shard_range,
 };
+pub use motion::{ArmResult, Phase};
 pub use physics::{Invalid, Outcome, PhysicsConfig, simulate};
 pub use ponnet_domain::CollisionType;
 pub use ponnet_domain::WriteMode;

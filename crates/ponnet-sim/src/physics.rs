@@ -15,6 +15,7 @@ use rapier3d::prelude::*;
 
 use crate::bodies::{Body, ContactLog, DamagingContact};
 use crate::geometry::{collider, collider_shape};
+use crate::motion::{ArmResult, Phase};
 use crate::scene::Scene;
 
 /// What a collider is, for typing contacts: its [`Body`] without the obstacle's index.
@@ -136,14 +137,14 @@ pub struct BodyPose {
 pub struct Outcome {
     /// Peak relative contact speed per collision type ([`CollisionType::ALL`] order), m/s.
     pub peak: [f32; 4],
-    /// The same per phase of the motion ([`PHASES`] order).
+    /// The same per phase of the motion ([`Phase::ALL`] order; see [`Outcome::phase_peak`]).
     pub phase_peak: [[f32; 4]; 5],
     /// Obstacles after settling, before the motion (what the camera sees).
     pub settled: Vec<BodyPose>,
     /// Max obstacle speed at the end of settling.
     pub settle_residual: f32,
-    /// `"placed"`, or `"stalled"` when the hand fell more than 5 cm behind its path.
-    pub result: &'static str,
+    /// Whether the hand kept to its path or stalled.
+    pub result: ArmResult,
     /// How far the most-displaced obstacle moved during the motion, m.
     pub max_displacement: f32,
     /// The oracle: the robot's swept path (arm, hand and target along the reference path)
@@ -172,11 +173,16 @@ impl Outcome {
         CollisionType::ALL.iter().any(|t| self.label(*t, v_dc))
     }
 
+    /// Peak relative contact speeds of phase `phase` ([`CollisionType::ALL`] order), m/s.
+    pub fn phase_peak(&self, phase: Phase) -> [f32; 4] {
+        self.phase_peak[phase.index()]
+    }
+
     /// The first phase in which a damaging collision happened.
-    pub fn dc_phase(&self, v_dc: f32) -> Option<&'static str> {
-        (0..PHASES.len())
-            .find(|&i| self.phase_peak[i].iter().any(|&p| p > v_dc))
-            .map(|i| PHASES[i])
+    pub fn dc_phase(&self, v_dc: f32) -> Option<Phase> {
+        Phase::ALL
+            .into_iter()
+            .find(|&p| self.phase_peak(p).iter().any(|&s| s > v_dc))
     }
 
     /// The highest peak over all types.
@@ -184,10 +190,6 @@ impl Outcome {
         self.peak.iter().copied().fold(0.0, f32::max)
     }
 }
-
-/// The phases of the motion: extending, lowering, holding after the release, lifting and
-/// retracting, coming to rest.
-pub const PHASES: [&str; 5] = ["extend", "lower", "release", "retract", "rest"];
 
 /// Static geometry of a destination: its top (and shelf board / sofa backrest) as boxes
 /// `(centre, half extents)`; shared by physics and renderer.
@@ -530,9 +532,9 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     let (robot, target_collider) = insert_robot(&mut world, scene, p.start);
 
     let dt = cfg.dt;
-    let mut phase_peak = [[0f32; 4]; 5];
+    let mut phase_peak = [[0f32; 4]; Phase::ALL.len()];
     let mut reference = p.start;
-    let mut result = "placed";
+    let mut result = ArmResult::Placed;
     let mut log = ContactLog::default();
     // One control step: follow the reference (velocity `v`) with a force-limited impulse.
     let mut drive = |world: &mut World, reference: &mut Vector, v: Vector, peak: &mut [f32; 4]| {
@@ -554,16 +556,26 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     let speed = scene.arm_speed;
     let steps = ((p.above - p.start).length() / speed / dt).round() as usize;
     for _ in 0..steps {
-        let (_, lag) = drive(&mut world, &mut reference, fwd * speed, &mut phase_peak[0]);
+        let (_, lag) = drive(
+            &mut world,
+            &mut reference,
+            fwd * speed,
+            &mut phase_peak[Phase::Extend.index()],
+        );
         if lag > 0.05 {
-            result = "stalled";
+            result = ArmResult::Stalled;
         }
     }
     // Lower until the release height, a contact of the target, or a stall.
     let lower = Vector::new(0.0, -cfg.lower_speed, 0.0);
     let max_lower = ((p.above.y - p.release.y + 0.05) / cfg.lower_speed / dt) as usize;
     for _ in 0..max_lower {
-        let (contacts, lag) = drive(&mut world, &mut reference, lower, &mut phase_peak[1]);
+        let (contacts, lag) = drive(
+            &mut world,
+            &mut reference,
+            lower,
+            &mut phase_peak[Phase::Lower.index()],
+        );
         let y = world.w.bodies[robot].translation().y;
         if contacts.target_supported || y <= p.release.y || lag > 0.015 {
             break;
@@ -573,7 +585,12 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     reference = release_target(&mut world, scene, robot, target_collider).translation;
     let release_height = reference.y - (p.release.y - cfg.release_gap);
     for _ in 0..(0.3 / dt) as usize {
-        drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[2]);
+        drive(
+            &mut world,
+            &mut reference,
+            Vector::ZERO,
+            &mut phase_peak[Phase::Release.index()],
+        );
     }
     // Lift, retract, and let things come to rest.
     for _ in 0..(0.05 / cfg.lower_speed / dt) as usize {
@@ -581,14 +598,24 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
             &mut world,
             &mut reference,
             Vector::new(0.0, cfg.lower_speed, 0.0),
-            &mut phase_peak[3],
+            &mut phase_peak[Phase::Retract.index()],
         );
     }
     for _ in 0..(1.0 / dt) as usize {
-        drive(&mut world, &mut reference, -fwd * speed, &mut phase_peak[3]);
+        drive(
+            &mut world,
+            &mut reference,
+            -fwd * speed,
+            &mut phase_peak[Phase::Retract.index()],
+        );
     }
     for _ in 0..(1.0 / dt) as usize {
-        drive(&mut world, &mut reference, Vector::ZERO, &mut phase_peak[4]);
+        drive(
+            &mut world,
+            &mut reference,
+            Vector::ZERO,
+            &mut phase_peak[Phase::Rest.index()],
+        );
     }
     let mut peak = [0f32; 4];
     for p in &phase_peak {

@@ -71,7 +71,7 @@ fn every_target_is_set_down_on_a_clear_spot_without_a_dc() {
         let mut scene = hand_made(vec![], (0.0, 0.1), 0.1);
         scene.target.kind = kind;
         let out = simulate(&scene, &cfg).unwrap();
-        assert_eq!(out.result, "placed", "{}", kind.name);
+        assert_eq!(out.result, ArmResult::Placed, "{}", kind.name);
         assert!(!out.any(cfg.v_dc), "{}: peaks {:?}", kind.name, out.peak);
         assert!(!out.swept_hit, "{}", kind.name);
         assert!(
@@ -89,7 +89,7 @@ fn an_obstacle_in_the_path_is_pushed_not_stopped_at() {
     let tin = upright("food tin", 0.0, -0.15);
     let out = simulate(&hand_made(vec![tin], (0.0, 0.15), 0.08), &cfg).unwrap();
     assert!(out.swept_hit, "the tin stands in the path");
-    assert_eq!(out.result, "placed", "the hand kept to its path");
+    assert_eq!(out.result, ArmResult::Placed, "the hand kept to its path");
     assert!(
         out.max_displacement > 0.1,
         "the tin moved only {} m",
@@ -105,7 +105,7 @@ fn the_label_is_the_relative_contact_speed_against_v_dc() {
     let peak = |speed: f32| {
         let out = simulate(&hand_made(vec![book()], (0.0, 0.15), speed), &cfg).unwrap();
         // The impact while extending (lifting afterwards rubs at its own speed).
-        let extend = out.phase_peak[0];
+        let extend = out.phase_peak(Phase::Extend);
         let p = extend[CollisionType::TO.index()].max(extend[CollisionType::AO.index()]);
         eprintln!("arm {speed} m/s: peaks {:?}", out.peak);
         (p, out)
