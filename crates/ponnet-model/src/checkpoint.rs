@@ -87,9 +87,9 @@ impl PonNet {
             Some(c) => c.clone(),
             None => read_config(path)?,
         };
-        config.check().map_err(|message| CheckpointError::Config {
+        config.check().map_err(|e| CheckpointError::Config {
             path: path.to_path_buf(),
-            message,
+            message: e.to_string(),
         })?;
         Ok(config
             .init(device)

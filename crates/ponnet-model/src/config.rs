@@ -46,6 +46,19 @@ pub enum CollisionHeads {
     PerType,
 }
 
+/// A configuration value that breaks its rule: the field, its value and the rule
+/// (`threshold 1.5 must be within [0, 1]`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field} {value} {rule}")]
+pub struct InvalidConfig {
+    /// The field (`input_size`, `threshold`, …).
+    pub field: &'static str,
+    /// Its value, as written.
+    pub value: String,
+    /// The rule it breaks.
+    pub rule: &'static str,
+}
+
 /// PonNet configuration; saved beside every checkpoint.
 #[derive(Config, Debug)]
 pub struct PonNetConfig {
@@ -108,24 +121,23 @@ impl PonNetConfig {
     /// input side 16..=1024, feature width 1..=4096, `heuristic_dim` 4 (target w, h, l and
     /// camera height), finite non-negative loss weights, a finite threshold in [0, 1], a
     /// temperature in (0, 100].
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), InvalidConfig> {
+        let invalid = |field, value: &dyn std::fmt::Display, rule| {
+            Err(InvalidConfig {
+                field,
+                value: value.to_string(),
+                rule,
+            })
+        };
         if !(16..=1024).contains(&self.input_size) {
-            return Err(format!(
-                "input_size {} is outside 16..=1024",
-                self.input_size
-            ));
+            return invalid("input_size", &self.input_size, "is outside 16..=1024");
         }
         if !(1..=4096).contains(&self.feature_dim) {
-            return Err(format!(
-                "feature_dim {} is outside 1..=4096",
-                self.feature_dim
-            ));
+            return invalid("feature_dim", &self.feature_dim, "is outside 1..=4096");
         }
         if self.heuristic_dim != 4 {
-            return Err(format!(
-                "heuristic_dim {} is not 4 (x_h is target w, h, l and camera height)",
-                self.heuristic_dim
-            ));
+            let rule = "is not 4 (x_h is target w, h, l and camera height)";
+            return invalid("heuristic_dim", &self.heuristic_dim, rule);
         }
         for (name, v) in [
             ("lambda_r", self.lambda_r),
@@ -134,20 +146,15 @@ impl PonNetConfig {
             ("lambda_type", self.lambda_type),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} {v} must be finite and ≥ 0"));
+                return invalid(name, &v, "must be finite and ≥ 0");
             }
         }
         if !(self.threshold.is_finite() && (0.0..=1.0).contains(&self.threshold)) {
-            return Err(format!(
-                "threshold {} must be within [0, 1]",
-                self.threshold
-            ));
+            return invalid("threshold", &self.threshold, "must be within [0, 1]");
         }
-        if !(self.temperature.is_finite() && self.temperature > 0.0 && self.temperature <= 100.0) {
-            return Err(format!(
-                "temperature {} must be finite, > 0 and ≤ 100",
-                self.temperature
-            ));
+        let t = self.temperature;
+        if !(t.is_finite() && t > 0.0 && t <= 100.0) {
+            return invalid("temperature", &t, "must be finite, > 0 and ≤ 100");
         }
         Ok(())
     }
@@ -164,5 +171,27 @@ impl PonNetConfig {
         } else {
             3
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_names_the_field_its_value_and_the_rule() {
+        assert_eq!(PonNetConfig::new().check(), Ok(()));
+        let e = PonNetConfig::new().with_threshold(1.5).check().unwrap_err();
+        assert_eq!(e.to_string(), "threshold 1.5 must be within [0, 1]");
+        let e = PonNetConfig::new().with_input_size(8).check().unwrap_err();
+        assert_eq!((e.field, e.value.as_str()), ("input_size", "8"));
+        let e = PonNetConfig::new()
+            .with_temperature(f64::NAN)
+            .check()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "temperature NaN must be finite, > 0 and ≤ 100"
+        );
     }
 }

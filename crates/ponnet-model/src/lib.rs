@@ -40,7 +40,9 @@ mod predict;
 mod preset;
 
 pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};
-pub use config::{AttentionKind, CollisionHeads, FusionKind, Modality, PonNetConfig};
+pub use config::{
+    AttentionKind, CollisionHeads, FusionKind, InvalidConfig, Modality, PonNetConfig,
+};
 pub use inference::InferencePonNet;
 pub use input::{PonNetInput, PonNetTargets};
 pub use loss::{PonNetLoss, cross_entropy};

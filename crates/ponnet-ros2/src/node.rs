@@ -187,7 +187,7 @@ struct Outputs {
 }
 
 impl Outputs {
-    fn publish(&self, answer: RiskMessages) -> Result<(), String> {
+    fn publish(&self, answer: RiskMessages) -> Result<(), NodeError> {
         let images = [
             (&self.attention_rgb, answer.attention_rgb),
             (&self.attention_depth, answer.attention_depth),
@@ -196,11 +196,15 @@ impl Outputs {
         ];
         for (publisher, image) in images {
             if let Some(image) = image {
-                publisher.publish(image).map_err(|e| format!("{e:?}"))?;
+                publisher
+                    .publish(image)
+                    .map_err(|e| NodeError::Dds(format!("{e:?}")))?;
             }
         }
         // The risk last: a planner that waits for it finds the maps already sent.
-        self.risk.publish(answer.risk).map_err(|e| format!("{e:?}"))
+        self.risk
+            .publish(answer.risk)
+            .map_err(|e| NodeError::Dds(format!("{e:?}")))
     }
 }
 

@@ -57,7 +57,7 @@ pub enum RosArgsError {
         /// The parameter.
         name: String,
         /// The rule broken.
-        rule: String,
+        rule: ValueRule,
     },
     /// The parameters file cannot be read.
     #[error("--params-file {path}: {source}")]
@@ -248,6 +248,17 @@ fn file_params(path: &Path, node: &str) -> Result<Vec<(String, Yaml)>, RosArgsEr
     Ok(out)
 }
 
+/// The rule a parameter's value breaks (the value as written).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ValueRule {
+    /// A flag without a value takes `true` or `false`.
+    #[error("must be true or false, not {0}")]
+    NotBoolean(String),
+    /// A flag with a value takes a scalar or a list of them.
+    #[error("must be a string, number, boolean or a list of them, not {0}")]
+    NotScalar(String),
+}
+
 /// What a parameter asks of its flag.
 #[derive(Debug, Clone, PartialEq, Eq)]
 enum Setting {
@@ -296,29 +307,27 @@ fn flags(
 }
 
 /// A value as its flag's setting: scalars as written, a list of scalars comma-joined
-/// (`roi: [24, 16, 48, 48]` → `24,16,48,48`); a flag without a value takes a boolean.
-fn setting(value: &Yaml, takes_value: bool) -> Result<Setting, String> {
+/// (`roi: [24, 16, 48, 48]` → `24,16,48,48`); a flag without a value takes a boolean. The
+/// error is the rule the value breaks.
+fn setting(value: &Yaml, takes_value: bool) -> Result<Setting, ValueRule> {
     match value {
         Yaml::Boolean(true) if !takes_value => Ok(Setting::Set),
         Yaml::Boolean(false) if !takes_value => Ok(Setting::Unset),
-        other if !takes_value => Err(format!("must be true or false, not {}", shown(other))),
+        other if !takes_value => Err(ValueRule::NotBoolean(shown(other))),
         Yaml::Array(items) => {
-            let items: Result<Vec<String>, String> = items.iter().map(scalar_text).collect();
+            let items: Result<Vec<String>, ValueRule> = items.iter().map(scalar_text).collect();
             Ok(Setting::Value(items?.join(",")))
         }
         other => scalar_text(other).map(Setting::Value),
     }
 }
 
-fn scalar_text(value: &Yaml) -> Result<String, String> {
+fn scalar_text(value: &Yaml) -> Result<String, ValueRule> {
     match value {
         Yaml::String(s) | Yaml::Real(s) => Ok(s.clone()),
         Yaml::Integer(i) => Ok(i.to_string()),
         Yaml::Boolean(b) => Ok(b.to_string()),
-        other => Err(format!(
-            "must be a string, number, boolean or a list of them, not {}",
-            shown(other)
-        )),
+        other => Err(ValueRule::NotScalar(shown(other))),
     }
 }
 
