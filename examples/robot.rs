@@ -11,8 +11,9 @@
 use std::error::Error;
 use std::path::PathBuf;
 
-use ponnet::data::{DepthFrame, Frame, Intrinsics, RgbFrame, Roi, TargetSize, live_input};
-use ponnet::{Device, PonNet};
+use ponnet::{
+    DepthFrame, Device, Frame, Intrinsics, PonNet, RgbFrame, Roi, TargetSize, live_input,
+};
 
 /// The camera driver's buffers: interleaved RGB bytes and 16-bit depth in millimetres.
 fn head_camera_frame(args: &[PathBuf]) -> Result<(RgbFrame, DepthFrame), Box<dyn Error>> {

@@ -51,6 +51,9 @@ pub use ponnet_sim as sim;
 pub use ponnet_train as train;
 
 pub use burn::tensor::{Device, Tensor};
+/// What a robot feeds the model: a checked RGB-D frame, its intrinsics, the placing area, the
+/// target's size, and the frame as the model's input.
+pub use ponnet_data::{DepthFrame, Frame, Intrinsics, RgbFrame, Roi, TargetSize, live_input};
 pub use ponnet_model::{
     InferencePonNet, PonNet, PonNetConfig, PonNetInput, PonNetLoss, PonNetOutput, PonNetTargets,
     Prediction, Preset,
