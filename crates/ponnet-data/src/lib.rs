@@ -7,6 +7,8 @@
 //!   robot code.
 //! - [`heatmap`]: the attention colour map and overlay blend.
 //! - [`rank`]: candidate placing areas of one frame ranked by p(DC) in one forward.
+//! - [`pointing`]: attention maps scored against the bodies of the damaging contacts
+//!   (pointing game, mass share, centre and uniform priors).
 //! - [`dataset`]: Burn `Dataset` / `Batcher` over a split.
 //! - [`loader`]: the one parallel, prefetching loader (training, evaluation, caching).
 //! - [`cache`]: a memory-mapped preprocessed cache, keyed on [`fingerprint`] of the dataset.
@@ -24,6 +26,7 @@ pub mod heatmap;
 pub mod lab;
 pub mod loader;
 pub mod normals;
+pub mod pointing;
 pub mod preprocess;
 pub mod rank;
 mod validate;

@@ -1,0 +1,264 @@
+//! Attention maps measured against where a damaging collision happens: which cells of the
+//! model's `S × S` view of the ROI show a body involved in a damaging contact (from the
+//! simulator's instance mask and contacts, docs/dataset-format.md), the pointing game and
+//! the share of attention mass on those bodies, and the two priors a map must beat (a
+//! centre prior and a uniform map).
+//!
+//! Involved bodies are the *obstacles* of the sample's damaging contacts: every collision
+//! type (AO, TO, OO, OD) has one, and they are what the camera sees before the motion (the
+//! target and the arm are not in the frame; the destination under the placing area would
+//! make any map near the centre a hit).
+
+use ponnet_domain::{InvalidReason, Roi};
+
+/// The instance-mask code of obstacle `k` (docs/dataset-format.md: 2 + its index).
+pub fn obstacle_code(k: usize) -> Option<u8> {
+    u8::try_from(k + 2).ok().filter(|c| *c < 254)
+}
+
+/// The mask codes of the obstacles in a sample's `damaging_contacts` extra (a JSON list of
+/// contacts, each with two `bodies`), without repeats, in order of first appearance.
+pub fn involved_obstacles(contacts: &serde_json::Value) -> Vec<u8> {
+    let mut codes = Vec::new();
+    let bodies = contacts
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|c| c.get("bodies")?.as_array())
+        .flatten();
+    for body in bodies {
+        let k = body.get("obstacle").and_then(serde_json::Value::as_u64);
+        if let Some(code) = k.and_then(|k| obstacle_code(k as usize)) {
+            if !codes.contains(&code) {
+                codes.push(code);
+            }
+        }
+    }
+    codes
+}
+
+/// The cells of the model's `S × S` view of a ROI that show an involved body.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InvolvedCells {
+    size: usize,
+    cells: Vec<bool>,
+}
+
+impl InvolvedCells {
+    /// From a frame's instance mask (`width × height` codes, row-major): each cell takes
+    /// the code at its centre in the ROI (nearest sampling of the crop the model sees
+    /// resized), and is involved if the code is one of `codes`.
+    pub fn from_mask(
+        mask: &[u8],
+        (width, height): (u32, u32),
+        roi: Roi,
+        codes: &[u8],
+        size: usize,
+    ) -> Result<Self, InvalidReason> {
+        if mask.len() != width as usize * height as usize {
+            return Err(InvalidReason::Value(format!(
+                "mask of {} bytes for a {width}x{height} frame",
+                mask.len()
+            )));
+        }
+        roi.check_inside(width, height)?;
+        if size == 0 {
+            return Err(InvalidReason::Value("map size 0".into()));
+        }
+        let at = |i: usize, offset: u32, extent: u32| {
+            let x = offset as f64 + (i as f64 + 0.5) * extent as f64 / size as f64;
+            (x as usize).min((offset + extent - 1) as usize)
+        };
+        let mut cells = Vec::with_capacity(size * size);
+        for row in 0..size {
+            let y = at(row, roi.y, roi.h);
+            for col in 0..size {
+                let x = at(col, roi.x, roi.w);
+                cells.push(codes.contains(&mask[y * width as usize + x]));
+            }
+        }
+        Ok(Self { size, cells })
+    }
+
+    /// Side `S`.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// Whether any cell shows an involved body (a sample without one cannot be scored).
+    pub fn any(&self) -> bool {
+        self.cells.contains(&true)
+    }
+
+    /// The share of cells that show an involved body.
+    pub fn fraction(&self) -> f64 {
+        self.cells.iter().filter(|c| **c).count() as f64 / self.cells.len() as f64
+    }
+
+    /// Whether an involved cell lies within `tolerance` cells (Chebyshev distance) of
+    /// `(row, col)`.
+    pub fn near(&self, (row, col): (usize, usize), tolerance: usize) -> bool {
+        let span = |c: usize| c.saturating_sub(tolerance)..=(c + tolerance).min(self.size - 1);
+        span(row).any(|r| span(col).any(|c| self.cells[r * self.size + c]))
+    }
+}
+
+/// How well one map points at the involved bodies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointingScore {
+    /// Pointing game: 1 if the map's peak is within the tolerance of an involved cell, else
+    /// 0 (for the uniform map, the chance that a random cell is).
+    pub hit: f64,
+    /// The share of the map's mass on involved cells.
+    pub mass_share: f64,
+}
+
+/// Scores an `S × S` map (row-major, non-negative; its peak is the first largest value).
+pub fn score(
+    map: &[f32],
+    involved: &InvolvedCells,
+    tolerance: usize,
+) -> Result<PointingScore, InvalidReason> {
+    let s = involved.size;
+    if map.len() != s * s {
+        return Err(InvalidReason::Value(format!(
+            "map of {} values for {s}x{s} cells",
+            map.len()
+        )));
+    }
+    if map.iter().any(|v| !v.is_finite() || *v < 0.0) {
+        return Err(InvalidReason::Value(
+            "the map has a negative or non-finite value".into(),
+        ));
+    }
+    let peak = (0..map.len()).fold(0, |best, i| if map[i] > map[best] { i } else { best });
+    let total: f64 = map.iter().map(|v| *v as f64).sum();
+    let on: f64 = map
+        .iter()
+        .zip(&involved.cells)
+        .filter(|(_, c)| **c)
+        .map(|(v, _)| *v as f64)
+        .sum();
+    Ok(PointingScore {
+        hit: involved.near((peak / s, peak % s), tolerance) as u8 as f64,
+        mass_share: if total > 0.0 { on / total } else { 0.0 },
+    })
+}
+
+/// The centre prior: a map peaked at the ROI's centre (the placing point), falling off as
+/// a Gaussian of σ = S/4 cells.
+pub fn centre_prior(size: usize) -> Vec<f32> {
+    let c = (size as f32 - 1.0) / 2.0;
+    let sigma2 = (size as f32 / 4.0).powi(2);
+    (0..size * size)
+        .map(|i| {
+            let (r, col) = ((i / size) as f32 - c, (i % size) as f32 - c);
+            (-(r * r + col * col) / (2.0 * sigma2)).exp()
+        })
+        .collect()
+}
+
+/// The uniform map's expected score: a random peak, mass spread evenly.
+pub fn uniform(involved: &InvolvedCells, tolerance: usize) -> PointingScore {
+    let s = involved.size;
+    let near = (0..s * s)
+        .filter(|i| involved.near((i / s, i % s), tolerance))
+        .count();
+    PointingScore {
+        hit: near as f64 / (s * s) as f64,
+        mass_share: involved.fraction(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 20×10 frame: obstacle 0 (code 2) in columns 10..14 of rows 2..6, the destination
+    /// (code 1) elsewhere.
+    fn mask() -> Vec<u8> {
+        (0..200)
+            .map(|i| {
+                let (y, x) = (i / 20, i % 20);
+                if (2..6).contains(&y) && (10..14).contains(&x) {
+                    2
+                } else {
+                    1
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn contacts_name_their_obstacles_once() {
+        let contacts = serde_json::json!([
+            {"type": "TO", "bodies": ["target", {"obstacle": 3}]},
+            {"type": "OD", "bodies": [{"obstacle": 3}, "destination"]},
+            {"type": "OO", "bodies": [{"obstacle": 0}, {"obstacle": 3}]},
+        ]);
+        assert_eq!(involved_obstacles(&contacts), vec![5, 2]);
+        assert!(involved_obstacles(&serde_json::json!(null)).is_empty());
+        assert_eq!(obstacle_code(252), None, "254 is the target's code");
+    }
+
+    #[test]
+    fn cells_sample_the_roi_as_the_model_sees_it() {
+        // ROI columns 8..16, rows 0..8, as 4×4 cells of 2×2 pixels: centres at x 9, 11, 13,
+        // 15 and y 1, 3, 5, 7; the obstacle covers x 10..14 and y 2..6.
+        let roi = Roi {
+            x: 8,
+            y: 0,
+            w: 8,
+            h: 8,
+        };
+        let cells = InvolvedCells::from_mask(&mask(), (20, 10), roi, &[2], 4).unwrap();
+        let grid: Vec<bool> = (0..16).map(|i| cells.near((i / 4, i % 4), 0)).collect();
+        let want = [
+            false, false, false, false, //
+            false, true, true, false, //
+            false, true, true, false, //
+            false, false, false, false,
+        ];
+        assert_eq!(grid, want);
+        assert_eq!(cells.fraction(), 0.25);
+        assert!(cells.near((0, 0), 1) && !cells.near((3, 3), 0));
+        let outside = Roi {
+            x: 16,
+            y: 0,
+            w: 8,
+            h: 8,
+        };
+        assert!(InvolvedCells::from_mask(&mask(), (20, 10), outside, &[2], 4).is_err());
+        assert!(InvolvedCells::from_mask(&mask()[1..], (20, 10), roi, &[2], 4).is_err());
+    }
+
+    #[test]
+    fn a_map_on_the_obstacle_beats_both_priors() {
+        let roi = Roi {
+            x: 8,
+            y: 0,
+            w: 8,
+            h: 8,
+        };
+        let cells = InvolvedCells::from_mask(&mask(), (20, 10), roi, &[2], 4).unwrap();
+        let mut map = vec![0.1f32; 16];
+        map[5] = 1.0; // row 1, column 1: on the obstacle
+        let s = score(&map, &cells, 0).unwrap();
+        assert_eq!(s.hit, 1.0);
+        assert!((s.mass_share - (1.0 + 0.3) / 2.5).abs() < 1e-6, "{s:?}");
+        map[5] = 0.0;
+        map[0] = 1.0; // the corner: a miss unless the tolerance reaches the obstacle
+        assert_eq!(score(&map, &cells, 0).unwrap().hit, 0.0);
+        assert_eq!(score(&map, &cells, 1).unwrap().hit, 1.0);
+        let u = uniform(&cells, 0);
+        assert_eq!((u.hit, u.mass_share), (0.25, 0.25));
+        let centre = score(&centre_prior(4), &cells, 0).unwrap();
+        assert_eq!(
+            centre.hit, 1.0,
+            "the obstacle sits at the ROI's centre here"
+        );
+        assert!(centre.mass_share > u.mass_share);
+        assert!(score(&[f32::NAN; 16], &cells, 0).is_err());
+        assert!(score(&[0.0; 15], &cells, 0).is_err());
+    }
+}
