@@ -28,10 +28,10 @@ pub fn involved_obstacles(contacts: &serde_json::Value) -> Vec<u8> {
         .flatten();
     for body in bodies {
         let k = body.get("obstacle").and_then(serde_json::Value::as_u64);
-        if let Some(code) = k.and_then(|k| obstacle_code(k as usize)) {
-            if !codes.contains(&code) {
-                codes.push(code);
-            }
+        if let Some(code) = k.and_then(|k| obstacle_code(k as usize))
+            && !codes.contains(&code)
+        {
+            codes.push(code);
         }
     }
     codes
