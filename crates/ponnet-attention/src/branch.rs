@@ -197,3 +197,61 @@ impl<N: Norm> AttentionBranch<N> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::{Distribution, Tensor, TensorData};
+
+    use super::*;
+
+    fn host(t: Tensor<4>) -> Vec<f32> {
+        t.into_data().try_to_vec().unwrap()
+    }
+
+    #[test]
+    fn the_branch_keeps_the_map_size_and_weights_by_one_plus_the_map() {
+        let device = Device::flex();
+        let branch = AttentionBranchConfig::new().with_channels(8).init(&device);
+        let f = Tensor::<4>::random([2, 8, 5, 7], Distribution::Normal(0.0, 1.0), &device);
+        let out = branch.forward(f.clone());
+        assert_eq!(out.logits.dims(), [2, 2]);
+        assert_eq!(out.map.dims(), [2, 1, 5, 7]);
+        assert_eq!(out.weighted.dims(), [2, 8, 5, 7]);
+        let map = host(out.map.clone());
+        assert!(map.iter().all(|a| (0.0..=1.0).contains(a)), "a sigmoid map");
+        // w = (1 + a) ⊙ f, the map broadcast over channels.
+        let want = host(f * (out.map + 1.0));
+        for (w, v) in host(out.weighted).iter().zip(&want) {
+            assert!((w - v).abs() <= 1e-6 * v.abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn folding_a_fresh_branch_keeps_its_outputs() {
+        let device = Device::flex();
+        let branch = AttentionBranchConfig::new().with_channels(8).init(&device);
+        let f = Tensor::<4>::from_data(
+            TensorData::new(
+                (0..2 * 8 * 4 * 4)
+                    .map(|i| (i % 13) as f32 / 6.0 - 1.0)
+                    .collect(),
+                [2, 8, 4, 4],
+            ),
+            &device,
+        );
+        let plain = branch.forward(f.clone());
+        let folded = branch.fold_batch_norm().forward(f);
+        for (a, b) in [(plain.map, folded.map), (plain.weighted, folded.weighted)] {
+            for (x, y) in host(a).iter().zip(host(b)) {
+                assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
+            }
+        }
+        let (a, b): (Vec<f32>, Vec<f32>) = (
+            plain.logits.into_data().try_to_vec().unwrap(),
+            folded.logits.into_data().try_to_vec().unwrap(),
+        );
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
+        }
+    }
+}

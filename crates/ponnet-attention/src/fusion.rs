@@ -62,3 +62,37 @@ impl SelfAttentionFusion {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::Distribution;
+
+    use super::*;
+
+    #[test]
+    fn the_weights_are_a_softmax_and_the_output_their_mixture() {
+        let device = Device::flex();
+        let fusion = SelfAttentionFusionConfig::new()
+            .with_features(6)
+            .init(&device);
+        let normal = Distribution::Normal(0.0, 1.0);
+        let (o_r, o_d) = (
+            Tensor::<2>::random([3, 6], normal, &device),
+            Tensor::<2>::random([3, 6], normal, &device),
+        );
+        let out = fusion.forward(o_r.clone(), o_d.clone());
+        assert_eq!((out.fused.dims(), out.alpha.dims()), ([3, 6], [3, 2]));
+        let alpha: Vec<f32> = out.alpha.clone().into_data().try_to_vec().unwrap();
+        for row in alpha.chunks_exact(2) {
+            assert!(row.iter().all(|a| *a > 0.0) && (row[0] + row[1] - 1.0).abs() < 1e-6);
+        }
+        // m = α_r o_r + α_d o_d, per sample.
+        let a_r = out.alpha.clone().slice([0..3, 0..1]);
+        let a_d = out.alpha.slice([0..3, 1..2]);
+        let want: Vec<f32> = (o_r * a_r + o_d * a_d).into_data().try_to_vec().unwrap();
+        let got: Vec<f32> = out.fused.into_data().try_to_vec().unwrap();
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() <= 1e-5, "{g} vs {w}");
+        }
+    }
+}
