@@ -75,6 +75,11 @@ fn accuracy(decisions: impl Iterator<Item = (bool, u8)>) -> Option<f64> {
     (n > 0).then(|| ok as f64 / n as f64)
 }
 
+/// The main label (1 = DC) of each record.
+fn any_labels(records: &[&SampleRecord]) -> Vec<u8> {
+    records.iter().map(|r| r.labels.any).collect()
+}
+
 fn peak_of(r: &SampleRecord) -> Option<f32> {
     let speeds = r.extras.get("max_speed")?.as_object()?;
     Some(
@@ -135,8 +140,7 @@ pub fn difficulty(
     });
 
     let mut rules = Vec::new();
-    let labels = |v: &[&SampleRecord]| v.iter().map(|r| r.labels.any).collect::<Vec<u8>>();
-    let (y_train, y_test) = (labels(&train), labels(&test));
+    let (y_train, y_test) = (any_labels(&train), any_labels(&test));
     // Majority class of train.
     let dc_train = y_train.iter().filter(|&&y| y == 1).count();
     let majority = 2 * dc_train > y_train.len();
@@ -240,7 +244,7 @@ fn kinds_rule(
                     })
                     .collect::<Vec<f32>>()
             };
-            let fit = Logistic::fit(&train.iter().map(features).collect::<Vec<_>>(), &y_train);
+            let fit = Logistic::fit(&train.iter().map(features).collect::<Vec<_>>(), y_train);
             RuleResult {
                 rule: "object kinds only",
                 accuracy: accuracy(
@@ -307,9 +311,8 @@ fn depth_rules(
             })
             .into());
     }
-    let labels = |v: &[&SampleRecord]| v.iter().map(|r| r.labels.any).collect::<Vec<u8>>();
     let fit_on = &train[..train.len().min(DEPTH_FIT_SAMPLES)];
-    let (y_fit, y_valid, y_test) = (labels(fit_on), labels(valid), labels(test));
+    let (y_fit, y_valid, y_test) = (any_labels(fit_on), any_labels(valid), any_labels(test));
     let fr = depth_features(root, fit_on, progress)?;
     let (fv, ft) = (
         depth_features(root, valid, progress)?,

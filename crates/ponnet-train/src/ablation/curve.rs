@@ -13,6 +13,8 @@ use super::table::{mean_std, per_sample};
 use crate::plots::{Series, xy_plot};
 use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
 
+/// (x, y) points of one plotted line.
+type Points = Vec<(f64, f64)>;
 /// One row at one training-set size.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CurvePoint {
@@ -161,7 +163,7 @@ impl LearningCurve {
         rows.dedup();
         // Rows side by side at each size (a small dodge), so that their intervals show.
         let dodge = |k: usize| 0.015 * (k as f64 - (rows.len() as f64 - 1.0) / 2.0);
-        let lines: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>)> = rows
+        let lines: Vec<(String, Points, Points)> = rows
             .iter()
             .enumerate()
             .map(|(k, row)| {
