@@ -397,10 +397,13 @@ fn load_from_a_cyclone_camera() {
         answered.len(),
         sent.len() - answered.len() - dropped
     );
-    assert_eq!(
-        answered.last(),
-        sent.last(),
-        "the newest frame of the burst was not answered"
+    // The newest answer is one of the burst's last frames (best effort may lose the very
+    // last one to a full socket buffer): the node did not work through a backlog.
+    let newest = answered.last().map(stamp_ns);
+    let tail = sent[sent.len().saturating_sub(10)..].iter().map(stamp_ns);
+    assert!(
+        tail.clone().any(|s| Some(s) == newest),
+        "the newest answer ({newest:?}) is not among the burst's last 10 frames"
     );
     assert!(
         dropped > 0 && answered.len() < sent.len(),
