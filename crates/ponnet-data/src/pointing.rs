@@ -189,6 +189,18 @@ mod tests {
             .collect()
     }
 
+    /// The ROI columns 8..16, rows 0..8 of [`mask`], as 4×4 cells; obstacle 0 involved.
+    fn obstacle_view() -> (Roi, InvolvedCells) {
+        let roi = Roi {
+            x: 8,
+            y: 0,
+            w: 8,
+            h: 8,
+        };
+        let cells = InvolvedCells::from_mask(&mask(), (20, 10), roi, &[2], 4).unwrap();
+        (roi, cells)
+    }
+
     #[test]
     fn contacts_name_their_obstacles_once() {
         let contacts = serde_json::json!([
@@ -205,13 +217,7 @@ mod tests {
     fn cells_sample_the_roi_as_the_model_sees_it() {
         // ROI columns 8..16, rows 0..8, as 4×4 cells of 2×2 pixels: centres at x 9, 11, 13,
         // 15 and y 1, 3, 5, 7; the obstacle covers x 10..14 and y 2..6.
-        let roi = Roi {
-            x: 8,
-            y: 0,
-            w: 8,
-            h: 8,
-        };
-        let cells = InvolvedCells::from_mask(&mask(), (20, 10), roi, &[2], 4).unwrap();
+        let (roi, cells) = obstacle_view();
         let grid: Vec<bool> = (0..16).map(|i| cells.near((i / 4, i % 4), 0)).collect();
         let want = [
             false, false, false, false, //
@@ -234,13 +240,7 @@ mod tests {
 
     #[test]
     fn a_map_on_the_obstacle_beats_both_priors() {
-        let roi = Roi {
-            x: 8,
-            y: 0,
-            w: 8,
-            h: 8,
-        };
-        let cells = InvolvedCells::from_mask(&mask(), (20, 10), roi, &[2], 4).unwrap();
+        let (_, cells) = obstacle_view();
         let mut map = vec![0.1f32; 16];
         map[5] = 1.0; // row 1, column 1: on the obstacle
         let s = score(&map, &cells, 0).unwrap();

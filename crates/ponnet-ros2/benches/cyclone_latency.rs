@@ -15,11 +15,11 @@ mod common;
 use std::time::Duration;
 
 use ponnet_model::Preset;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use common::cyclone::{
     Images, NodeProcess, answered_lines, checkpoint, dds_python, depth_16uc1, frame_data,
-    frame_step, quantile, rss_mib, run_peer, sample_rss, scenario, step,
+    frame_step, quantile, rss_mib, run_peer_sampling_rss, scenario, step, stream_step,
 };
 use common::scope;
 
@@ -58,23 +58,17 @@ fn main() {
     let mut steps: Vec<Value> = (0..=ROUND_TRIPS)
         .map(|i| frame_step(&format!("one {i}"), 100 + i, &rgb8, &mm, true))
         .collect();
-    steps.push(
-        json!({"op": "stream", "name": "30 Hz", "stamp": [1000, 0], "rgb": rgb8,
-                      "depth": mm, "hz": 30, "seconds": 30, "count": 0,
-                      "period_ns": 33_333_333, "drain_s": 3}),
-    );
+    steps.push(stream_step("30 Hz", 1000, &rgb8, &mm, 30, 30, 0));
     std::thread::sleep(Duration::from_secs(2));
     let idle = rss_mib(node.pid()).unwrap_or(f64::NAN);
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let sampler = sample_rss(node.pid(), stop.clone());
-    let results = run_peer(
+    let (results, rss) = run_peer_sampling_rss(
         &python,
         dir.path(),
         &scenario(domain, &topics, (W, H), steps),
         Duration::from_secs(300),
+        node.pid(),
     );
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let peak = sampler.join().unwrap().into_iter().fold(idle, f64::max);
+    let peak = rss.into_iter().fold(idle, f64::max);
     report(&results, &node.log(), idle, peak);
 }
 

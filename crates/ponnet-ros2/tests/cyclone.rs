@@ -31,8 +31,8 @@ use serde_json::{Value, json};
 
 use common::cyclone::{
     Images, NodeProcess, answered_lines, checkpoint, dds_python, depth_16uc1, depth_32fc1,
-    frame_data, frame_step, quantile, rgb8_to_bgr8, rss_mib, run_peer, sample_rss, scenario,
-    stamp_ns, step,
+    frame_data, frame_step, quantile, rgb8_to_bgr8, rss_mib, run_peer, run_peer_sampling_rss,
+    scenario, stamp_ns, step, stream_step,
 };
 use common::{intrinsics, params, scope};
 
@@ -308,31 +308,21 @@ fn load_from_a_cyclone_camera() {
     };
     let rgb8 = files.image("rgb8.bin", "rgb8", W, H, &rgb);
     let mm = files.image("16uc1.bin", "16UC1", W, H, &depth_16uc1(&depth));
-    // Stamps as a camera's: 1/30 s apart at 30 Hz; a burst (a replayed bag) 1 ms apart.
-    let stream = |name: &str, sec: i32, hz: u32, seconds: u32, count: u32| {
-        let period_ns = 1_000_000_000u32.checked_div(hz).unwrap_or(1_000_000);
-        json!({"op": "stream", "name": name, "stamp": [sec, 0], "rgb": rgb8, "depth": mm,
-               "hz": hz, "seconds": seconds, "count": count, "period_ns": period_ns,
-               "drain_s": 3})
-    };
     let steps = vec![
         frame_step("warm-up", 200, &rgb8, &mm, true),
-        stream("30 Hz", 1000, 30, 60, 0),
-        stream("burst", 2000, 0, 0, 500),
+        stream_step("30 Hz", 1000, &rgb8, &mm, 30, 60, 0),
+        stream_step("burst", 2000, &rgb8, &mm, 0, 0, 500),
         frame_step("after the burst", 3000, &rgb8, &mm, true),
     ];
     std::thread::sleep(Duration::from_secs(1));
     let idle = rss_mib(node.pid()).expect("the node's /proc status");
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let sampler = sample_rss(node.pid(), stop.clone());
-    let results = run_peer(
+    let (results, rss) = run_peer_sampling_rss(
         &python,
         dir.path(),
         &scenario(domain, &topics, (W, H), steps),
         Duration::from_secs(300),
+        node.pid(),
     );
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let rss = sampler.join().unwrap();
     node.assert_running();
     let log = node.log();
     assert!(results["discovery_s"].is_number(), "no discovery:\n{log}");

@@ -215,21 +215,56 @@ pub fn frame_step(name: &str, sec: i32, rgb: &Value, depth: &Value, expect_answe
            "expect_answer": expect_answer, "resend_ms": 300, "timeout_s": 30, "quiet_s": 1.5})
 }
 
-/// Resident memory of the node sampled every 100 ms on a thread until `stop`.
-pub fn sample_rss(
+/// [`run_peer`], with the resident memory of process `pid` sampled every 100 ms while the
+/// peer runs: the results and the samples (MiB).
+pub fn run_peer_sampling_rss(
+    python: &Path,
+    dir: &Path,
+    scenario: &Value,
+    limit: Duration,
     pid: u32,
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-) -> std::thread::JoinHandle<Vec<f64>> {
-    std::thread::spawn(move || {
-        let mut samples = Vec::new();
-        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            if let Some(rss) = rss_mib(pid) {
-                samples.push(rss);
-            }
-            std::thread::sleep(Duration::from_millis(100));
+) -> (Value, Vec<f64>) {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    /// Stops the sampler however the peer's run ends (a panic included).
+    struct Stop<'a>(&'a AtomicBool);
+    impl Drop for Stop<'_> {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Relaxed);
         }
-        samples
+    }
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let sampler = s.spawn(|| {
+            let mut samples = Vec::new();
+            while !stop.load(Ordering::Relaxed) {
+                samples.extend(rss_mib(pid));
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            samples
+        });
+        let results = {
+            let _stop = Stop(&stop);
+            run_peer(python, dir, scenario, limit)
+        };
+        (results, sampler.join().unwrap())
     })
+}
+
+/// A `stream` step: frames at `hz` for `seconds`, or with `hz` 0 a burst of `count` frames
+/// as fast as the writers go; stamps as a camera's (1/`hz` apart; 1 ms apart in a burst,
+/// as a replayed bag).
+pub fn stream_step(
+    name: &str,
+    sec: i32,
+    rgb: &Value,
+    depth: &Value,
+    hz: u32,
+    seconds: u32,
+    count: u32,
+) -> Value {
+    let period_ns = 1_000_000_000u32.checked_div(hz).unwrap_or(1_000_000);
+    json!({"op": "stream", "name": name, "stamp": [sec, 0], "rgb": rgb, "depth": depth,
+           "hz": hz, "seconds": seconds, "count": count, "period_ns": period_ns, "drain_s": 3})
 }
 
 /// Nanoseconds of a `[sec, nanosec]` stamp.
