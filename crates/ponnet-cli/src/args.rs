@@ -240,6 +240,39 @@ pub struct CurveArgs {
     pub title: String,
 }
 
+/// `ponnet attention-eval`.
+#[derive(clap::Args, Debug)]
+pub struct AttentionEvalArgs {
+    #[command(flatten)]
+    pub model: ModelOnData,
+    /// Output folder (attention.md, attention.json, curves-*.png, overlays/; created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Split whose damaging-collision samples are scored.
+    #[arg(long, default_value = "test")]
+    pub split: Split,
+    /// Pointing-game tolerance in input pixels (default: 15 px at 224², scaled to the input).
+    #[arg(long)]
+    pub tolerance: Option<usize>,
+    /// Samples (the first scored ones) with deletion and insertion curves.
+    #[arg(long, default_value_t = 200)]
+    pub curve_samples: usize,
+    /// Steps of each curve (1..=64).
+    #[arg(long, default_value_t = 8)]
+    pub steps: usize,
+    /// Overlays written (the first scored samples).
+    #[arg(long, default_value_t = 8)]
+    pub overlays: usize,
+    /// Seed of the random pixel order and the bootstrap.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Title of the plots (say which data and model).
+    #[arg(long, default_value = "deletion and insertion")]
+    pub title: String,
+    #[command(flatten)]
+    pub device: DeviceArg,
+}
+
 /// `ponnet visualize`.
 #[derive(clap::Args, Debug)]
 pub struct VisualizeArgs {

@@ -13,8 +13,8 @@ use ponnet_train::calibration::{self, CalibrationReport};
 use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
 
 use crate::args::{
-    AblateArgs, BaselineArgs, CalibrateArgs, CurveArgs, EvaluateArgs, LiveFrame, ModelOnData,
-    PredictArgs, RankArgs, TrainArgs, VisualizeArgs,
+    AblateArgs, AttentionEvalArgs, BaselineArgs, CalibrateArgs, CurveArgs, EvaluateArgs, LiveFrame,
+    ModelOnData, PredictArgs, RankArgs, TrainArgs, VisualizeArgs,
 };
 
 fn fail(msg: impl std::fmt::Display) -> ExitCode {
@@ -379,6 +379,68 @@ pub fn ablate(a: &AblateArgs) -> ExitCode {
             });
         console.finish();
         print!("{}", table?.markdown());
+        Ok(())
+    };
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => fail(e),
+    }
+}
+
+/// `ponnet attention-eval`: the attention maps of a checkpoint against the damaging
+/// contacts of a simulated split.
+pub fn attention_eval(a: &AttentionEvalArgs) -> ExitCode {
+    use ponnet_train::attention::{AttentionEvalConfig, Phase};
+    let cfg = AttentionEvalConfig {
+        split: a.split,
+        tolerance: a.tolerance,
+        curve_samples: a.curve_samples,
+        steps: a.steps,
+        overlays: a.overlays,
+        seed: a.seed,
+    };
+    if let Err(e) = cfg.check() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    let run = || -> Result<(), String> {
+        let device = device(&a.device.choice)?;
+        let model = PonNet::from_checkpoint(&a.model.checkpoint, None, &device)
+            .map_err(|e| e.to_string())?
+            .into_inference();
+        let dc = Splits::open(&a.model.data, ponnet_train::SPLIT_SEED)
+            .map_err(|e| e.to_string())?
+            .records(a.split)
+            .iter()
+            .filter(|(_, r)| r.labels.any == 1)
+            .count();
+        let pointing = ponnet_train::bar(true, dc as u64, "attention: pointing");
+        let curves = ponnet_train::bar(false, a.curve_samples as u64, "attention: curves");
+        let mut progress = |phase, n: usize| match phase {
+            Phase::Pointing => pointing.inc(n as u64),
+            Phase::Curves => curves.inc(n as u64),
+        };
+        let result = ponnet_train::attention::attention_eval(
+            &model,
+            &a.model.data,
+            &cfg,
+            &a.out,
+            &device,
+            &mut progress,
+        );
+        pointing.finish_and_clear();
+        curves.finish_and_clear();
+        let report = result.map_err(|e| e.to_string())?;
+        let files = report.write(&a.out, &a.title).map_err(|e| e.to_string())?;
+        print!("{}", report.markdown());
+        for f in &files {
+            eprintln!("wrote {}", f.display());
+        }
+        eprintln!(
+            "wrote {} overlays under {}",
+            report.overlays.len(),
+            a.out.join("overlays").display()
+        );
         Ok(())
     };
     match run() {

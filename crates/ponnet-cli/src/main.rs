@@ -42,6 +42,10 @@ enum Command {
     Curve(CurveArgs),
     /// Attention overlays for true/false positives/negatives of the test split.
     Visualize(VisualizeArgs),
+    /// Attention measured against the simulator's damaging contacts on DC samples: pointing
+    /// game and mass on the involved bodies (att_r, att_d, centre prior, uniform map),
+    /// deletion / insertion curves, overlays with the involved bodies outlined.
+    AttentionEval(AttentionEvalArgs),
     /// List the devices `--device` accepts, with every wgpu adapter (name, API, kind).
     Devices,
     /// Generate a BILA-12K-like dataset with the physics simulator.
@@ -78,6 +82,7 @@ fn main() -> ExitCode {
         Command::Baseline(a) => commands::baseline(a),
         Command::Curve(a) => commands::curve(a),
         Command::Visualize(a) => commands::visualize(a),
+        Command::AttentionEval(a) => commands::attention_eval(a),
         Command::Devices => commands::devices(),
         Command::Simulate(a) => simulate(a),
     }

@@ -9,7 +9,9 @@
 //! target and the arm are not in the frame; the destination under the placing area would
 //! make any map near the centre a hit).
 
-use ponnet_domain::{InvalidReason, Roi};
+use std::path::Path;
+
+use ponnet_domain::{DataError, InvalidReason, Roi, SampleRecord, load_mask};
 
 /// The instance-mask code of obstacle `k` (docs/dataset-format.md: 2 + its index).
 pub fn obstacle_code(k: usize) -> Option<u8> {
@@ -103,17 +105,58 @@ impl InvolvedCells {
     }
 }
 
+/// The involved cells of a manifest record at side `size` (its `mask` and
+/// `damaging_contacts` extras, docs/dataset-format.md). A record without a mask is an
+/// error naming it: datasets made before masks existed have to be simulated again (same
+/// seed and shard: the scenes are the same).
+pub fn record_involved_cells(
+    root: &Path,
+    record: &SampleRecord,
+    size: usize,
+) -> Result<InvolvedCells, DataError> {
+    let Some(mask) = record
+        .extras
+        .get("mask")
+        .and_then(serde_json::Value::as_str)
+    else {
+        return Err(DataError::Invalid {
+            path: root.join("manifest.jsonl"),
+            reason: InvalidReason::Value(format!(
+                "sample {} has no instance mask (extras.mask): simulate its shard again with this ponnet into a new folder",
+                record.id
+            )),
+        });
+    };
+    let path = root.join(mask);
+    let mask = load_mask(&path)?;
+    let codes = involved_obstacles(
+        record
+            .extras
+            .get("damaging_contacts")
+            .unwrap_or(&serde_json::Value::Null),
+    );
+    InvolvedCells::from_mask(
+        &mask.codes,
+        (mask.width, mask.height),
+        record.roi,
+        &codes,
+        size,
+    )
+    .map_err(|reason| DataError::Invalid { path, reason })
+}
+
 /// How well one map points at the involved bodies.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointingScore {
     /// Pointing game: 1 if the map's peak is within the tolerance of an involved cell, else
-    /// 0 (for the uniform map, the chance that a random cell is).
+    /// 0; a map with several equal peaks scores the share of them that are (a peak drawn
+    /// at random among them), so the uniform map scores the chance that a random cell is.
     pub hit: f64,
     /// The share of the map's mass on involved cells.
     pub mass_share: f64,
 }
 
-/// Scores an `S × S` map (row-major, non-negative; its peak is the first largest value).
+/// Scores an `S × S` map (row-major, non-negative).
 pub fn score(
     map: &[f32],
     involved: &InvolvedCells,
@@ -131,7 +174,12 @@ pub fn score(
             "the map has a negative or non-finite value".into(),
         ));
     }
-    let peak = (0..map.len()).fold(0, |best, i| if map[i] > map[best] { i } else { best });
+    let top = map.iter().copied().fold(0.0f32, f32::max);
+    let peaks: Vec<usize> = (0..map.len()).filter(|&i| map[i] == top).collect();
+    let near = peaks
+        .iter()
+        .filter(|&&i| involved.near((i / s, i % s), tolerance))
+        .count();
     let total: f64 = map.iter().map(|v| *v as f64).sum();
     let on: f64 = map
         .iter()
@@ -140,7 +188,7 @@ pub fn score(
         .map(|(v, _)| *v as f64)
         .sum();
     Ok(PointingScore {
-        hit: involved.near((peak / s, peak % s), tolerance) as u8 as f64,
+        hit: near as f64 / peaks.len() as f64,
         mass_share: if total > 0.0 { on / total } else { 0.0 },
     })
 }
@@ -252,6 +300,14 @@ mod tests {
         assert_eq!(score(&map, &cells, 1).unwrap().hit, 1.0);
         let u = uniform(&cells, 0);
         assert_eq!((u.hit, u.mass_share), (0.25, 0.25));
+        assert_eq!(
+            score(&[0.5; 16], &cells, 0).unwrap(),
+            u,
+            "all cells tie: a random peak"
+        );
+        let mut two = vec![0.0f32; 16];
+        (two[5], two[0]) = (1.0, 1.0); // one peak on the obstacle, one off it
+        assert_eq!(score(&two, &cells, 0).unwrap().hit, 0.5);
         let centre = score(&centre_prior(4), &cells, 0).unwrap();
         assert_eq!(
             centre.hit, 1.0,

@@ -303,6 +303,37 @@ pub fn load_rgb(path: &Path) -> Result<RgbFrame, DataError> {
     })
 }
 
+/// An instance mask: one body code per pixel (docs/dataset-format.md, `mask`), row-major.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InstanceMask {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width × height` codes.
+    pub codes: Vec<u8>,
+}
+
+/// Reads an instance mask: an 8-bit grayscale PNG (any other colour type is refused, since
+/// converting colours to grey would invent codes).
+pub fn load_mask(path: &Path) -> Result<InstanceMask, DataError> {
+    let img = decode_image(path)?;
+    let image::DynamicImage::ImageLuma8(img) = img else {
+        return Err(DataError::Invalid {
+            path: path.to_path_buf(),
+            reason: InvalidReason::Value(format!(
+                "an instance mask must be an 8-bit grayscale PNG, not {:?}",
+                img.color()
+            )),
+        });
+    };
+    Ok(InstanceMask {
+        width: img.width(),
+        height: img.height(),
+        codes: img.into_raw(),
+    })
+}
+
 /// Reads a manifest record's RGB and depth files under `root` (the depth at the RGB's size).
 pub fn load_record_images(
     root: &Path,
@@ -427,4 +458,33 @@ pub fn save_depth_png16(path: &Path, depth: &DepthFrame, scale: f32) -> image::I
         ));
     };
     img.save(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grey_mask_reads_back_and_a_colour_one_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let codes: Vec<u8> = (0..12).map(|i| (i % 4) as u8 * 2).collect();
+        let grey = dir.path().join("mask.png");
+        image::GrayImage::from_raw(4, 3, codes.clone())
+            .unwrap()
+            .save(&grey)
+            .unwrap();
+        let mask = load_mask(&grey).unwrap();
+        assert_eq!((mask.width, mask.height, mask.codes), (4, 3, codes));
+        let colour = dir.path().join("rgb.png");
+        image::RgbImage::new(4, 3).save(&colour).unwrap();
+        let err = load_mask(&colour).unwrap_err().to_string();
+        assert!(
+            err.contains("rgb.png") && err.contains("8-bit grayscale"),
+            "{err}"
+        );
+        assert!(matches!(
+            load_mask(&dir.path().join("none.png")),
+            Err(DataError::Missing { .. })
+        ));
+    }
 }

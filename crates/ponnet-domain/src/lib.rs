@@ -23,7 +23,8 @@ pub mod split;
 pub use collision::CollisionType;
 pub use confusion::Confusion;
 pub use decode::{
-    DepthFrame, RgbFrame, image_size, load_depth, load_record_depth, load_record_images, load_rgb,
+    DepthFrame, InstanceMask, RgbFrame, image_size, load_depth, load_mask, load_record_depth,
+    load_record_images, load_rgb,
 };
 pub use error::{DataError, InvalidReason};
 pub use format::{

@@ -9,6 +9,9 @@
 //! - [`recalibrate`]: the end-of-epoch re-estimation of BatchNorm running statistics.
 //! - [`ablation`]: the paper's Table "results" as a resumable experiment (baseline, rows ×
 //!   trials, `results.jsonl`, paired tests); [`stats`]: Wilson intervals, paired bootstrap.
+//! - [`attention`]: attention maps measured against the simulator's damaging contacts
+//!   (pointing game, mass share, deletion / insertion curves, marked overlays);
+//!   [`machine`]: the CPU a figure came from.
 //! - [`calibration`]: temperature scaling, ECE, ROC / PR curves, the operating point at a
 //!   maximum false-negative rate.
 
@@ -16,11 +19,13 @@
 
 pub mod ablation;
 mod adam;
+pub mod attention;
 mod bar;
 pub mod calibration;
 pub mod checkpoint;
 mod config;
 pub mod evaluate;
+pub mod machine;
 pub mod metrics;
 pub mod plots;
 mod progress;
