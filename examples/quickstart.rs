@@ -197,18 +197,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         base.accuracy
     );
     if let Some(d) = paired {
+        let verdict = match (d.ci_low > 0.0, d.ci_high < 0.0) {
+            (true, _) => "PonNet ahead: the interval excludes 0",
+            (_, true) => "PonNet behind: the interval excludes 0",
+            _ => "not resolved at this size: the interval includes 0",
+        };
         println!(
-            "PonNet − baseline: {:+.1} points (paired bootstrap 95 % CI {:+.1} to {:+.1}, p = {:.4})",
+            "PonNet − baseline: {:+.1} points (paired bootstrap 95 % CI {:+.1} to {:+.1}, p = {:.4}): {verdict}",
             100.0 * d.difference,
             100.0 * d.ci_low,
             100.0 * d.ci_high,
             d.p_value
         );
     }
+    print_learning_curve(split.train);
     println!("report:      {}", run.join("report.md").display());
     println!("curves:      {}", run.join("plots").display());
     println!("overlays:    {}", run.join("overlays").display());
     println!("checkpoint:  {}", run.join("best.safetensors").display());
     println!("wall time:   {:.1} min", t0.elapsed().as_secs_f64() / 60.0);
     Ok(())
+}
+
+/// The benchmark's learning curve, committed with the results it was measured from.
+const CURVE: &str = include_str!("../docs/results/v5-34k/curve.json");
+
+/// Where PonNet passes the plane rule on the benchmark v5 learning curve (docs/results.md),
+/// against this run's training-set size: the quickstart's budget is below it.
+fn print_learning_curve(train: u64) {
+    match serde_json::from_str::<ponnet::train::ablation::LearningCurve>(CURVE) {
+        Ok(curve) => println!(
+            "learning curve (benchmark v5, {} test samples, docs/results.md): PonNet `small` {}; this run trained on {train}",
+            curve.test_samples,
+            curve.crossing("ponnet").describe()
+        ),
+        Err(e) => println!("learning curve: docs/results/v5-34k/curve.json does not parse ({e})"),
+    }
 }

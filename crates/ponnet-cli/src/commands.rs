@@ -415,10 +415,17 @@ pub fn attention_eval(a: &AttentionEvalArgs) -> ExitCode {
             .filter(|(_, r)| r.labels.any == 1)
             .count();
         let pointing = ponnet_train::bar(true, dc as u64, "attention: pointing");
-        let curves = ponnet_train::bar(false, a.curve_samples as u64, "attention: curves");
+        // The curves' bar starts when the pointing pass is done.
+        let mut curves: Option<ponnet_train::Progress> = None;
         let mut progress = |phase, n: usize| match phase {
             Phase::Pointing => pointing.inc(n as u64),
-            Phase::Curves => curves.inc(n as u64),
+            Phase::Curves => curves
+                .get_or_insert_with(|| {
+                    pointing.finish_and_clear();
+                    let n = a.curve_samples.min(dc) as u64;
+                    ponnet_train::bar(true, n, "attention: curves")
+                })
+                .inc(n as u64),
         };
         let result = ponnet_train::attention::attention_eval(
             &model,
@@ -429,7 +436,9 @@ pub fn attention_eval(a: &AttentionEvalArgs) -> ExitCode {
             &mut progress,
         );
         pointing.finish_and_clear();
-        curves.finish_and_clear();
+        if let Some(c) = curves {
+            c.finish_and_clear();
+        }
         let report = result.map_err(|e| e.to_string())?;
         let files = report.write(&a.out, &a.title).map_err(|e| e.to_string())?;
         print!("{}", report.markdown());

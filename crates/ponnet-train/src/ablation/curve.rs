@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::log::{BASELINE_ROW, TrialRecord, read_any, results_path};
 use super::table::{mean_std, per_sample};
@@ -16,7 +16,7 @@ use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
 /// (x, y) points of one plotted line.
 type Points = Vec<(f64, f64)>;
 /// One row at one training-set size.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CurvePoint {
     /// A preset's name.
     pub row: String,
@@ -35,7 +35,7 @@ pub struct CurvePoint {
 }
 
 /// The curve of every row found, with the plane baseline they are compared with.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearningCurve {
     /// Test samples (the same in every ablation).
     pub test_samples: usize,
@@ -126,6 +126,19 @@ impl LearningCurve {
         }
     }
 
+    /// Where `row` passes the plane baseline: the smallest size with a higher mean, and the
+    /// smallest whose paired 95 % interval lies above 0 (a resolved lead).
+    pub fn crossing(&self, row: &str) -> Crossing<'_> {
+        let of_row = || self.points.iter().filter(move |p| p.row == row);
+        let ahead = |p: &&CurvePoint| p.vs_plane.is_some_and(|t| t.difference > 0.0);
+        let resolved = |p: &&CurvePoint| p.vs_plane.is_some_and(|t| t.ci_low > 0.0);
+        Crossing {
+            largest: of_row().map(|p| p.train_samples).max(),
+            ahead: of_row().find(ahead),
+            resolved: of_row().find(resolved),
+        }
+    }
+
     /// The curve as a Markdown table (accuracies and differences in percentage points).
     pub fn markdown(&self) -> String {
         let pct = |v: f64| format!("{:.2}", 100.0 * v);
@@ -152,6 +165,12 @@ impl LearningCurve {
                 vs.1,
                 p.seconds / 60.0
             );
+        }
+        let mut rows: Vec<&str> = self.points.iter().map(|p| p.row.as_str()).collect();
+        rows.dedup();
+        s += "\n";
+        for row in rows {
+            s += &format!("- {row}: {}.\n", self.crossing(row).describe());
         }
         s
     }
@@ -220,6 +239,46 @@ impl LearningCurve {
             &series,
             ((x0, x1), y),
         )
+    }
+}
+
+/// Where a row of a [`LearningCurve`] passes the plane baseline ([`LearningCurve::crossing`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crossing<'a> {
+    /// The largest training-set size measured for the row (`None`: the row is absent).
+    pub largest: Option<usize>,
+    /// The smallest size whose mean is above the plane baseline.
+    pub ahead: Option<&'a CurvePoint>,
+    /// The smallest size whose paired interval lies above 0.
+    pub resolved: Option<&'a CurvePoint>,
+}
+
+impl Crossing<'_> {
+    /// One sentence: where the row first leads, whether any size resolves the lead.
+    pub fn describe(&self) -> String {
+        let at = |p: &CurvePoint| {
+            let (d, p_value) = p
+                .vs_plane
+                .map_or(("–".into(), "–".into()), |t| t.markdown());
+            format!(
+                "{} training samples ({d} points, p = {p_value})",
+                p.train_samples
+            )
+        };
+        let Some(largest) = self.largest else {
+            return "the row is not on the curve".into();
+        };
+        match (self.ahead, self.resolved) {
+            (_, Some(r)) => format!(
+                "ahead of the plane rule with a resolved lead from {}",
+                at(r)
+            ),
+            (Some(a), None) => format!(
+                "first ahead of the plane rule at {}, but no size up to {largest} resolves the lead (its interval includes 0)",
+                at(a)
+            ),
+            (None, None) => format!("not ahead of the plane rule at any size up to {largest}"),
+        }
     }
 }
 
@@ -295,6 +354,31 @@ mod tests {
         let png = _root.path().join("curve.png");
         curve.plot(&png, "test curve").unwrap();
         assert!(png.is_file());
+    }
+
+    #[test]
+    fn the_crossing_names_the_first_lead_and_whether_it_is_resolved() {
+        let (_root, dirs) = folders("1100110011");
+        let curve = LearningCurve::read(&dirs).unwrap();
+        let c = curve.crossing("ponnet");
+        assert_eq!(c.largest, Some(3000));
+        assert_eq!(
+            c.ahead.map(|p| p.train_samples),
+            Some(3000),
+            "1000 is behind"
+        );
+        let lead = c.ahead.unwrap().vs_plane.unwrap();
+        assert_eq!(c.resolved.is_some(), lead.ci_low > 0.0);
+        assert!(
+            c.describe().contains("3000 training samples (+25.00"),
+            "{}",
+            c.describe()
+        );
+        let absent = curve.crossing("type4");
+        assert_eq!((absent.largest, absent.ahead), (None, None));
+        let json = serde_json::to_string(&curve).unwrap();
+        let back: LearningCurve = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.points.len(), curve.points.len());
     }
 
     #[test]

@@ -27,7 +27,7 @@ use ponnet_model::Preset;
 use crate::config::TrainConfig;
 use crate::progress::TrainEvent;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
-pub use curve::{CurvePoint, LearningCurve};
+pub use curve::{Crossing, CurvePoint, LearningCurve};
 pub use log::{BASELINE_ROW, PlanKey, TrialRecord};
 pub use table::{AblationRow, AblationTable, mean_std};
 
