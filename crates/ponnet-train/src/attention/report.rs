@@ -321,7 +321,7 @@ impl AttentionReport {
         }
         s += &format!(
             "\nDeletion / insertion ({} samples, {} steps; removed pixels take the ImageNet mean): mean area under p(DC).\n\n\
-             | stream | kind | attention | centre prior | random | attention − random (95 % CI) | p |\n|---|---|---:|---:|---:|---:|---:|\n",
+             | stream | kind | attention | centre prior | random | attention − random, ×100 (95 % CI) | p |\n|---|---|---:|---:|---:|---:|---:|\n",
             self.curve_samples, self.steps
         );
         s += &self.area_rows();
