@@ -123,7 +123,7 @@ fn main() {
                     let grads = GradientsParams::from_grads(loss.total.backward(), &model);
                     model = optim.step(5e-4, model, grads);
                     // Force the update to finish before the clock stops.
-                    let _ = model.fc_rgb.weight.val().inner().into_data();
+                    let _ = model.heads.layers()[2].weight.val().inner().into_data();
                     if i >= 2 {
                         times.push(t.elapsed().as_secs_f64() * 1e3);
                     }
@@ -150,23 +150,23 @@ fn main() {
 
 /// The eval forward with one backbone call per stream (the path before the 2B batching).
 fn two_calls(model: &ponnet::PonNet, x: PonNetInput) -> Tensor<2> {
-    use burn::tensor::activation::relu;
+    use ponnet::model::{Backbones, Fusion, Streams};
     use ponnet::resnet::global_avg_pool;
-    let (att_r, att_d) = (
-        model.att_rgb.as_ref().unwrap(),
-        model.att_depth.as_ref().unwrap(),
-    );
-    let a_r = att_r.forward(model.backbone.forward_pre(x.x_r));
-    let a_d = att_d.forward(model.backbone.forward_pre(x.x_d));
-    let o_r = model
+    let Streams::Two(s) = &model.streams else {
+        panic!("the speed example times PonNet (two streams)");
+    };
+    let (Backbones::Shared(backbone), Fusion::SelfAttention(fusion)) = (&s.backbone, &s.fusion)
+    else {
+        panic!("the speed example times PonNet (one backbone, self-attention fusion)");
+    };
+    let a_r = s.att_rgb.forward(backbone.forward_pre(x.x_r));
+    let a_d = s.att_depth.forward(backbone.forward_pre(x.x_d));
+    let o_r = s
         .fc_rgb
-        .forward(global_avg_pool(model.backbone.forward_post(a_r.weighted)));
-    let o_d = model
+        .forward(global_avg_pool(backbone.forward_post(a_r.weighted)));
+    let o_d = s
         .fc_depth
-        .as_ref()
-        .unwrap()
-        .forward(global_avg_pool(model.backbone.forward_post(a_d.weighted)));
-    let m = model.fusion.as_ref().unwrap().forward(o_r, o_d).fused;
-    let z = relu(model.head[0].forward(Tensor::cat(vec![m, x.x_h], 1)));
-    model.head[2].forward(relu(model.head[1].forward(z)))
+        .forward(global_avg_pool(backbone.forward_post(a_d.weighted)));
+    let m = fusion.forward(o_r, o_d).fused;
+    model.heads.forward(m, x.x_h).0
 }

@@ -269,7 +269,10 @@ fn parity_fails_when_a_layer_is_wrong() {
     let io = Fixture::open("ponnet_io.safetensors");
     let device = Device::flex();
     let mut model = reference_model(&device);
-    let bn = &mut model.att_rgb.as_mut().unwrap().bn_att;
+    let ponnet::model::Streams::Two(streams) = &mut model.streams else {
+        panic!("the reference model has two streams");
+    };
+    let bn = &mut streams.att_rgb.bn_att;
     let shifted = bn.running_mean.value().add_scalar(0.5);
     bn.running_mean = burn::module::RunningState::new(shifted);
     let (x, _) = input(&io, &device);
@@ -310,7 +313,7 @@ fn reference_checkpoint_round_trip_and_key_errors() {
     assert!(extra.iter().all(|k| k.starts_with("backbone.")
         && (k.ends_with(".running_mean_depth") || k.ends_with(".running_var_depth"))));
     let back = PonNet::from_checkpoint(&per_stream, None, &device).unwrap();
-    assert!(back.backbone.has_depth_statistics());
+    assert!(back.has_depth_statistics());
     let back = PonNet::from_checkpoint(&path, None, &device).unwrap();
     let io = Fixture::open("ponnet_io.safetensors");
     let (x, _) = input(&io, &device);

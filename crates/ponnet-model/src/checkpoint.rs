@@ -32,23 +32,30 @@ pub enum CheckpointError {
     },
 }
 
-/// Reference-layout names ↔ Burn paths for a model of this configuration.
+/// Reference-layout names ↔ Burn paths for a model of this configuration: the module tree
+/// nests the streams under `streams.` and the head under `heads.` ([`crate::Streams`],
+/// [`crate::Heads`]), the reference names them at the top.
 pub fn reference_key_map(config: &PonNetConfig) -> KeyMap {
-    let mut map = KeyMap::default();
-    if config.two_stream() && !config.shared_backbone {
-        map = map.rename_regex(
-            r"^backbone_rgb\.",
-            "backbone.",
-            r"^backbone\.",
-            "backbone_rgb.",
-        );
-    }
+    let _ = config; // one map serves every variant: their names do not overlap
     // head is nn.Sequential(Linear, ReLU, Linear, ReLU, Linear): indices 0, 2, 4.
-    map = map
+    let map = KeyMap::default()
         .rename_regex(r"^head\.2\.", "head.1.", r"^head\.1\.", "head.2.")
-        .rename_regex(r"^head\.4\.", "head.2.", r"^head\.2\.", "head.4.");
-    let downsample = torchvision_key_map();
-    map.extend(downsample)
+        .rename_regex(r"^head\.4\.", "head.2.", r"^head\.2\.", "head.4.")
+        .extend(torchvision_key_map());
+    // Separate backbones are a pair (`backbone.rgb`, `backbone.depth`) in the tree.
+    map.rename_regex(
+        r"^backbone_(rgb|depth)\.",
+        "backbone.$1.",
+        r"^backbone\.(rgb|depth)\.",
+        "backbone_$1.",
+    )
+    .rename_regex(
+        r"^(backbone|att_rgb|att_depth|fc_rgb|fc_depth|fusion)\.",
+        "streams.$1.",
+        r"^streams\.",
+        "",
+    )
+    .rename_regex(r"^(head|type_heads)\.", "heads.$1.", r"^heads\.", "")
 }
 
 impl PonNet {
@@ -64,7 +71,7 @@ impl PonNet {
         }
         // A file with one set of BatchNorm statistics (the PyTorch reference's): both streams
         // start from it.
-        ResNet::load_one_set(self, |model| &mut model.backbone, apply)
+        ResNet::load_one_set(self, PonNet::backbone_mut, apply)
     }
 
     /// Saves the weights in the reference layout, with the configuration in the metadata.

@@ -2,7 +2,9 @@
 //! damaging collision, from RGB, colourised depth and four heuristic numbers.
 //!
 //! - [`PonNetConfig`]: every option of the paper's ablations, with [presets](Preset).
-//! - [`PonNet`]: the network; [`PonNet::forward`] gives a [`PonNetOutput`],
+//! - [`PonNet`]: the network, its variant a type: the stream layout ([`Streams`]: plain,
+//!   attended, two streams with [`Backbones`] shared or separate and a [`Fusion`]) and the
+//!   head ([`Heads`]); [`PonNet::forward`] gives a [`PonNetOutput`],
 //!   [`PonNet::predict`] p(DC) and overlay-ready attention maps, [`PonNet::loss`] the
 //!   weighted loss.
 //! - [`InferencePonNet`] ([`PonNet::into_inference`]): the inference-only model for robots
@@ -32,20 +34,27 @@
 
 mod checkpoint;
 mod config;
+mod heads;
 mod inference;
 mod input;
 mod loss;
 mod ponnet;
 mod predict;
 mod preset;
+mod streams;
 
 pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};
 pub use config::{
     AttentionKind, CollisionHeads, FusionKind, InvalidConfig, Modality, PonNetConfig,
 };
+pub use heads::{AnyHead, Heads, PerTypeHeads};
 pub use inference::InferencePonNet;
 pub use input::{PonNetInput, PonNetTargets};
 pub use loss::{PonNetLoss, cross_entropy};
 pub use ponnet::{PonNet, PonNetOutput};
 pub use predict::Prediction;
 pub use preset::{Preset, UnknownPreset};
+pub use streams::{
+    AttendedStream, BackbonePair, Backbones, ConcatFusion, Fusion, PlainStream, Streams,
+    StreamsOutput, TwoStreams,
+};

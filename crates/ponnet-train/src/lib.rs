@@ -25,6 +25,7 @@ pub mod calibration;
 pub mod checkpoint;
 mod config;
 pub mod evaluate;
+mod legacy;
 pub mod machine;
 pub mod metrics;
 pub mod plots;

@@ -198,10 +198,9 @@ pub fn init_model(
     let mut model = cfg.model.init(device);
     if let Some(path) = backbone {
         let how = TorchvisionLoad::backbone().with_conv1_from_rgb();
-        model.backbone = model.backbone.load_torchvision(path, &how)?;
-        if let Some(b) = model.backbone_depth.take() {
-            model.backbone_depth = Some(b.load_torchvision(path, &how)?);
-        }
+        model.streams = model
+            .streams
+            .try_map_backbones(|b| b.load_torchvision(path, &how))?;
     }
     Ok(model)
 }
@@ -388,12 +387,15 @@ fn resume(
             checkpoint.display()
         )));
     }
+    let fresh = state.config.model.init(ad);
+    // A run started by an older ponnet names its tensors by the flat module tree.
+    let model_bytes = match crate::legacy::upgrade_record(&model_bytes, &fresh) {
+        Ok(upgraded) => upgraded.unwrap_or(model_bytes),
+        Err(e) => return Err(broken("model", e)),
+    };
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes))
         .map_err(|e| broken("model", format!("{e:?}")))?;
-    let model = state
-        .config
-        .model
-        .init(ad)
+    let model = fresh
         .try_load_record(record)
         .map_err(|e| broken("model", format!("{e:?}")))?;
     let optim = adam

@@ -1,0 +1,183 @@
+//! Training checkpoints of runs started before the model's variants became types: their
+//! model record names tensors by the old, flat module tree (`backbone.*`, `backbone_depth.*`,
+//! `att_rgb.*`, `head.*`, `type_heads.*`); the tree now nests them under `streams.` and
+//! `heads.` with the variant's name (`streams.Two.backbone.Shared.*`). Renamed on resume,
+//! such a run continues where it stopped, optimiser state included (it is keyed by the
+//! parameter ids the record keeps).
+
+use std::collections::HashMap;
+
+use burn::module::Module;
+use burn::store::burn_pack::{Bytes, Reader, Tensor, Writer};
+use ponnet_model::PonNet;
+
+/// Segments of the typed tree that the flat one did not have: the containers and the enum
+/// variants of [`ponnet_model::Streams`], [`ponnet_model::Backbones`],
+/// [`ponnet_model::Fusion`] and [`ponnet_model::Heads`].
+const NEW_SEGMENTS: [&str; 11] = [
+    "streams",
+    "heads",
+    "Plain",
+    "Attended",
+    "Two",
+    "Shared",
+    "Separate",
+    "SelfAttention",
+    "Concat",
+    "Any",
+    "PerType",
+];
+
+/// The flat tree's path of a typed tree's `path`.
+fn legacy_path(path: &str) -> String {
+    let kept: Vec<&str> = path
+        .split('.')
+        .enumerate()
+        .filter(|(i, s)| {
+            !(NEW_SEGMENTS.contains(s) && (*i > 0 || matches!(*s, "streams" | "heads")))
+        })
+        .map(|(_, s)| s)
+        .collect();
+    let flat = kept.join(".");
+    // Separate backbones were `backbone` (RGB) and `backbone_depth`.
+    if let Some(rest) = flat.strip_prefix("backbone.rgb.") {
+        format!("backbone.{rest}")
+    } else if let Some(rest) = flat.strip_prefix("backbone.depth.") {
+        format!("backbone_depth.{rest}")
+    } else {
+        flat
+    }
+}
+
+/// The tensor names of a burnpack record.
+fn names(bytes: &[u8]) -> Result<Vec<String>, String> {
+    let reader =
+        Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| e.to_string())?;
+    Ok(reader
+        .tensor_names()
+        .into_iter()
+        .map(String::from)
+        .collect())
+}
+
+/// `bytes` (a model record) renamed to `model`'s tree when it is in the flat one; `None`
+/// when it already fits `model`. An error names the first tensor with no place in it.
+pub fn upgrade_record(bytes: &[u8], model: &PonNet) -> Result<Option<Vec<u8>>, String> {
+    let current = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| format!("{e:?}"))?;
+    let current = names(&current)?;
+    let old = names(bytes)?;
+    if old.iter().all(|n| current.contains(n)) {
+        return Ok(None);
+    }
+    let by_legacy: HashMap<String, &String> = current.iter().map(|n| (legacy_path(n), n)).collect();
+    let reader =
+        Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| e.to_string())?;
+    let mut renamed = Vec::new();
+    for tensor in reader.into_tensors().map_err(|e| e.to_string())? {
+        let (name, dtype, shape, id, data) = tensor.into_parts().map_err(|e| e.to_string())?;
+        let Some(new) = by_legacy.get(&name) else {
+            return Err(format!("tensor '{name}' has no place in this model"));
+        };
+        renamed.push(Tensor::new((*new).clone(), dtype, shape, id, data));
+    }
+    let bytes = Writer::new(renamed)
+        .into_bytes()
+        .map_err(|e| e.to_string())?;
+    Ok(Some(bytes.to_vec()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::store::ModuleRecord;
+    use burn::tensor::Device;
+    use ponnet_model::{PonNetConfig, Preset};
+
+    /// `model`'s record with every tensor named as the flat tree named it.
+    fn flat_record(model: &PonNet) -> Vec<u8> {
+        let bytes = model.clone().into_record().into_bytes().unwrap().to_vec();
+        let reader = Reader::from_bytes(Bytes::from_bytes_vec(bytes)).unwrap();
+        let tensors = reader.into_tensors().unwrap().into_iter().map(|t| {
+            let (name, dtype, shape, id, data) = t.into_parts().unwrap();
+            Tensor::new(legacy_path(&name), dtype, shape, id, data)
+        });
+        Writer::new(tensors.collect())
+            .into_bytes()
+            .unwrap()
+            .to_vec()
+    }
+
+    fn first_weight(model: &PonNet) -> Vec<f32> {
+        let w = model.heads.layers()[0].weight.val();
+        w.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()
+    }
+
+    #[test]
+    fn a_flat_record_loads_into_the_typed_tree_and_a_current_one_is_left_alone() {
+        let device = Device::flex();
+        let separate = PonNetConfig::new()
+            .with_input_size(32)
+            .with_shared_backbone(false);
+        for config in [Preset::Tiny.config(), separate] {
+            let trained = config.init(&device);
+            let flat = flat_record(&trained);
+            let fresh = config.init(&device);
+            assert_ne!(first_weight(&fresh), first_weight(&trained));
+            let upgraded = upgrade_record(&flat, &fresh)
+                .unwrap()
+                .expect("a flat record");
+            let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(upgraded)).unwrap();
+            let loaded = fresh.try_load_record(record).unwrap();
+            assert_eq!(first_weight(&loaded), first_weight(&trained));
+            let current = trained.clone().into_record().into_bytes().unwrap().to_vec();
+            assert!(upgrade_record(&current, &trained).unwrap().is_none());
+        }
+        let other = Preset::Tiny.config().init(&device);
+        // ResNet-50's bottleneck blocks have no place in a ResNet-18 PonNet.
+        let resnet50 = Preset::Type1Depth.config().with_input_size(32);
+        let flat = flat_record(&resnet50.init(&device));
+        match upgrade_record(&flat, &other) {
+            Err(e) => assert!(
+                e.contains("Bottleneck") && e.contains("has no place"),
+                "{e}"
+            ),
+            Ok(_) => panic!("a ResNet-50 record upgraded into a ResNet-18 model"),
+        }
+    }
+
+    #[test]
+    fn typed_paths_map_back_to_the_flat_tree() {
+        let cases = [
+            (
+                "streams.Two.backbone.Shared.layer1.0.Basic.conv1.weight",
+                "backbone.layer1.0.Basic.conv1.weight",
+            ),
+            (
+                "streams.Two.backbone.Separate.rgb.bn1.gamma",
+                "backbone.bn1.gamma",
+            ),
+            (
+                "streams.Two.backbone.Separate.depth.bn1.gamma",
+                "backbone_depth.bn1.gamma",
+            ),
+            (
+                "streams.Two.fusion.SelfAttention.query.weight",
+                "fusion.query.weight",
+            ),
+            (
+                "streams.Attended.att_rgb.bn_att.beta",
+                "att_rgb.bn_att.beta",
+            ),
+            ("streams.Plain.fc_rgb.bias", "fc_rgb.bias"),
+            ("heads.PerType.type_heads.weight", "type_heads.weight"),
+            ("heads.Any.head.2.weight", "head.2.weight"),
+        ];
+        for (typed, flat) in cases {
+            assert_eq!(legacy_path(typed), flat, "{typed}");
+        }
+    }
+}
