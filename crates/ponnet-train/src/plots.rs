@@ -100,12 +100,15 @@ fn line(img: &mut RgbImage, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: Rgb<u
 }
 
 /// Series colours, in order: blue, orange, green, red, purple.
-pub const COLORS: [[u8; 3]; 5] = [
+pub const COLORS: [[u8; 3]; 8] = [
     [31, 119, 180],
     [255, 127, 14],
     [44, 160, 44],
     [214, 39, 40],
     [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
 ];
 
 pub use ponnet_data::{heat, map_values};
@@ -223,7 +226,7 @@ pub fn xy_plot(
         black,
         1,
     );
-    text(&mut img, l as i64, 4, title, black);
+    text(&mut img, 4, 4, title, black);
     text(
         &mut img,
         (w as i64 - 8 * x_label.len() as i64) / 2,

@@ -401,11 +401,12 @@ impl AttentionReport {
                 })
                 .collect();
             let path = out.join(format!("curves-{}.png", stream.label().to_lowercase()));
+            // The plot's one title line holds about 78 characters.
+            let cpu = self.machine.split(',').next().unwrap_or_default();
             let plot_title = format!(
-                "{title}: {} stream, {} DC samples ({})",
+                "{title}: {}, {} samples, {cpu}",
                 stream.label(),
                 self.curve_samples,
-                self.machine
             );
             xy_plot(
                 &path,
