@@ -106,46 +106,21 @@ fn write_difficulty(splits: &ponnet_data::Splits) -> Result<(), String> {
 }
 
 fn simulate(a: &SimulateArgs) -> ExitCode {
-    let &SimulateArgs {
-        ref out,
-        samples,
-        seed,
-        threads,
-        shard,
-        width,
-        height,
-        v_dc,
-        exact_depth,
-        split,
-        resume,
-        force,
-    } = a;
-    let mode = match (resume, force) {
+    let mode = match (a.resume, a.force) {
         (true, _) => ponnet_sim::WriteMode::Resume,
         (_, true) => ponnet_sim::WriteMode::Overwrite,
         _ => ponnet_sim::WriteMode::New,
     };
-    let mut cfg = ponnet_sim::SimConfig {
-        width,
-        height,
-        sensor: if exact_depth {
-            ponnet_sim::SensorModel::Exact
-        } else {
-            ponnet_sim::SensorModel::StructuredLight
-        },
-        split,
-        ..Default::default()
-    };
-    cfg.physics.v_dc = v_dc;
-    if threads.is_some_and(|t| !(1..=1024).contains(&t)) {
+    if a.threads.is_some_and(|t| !(1..=1024).contains(&t)) {
         eprintln!("error: --threads must be within 1..=1024");
         return ExitCode::from(2);
     }
-    let range = ponnet_sim::shard_range(samples, shard);
+    let cfg = sim_config(a);
+    let range = ponnet_sim::shard_range(a.samples, a.shard);
     let bar = ponnet_train::bar(true, range.end - range.start, "simulate");
     let run = || {
         let mut dc = 0u64;
-        ponnet_sim::generate(out, samples, seed, shard, &cfg, mode, |s| {
+        ponnet_sim::generate(&a.out, a.samples, a.seed, a.shard, &cfg, mode, |s| {
             dc += s.record.labels.any as u64;
             bar.inc(1);
             bar.set_message(format!(
@@ -154,7 +129,7 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
             ));
         })
     };
-    let result = match threads {
+    let result = match a.threads {
         Some(t) => match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
             Ok(pool) => pool.install(run),
             Err(e) => {
@@ -168,25 +143,7 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
     match result {
         Ok(summary) => {
             println!("{}", summary.report());
-            let splits = ponnet_data::Splits::open(out, ponnet_data::DEFAULT_SPLIT_SEED);
-            let have = splits.map(|s| (s.manifest().records.len() as u64, s));
-            match have {
-                Ok((n, splits)) if n == samples => {
-                    if let Err(e) = write_difficulty(&splits) {
-                        eprintln!("error: {e}");
-                        return ExitCode::FAILURE;
-                    }
-                }
-                Ok((n, _)) => println!(
-                    "difficulty report: written when all {samples} samples are in (now {n}; add the other shards with --resume)"
-                ),
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::FAILURE;
-                }
-            }
-            println!("dataset: {}", out.display());
-            ExitCode::SUCCESS
+            finish_dataset(&a.out, a.samples)
         }
         Err(e) => {
             eprintln!("error: {e}");
@@ -199,6 +156,45 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
             }
         }
     }
+}
+
+/// The simulator's settings from the flags.
+fn sim_config(a: &SimulateArgs) -> ponnet_sim::SimConfig {
+    let mut cfg = ponnet_sim::SimConfig {
+        width: a.width,
+        height: a.height,
+        sensor: if a.exact_depth {
+            ponnet_sim::SensorModel::Exact
+        } else {
+            ponnet_sim::SensorModel::StructuredLight
+        },
+        split: a.split,
+        ..Default::default()
+    };
+    cfg.physics.v_dc = a.v_dc;
+    cfg
+}
+
+/// After a shard: the difficulty report once all `samples` are in, else how many are.
+fn finish_dataset(out: &std::path::Path, samples: u64) -> ExitCode {
+    let splits = ponnet_data::Splits::open(out, ponnet_data::DEFAULT_SPLIT_SEED);
+    match splits.map(|s| (s.manifest().records.len() as u64, s)) {
+        Ok((n, splits)) if n == samples => {
+            if let Err(e) = write_difficulty(&splits) {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        }
+        Ok((n, _)) => println!(
+            "difficulty report: written when all {samples} samples are in (now {n}; add the other shards with --resume)"
+        ),
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    }
+    println!("dataset: {}", out.display());
+    ExitCode::SUCCESS
 }
 
 fn validate(a: &ValidateArgs) -> ExitCode {

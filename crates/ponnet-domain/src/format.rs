@@ -341,6 +341,79 @@ fn check_inside(field: &str, path: &Path) -> Result<(), InvalidReason> {
     }
 }
 
+/// `dataset.json`, checked to be a ponnet dataset of a version this reader knows.
+fn read_info(path: &Path) -> Result<DatasetInfo, DataError> {
+    let bytes = crate::decode::read_file_bounded(path)?;
+    let info: DatasetInfo = serde_json::from_slice(&bytes).map_err(|e| DataError::Malformed {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: e.to_string(),
+    })?;
+    if info.format != "ponnet-dataset" || info.version > FORMAT_VERSION {
+        return Err(DataError::Malformed {
+            path: path.to_path_buf(),
+            line: 1,
+            message: format!(
+                "format '{}' version {} is not a ponnet dataset this reader knows (version ≤ {FORMAT_VERSION})",
+                info.format, info.version
+            ),
+        });
+    }
+    Ok(info)
+}
+
+/// Opens `path` for reading if it is a regular file (the type first: opening a FIFO would
+/// block until something writes to it).
+fn open_regular(path: &Path) -> Result<std::fs::File, DataError> {
+    let missing = |message: String| DataError::Missing {
+        path: path.to_path_buf(),
+        message,
+    };
+    let kind = std::fs::metadata(path).map_err(|e| missing(e.to_string()))?;
+    if !kind.is_file() {
+        return Err(missing("not a regular file".into()));
+    }
+    std::fs::File::open(path).map_err(|e| missing(e.to_string()))
+}
+
+/// The manifest's lines as they are read: the records, and the errors of the others.
+#[derive(Default)]
+struct Lines {
+    records: Vec<(usize, SampleRecord)>,
+    errors: Vec<DataError>,
+    first_line_of: std::collections::HashMap<String, usize>,
+}
+
+impl Lines {
+    /// Adds line `line_no` (`complete`: it ended in a newline) if it is a new record; else
+    /// says what is wrong with it (`None` for a blank line or a record).
+    fn add(&mut self, line_no: usize, bytes: &[u8], complete: bool) -> Option<String> {
+        let Ok(line) = std::str::from_utf8(bytes) else {
+            return Some("not UTF-8".into());
+        };
+        if line.trim().is_empty() {
+            return None;
+        }
+        let parsed = serde_json::from_str::<SampleRecord>(line)
+            .map_err(|e| e.to_string())
+            .and_then(|r| r.check().map(|()| r).map_err(|e| e.to_string()));
+        match parsed {
+            Ok(r) => match self.first_line_of.get(&r.id) {
+                Some(first) => Some(format!("duplicate id '{}' (first at line {first})", r.id)),
+                None => {
+                    self.first_line_of.insert(r.id.clone(), line_no);
+                    self.records.push((line_no, r));
+                    None
+                }
+            },
+            Err(message) if !complete => Some(format!(
+                "truncated last line, an interrupted write ({message}); `ponnet simulate --resume` repairs it"
+            )),
+            Err(message) => Some(message),
+        }
+    }
+}
+
 /// A parsed dataset folder: its info and every manifest line that parsed.
 #[derive(Debug, Clone)]
 pub struct Manifest {
@@ -358,49 +431,15 @@ impl Manifest {
     /// Reads `root/dataset.json` and `root/manifest.jsonl`. Unparseable lines are kept in
     /// [`Manifest::errors`] (use [`Manifest::read_strict`] to fail on the first one).
     pub fn read(root: &Path) -> Result<Self, DataError> {
-        let info_path = root.join(DATASET_JSON);
-        let info_bytes = crate::decode::read_file_bounded(&info_path)?;
-        let info: DatasetInfo =
-            serde_json::from_slice(&info_bytes).map_err(|e| DataError::Malformed {
-                path: info_path.clone(),
-                line: e.line(),
-                message: e.to_string(),
-            })?;
-        if info.format != "ponnet-dataset" || info.version > FORMAT_VERSION {
-            return Err(DataError::Malformed {
-                path: info_path,
-                line: 1,
-                message: format!(
-                    "format '{}' version {} is not a ponnet dataset this reader knows (version ≤ {FORMAT_VERSION})",
-                    info.format, info.version
-                ),
-            });
-        }
+        let info = read_info(&root.join(DATASET_JSON))?;
         let path = root.join(MANIFEST);
-        // The type first: opening a FIFO would block until something writes to it.
-        let kind = std::fs::metadata(&path).map_err(|e| DataError::Missing {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
-        if !kind.is_file() {
-            return Err(DataError::Missing {
-                path: path.clone(),
-                message: "not a regular file".into(),
-            });
-        }
-        let file = std::fs::File::open(&path).map_err(|e| DataError::Missing {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        let mut reader = BufReader::new(open_regular(&path)?);
         let malformed = |line: usize, message: String| DataError::Malformed {
             path: path.clone(),
             line,
             message,
         };
-        let mut records = Vec::new();
-        let mut errors = Vec::new();
-        let mut first_line_of: std::collections::HashMap<String, usize> = Default::default();
-        let mut reader = BufReader::new(file);
+        let mut lines = Lines::default();
         let mut buf = Vec::new();
         let mut line_no = 0;
         loop {
@@ -421,39 +460,15 @@ impl Manifest {
                     format!("line longer than {MAX_LINE_BYTES} bytes"),
                 ));
             }
-            let Ok(line) = std::str::from_utf8(&buf) else {
-                errors.push(malformed(line_no, "not UTF-8".into()));
-                continue;
-            };
-            if line.trim().is_empty() {
-                continue;
-            }
-            let parsed = serde_json::from_str::<SampleRecord>(line)
-                .map_err(|e| e.to_string())
-                .and_then(|r| r.check().map(|()| r).map_err(|e| e.to_string()));
-            match parsed {
-                Ok(r) => match first_line_of.get(&r.id) {
-                    Some(first) => errors.push(malformed(
-                        line_no,
-                        format!("duplicate id '{}' (first at line {first})", r.id),
-                    )),
-                    None => {
-                        first_line_of.insert(r.id.clone(), line_no);
-                        records.push((line_no, r));
-                    }
-                },
-                Err(message) if !complete => errors.push(malformed(
-                    line_no,
-                    format!("truncated last line, an interrupted write ({message}); `ponnet simulate --resume` repairs it"),
-                )),
-                Err(message) => errors.push(malformed(line_no, message)),
+            if let Some(message) = lines.add(line_no, &buf, complete) {
+                lines.errors.push(malformed(line_no, message));
             }
         }
         Ok(Self {
             root: root.to_path_buf(),
             info,
-            records,
-            errors,
+            records: lines.records,
+            errors: lines.errors,
         })
     }
 

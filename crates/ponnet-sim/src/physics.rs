@@ -530,38 +530,21 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
 
     let p = path(scene, cfg);
     let (robot, target_collider) = insert_robot(&mut world, scene, p.start);
-
-    let dt = cfg.dt;
-    let mut phase_peak = [[0f32; 4]; Phase::ALL.len()];
-    let mut reference = p.start;
-    let mut result = ArmResult::Placed;
-    let mut log = ContactLog::default();
-    // One control step: follow the reference (velocity `v`) with a force-limited impulse.
-    let mut drive = |world: &mut World, reference: &mut Vector, v: Vector, peak: &mut [f32; 4]| {
-        *reference += v * dt;
-        let body = &mut world.w.bodies[robot];
-        let error = *reference - body.translation();
-        let correction = (error * 4.0).clamp_length_max(0.01);
-        let wanted = v + correction;
-        let impulse = ((wanted - body.linvel()) * body.mass()).clamp_length_max(cfg.max_force * dt);
-        body.apply_impulse(impulse, true);
-        let lag = error.length();
-        (
-            step_and_measure(&mut world.w, peak, (&mut log, cfg.v_dc)),
-            lag,
-        )
+    let mut arm = Controller {
+        robot,
+        reference: p.start,
+        cfg,
+        phase_peak: [[0f32; 4]; Phase::ALL.len()],
+        log: ContactLog::default(),
     };
+    let dt = cfg.dt;
     // Extend.
     let fwd = scene.forward();
     let speed = scene.arm_speed;
+    let mut result = ArmResult::Placed;
     let steps = ((p.above - p.start).length() / speed / dt).round() as usize;
     for _ in 0..steps {
-        let (_, lag) = drive(
-            &mut world,
-            &mut reference,
-            fwd * speed,
-            &mut phase_peak[Phase::Extend.index()],
-        );
+        let (_, lag) = arm.drive(&mut world, fwd * speed, Phase::Extend);
         if lag > 0.05 {
             result = ArmResult::Stalled;
         }
@@ -570,55 +553,38 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
     let lower = Vector::new(0.0, -cfg.lower_speed, 0.0);
     let max_lower = ((p.above.y - p.release.y + 0.05) / cfg.lower_speed / dt) as usize;
     for _ in 0..max_lower {
-        let (contacts, lag) = drive(
-            &mut world,
-            &mut reference,
-            lower,
-            &mut phase_peak[Phase::Lower.index()],
-        );
+        let (contacts, lag) = arm.drive(&mut world, lower, Phase::Lower);
         let y = world.w.bodies[robot].translation().y;
         if contacts.target_supported || y <= p.release.y || lag > 0.015 {
             break;
         }
     }
     // Release: the target becomes its own body, moving as the hand did.
-    reference = release_target(&mut world, scene, robot, target_collider).translation;
-    let release_height = reference.y - (p.release.y - cfg.release_gap);
-    for _ in 0..(0.3 / dt) as usize {
-        drive(
-            &mut world,
-            &mut reference,
-            Vector::ZERO,
-            &mut phase_peak[Phase::Release.index()],
-        );
-    }
+    arm.reference = release_target(&mut world, scene, robot, target_collider).translation;
+    let release_height = arm.reference.y - (p.release.y - cfg.release_gap);
+    arm.hold(
+        &mut world,
+        Vector::ZERO,
+        Phase::Release,
+        (0.3 / dt) as usize,
+    );
     // Lift, retract, and let things come to rest.
-    for _ in 0..(0.05 / cfg.lower_speed / dt) as usize {
-        drive(
-            &mut world,
-            &mut reference,
-            Vector::new(0.0, cfg.lower_speed, 0.0),
-            &mut phase_peak[Phase::Retract.index()],
-        );
-    }
-    for _ in 0..(1.0 / dt) as usize {
-        drive(
-            &mut world,
-            &mut reference,
-            -fwd * speed,
-            &mut phase_peak[Phase::Retract.index()],
-        );
-    }
-    for _ in 0..(1.0 / dt) as usize {
-        drive(
-            &mut world,
-            &mut reference,
-            Vector::ZERO,
-            &mut phase_peak[Phase::Rest.index()],
-        );
-    }
+    let lift = Vector::new(0.0, cfg.lower_speed, 0.0);
+    arm.hold(
+        &mut world,
+        lift,
+        Phase::Retract,
+        (0.05 / cfg.lower_speed / dt) as usize,
+    );
+    arm.hold(
+        &mut world,
+        -fwd * speed,
+        Phase::Retract,
+        (1.0 / dt) as usize,
+    );
+    arm.hold(&mut world, Vector::ZERO, Phase::Rest, (1.0 / dt) as usize);
     let mut peak = [0f32; 4];
-    for p in &phase_peak {
+    for p in &arm.phase_peak {
         for (a, b) in peak.iter_mut().zip(p) {
             *a = a.max(*b);
         }
@@ -631,15 +597,52 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         .fold(0.0, f32::max);
     Ok(Outcome {
         peak,
-        phase_peak,
+        phase_peak: arm.phase_peak,
         settled,
         settle_residual,
         result,
         max_displacement,
         swept_hit,
         release_height,
-        contacts: log.contacts(),
+        contacts: arm.log.contacts(),
     })
+}
+
+/// The arm during the motion: the reference it follows, the peak speeds per phase and the
+/// damaging contacts so far.
+struct Controller<'a> {
+    robot: RigidBodyHandle,
+    reference: Vector,
+    cfg: &'a PhysicsConfig,
+    phase_peak: [[f32; 4]; Phase::ALL.len()],
+    log: ContactLog,
+}
+
+impl Controller<'_> {
+    /// One control step in `phase`: the reference moves at `v` and the arm follows it with
+    /// a force-limited impulse. The step's contacts and the arm's lag behind the reference.
+    fn drive(&mut self, world: &mut World, v: Vector, phase: Phase) -> (StepContacts, f32) {
+        let dt = self.cfg.dt;
+        self.reference += v * dt;
+        let body = &mut world.w.bodies[self.robot];
+        let error = self.reference - body.translation();
+        let correction = (error * 4.0).clamp_length_max(0.01);
+        let wanted = v + correction;
+        let impulse =
+            ((wanted - body.linvel()) * body.mass()).clamp_length_max(self.cfg.max_force * dt);
+        body.apply_impulse(impulse, true);
+        let lag = error.length();
+        let peak = &mut self.phase_peak[phase.index()];
+        let contacts = step_and_measure(&mut world.w, peak, (&mut self.log, self.cfg.v_dc));
+        (contacts, lag)
+    }
+
+    /// `steps` control steps at `v`.
+    fn hold(&mut self, world: &mut World, v: Vector, phase: Phase, steps: usize) {
+        for _ in 0..steps {
+            self.drive(world, v, phase);
+        }
+    }
 }
 
 /// The robot at `start`: one body, rotations locked, no gravity (the controller holds it

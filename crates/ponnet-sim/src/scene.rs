@@ -292,64 +292,59 @@ pub fn random_rotation(rng: &mut SplitMix64) -> Rotation {
     Rotation::from_xyzw(a * u2.sin(), a * u2.cos(), b * u3.sin(), b * u3.cos()).normalize()
 }
 
-impl Scene {
-    /// Draws a random scene of the given image size.
-    pub fn random(rng: &mut SplitMix64, width: u32, height: u32) -> Self {
-        let location = LOCATIONS[rng.below(LOCATIONS.len())];
-        let destination = DESTINATIONS[rng.below(DESTINATIONS.len())];
-        let kind = TARGETS[rng.below(TARGETS.len())];
-        let target = TargetObject {
-            kind,
-            mass: rng.within(kind.mass),
-            surface: Surface::random(rng, kind.look, kind.material),
-        };
-        let (sx, sz) = destination.size;
-        let top = destination.height;
-        let tr = kind.shape.radius();
-        // The robot stands in front of the top; the placing point is fixed relative to it.
-        let px = rng.uniform(-sx / 2.0 + tr + 0.08, sx / 2.0 - tr - 0.08);
-        let pz = -sz / 2.0 + PLACE_DEPTH.min(sz - tr - 0.05) + rng.uniform(-0.015, 0.015);
-        let yaw = rng.uniform(-0.07, 0.07);
-
-        // Clutter: a density, then obstacles dropped uniformly over the zone.
-        let (x0, x1) = (
-            (px - CLUTTER_HALF_WIDTH).max(-sx / 2.0),
-            (px + CLUTTER_HALF_WIDTH).min(sx / 2.0),
-        );
-        let area = (x1 - x0) * sz;
-        let n = (rng.within(CLUTTER) * area).round() as usize;
-        let mut obstacles: Vec<ObstaclePlacement> = Vec::with_capacity(n);
-        for _ in 0..n {
-            let kind = OBSTACLES[rng.below(OBSTACLES.len())];
-            let r = kind.shape.bounding_radius();
-            let m = kind.shape.radius().min(0.06) + 0.01;
-            let ceiling = destination
-                .upper
-                .filter(|_| destination.name == "shelf")
-                .map_or(f32::MAX, |u| top + u - r - 0.01);
-            for _try in 0..8 {
-                let p = Vector::new(
-                    rng.uniform(x0 + m, x1 - m),
-                    (top + r + rng.within(DROP_HEIGHT))
-                        .min(ceiling)
-                        .max(top + r + 0.005),
-                    rng.uniform(-sz / 2.0 + m, sz / 2.0 - m),
-                );
-                let clear = obstacles.iter().all(|o| {
-                    (o.drop.translation - p).length() > o.kind.shape.bounding_radius() + r + 0.005
-                });
-                if clear {
-                    let rot = random_rotation(rng);
-                    obstacles.push(ObstaclePlacement::random(
-                        rng,
-                        kind,
-                        Pose::from_parts(p, rot),
-                    ));
-                    break;
-                }
+/// Clutter around the placing point `px` on `destination`'s top: a density, then
+/// obstacles dropped uniformly over the zone (up to 8 tries each for a clear spot).
+fn drop_obstacles(
+    rng: &mut SplitMix64,
+    destination: &DestinationKind,
+    px: f32,
+) -> Vec<ObstaclePlacement> {
+    let (sx, sz) = destination.size;
+    let top = destination.height;
+    let (x0, x1) = (
+        (px - CLUTTER_HALF_WIDTH).max(-sx / 2.0),
+        (px + CLUTTER_HALF_WIDTH).min(sx / 2.0),
+    );
+    let area = (x1 - x0) * sz;
+    let n = (rng.within(CLUTTER) * area).round() as usize;
+    let mut obstacles: Vec<ObstaclePlacement> = Vec::with_capacity(n);
+    for _ in 0..n {
+        let kind = OBSTACLES[rng.below(OBSTACLES.len())];
+        let r = kind.shape.bounding_radius();
+        let m = kind.shape.radius().min(0.06) + 0.01;
+        let ceiling = destination
+            .upper
+            .filter(|_| destination.name == "shelf")
+            .map_or(f32::MAX, |u| top + u - r - 0.01);
+        for _try in 0..8 {
+            let p = Vector::new(
+                rng.uniform(x0 + m, x1 - m),
+                (top + r + rng.within(DROP_HEIGHT))
+                    .min(ceiling)
+                    .max(top + r + 0.005),
+                rng.uniform(-sz / 2.0 + m, sz / 2.0 - m),
+            );
+            let clear = obstacles.iter().all(|o| {
+                (o.drop.translation - p).length() > o.kind.shape.bounding_radius() + r + 0.005
+            });
+            if clear {
+                let rot = random_rotation(rng);
+                obstacles.push(ObstaclePlacement::random(
+                    rng,
+                    kind,
+                    Pose::from_parts(p, rot),
+                ));
+                break;
             }
         }
-        let light = Lighting {
+    }
+    obstacles
+}
+
+impl Lighting {
+    /// The location's light, its position, intensity, ambient level and tint jittered.
+    fn random(rng: &mut SplitMix64, location: &Location) -> Self {
+        Lighting {
             offset: Vector::from_array(location.light)
                 + Vector::new(
                     rng.uniform(-0.8, 0.8),
@@ -362,7 +357,29 @@ impl Scene {
                 let k = rng.uniform(-1.0, 1.0);
                 [1.0 + 0.12 * k, 1.0, 1.0 - 0.12 * k]
             },
+        }
+    }
+}
+
+impl Scene {
+    /// Draws a random scene of the given image size.
+    pub fn random(rng: &mut SplitMix64, width: u32, height: u32) -> Self {
+        let location = LOCATIONS[rng.below(LOCATIONS.len())];
+        let destination = DESTINATIONS[rng.below(DESTINATIONS.len())];
+        let kind = TARGETS[rng.below(TARGETS.len())];
+        let target = TargetObject {
+            kind,
+            mass: rng.within(kind.mass),
+            surface: Surface::random(rng, kind.look, kind.material),
         };
+        let (sx, sz) = destination.size;
+        let tr = kind.shape.radius();
+        // The robot stands in front of the top; the placing point is fixed relative to it.
+        let px = rng.uniform(-sx / 2.0 + tr + 0.08, sx / 2.0 - tr - 0.08);
+        let pz = -sz / 2.0 + PLACE_DEPTH.min(sz - tr - 0.05) + rng.uniform(-0.015, 0.015);
+        let yaw = rng.uniform(-0.07, 0.07);
+        let obstacles = drop_obstacles(rng, &destination, px);
+        let light = Lighting::random(rng, &location);
         let mut scene = Self {
             location,
             destination,
@@ -380,22 +397,27 @@ impl Scene {
                 hfov_deg: 58.0,
             },
         };
-        // The head camera on the robot: above and behind the hand, at an HSR-like height
-        // (torso lift), with a little pose noise; moved back if the area leaves the frame.
+        scene.place_camera(rng);
+        scene
+    }
+
+    /// The head camera on the robot: above and behind the hand, at an HSR-like height
+    /// (torso lift), with a little pose noise; moved back if the area leaves the frame.
+    fn place_camera(&mut self, rng: &mut SplitMix64) {
+        let top = self.destination.height;
         let cam_h = (top + 0.55).clamp(0.95, 1.35) + rng.uniform(-0.02, 0.02);
         let mut back = 0.75 + rng.uniform(-0.03, 0.03);
         let side = rng.uniform(-0.03, 0.03);
-        let (fwd, right) = (scene.forward(), scene.right());
-        let place = scene.place_point();
+        let (fwd, right) = (self.forward(), self.right());
+        let place = self.place_point();
         for _ in 0..20 {
-            scene.camera.eye = Vector::new(place.x, cam_h, place.z) - fwd * back + right * side;
-            scene.camera.look_at = place;
-            if scene.roi().is_some() {
+            self.camera.eye = Vector::new(place.x, cam_h, place.z) - fwd * back + right * side;
+            self.camera.look_at = place;
+            if self.roi().is_some() {
                 break;
             }
             back += 0.1;
         }
-        scene
     }
 
     /// The approach direction (horizontal unit vector).

@@ -235,21 +235,8 @@ pub fn train(
         root: run.to_path_buf(),
     };
     let (_lock, resuming) = claim_run(&paths, opts)?;
-    let mut splits = Splits::open(data, SPLIT_SEED)?;
-    splits.limit_train(cfg.train_samples)?;
-    let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
+    let (train_set, valid_set, fingerprint) = open_training_data(data, &paths, cfg, progress)?;
     let ad = device.clone().autodiff();
-    let size = cfg.model.input_size;
-    let cache = cfg.cache.then(|| paths.cache());
-    let keyed = cache.as_deref().map(|dir| (dir, fingerprint));
-    let train_set = open_split_keyed(&splits, Split::Train, size, keyed, progress)?;
-    let valid_set = open_split_keyed(&splits, Split::Valid, size, keyed, progress)?;
-    if train_set.len() == 0 || valid_set.len() == 0 {
-        return Err(TrainError::Other(format!(
-            "{}: the train and valid splits must not be empty",
-            data.display()
-        )));
-    }
     let adam = FusedAdam::new(cfg.beta_1, cfg.beta_2);
     let (mut model, mut optim, mut state) = if resuming {
         let (model, optim, mut state) = resume(&paths, cfg, fingerprint, &ad, &adam)?;
@@ -295,35 +282,92 @@ pub fn train(
             cfg.bn_recalibration_batches,
             device,
         )?;
-        let eval_model = model.valid();
-        // Validation on the inference model (same outputs, BatchNorm folded); the best model
-        // is saved from the unfolded one.
-        let folded = eval_model.clone().into_inference();
-        let (valid_m, _) = evaluate(&folded, &valid_set, cfg.batch_size, device, |_| {})?;
-        let record = EpochRecord {
-            epoch,
-            train: train_m,
-            valid: valid_m,
-            seconds: start.elapsed().as_secs_f64(),
+        let close = EpochClose {
+            paths: &paths,
+            valid: &valid_set,
+            device,
+            start,
         };
-        let best = record.valid.accuracy() > state.best_valid_accuracy;
-        if best {
-            state.best_valid_accuracy = record.valid.accuracy();
-            state.best_epoch = epoch;
-            eval_model.save_reference(&paths.best())?;
-        }
-        state.history.push(record);
-        state.epochs_done = epoch;
-        persist(&paths, &state, &model, &optim)?;
-        if let Some(record) = state.history.last() {
-            progress(&TrainEvent::Epoch { record, best });
-        }
+        close.validate_and_save(&model, &optim, train_m, &mut state, progress)?;
     }
     Ok(TrainOutcome {
         state,
         finished: true,
         steps,
     })
+}
+
+/// The train and valid splits of `data` at the model's input size (cached in the run
+/// folder when the configuration says so), and the fingerprint of the data they hold.
+fn open_training_data(
+    data: &Path,
+    paths: &RunPaths,
+    cfg: &TrainConfig,
+    progress: &mut dyn FnMut(&TrainEvent<'_>),
+) -> Result<(SplitData, SplitData, u64), TrainError> {
+    let mut splits = Splits::open(data, SPLIT_SEED)?;
+    splits.limit_train(cfg.train_samples)?;
+    let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
+    let size = cfg.model.input_size;
+    let cache = cfg.cache.then(|| paths.cache());
+    let keyed = cache.as_deref().map(|dir| (dir, fingerprint));
+    let train_set = open_split_keyed(&splits, Split::Train, size, keyed, progress)?;
+    let valid_set = open_split_keyed(&splits, Split::Valid, size, keyed, progress)?;
+    if train_set.len() == 0 || valid_set.len() == 0 {
+        return Err(TrainError::Other(format!(
+            "{}: the train and valid splits must not be empty",
+            data.display()
+        )));
+    }
+    Ok((train_set, valid_set, fingerprint))
+}
+
+/// The end of an epoch: validation, the best model, the checkpoint.
+struct EpochClose<'a> {
+    paths: &'a RunPaths,
+    valid: &'a SplitData,
+    /// The inner (non-autodiff) device.
+    device: &'a Device,
+    /// When the epoch began.
+    start: Instant,
+}
+
+impl EpochClose<'_> {
+    /// Validates `model` (the inference model: the same outputs, BatchNorm folded), saves
+    /// it as the best when it is (unfolded), then the checkpoint; reports the epoch.
+    fn validate_and_save(
+        &self,
+        model: &PonNet,
+        optim: &ModuleOptimizer,
+        train: SplitMetrics,
+        state: &mut TrainState,
+        progress: &mut dyn FnMut(&TrainEvent<'_>),
+    ) -> Result<(), TrainError> {
+        let eval_model = model.valid();
+        let folded = eval_model.clone().into_inference();
+        let batch = state.config.batch_size;
+        let (valid, _) = evaluate(&folded, self.valid, batch, self.device, |_| {})?;
+        let epoch = state.epochs_done + 1;
+        let record = EpochRecord {
+            epoch,
+            train,
+            valid,
+            seconds: self.start.elapsed().as_secs_f64(),
+        };
+        let best = record.valid.accuracy() > state.best_valid_accuracy;
+        if best {
+            state.best_valid_accuracy = record.valid.accuracy();
+            state.best_epoch = epoch;
+            eval_model.save_reference(&self.paths.best())?;
+        }
+        state.history.push(record);
+        state.epochs_done = epoch;
+        persist(self.paths, state, model, optim)?;
+        if let Some(record) = state.history.last() {
+            progress(&TrainEvent::Epoch { record, best });
+        }
+        Ok(())
+    }
 }
 
 /// Takes the run folder: its lock, stale temporary files removed, and whether to resume.

@@ -14,7 +14,7 @@ pub mod curve;
 pub mod log;
 pub mod table;
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::Path;
 use std::str::FromStr;
@@ -174,35 +174,83 @@ pub fn ablate(
     let splits = Splits::open(data, SPLIT_SEED).map_err(|e| e.to_string())?;
     let key = plan_key(&splits, plan)?;
     let results = log::results_path(out);
-    if results.exists() && !plan.resume {
+    let mut done = open_results(&results, &key, plan.resume, progress)?;
+    let test = splits
+        .require(Split::Test, "the ablation scores every row on test")
+        .map_err(|e| e.to_string())?;
+    let test_ids: Vec<&str> = test.iter().map(|(_, r)| r.id.as_str()).collect();
+    let run = Run {
+        data,
+        out,
+        plan,
+        key: &key,
+        test_ids: &test_ids,
+        device,
+    };
+    if !done.contains_key(&(BASELINE_ROW.to_string(), 0)) {
+        let record = run.baseline(&splits)?;
+        log::append_result(&results, &record)?;
+        done.insert((BASELINE_ROW.into(), 0), record);
+    }
+    let pending = run.trials(&rows, &results, &mut done, progress)?;
+    let order: Vec<String> = rows.iter().map(|r| r.name().to_string()).collect();
+    let table = AblationTable::build(&done, &order, test, pending);
+    ponnet_fs::write_bytes_atomic(&out.join("table.md"), table.markdown())?;
+    let json = serde_json::to_string_pretty(&table).map_err(|e| e.to_string())?;
+    ponnet_fs::write_bytes_atomic(&out.join("table.json"), json)?;
+    Ok(table)
+}
+
+/// Finished trials by (row, trial).
+type Done = BTreeMap<(String, usize), TrialRecord>;
+
+/// The records already in `results` for `key` (none when it does not exist); an earlier
+/// ablation there without `resume` is an error, a torn last line a note.
+fn open_results(
+    results: &Path,
+    key: &PlanKey,
+    resume: bool,
+    progress: &mut dyn FnMut(&AblationEvent<'_>),
+) -> Result<Done, String> {
+    if results.exists() && !resume {
         return Err(format!(
             "{} holds the results of an earlier ablation: pass --resume to continue it, or choose another --out",
             results.display()
         ));
     }
-    let mut done = log::read_results(&results, &key)?;
+    let done = log::read_results(results, key)?;
     if done.repaired {
         progress(&AblationEvent::Note(&format!(
             "{}: cut off an incomplete last line (a run killed while writing it)",
             results.display()
         )));
     }
-    let test = splits
-        .require(Split::Test, "the ablation scores every row on test")
-        .map_err(|e| e.to_string())?;
-    let test_ids: Vec<&str> = test.iter().map(|(_, r)| r.id.as_str()).collect();
+    Ok(done.records)
+}
 
-    if !done.records.contains_key(&(BASELINE_ROW.to_string(), 0)) {
+/// What every trial of one ablation shares.
+struct Run<'a> {
+    data: &'a Path,
+    out: &'a Path,
+    plan: &'a Ablation,
+    key: &'a PlanKey,
+    test_ids: &'a [&'a str],
+    device: &'a Device,
+}
+
+impl Run<'_> {
+    /// The plane baseline's record (tuned on valid, scored on test).
+    fn baseline(&self, splits: &Splits) -> Result<TrialRecord, String> {
         let start = Instant::now();
-        let base = ponnet_baseline::run_baseline(&splits, Split::Test, |_| {})
+        let base = ponnet_baseline::run_baseline(splits, Split::Test, |_| {})
             .map_err(|e| e.to_string())?;
         let by_id: HashMap<&str, bool> = base
             .correct
             .iter()
             .map(|(id, c)| (id.as_str(), *c))
             .collect();
-        let record = TrialRecord {
-            plan: key.clone(),
+        Ok(TrialRecord {
+            plan: self.key.clone(),
             row: BASELINE_ROW.into(),
             trial: 0,
             best_epoch: None,
@@ -211,88 +259,104 @@ pub fn ablate(
             rgb: None,
             depth: None,
             types: Default::default(),
-            correct: correct_string(&test_ids, &by_id)?,
+            correct: correct_string(self.test_ids, &by_id)?,
             seconds: start.elapsed().as_secs_f64(),
-        };
-        log::append_result(&results, &record)?;
-        done.records.insert((BASELINE_ROW.into(), 0), record);
+        })
     }
 
-    let started = Instant::now();
-    let mut steps_left = plan.max_steps;
-    let mut pending = Vec::new();
-    let mut stopped = false;
-    for &row in &rows {
-        for trial in 0..plan.trials {
-            let name = row.name().to_string();
-            if done.records.contains_key(&(name.clone(), trial)) {
-                continue;
-            }
+    /// Every trial of `rows` not in `done`, in order, each appended to `results` when it
+    /// finishes; after the time or step limit no trial starts. Returns those left.
+    fn trials(
+        &self,
+        rows: &[Preset],
+        results: &Path,
+        done: &mut Done,
+        progress: &mut dyn FnMut(&AblationEvent<'_>),
+    ) -> Result<Vec<(String, usize)>, String> {
+        let plan = self.plan;
+        let started = Instant::now();
+        let mut steps_left = plan.max_steps;
+        let mut pending = Vec::new();
+        let mut stopped = false;
+        let todo = rows
+            .iter()
+            .flat_map(|&row| (0..plan.trials).map(move |t| (row, t)))
+            .filter(|(row, t)| !done.contains_key(&(row.name().to_string(), *t)))
+            .collect::<Vec<_>>();
+        for (row, trial) in todo {
             let over_time = plan.time_limit.is_some_and(|t| started.elapsed() >= t);
-            if stopped || over_time || steps_left == Some(0) {
-                if over_time && !stopped {
-                    progress(&AblationEvent::Note(
-                        "time limit reached: no new trial starts",
-                    ));
+            if !stopped && over_time {
+                progress(&AblationEvent::Note(
+                    "time limit reached: no new trial starts",
+                ));
+            }
+            stopped |= over_time || steps_left == Some(0);
+            if stopped {
+                pending.push((row.name().to_string(), trial));
+                continue;
+            }
+            let trials = plan.trials;
+            progress(&AblationEvent::Trial { row, trial, trials });
+            match self.trial(row, trial, &mut steps_left, progress)? {
+                Some(record) => {
+                    log::append_result(results, &record)?;
+                    done.insert((record.row.clone(), trial), record);
                 }
-                stopped = true;
-                pending.push((name, trial));
-                continue;
+                None => {
+                    stopped = true;
+                    pending.push((row.name().to_string(), trial));
+                }
             }
-            progress(&AblationEvent::Trial {
-                row,
-                trial,
-                trials: plan.trials,
-            });
-            let start = Instant::now();
-            let cfg = plan.scale.config(row, plan, trial as u64);
-            let run_dir = out.join(format!("{row}-trial{trial}"));
-            let opts = TrainOptions {
-                resume: plan.resume,
-                max_steps: steps_left,
-                ..Default::default()
-            };
-            let outcome = train(data, &run_dir, &cfg, device, &opts, &mut |e| {
-                progress(&AblationEvent::Train(e))
-            })
-            .map_err(|e| e.to_string())?;
-            if let Some(left) = &mut steps_left {
-                *left = left.saturating_sub(outcome.steps);
-            }
-            if !outcome.finished {
-                stopped = true;
-                pending.push((name, trial));
-                continue;
-            }
-            let rep = crate::report::finish(data, &run_dir, &outcome.state, device)?;
-            let by_id: HashMap<&str, bool> = rep
-                .predictions
-                .iter()
-                .map(|p| (p.id.as_str(), p.is_correct()))
-                .collect();
-            let record = TrialRecord {
-                plan: key.clone(),
-                row: name.clone(),
-                trial,
-                best_epoch: Some(rep.best_epoch),
-                accuracy: rep.test.accuracy(),
-                perception: rep.test.perception,
-                rgb: rep.test.rgb,
-                depth: rep.test.depth,
-                types: rep.test.types.clone(),
-                correct: correct_string(&test_ids, &by_id)?,
-                seconds: start.elapsed().as_secs_f64(),
-            };
-            log::append_result(&results, &record)?;
-            done.records.insert((name, trial), record);
         }
+        Ok(pending)
     }
-    let order: Vec<String> = rows.iter().map(|r| r.name().to_string()).collect();
-    let table = AblationTable::build(&done.records, &order, test, pending);
-    ponnet_fs::write_bytes_atomic(&out.join("table.md"), table.markdown())?;
-    let json = serde_json::to_string_pretty(&table).map_err(|e| e.to_string())?;
-    ponnet_fs::write_bytes_atomic(&out.join("table.json"), json)?;
-    Ok(table)
+
+    /// Trains and scores one trial; `None` when the step limit stopped it first.
+    fn trial(
+        &self,
+        row: Preset,
+        trial: usize,
+        steps_left: &mut Option<usize>,
+        progress: &mut dyn FnMut(&AblationEvent<'_>),
+    ) -> Result<Option<TrialRecord>, String> {
+        let start = Instant::now();
+        let cfg = self.plan.scale.config(row, self.plan, trial as u64);
+        let run_dir = self.out.join(format!("{row}-trial{trial}"));
+        let opts = TrainOptions {
+            resume: self.plan.resume,
+            max_steps: *steps_left,
+            ..Default::default()
+        };
+        let outcome = train(self.data, &run_dir, &cfg, self.device, &opts, &mut |e| {
+            progress(&AblationEvent::Train(e))
+        })
+        .map_err(|e| e.to_string())?;
+        if let Some(left) = steps_left {
+            *left = left.saturating_sub(outcome.steps);
+        }
+        if !outcome.finished {
+            return Ok(None);
+        }
+        let rep = crate::report::finish(self.data, &run_dir, &outcome.state, self.device)?;
+        let by_id: HashMap<&str, bool> = rep
+            .predictions
+            .iter()
+            .map(|p| (p.id.as_str(), p.is_correct()))
+            .collect();
+        Ok(Some(TrialRecord {
+            plan: self.key.clone(),
+            row: row.name().to_string(),
+            trial,
+            best_epoch: Some(rep.best_epoch),
+            accuracy: rep.test.accuracy(),
+            perception: rep.test.perception,
+            rgb: rep.test.rgb,
+            depth: rep.test.depth,
+            types: rep.test.types.clone(),
+            correct: correct_string(self.test_ids, &by_id)?,
+            seconds: start.elapsed().as_secs_f64(),
+        }))
+    }
 }
 
 /// What the results of `plan` on `splits` are keyed on: the fingerprint of the data its runs
