@@ -378,7 +378,7 @@ pub fn ablate(a: &AblateArgs) -> ExitCode {
                 }
             });
         console.finish();
-        print!("{}", table?.markdown());
+        print!("{}", table.map_err(|e| e.to_string())?.markdown());
         Ok(())
     };
     match run() {
@@ -461,7 +461,8 @@ pub fn attention_eval(a: &AttentionEvalArgs) -> ExitCode {
 /// `ponnet curve`: the learning curve of finished ablations.
 pub fn curve(a: &CurveArgs) -> ExitCode {
     let run = || -> Result<(), String> {
-        let curve = ponnet_train::ablation::LearningCurve::read(&a.ablations)?;
+        let curve =
+            ponnet_train::ablation::LearningCurve::read(&a.ablations).map_err(|e| e.to_string())?;
         std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
         let md = curve.markdown();
         ponnet_fs::write_bytes_atomic(&a.out.join("curve.md"), &md)?;

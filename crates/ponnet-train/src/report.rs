@@ -258,16 +258,15 @@ pub fn finish(
     out: &Path,
     state: &TrainState,
     device: &Device,
-) -> Result<TestReport, String> {
-    write_curves(out, state)?;
+) -> Result<TestReport, TrainError> {
+    write_curves(out, state).map_err(TrainError::Other)?;
     let test = PonNetDataset::open(
         data,
         ponnet_data::Split::Test,
         state.config.model.input_size,
         crate::SPLIT_SEED,
-    )
-    .map_err(|e| e.to_string())?;
-    let (rep, best) = test_best(out, state, &test, device).map_err(|e| e.to_string())?;
+    )?;
+    let (rep, best) = test_best(out, state, &test, device)?;
     let overlays = write_overlays(
         &best,
         &test,
@@ -276,8 +275,7 @@ pub fn finish(
         2,
         &out.join("overlays"),
         device,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let mut extra = String::from("\n## Attention overlays (test)\n\n");
     for (case, id, files) in &overlays {
         let imgs: Vec<String> = files
@@ -287,8 +285,14 @@ pub fn finish(
             .collect();
         extra += &format!("{case} {id}: {}\n\n", imgs.join(" "));
     }
-    ponnet_fs::write_bytes_atomic(&out.join("report.md"), markdown(state, &rep, &extra))?;
-    let json = serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?;
-    ponnet_fs::write_bytes_atomic(&out.join("test.json"), json)?;
+    let json = serde_json::to_string_pretty(&rep).map_err(|e| TrainError::Other(e.to_string()))?;
+    for (name, body) in [
+        ("report.md", markdown(state, &rep, &extra)),
+        ("test.json", json),
+    ] {
+        let path = out.join(name);
+        ponnet_fs::write_bytes_atomic(&path, body)
+            .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
+    }
     Ok(rep)
 }

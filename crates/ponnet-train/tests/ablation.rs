@@ -32,7 +32,8 @@ fn run(data: &Path, out: &Path, plan: &Ablation) -> Result<(AblationTable, Vec<S
         if let ponnet_train::ablation::AblationEvent::Note(n) = e {
             notes.push(n.to_string());
         }
-    })?;
+    })
+    .map_err(|e| e.to_string())?;
     Ok((table, notes))
 }
 

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::AblationError;
 use super::log::{BASELINE_ROW, TrialRecord, read_any, results_path};
 use super::table::{mean_std, per_sample};
 use crate::plots::{Series, xy_plot};
@@ -49,7 +50,7 @@ impl LearningCurve {
     /// The curve of the ablations in `dirs`, each cut to its own `--train-samples`. Errors
     /// name the folder and the rule: a folder without a cut, two of one size, ablations
     /// whose plane baselines disagree (so not the same test split).
-    pub fn read(dirs: &[PathBuf]) -> Result<Self, String> {
+    pub fn read(dirs: &[PathBuf]) -> Result<Self, AblationError> {
         let mut by_size: BTreeMap<usize, Vec<TrialRecord>> = BTreeMap::new();
         let mut plane: Option<(PathBuf, TrialRecord)> = None;
         for dir in dirs {
@@ -60,27 +61,30 @@ impl LearningCurve {
                 .map(|r| r.plan.train_samples);
             let Some(size) = size else { continue };
             let Some(size) = size else {
-                return Err(format!(
-                    "{}: an ablation without --train-samples is not a learning curve's point",
-                    dir.display()
-                ));
+                return Err(AblationError::Curve {
+                    dir: dir.clone(),
+                    rule: "an ablation without --train-samples is not a learning curve's point"
+                        .into(),
+                });
             };
             if by_size.contains_key(&size) {
-                return Err(format!(
-                    "{}: a second ablation at {size} training samples",
-                    dir.display()
-                ));
+                return Err(AblationError::Curve {
+                    dir: dir.clone(),
+                    rule: format!("a second ablation at {size} training samples"),
+                });
             }
             let (base, rows): (Vec<_>, Vec<_>) =
                 records.into_iter().partition(|r| r.row == BASELINE_ROW);
             for b in base {
                 match &plane {
                     Some((first, p)) if p.correct != b.correct => {
-                        return Err(format!(
-                            "{}: its plane baseline differs from that of {}: not the same test split",
-                            dir.display(),
-                            first.display()
-                        ));
+                        return Err(AblationError::Curve {
+                            dir: dir.clone(),
+                            rule: format!(
+                                "its plane baseline differs from that of {}: not the same test split",
+                                first.display()
+                            ),
+                        });
                     }
                     Some(_) => {}
                     None => plane = Some((dir.clone(), b)),
@@ -89,7 +93,7 @@ impl LearningCurve {
             by_size.insert(size, rows);
         }
         let Some((_, plane)) = plane else {
-            return Err("none of the ablations has a plane baseline and a finished trial".into());
+            return Err(AblationError::EmptyCurve);
         };
         Ok(Self::build(&plane, &by_size))
     }
@@ -385,6 +389,8 @@ mod tests {
     fn ablations_of_another_test_split_or_without_a_cut_are_errors() {
         let (_root, dirs) = folders("1100110010");
         let err = LearningCurve::read(&dirs).unwrap_err();
+        assert!(matches!(err, AblationError::Curve { .. }), "{err:?}");
+        let err = err.to_string();
         assert!(
             err.contains("not the same test split") && err.contains("n3000"),
             "{err}"
@@ -397,7 +403,9 @@ mod tests {
             &record("ponnet", 0, None, "1111111111"),
         )
         .unwrap();
-        let err = LearningCurve::read(&[dirs[0].clone(), uncut]).unwrap_err();
+        let err = LearningCurve::read(&[dirs[0].clone(), uncut])
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("without --train-samples") && err.contains("whole"),
             "{err}"

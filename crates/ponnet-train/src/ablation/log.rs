@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use ponnet_data::CollisionType;
 use serde::{Deserialize, Serialize};
 
+use super::AblationError;
+
 use crate::metrics::Confusion;
 
 /// The results file's name in the ablation folder.
@@ -77,11 +79,11 @@ pub struct ResultsLog {
 /// Every record of `path` (missing = empty), whatever its plan, by (row, trial): for readers
 /// of finished ablations (a learning curve). A torn last line is skipped, not cut off; the
 /// other rules are [`read_results`]'s.
-pub fn read_any(path: &Path) -> Result<Vec<TrialRecord>, String> {
+pub fn read_any(path: &Path) -> Result<Vec<TrialRecord>, AblationError> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path).map_err(|e| AblationError::file(path, e))?;
     let complete = text.rfind('\n').map_or("", |end| &text[..end]);
     Ok(parse(path, complete, None)?.into_values().collect())
 }
@@ -89,13 +91,12 @@ pub fn read_any(path: &Path) -> Result<Vec<TrialRecord>, String> {
 /// Reads `path` (missing = empty), cutting a torn last line off the file. Every line must
 /// belong to `plan`; the same (row, trial) twice must be the same record (concatenated
 /// files may repeat one). Errors name the file, the line and the rule.
-pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, String> {
+pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, AblationError> {
     if !path.exists() {
         return Ok(ResultsLog::default());
     }
-    let repaired =
-        ponnet_fs::cut_torn_tail(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let repaired = ponnet_fs::cut_torn_tail(path).map_err(|e| AblationError::file(path, e))?;
+    let text = std::fs::read_to_string(path).map_err(|e| AblationError::file(path, e))?;
     let records = parse(path, &text, Some(plan))?;
     Ok(ResultsLog { records, repaired })
 }
@@ -106,8 +107,12 @@ fn parse(
     path: &Path,
     text: &str,
     plan: Option<&PlanKey>,
-) -> Result<BTreeMap<(String, usize), TrialRecord>, String> {
-    let name = |line: usize| format!("{}: line {line}", path.display());
+) -> Result<BTreeMap<(String, usize), TrialRecord>, AblationError> {
+    let record = |line: usize, rule: String| AblationError::Record {
+        path: path.to_path_buf(),
+        line,
+        rule,
+    };
     let mut records = BTreeMap::new();
     for (i, line) in text
         .lines()
@@ -115,22 +120,25 @@ fn parse(
         .filter(|(_, l)| !l.trim().is_empty())
     {
         let r: TrialRecord = serde_json::from_str(line)
-            .map_err(|e| format!("{}: not a trial record: {e}", name(i + 1)))?;
+            .map_err(|e| record(i + 1, format!("not a trial record: {e}")))?;
         if let Some(plan) = plan.filter(|p| **p != r.plan) {
-            return Err(format!(
-                "{}: made under another plan ({:?}) than this run's ({plan:?}): use another --out, or the same dataset, scale, size and epochs",
-                name(i + 1),
-                r.plan
+            return Err(record(
+                i + 1,
+                format!(
+                    "made under another plan ({:?}) than this run's ({plan:?}): use another --out, or the same dataset, scale, size and epochs",
+                    r.plan
+                ),
             ));
         }
         let key = (r.row.clone(), r.trial);
         match records.get(&key) {
             Some(seen) if seen != &r => {
-                return Err(format!(
-                    "{}: {} trial {} appears twice with different results",
-                    name(i + 1),
-                    r.row,
-                    r.trial
+                return Err(record(
+                    i + 1,
+                    format!(
+                        "{} trial {} appears twice with different results",
+                        r.row, r.trial
+                    ),
                 ));
             }
             Some(_) => {}
@@ -143,9 +151,9 @@ fn parse(
 }
 
 /// Appends `record` to `path` as one synced line.
-pub fn append_result(path: &Path, record: &TrialRecord) -> Result<(), String> {
-    let line = serde_json::to_vec(record).map_err(|e| e.to_string())?;
-    ponnet_fs::append_line(path, &line).map_err(|e| format!("{}: {e}", path.display()))
+pub fn append_result(path: &Path, record: &TrialRecord) -> Result<(), AblationError> {
+    let line = serde_json::to_vec(record).map_err(|e| AblationError::file(path, e))?;
+    ponnet_fs::append_line(path, &line).map_err(|e| AblationError::file(path, e))
 }
 
 /// `OUT/results.jsonl`.

@@ -11,6 +11,7 @@
 //!   (`OUT/table.md`, `OUT/table.json`).
 
 pub mod curve;
+mod error;
 pub mod log;
 pub mod table;
 
@@ -28,6 +29,7 @@ use crate::config::TrainConfig;
 use crate::progress::TrainEvent;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
 pub use curve::{Crossing, CurvePoint, LearningCurve};
+pub use error::AblationError;
 pub use log::{BASELINE_ROW, PlanKey, TrialRecord};
 pub use table::{AblationRow, AblationTable, mean_std};
 
@@ -162,22 +164,20 @@ pub fn ablate(
     plan: &Ablation,
     device: &Device,
     progress: &mut dyn FnMut(&AblationEvent<'_>),
-) -> Result<AblationTable, String> {
+) -> Result<AblationTable, AblationError> {
     let rows: Vec<Preset> = match plan.rows.is_empty() {
         true => Preset::paper_rows().collect(),
         false => plan.rows.clone(),
     };
     if plan.trials == 0 {
-        return Err("--trials must be at least 1".into());
+        return Err(AblationError::NoTrials);
     }
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let splits = Splits::open(data, SPLIT_SEED).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(|e| AblationError::file(out, e))?;
+    let splits = Splits::open(data, SPLIT_SEED)?;
     let key = plan_key(&splits, plan)?;
     let results = log::results_path(out);
     let mut done = open_results(&results, &key, plan.resume, progress)?;
-    let test = splits
-        .require(Split::Test, "the ablation scores every row on test")
-        .map_err(|e| e.to_string())?;
+    let test = splits.require(Split::Test, "the ablation scores every row on test")?;
     let test_ids: Vec<&str> = test.iter().map(|(_, r)| r.id.as_str()).collect();
     let run = Run {
         data,
@@ -195,9 +195,16 @@ pub fn ablate(
     let pending = run.trials(&rows, &results, &mut done, progress)?;
     let order: Vec<String> = rows.iter().map(|r| r.name().to_string()).collect();
     let table = AblationTable::build(&done, &order, test, pending);
-    ponnet_fs::write_bytes_atomic(&out.join("table.md"), table.markdown())?;
-    let json = serde_json::to_string_pretty(&table).map_err(|e| e.to_string())?;
-    ponnet_fs::write_bytes_atomic(&out.join("table.json"), json)?;
+    for (name, body) in [
+        ("table.md", table.markdown()),
+        (
+            "table.json",
+            serde_json::to_string_pretty(&table).expect("a table serialises"),
+        ),
+    ] {
+        let path = out.join(name);
+        ponnet_fs::write_bytes_atomic(&path, body).map_err(|e| AblationError::file(&path, e))?;
+    }
     Ok(table)
 }
 
@@ -211,12 +218,9 @@ fn open_results(
     key: &PlanKey,
     resume: bool,
     progress: &mut dyn FnMut(&AblationEvent<'_>),
-) -> Result<Done, String> {
+) -> Result<Done, AblationError> {
     if results.exists() && !resume {
-        return Err(format!(
-            "{} holds the results of an earlier ablation: pass --resume to continue it, or choose another --out",
-            results.display()
-        ));
+        return Err(AblationError::Exists(results.to_path_buf()));
     }
     let done = log::read_results(results, key)?;
     if done.repaired {
@@ -240,10 +244,9 @@ struct Run<'a> {
 
 impl Run<'_> {
     /// The plane baseline's record (tuned on valid, scored on test).
-    fn baseline(&self, splits: &Splits) -> Result<TrialRecord, String> {
+    fn baseline(&self, splits: &Splits) -> Result<TrialRecord, AblationError> {
         let start = Instant::now();
-        let base = ponnet_baseline::run_baseline(splits, Split::Test, |_| {})
-            .map_err(|e| e.to_string())?;
+        let base = ponnet_baseline::run_baseline(splits, Split::Test, |_| {})?;
         let by_id: HashMap<&str, bool> = base
             .correct
             .iter()
@@ -272,7 +275,7 @@ impl Run<'_> {
         results: &Path,
         done: &mut Done,
         progress: &mut dyn FnMut(&AblationEvent<'_>),
-    ) -> Result<Vec<(String, usize)>, String> {
+    ) -> Result<Vec<(String, usize)>, AblationError> {
         let plan = self.plan;
         let started = Instant::now();
         let mut steps_left = plan.max_steps;
@@ -318,7 +321,7 @@ impl Run<'_> {
         trial: usize,
         steps_left: &mut Option<usize>,
         progress: &mut dyn FnMut(&AblationEvent<'_>),
-    ) -> Result<Option<TrialRecord>, String> {
+    ) -> Result<Option<TrialRecord>, AblationError> {
         let start = Instant::now();
         let cfg = self.plan.scale.config(row, self.plan, trial as u64);
         let run_dir = self.out.join(format!("{row}-trial{trial}"));
@@ -329,8 +332,7 @@ impl Run<'_> {
         };
         let outcome = train(self.data, &run_dir, &cfg, self.device, &opts, &mut |e| {
             progress(&AblationEvent::Train(e))
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
         if let Some(left) = steps_left {
             *left = left.saturating_sub(outcome.steps);
         }
@@ -362,11 +364,10 @@ impl Run<'_> {
 /// What the results of `plan` on `splits` are keyed on: the fingerprint of the data its runs
 /// use (the train split cut to `train_samples`, as the trainer cuts it, so that records
 /// appended to the manifest later do not change it), scale, input size, epochs and the cut.
-pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, String> {
+pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationError> {
     let mut used = splits.clone();
-    used.limit_train(plan.train_samples)
-        .map_err(|e| e.to_string())?;
-    let fingerprint = ponnet_data::dataset_fingerprint(&used).map_err(|e| e.to_string())?;
+    used.limit_train(plan.train_samples)?;
+    let fingerprint = ponnet_data::dataset_fingerprint(&used)?;
     let (size, epochs, _) = plan.scale.defaults();
     Ok(PlanKey {
         dataset: format!("{fingerprint:016x}"),
@@ -379,12 +380,12 @@ pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, String> {
 
 /// `1`/`0` per test id, in the split's order; a missing id is an error (the evaluation
 /// and the split disagree).
-fn correct_string(ids: &[&str], correct: &HashMap<&str, bool>) -> Result<String, String> {
+fn correct_string(ids: &[&str], correct: &HashMap<&str, bool>) -> Result<String, AblationError> {
     ids.iter()
         .map(|id| match correct.get(id) {
             Some(true) => Ok('1'),
             Some(false) => Ok('0'),
-            None => Err(format!("test sample '{id}' was not evaluated")),
+            None => Err(AblationError::NotEvaluated(id.to_string())),
         })
         .collect()
 }
