@@ -33,6 +33,13 @@ impl PonNet {
 }
 
 impl InferencePonNet {
+    /// The module paths of the BatchNorms left unfolded: those after a residual sum (each
+    /// attention branch's pre-activation `bn1`s and `bn_att`), which no convolution
+    /// precedes ([`ponnet_resnet::batch_norm_paths`]).
+    pub fn unfolded_batch_norms(&self) -> Vec<String> {
+        ponnet_resnet::batch_norm_paths(&self.model)
+    }
+
     /// The forward pass (see [`PonNet::forward`]).
     pub fn forward(&self, input: PonNetInput) -> PonNetOutput {
         self.model.forward(input)

@@ -5,7 +5,8 @@
 //! and [`ResNet::forward_post`] (layer4). Weights load from and save to torchvision
 //! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]); for inference
 //! [`ResNet::fold_batch_norm`] folds every BatchNorm into its convolution, giving the
-//! inference-only `ResNet<Folded>` ([`norm`]).
+//! inference-only `ResNet<Folded>` ([`norm`]). [`batch_norm_paths`] finds every BatchNorm
+//! of any module by Burn's own walk of its tree, to check the hand-written walks against.
 //!
 //! ```no_run
 //! use burn::tensor::{Device, Tensor};
@@ -24,6 +25,7 @@
 
 mod batch_norm;
 mod block;
+pub mod census;
 mod conv_bn;
 pub mod cpu_pool;
 pub mod fold;
@@ -35,6 +37,7 @@ mod weights;
 
 pub use batch_norm::{BatchNorm, BatchNormConfig};
 pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
+pub use census::batch_norm_paths;
 pub use conv_bn::{conv_bn, conv_forward};
 pub use fold::fold_conv_bn;
 pub use norm::{Folded, Norm};
