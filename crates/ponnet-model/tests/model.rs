@@ -1,15 +1,19 @@
 //! PonNet's structure: parameter counts, gradients reaching every parameter, every preset
 //! running, a tiny batch overfit, prediction outputs.
 
-mod common;
-
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
-use common::values;
 use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, Preset};
 use ponnet_resnet::trainable_param_count;
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32 data")
+}
 
 fn batch(b: usize, size: usize, device: &Device, seed_shift: f64) -> (PonNetInput, PonNetTargets) {
     let x_r: Tensor<4> = Tensor::random(
