@@ -5,8 +5,9 @@
 //! a damaging collision. Prints how often the top-ranked candidate is collision-free
 //! against a random choice, the scene's own placing point and the best possible choice.
 //!
-//! `cargo run --release --example rank_sim -- CHECKPOINT [SCENES] [SEED]` (defaults: 100
-//! scenes, seed 7, 640×480 frames); CHECKPOINT is a `best.safetensors` of `ponnet train`
+//! `cargo run --release --example rank_sim -- CHECKPOINT [SCENES] [SEED] [WIDTHxHEIGHT]`
+//! (defaults: 100 scenes, seed 7, 640×480 frames; render at the size the model's training
+//! set was simulated at, e.g. 256x192 for benchmark v5); CHECKPOINT is a `best.safetensors` of `ponnet train`
 //! (its folder's config.json is read), e.g. the quickstart's.
 
 use std::path::PathBuf;
@@ -45,7 +46,7 @@ fn main() -> Result<(), String> {
     let mut args = std::env::args().skip(1);
     let checkpoint = PathBuf::from(
         args.next()
-            .ok_or("usage: rank_sim CHECKPOINT [SCENES] [SEED]")?,
+            .ok_or("usage: rank_sim CHECKPOINT [SCENES] [SEED] [WIDTHxHEIGHT]")?,
     );
     let scenes: u64 = match args.next() {
         Some(a) => a
@@ -63,7 +64,14 @@ fn main() -> Result<(), String> {
     let model = PonNet::from_checkpoint(&checkpoint, None, &device)
         .map_err(|e| e.to_string())?
         .into_inference();
-    let cfg = SimConfig::default();
+    let mut cfg = SimConfig::default();
+    if let Some(a) = args.next() {
+        let parse = |v: &str| v.trim().parse::<u32>().ok();
+        match a.split_once('x').map(|(w, h)| (parse(w), parse(h))) {
+            Some((Some(w), Some(h))) => (cfg.width, cfg.height) = (w, h),
+            _ => return Err(format!("WIDTHxHEIGHT '{a}' is not e.g. 256x192")),
+        }
+    }
     let v_dc = cfg.physics.v_dc;
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
 
@@ -119,7 +127,9 @@ fn main() -> Result<(), String> {
         format!("{:.3} (95 % CI {lo:.3}–{hi:.3})", k as f64 / used as f64)
     };
     println!(
-        "{used} of {scenes} scenes ranked ({:.1} candidates each, offsets {OFFSETS:?} m; {invalid} invalid candidate placements skipped)",
+        "{used} of {scenes} scenes ranked at {}x{} ({:.1} candidates each, offsets {OFFSETS:?} m; {invalid} invalid candidate placements skipped)",
+        cfg.width,
+        cfg.height,
         candidates as f64 / used as f64
     );
     println!("candidate simulations whose settled obstacles differ from the frame's: {moved}");
