@@ -199,6 +199,20 @@ pub const MAX_FRAME_PIXELS: u64 = 1 << 24;
 /// The largest file read (bytes): a raw f32 depth of [`MAX_FRAME_PIXELS`].
 pub const MAX_FILE_BYTES: u64 = 4 * MAX_FRAME_PIXELS;
 
+/// Opens `path` for reading if it is a regular file (the type first: opening a FIFO would
+/// block until something writes to it).
+pub(crate) fn open_regular(path: &Path) -> Result<std::fs::File, DataError> {
+    let missing = |message: String| DataError::Missing {
+        path: path.to_path_buf(),
+        message,
+    };
+    let kind = std::fs::metadata(path).map_err(|e| missing(e.to_string()))?;
+    if !kind.is_file() {
+        return Err(missing("not a regular file".into()));
+    }
+    std::fs::File::open(path).map_err(|e| missing(e.to_string()))
+}
+
 /// Reads a regular file of at most [`MAX_FILE_BYTES`] (a FIFO, a device such as
 /// `/dev/zero` or a folder is an error, not a hang or an out-of-memory abort).
 pub fn read_file_bounded(path: &Path) -> Result<Vec<u8>, DataError> {
@@ -207,17 +221,14 @@ pub fn read_file_bounded(path: &Path) -> Result<Vec<u8>, DataError> {
         path: path.to_path_buf(),
         message,
     };
-    let meta = std::fs::metadata(path).map_err(|e| missing(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(missing("not a regular file".into()));
-    }
+    let file = open_regular(path)?;
+    let meta = file.metadata().map_err(|e| missing(e.to_string()))?;
     if meta.len() > MAX_FILE_BYTES {
         return Err(missing(format!(
             "{} bytes, more than the {MAX_FILE_BYTES} bytes a frame file may have",
             meta.len()
         )));
     }
-    let file = std::fs::File::open(path).map_err(|e| missing(e.to_string()))?;
     let mut bytes = Vec::with_capacity(meta.len() as usize);
     file.take(MAX_FILE_BYTES + 1)
         .read_to_end(&mut bytes)

@@ -362,20 +362,6 @@ fn read_info(path: &Path) -> Result<DatasetInfo, DataError> {
     Ok(info)
 }
 
-/// Opens `path` for reading if it is a regular file (the type first: opening a FIFO would
-/// block until something writes to it).
-fn open_regular(path: &Path) -> Result<std::fs::File, DataError> {
-    let missing = |message: String| DataError::Missing {
-        path: path.to_path_buf(),
-        message,
-    };
-    let kind = std::fs::metadata(path).map_err(|e| missing(e.to_string()))?;
-    if !kind.is_file() {
-        return Err(missing("not a regular file".into()));
-    }
-    std::fs::File::open(path).map_err(|e| missing(e.to_string()))
-}
-
 /// The manifest's lines as they are read: the records, and the errors of the others.
 #[derive(Default)]
 struct Lines {
@@ -433,7 +419,7 @@ impl Manifest {
     pub fn read(root: &Path) -> Result<Self, DataError> {
         let info = read_info(&root.join(DATASET_JSON))?;
         let path = root.join(MANIFEST);
-        let mut reader = BufReader::new(open_regular(&path)?);
+        let mut reader = BufReader::new(crate::decode::open_regular(&path)?);
         let malformed = |line: usize, message: String| DataError::Malformed {
             path: path.clone(),
             line,
