@@ -87,6 +87,13 @@ pub fn paired_bootstrap(a: &[f64], b: &[f64], resamples: usize, seed: u64) -> Op
     })
 }
 
+/// The 95 % bootstrap interval of the mean of per-sample values `v` (`resamples` seeded
+/// resamples of the samples); `None` when `v` is empty.
+pub fn bootstrap_interval(v: &[f64], resamples: usize, seed: u64) -> Option<(f64, f64)> {
+    let zeros = vec![0.0; v.len()];
+    paired_bootstrap(v, &zeros, resamples, seed).map(|t| (t.ci_low, t.ci_high))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

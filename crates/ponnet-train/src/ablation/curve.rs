@@ -12,7 +12,7 @@ use super::AblationError;
 use super::log::{BASELINE_ROW, TrialRecord, read_any, results_path};
 use super::table::{mean_std, per_sample};
 use crate::plots::{Series, xy_plot};
-use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
+use crate::stats::{PairedTest, RESAMPLES, bootstrap_interval, paired_bootstrap};
 
 /// (x, y) points of one plotted line.
 type Points = Vec<(f64, f64)>;
@@ -109,13 +109,11 @@ impl LearningCurve {
                 let trials: Vec<&TrialRecord> = records.iter().filter(|r| r.row == row).collect();
                 let acc = per_sample(&trials, reference.len());
                 let accuracies: Vec<f64> = trials.iter().map(|t| t.accuracy).collect();
-                let zeros = vec![0.0; acc.len()];
-                let own = paired_bootstrap(&acc, &zeros, RESAMPLES, 0);
                 points.push(CurvePoint {
                     row: row.to_string(),
                     train_samples: size,
                     mean: mean_std(&accuracies).0,
-                    interval: own.map_or((0.0, 1.0), |t| (t.ci_low, t.ci_high)),
+                    interval: bootstrap_interval(&acc, RESAMPLES, 0).unwrap_or((0.0, 1.0)),
                     vs_plane: paired_bootstrap(&acc, &reference, RESAMPLES, 0),
                     seconds: mean_std(&trials.iter().map(|t| t.seconds).collect::<Vec<_>>()).0,
                     accuracies,

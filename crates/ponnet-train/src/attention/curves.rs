@@ -145,6 +145,14 @@ pub fn area(p: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
+    /// Whether every pixel of a `[3, 2, 2]` image is the ImageNet mean (removed).
+    fn all_removed(image: &[f32]) -> bool {
+        image
+            .iter()
+            .enumerate()
+            .all(|(i, v)| *v == IMAGENET_MEAN[i / 4])
+    }
+
     fn frame() -> PreparedFrame {
         PreparedFrame {
             size: 2,
@@ -173,22 +181,10 @@ mod tests {
             let ch = &del[1].rgb[4 * c..4 * c + 4];
             assert_eq!(ch, [IMAGENET_MEAN[c], 1.0, 1.0, IMAGENET_MEAN[c]]);
         }
-        assert!(
-            del[2]
-                .rgb
-                .iter()
-                .enumerate()
-                .all(|(i, v)| *v == IMAGENET_MEAN[i / 4])
-        );
+        assert!(all_removed(&del[2].rgb));
         assert!(del.iter().all(|d| d.normals == f.normals && d.x_h == f.x_h));
         let ins = curve_frames(&f, Stream::Depth, &order, CurveKind::Insertion, 2);
-        assert!(
-            ins[0]
-                .normals
-                .iter()
-                .enumerate()
-                .all(|(i, v)| *v == IMAGENET_MEAN[i / 4])
-        );
+        assert!(all_removed(&ins[0].normals));
         assert_eq!(ins[1].normals[3], 0.25);
         assert_eq!(ins[1].normals[1], IMAGENET_MEAN[0]);
         assert_eq!(ins[2], f, "the last step is the input");

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use super::curves::{CurveKind, Order, Stream, area};
 use super::{AttentionError, AttentionEvalConfig, CurveValues, Scores};
 use crate::plots::{Series, xy_plot};
-use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
+use crate::stats::{PairedTest, RESAMPLES, bootstrap_interval, paired_bootstrap};
 use ponnet_data::Split;
 
 /// A map scored by the pointing game.
@@ -143,9 +143,10 @@ pub struct AttentionReport {
 
 /// The mean of `v` and its 95 % bootstrap interval.
 fn mean_interval(v: &[f64], seed: u64) -> (f64, (f64, f64)) {
-    let zeros = vec![0.0; v.len()];
-    paired_bootstrap(v, &zeros, RESAMPLES, seed)
-        .map_or((0.0, (0.0, 1.0)), |t| (t.difference, (t.ci_low, t.ci_high)))
+    match bootstrap_interval(v, RESAMPLES, seed) {
+        Some(interval) => (v.iter().sum::<f64>() / v.len() as f64, interval),
+        None => (0.0, (0.0, 1.0)),
+    }
 }
 
 /// The report from the per-sample results.
