@@ -5,7 +5,7 @@
 //! such a run continues where it stopped, optimiser state included (it is keyed by the
 //! parameter ids the record keeps).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use burn::module::Module;
 use burn::store::burn_pack::{Bytes, Reader, Tensor, Writer};
@@ -32,11 +32,7 @@ const NEW_SEGMENTS: [&str; 11] = [
 fn legacy_path(path: &str) -> String {
     let kept: Vec<&str> = path
         .split('.')
-        .enumerate()
-        .filter(|(i, s)| {
-            !(NEW_SEGMENTS.contains(s) && (*i > 0 || matches!(*s, "streams" | "heads")))
-        })
-        .map(|(_, s)| s)
+        .filter(|s| !NEW_SEGMENTS.contains(s))
         .collect();
     let flat = kept.join(".");
     // Separate backbones were `backbone` (RGB) and `backbone_depth`.
@@ -49,15 +45,9 @@ fn legacy_path(path: &str) -> String {
     }
 }
 
-/// The tensor names of a burnpack record.
-fn names(bytes: &[u8]) -> Result<Vec<String>, String> {
-    let reader =
-        Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| e.to_string())?;
-    Ok(reader
-        .tensor_names()
-        .into_iter()
-        .map(String::from)
-        .collect())
+/// A reader over a burnpack record's bytes.
+fn reader(bytes: &[u8]) -> Result<Reader, String> {
+    Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| e.to_string())
 }
 
 /// `bytes` (a model record) renamed to `model`'s tree when it is in the flat one; `None`
@@ -68,21 +58,20 @@ pub fn upgrade_record(bytes: &[u8], model: &PonNet) -> Result<Option<Vec<u8>>, S
         .into_record()
         .into_bytes()
         .map_err(|e| format!("{e:?}"))?;
-    let current = names(&current)?;
-    let old = names(bytes)?;
-    if old.iter().all(|n| current.contains(n)) {
+    let current = reader(&current)?;
+    let current: HashSet<&str> = current.tensor_names().into_iter().collect();
+    let old = reader(bytes)?;
+    if old.tensor_names().iter().all(|n| current.contains(n)) {
         return Ok(None);
     }
-    let by_legacy: HashMap<String, &String> = current.iter().map(|n| (legacy_path(n), n)).collect();
-    let reader =
-        Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| e.to_string())?;
+    let by_legacy: HashMap<String, &str> = current.iter().map(|n| (legacy_path(n), *n)).collect();
     let mut renamed = Vec::new();
-    for tensor in reader.into_tensors().map_err(|e| e.to_string())? {
+    for tensor in old.into_tensors().map_err(|e| e.to_string())? {
         let (name, dtype, shape, id, data) = tensor.into_parts().map_err(|e| e.to_string())?;
         let Some(new) = by_legacy.get(&name) else {
             return Err(format!("tensor '{name}' has no place in this model"));
         };
-        renamed.push(Tensor::new((*new).clone(), dtype, shape, id, data));
+        renamed.push(Tensor::new(new.to_string(), dtype, shape, id, data));
     }
     let bytes = Writer::new(renamed)
         .into_bytes()
