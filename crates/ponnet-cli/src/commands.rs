@@ -1,6 +1,6 @@
-//! The model commands: train, evaluate, predict, visualize.
-
-use std::process::ExitCode;
+//! The model commands: train, evaluate, calibrate, predict, rank, visualize, baseline,
+//! ablate, curve, attention-eval. Each returns a [`CliError`]; `main` maps it to the exit
+//! code ([`crate::error::exit`]).
 
 use burn::tensor::Device;
 use ponnet_data::{
@@ -10,22 +10,19 @@ use ponnet_device::DeviceChoice;
 use ponnet_model::{InferencePonNet, PonNet};
 use ponnet_train::ablation::{Ablation, AblationEvent};
 use ponnet_train::calibration::{self, CalibrationReport};
+use ponnet_train::plots::save_image;
 use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
 
 use crate::args::{
     AblateArgs, AttentionEvalArgs, BaselineArgs, CalibrateArgs, CurveArgs, EvaluateArgs, LiveFrame,
     ModelOnData, PredictArgs, RankArgs, TrainArgs, VisualizeArgs,
 };
-
-fn fail(msg: impl std::fmt::Display) -> ExitCode {
-    eprintln!("error: {msg}");
-    ExitCode::FAILURE
-}
+use crate::error::CliError;
 
 /// Opens `choice` and says on stderr what it runs on (the wgpu adapter's name, API and
 /// kind), with a warning for a software rasterizer.
-pub fn device(choice: &DeviceChoice) -> Result<Device, String> {
-    let open = ponnet_device::open(choice).map_err(|e| e.to_string())?;
+pub fn device(choice: &DeviceChoice) -> Result<Device, CliError> {
+    let open = ponnet_device::open(choice)?;
     eprintln!("device: {}", open.describe());
     if let Some(warning) = open.warning() {
         eprintln!("warning: {warning}");
@@ -34,7 +31,7 @@ pub fn device(choice: &DeviceChoice) -> Result<Device, String> {
 }
 
 /// `ponnet devices`: every wgpu adapter with the index `--device wgpu:N` takes.
-pub fn devices() -> ExitCode {
+pub fn devices() -> Result<(), CliError> {
     let adapters = ponnet_device::list_adapters();
     println!("flex      CPU (pure Rust), the default");
     println!("ndarray   CPU (NdArray)");
@@ -47,10 +44,10 @@ pub fn devices() -> ExitCode {
     for (i, adapter) in adapters.iter().enumerate() {
         println!("{:<9} {adapter}", format!("wgpu:{i}"));
     }
-    ExitCode::SUCCESS
+    Ok(())
 }
 
-pub fn train(a: &TrainArgs) -> ExitCode {
+pub fn train(a: &TrainArgs) -> Result<(), CliError> {
     let &TrainArgs {
         ref data,
         ref out,
@@ -72,10 +69,7 @@ pub fn train(a: &TrainArgs) -> ExitCode {
     if let Some(s) = size {
         model.input_size = s;
     }
-    let device = match device(device_choice) {
-        Ok(d) => d,
-        Err(e) => return fail(e),
-    };
+    let device = device(device_choice)?;
     let mut cfg = TrainConfig::paper(model);
     cfg.seed = seed;
     cfg.flip = flip;
@@ -92,24 +86,18 @@ pub fn train(a: &TrainArgs) -> ExitCode {
     let mut console = ConsoleProgress::new();
     let outcome = ponnet_train::train(data, out, &cfg, &device, &opts, &mut |e| console.show(e));
     console.finish();
-    let outcome = match outcome {
-        Ok(o) => o,
-        Err(e) => return fail(e),
-    };
-    match report::finish(data, out, &outcome.state, &device) {
-        Ok(rep) => println!(
-            "test accuracy {:.3} (majority class {:.3}) at best epoch {}; report: {}",
-            rep.test.accuracy(),
-            rep.majority_rate,
-            rep.best_epoch,
-            out.join("report.md").display()
-        ),
-        Err(e) => return fail(e),
-    }
-    ExitCode::SUCCESS
+    let rep = report::finish(data, out, &outcome?.state, &device)?;
+    println!(
+        "test accuracy {:.3} (majority class {:.3}) at best epoch {}; report: {}",
+        rep.test.accuracy(),
+        rep.majority_rate,
+        rep.best_epoch,
+        out.join("report.md").display()
+    );
+    Ok(())
 }
 
-pub fn evaluate(a: &EvaluateArgs) -> ExitCode {
+pub fn evaluate(a: &EvaluateArgs) -> Result<(), CliError> {
     let &EvaluateArgs {
         model: ModelOnData {
             ref data,
@@ -122,131 +110,115 @@ pub fn evaluate(a: &EvaluateArgs) -> ExitCode {
     } = a;
     let device_choice = &device_arg.choice;
     let plots = plots.as_deref();
-    let run = || -> Result<(), String> {
-        let device = device(device_choice)?;
-        let model = PonNet::from_checkpoint(checkpoint, None, &device)
-            .map_err(|e| e.to_string())?
-            .into_inference();
-        let size = model.config().input_size;
-        let ds = open_split(data, split, size, None).map_err(|e| e.to_string())?;
-        let bar = ponnet_train::bar(
-            !json,
-            burn::data::dataset::Dataset::len(&ds) as u64,
-            "evaluate",
-        );
-        let (m, preds) = ponnet_train::evaluate(&model, &ds, 32, &device, |n| bar.inc(n as u64))
-            .map_err(|e| e.to_string())?;
-        bar.finish_and_clear();
-        let config = model.config();
-        let calibration = CalibrationReport::of(&preds, config.temperature, config.threshold);
-        if let Some(dir) = plots {
-            calibration::write_plots(dir, &preds, &[("model", config.temperature)])?;
-        }
-        let value = serde_json::json!({
-            "split": split.to_string(),
-            "samples": m.samples,
-            "accuracy": m.accuracy(),
-            "majority_rate": m.majority_rate(),
-            "loss": m.loss,
-            "confusion": m.perception.m,
-            "rgb_branch": m.rgb.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
-            "depth_branch": m.depth.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
-            "per_type": m.types.iter().map(|(k, c)| (k.to_string(), serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m}))).collect::<serde_json::Map<_, _>>(),
-            "calibration": calibration,
-        });
-        if json {
-            println!("{value}");
-        } else {
-            println!(
-                "{split}: {} samples, accuracy {:.4} (majority class {:.4}), loss {:.4}",
-                m.samples,
-                m.accuracy(),
-                m.majority_rate(),
-                m.loss
-            );
-            print!("{}", m.perception.markdown("perception"));
-            if let Some(r) = m.rgb {
-                print!("{}", r.markdown("RGB branch"));
-            }
-            if let Some(d) = m.depth {
-                print!("{}", d.markdown("depth branch"));
-            }
-            for (k, c) in &m.types {
-                println!("{k}: accuracy {:.4}", c.accuracy());
-            }
-            let c = &calibration;
-            println!(
-                "p(DC) at temperature {:.3}: NLL {:.4}, ECE {:.4}, ROC AUC {:.4}, PR AUC {:.4}; at threshold {:.4}: FNR {:.4}, FPR {:.4}",
-                c.temperature, c.nll, c.ece, c.roc_auc, c.pr_auc, c.threshold, c.fnr, c.fpr
-            );
-        }
-        Ok(())
-    };
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e),
+    let device = device(device_choice)?;
+    let model = PonNet::from_checkpoint(checkpoint, None, &device)?.into_inference();
+    let size = model.config().input_size;
+    let ds = open_split(data, split, size, None)?;
+    let bar = ponnet_train::bar(
+        !json,
+        burn::data::dataset::Dataset::len(&ds) as u64,
+        "evaluate",
+    );
+    let (m, preds) = ponnet_train::evaluate(&model, &ds, 32, &device, |n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    let config = model.config();
+    let calibration = CalibrationReport::of(&preds, config.temperature, config.threshold);
+    if let Some(dir) = plots {
+        calibration::write_plots(dir, &preds, &[("model", config.temperature)])?;
     }
+    let value = serde_json::json!({
+        "split": split.to_string(),
+        "samples": m.samples,
+        "accuracy": m.accuracy(),
+        "majority_rate": m.majority_rate(),
+        "loss": m.loss,
+        "confusion": m.perception.m,
+        "rgb_branch": m.rgb.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
+        "depth_branch": m.depth.map(|c| serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m})),
+        "per_type": m.types.iter().map(|(k, c)| (k.to_string(), serde_json::json!({"accuracy": c.accuracy(), "confusion": c.m}))).collect::<serde_json::Map<_, _>>(),
+        "calibration": calibration,
+    });
+    if json {
+        println!("{value}");
+    } else {
+        println!(
+            "{split}: {} samples, accuracy {:.4} (majority class {:.4}), loss {:.4}",
+            m.samples,
+            m.accuracy(),
+            m.majority_rate(),
+            m.loss
+        );
+        print!("{}", m.perception.markdown("perception"));
+        if let Some(r) = m.rgb {
+            print!("{}", r.markdown("RGB branch"));
+        }
+        if let Some(d) = m.depth {
+            print!("{}", d.markdown("depth branch"));
+        }
+        for (k, c) in &m.types {
+            println!("{k}: accuracy {:.4}", c.accuracy());
+        }
+        let c = &calibration;
+        println!(
+            "p(DC) at temperature {:.3}: NLL {:.4}, ECE {:.4}, ROC AUC {:.4}, PR AUC {:.4}; at threshold {:.4}: FNR {:.4}, FPR {:.4}",
+            c.temperature, c.nll, c.ece, c.roc_auc, c.pr_auc, c.threshold, c.fnr, c.fpr
+        );
+    }
+    Ok(())
 }
 
-pub fn predict(a: &PredictArgs) -> ExitCode {
+pub fn predict(a: &PredictArgs) -> Result<(), CliError> {
     let PredictArgs {
         frame: live,
         roi,
         out,
     } = a;
     let out = out.as_deref();
-    let run = || -> Result<serde_json::Value, String> {
-        let (device, model, rgb, depth) = open_live(live)?;
-        let rgb_path = &live.rgb;
-        let frame = live.frame(&rgb, &depth, *roi);
-        let size = model.config().input_size;
-        let prepared = ponnet_data::prepare_frame(&frame, size)
-            .map_err(|e| format!("{}: {e}", rgb_path.display()))?;
-        let input = prepared.to_input(&device);
-        let pred = model.predict(input);
-        let p: f32 = pred.p_dc.clone().into_scalar();
-        if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
-            return Err(format!(
-                "the model gave p(DC) = {p} for this frame: no decision from a broken checkpoint or input"
-            ));
-        }
-        let mut files = vec![];
-        if let Some(dir) = out {
-            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            for (name, img, m) in [
-                (
-                    "rgb-attention",
-                    &prepared.rgb,
-                    ponnet_train::plots::map_values(pred.att_r),
-                ),
-                (
-                    "depth-attention",
-                    &prepared.normals,
-                    ponnet_train::plots::map_values(pred.att_d),
-                ),
-            ] {
-                let path = dir.join(format!("{name}.png"));
-                ponnet_train::plots::overlay(img, m.as_deref(), size)
-                    .save(&path)
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
-                files.push(path.display().to_string());
-            }
-        }
-        let threshold = model.config().threshold;
-        Ok(
-            serde_json::json!({"p_dc": p, "threshold": threshold, "decision": if p as f64 >= threshold { "DC" } else { "NDC" }, "overlays": files}),
-        )
-    };
-    match run() {
-        Ok(v) => {
-            println!("{v}");
-            ExitCode::SUCCESS
-        }
-        Err(e) => fail(e),
+    let (device, model, rgb, depth) = open_live(live)?;
+    let rgb_path = &live.rgb;
+    let frame = live.frame(&rgb, &depth, *roi);
+    let size = model.config().input_size;
+    let prepared = ponnet_data::prepare_frame(&frame, size).map_err(|e| CliError::Frame {
+        path: rgb_path.clone(),
+        source: e.into(),
+    })?;
+    let input = prepared.to_input(&device);
+    let pred = model.predict(input);
+    let p: f32 = pred.p_dc.clone().into_scalar();
+    if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
+        return Err(CliError::NoDecision(p));
     }
+    let mut files = vec![];
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
+        for (name, img, m) in [
+            (
+                "rgb-attention",
+                &prepared.rgb,
+                ponnet_train::plots::map_values(pred.att_r),
+            ),
+            (
+                "depth-attention",
+                &prepared.normals,
+                ponnet_train::plots::map_values(pred.att_d),
+            ),
+        ] {
+            let path = dir.join(format!("{name}.png"));
+            save_image(
+                &ponnet_train::plots::overlay(img, m.as_deref(), size),
+                &path,
+            )?;
+            files.push(path.display().to_string());
+        }
+    }
+    let threshold = model.config().threshold;
+    let decision = if p as f64 >= threshold { "DC" } else { "NDC" };
+    let value = serde_json::json!({"p_dc": p, "threshold": threshold, "decision": decision, "overlays": files});
+    println!("{value}");
+    Ok(())
 }
 
-pub fn visualize(a: &VisualizeArgs) -> ExitCode {
+pub fn visualize(a: &VisualizeArgs) -> Result<(), CliError> {
     let &VisualizeArgs {
         model: ModelOnData {
             ref data,
@@ -257,49 +229,35 @@ pub fn visualize(a: &VisualizeArgs) -> ExitCode {
         device: ref device_arg,
     } = a;
     let device_choice = &device_arg.choice;
-    let run = || -> Result<usize, String> {
-        let device = device(device_choice)?;
-        let model = PonNet::from_checkpoint(checkpoint, None, &device)
-            .map_err(|e| e.to_string())?
-            .into_inference();
-        let size = model.config().input_size;
-        let ds =
-            ponnet_data::PonNetDataset::open(data, Split::Test, size, ponnet_train::SPLIT_SEED)
-                .map_err(|e| e.to_string())?;
-        let (_, preds) =
-            ponnet_train::evaluate(&model, &ds, 32, &device, |_| {}).map_err(|e| e.to_string())?;
-        let written = report::write_overlays(
-            &model,
-            &ds,
-            &preds,
-            model.config().threshold as f32,
-            per_case,
-            out,
-            &device,
-        )
-        .map_err(|e| e.to_string())?;
-        for (case, id, files) in &written {
-            println!(
-                "{case} {id}: {}",
-                files
-                    .iter()
-                    .map(|f| f.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            );
-        }
-        Ok(written.len())
-    };
-    match run() {
-        Ok(n) => {
-            println!("{n} examples written to {}", out.display());
-            ExitCode::SUCCESS
-        }
-        Err(e) => fail(e),
+    let device = device(device_choice)?;
+    let model = PonNet::from_checkpoint(checkpoint, None, &device)?.into_inference();
+    let size = model.config().input_size;
+    let ds = ponnet_data::PonNetDataset::open(data, Split::Test, size, ponnet_train::SPLIT_SEED)?;
+    let (_, preds) = ponnet_train::evaluate(&model, &ds, 32, &device, |_| {})?;
+    let written = report::write_overlays(
+        &model,
+        &ds,
+        &preds,
+        model.config().threshold as f32,
+        per_case,
+        out,
+        &device,
+    )?;
+    for (case, id, files) in &written {
+        println!(
+            "{case} {id}: {}",
+            files
+                .iter()
+                .map(|f| f.display().to_string())
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
     }
+    println!("{} examples written to {}", written.len(), out.display());
+    Ok(())
 }
 
-pub fn baseline(a: &BaselineArgs) -> ExitCode {
+pub fn baseline(a: &BaselineArgs) -> Result<(), CliError> {
     let &BaselineArgs {
         ref data,
         split,
@@ -307,89 +265,77 @@ pub fn baseline(a: &BaselineArgs) -> ExitCode {
         ref debug,
     } = a;
     let debug = debug.as_deref();
-    let run = || -> Result<(), String> {
-        let splits = Splits::open(data, ponnet_train::SPLIT_SEED).map_err(|e| e.to_string())?;
-        let rep =
-            ponnet_baseline::run_baseline(&splits, split, |_| {}).map_err(|e| e.to_string())?;
-        if let Some(dir) = debug {
-            std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            for (_, r) in splits.records(split).iter().take(8) {
-                let (_, seg, _) =
-                    ponnet_baseline::frame_scores(data, r).map_err(|e| e.to_string())?;
-                let place = ponnet_baseline::Placement {
-                    roi: r.roi,
-                    intrinsics: r.intrinsics,
-                    footprint: (r.target.w, r.target.l),
-                };
-                let path = dir.join(format!("{}-baseline.png", r.id));
-                ponnet_baseline::debug_image(&seg, &place, rep.rule.margin)
-                    .save(&path)
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
-            }
+    let splits = Splits::open(data, ponnet_train::SPLIT_SEED)?;
+    let rep = ponnet_baseline::run_baseline(&splits, split, |_| {})?;
+    if let Some(dir) = debug {
+        std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
+        for (_, r) in splits.records(split).iter().take(8) {
+            let (_, seg, _) = ponnet_baseline::frame_scores(data, r)?;
+            let place = ponnet_baseline::Placement {
+                roi: r.roi,
+                intrinsics: r.intrinsics,
+                footprint: (r.target.w, r.target.l),
+            };
+            let path = dir.join(format!("{}-baseline.png", r.id));
+            save_image(
+                &ponnet_baseline::debug_image(&seg, &place, rep.rule.margin),
+                &path,
+            )?;
         }
-        if json {
-            println!("{}", serde_json::to_string(&rep).expect("serialises"));
-        } else {
-            println!(
-                "plane-detection baseline on {}: {} samples, accuracy {:.4} (majority class {:.4}); rule {:?}; {:.1} ms per frame",
-                rep.split, rep.samples, rep.accuracy, rep.majority_rate, rep.rule, rep.ms_per_frame
-            );
-            let confusion = ponnet_data::Confusion { m: rep.confusion };
-            print!("{}", confusion.markdown("baseline"));
-        }
-        Ok(())
-    };
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e),
     }
+    if json {
+        println!("{}", serde_json::to_string(&rep).expect("serialises"));
+    } else {
+        println!(
+            "plane-detection baseline on {}: {} samples, accuracy {:.4} (majority class {:.4}); rule {:?}; {:.1} ms per frame",
+            rep.split, rep.samples, rep.accuracy, rep.majority_rate, rep.rule, rep.ms_per_frame
+        );
+        let confusion = ponnet_data::Confusion { m: rep.confusion };
+        print!("{}", confusion.markdown("baseline"));
+    }
+    Ok(())
 }
 
-pub fn ablate(a: &AblateArgs) -> ExitCode {
-    let run = || -> Result<(), String> {
-        let device = device(&a.device.choice)?;
-        let time_limit = match a.time_limit_min {
-            Some(m) if !(m.is_finite() && m > 0.0) => {
-                return Err(format!(
-                    "--time-limit-min {m} must be a positive number of minutes"
-                ));
-            }
-            m => m.map(|m| std::time::Duration::from_secs_f64(m * 60.0)),
-        };
-        let plan = Ablation {
-            epochs: a.epochs,
-            input_size: a.size,
-            train_samples: a.train_samples,
-            resume: a.resume,
-            time_limit,
-            ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)
-        };
-        let mut console = ConsoleProgress::new();
-        let table =
-            ponnet_train::ablation::ablate(&a.data, &a.out, &plan, &device, &mut |e| match e {
-                AblationEvent::Trial { row, trial, trials } => {
-                    console.finish();
-                    eprintln!("{row}, trial {}/{trials}", trial + 1);
-                }
-                AblationEvent::Train(e) => console.show(e),
-                AblationEvent::Note(note) => {
-                    console.finish();
-                    eprintln!("note: {note}");
-                }
+pub fn ablate(a: &AblateArgs) -> Result<(), CliError> {
+    let device = device(&a.device.choice)?;
+    let time_limit = match a.time_limit_min {
+        Some(m) if !(m.is_finite() && m > 0.0) => {
+            return Err(CliError::Flag {
+                flag: "--time-limit-min",
+                value: m.to_string(),
+                rule: "must be a positive number of minutes",
             });
-        console.finish();
-        print!("{}", table.map_err(|e| e.to_string())?.markdown());
-        Ok(())
+        }
+        m => m.map(|m| std::time::Duration::from_secs_f64(m * 60.0)),
     };
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e),
-    }
+    let plan = Ablation {
+        epochs: a.epochs,
+        input_size: a.size,
+        train_samples: a.train_samples,
+        resume: a.resume,
+        time_limit,
+        ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)
+    };
+    let mut console = ConsoleProgress::new();
+    let table = ponnet_train::ablation::ablate(&a.data, &a.out, &plan, &device, &mut |e| match e {
+        AblationEvent::Trial { row, trial, trials } => {
+            console.finish();
+            eprintln!("{row}, trial {}/{trials}", trial + 1);
+        }
+        AblationEvent::Train(e) => console.show(e),
+        AblationEvent::Note(note) => {
+            console.finish();
+            eprintln!("note: {note}");
+        }
+    });
+    console.finish();
+    print!("{}", table?.markdown());
+    Ok(())
 }
 
 /// `ponnet attention-eval`: the attention maps of a checkpoint against the damaging
 /// contacts of a simulated split.
-pub fn attention_eval(a: &AttentionEvalArgs) -> ExitCode {
+pub fn attention_eval(a: &AttentionEvalArgs) -> Result<(), CliError> {
     use ponnet_train::attention::{AttentionEvalConfig, Phase};
     let cfg = AttentionEvalConfig {
         split: a.split,
@@ -399,89 +345,70 @@ pub fn attention_eval(a: &AttentionEvalArgs) -> ExitCode {
         overlays: a.overlays,
         seed: a.seed,
     };
-    if let Err(e) = cfg.check() {
-        eprintln!("error: {e}");
-        return ExitCode::from(2);
-    }
-    let run = || -> Result<(), String> {
-        let device = device(&a.device.choice)?;
-        let model = PonNet::from_checkpoint(&a.model.checkpoint, None, &device)
-            .map_err(|e| e.to_string())?
-            .into_inference();
-        let dc = Splits::open(&a.model.data, ponnet_train::SPLIT_SEED)
-            .map_err(|e| e.to_string())?
-            .records(a.split)
-            .iter()
-            .filter(|(_, r)| r.labels.any == 1)
-            .count();
-        let pointing = ponnet_train::bar(true, dc as u64, "attention: pointing");
-        // The curves' bar starts when the pointing pass is done.
-        let mut curves: Option<ponnet_train::Progress> = None;
-        let mut progress = |phase, n: usize| match phase {
-            Phase::Pointing => pointing.inc(n as u64),
-            Phase::Curves => curves
-                .get_or_insert_with(|| {
-                    pointing.finish_and_clear();
-                    let n = a.curve_samples.min(dc) as u64;
-                    ponnet_train::bar(true, n, "attention: curves")
-                })
-                .inc(n as u64),
-        };
-        let result = ponnet_train::attention::attention_eval(
-            &model,
-            &a.model.data,
-            &cfg,
-            &a.out,
-            &device,
-            &mut progress,
-        );
-        pointing.finish_and_clear();
-        if let Some(c) = curves {
-            c.finish_and_clear();
-        }
-        let report = result.map_err(|e| e.to_string())?;
-        let files = report.write(&a.out, &a.title).map_err(|e| e.to_string())?;
-        print!("{}", report.markdown());
-        for f in &files {
-            eprintln!("wrote {}", f.display());
-        }
-        eprintln!(
-            "wrote {} overlays under {}",
-            report.overlays.len(),
-            a.out.join("overlays").display()
-        );
-        Ok(())
+    cfg.check()?;
+    let device = device(&a.device.choice)?;
+    let model = PonNet::from_checkpoint(&a.model.checkpoint, None, &device)?.into_inference();
+    let dc = Splits::open(&a.model.data, ponnet_train::SPLIT_SEED)?
+        .records(a.split)
+        .iter()
+        .filter(|(_, r)| r.labels.any == 1)
+        .count();
+    let pointing = ponnet_train::bar(true, dc as u64, "attention: pointing");
+    // The curves' bar starts when the pointing pass is done.
+    let mut curves: Option<ponnet_train::Progress> = None;
+    let mut progress = |phase, n: usize| match phase {
+        Phase::Pointing => pointing.inc(n as u64),
+        Phase::Curves => curves
+            .get_or_insert_with(|| {
+                pointing.finish_and_clear();
+                let n = a.curve_samples.min(dc) as u64;
+                ponnet_train::bar(true, n, "attention: curves")
+            })
+            .inc(n as u64),
     };
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e),
+    let result = ponnet_train::attention::attention_eval(
+        &model,
+        &a.model.data,
+        &cfg,
+        &a.out,
+        &device,
+        &mut progress,
+    );
+    pointing.finish_and_clear();
+    if let Some(c) = curves {
+        c.finish_and_clear();
     }
+    let report = result?;
+    let files = report.write(&a.out, &a.title)?;
+    print!("{}", report.markdown());
+    for f in &files {
+        eprintln!("wrote {}", f.display());
+    }
+    eprintln!(
+        "wrote {} overlays under {}",
+        report.overlays.len(),
+        a.out.join("overlays").display()
+    );
+    Ok(())
 }
 
 /// `ponnet curve`: the learning curve of finished ablations.
-pub fn curve(a: &CurveArgs) -> ExitCode {
-    let run = || -> Result<(), String> {
-        let curve =
-            ponnet_train::ablation::LearningCurve::read(&a.ablations).map_err(|e| e.to_string())?;
-        std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-        let md = curve.markdown();
-        ponnet_fs::write_bytes_atomic(&a.out.join("curve.md"), &md)?;
-        let json = serde_json::to_string_pretty(&curve).map_err(|e| e.to_string())?;
-        ponnet_fs::write_bytes_atomic(&a.out.join("curve.json"), json)?;
-        curve.plot(&a.out.join("curve.png"), &a.title)?;
-        print!("{md}");
-        eprintln!("wrote {}/curve.{{md,json,png}}", a.out.display());
-        Ok(())
-    };
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e),
-    }
+pub fn curve(a: &CurveArgs) -> Result<(), CliError> {
+    let curve = ponnet_train::ablation::LearningCurve::read(&a.ablations)?;
+    std::fs::create_dir_all(&a.out).map_err(|e| ponnet_fs::FileError::new(&a.out, e))?;
+    let md = curve.markdown();
+    ponnet_fs::write_bytes_atomic(&a.out.join("curve.md"), &md)?;
+    let json = serde_json::to_string_pretty(&curve).map_err(CliError::json("learning curve"))?;
+    ponnet_fs::write_bytes_atomic(&a.out.join("curve.json"), json)?;
+    curve.plot(&a.out.join("curve.png"), &a.title)?;
+    print!("{md}");
+    eprintln!("wrote {}/curve.{{md,json,png}}", a.out.display());
+    Ok(())
 }
 
 /// `ponnet calibrate`: temperature scaling and the operating point, both fit on the
 /// validation split, checked on test, written into a new checkpoint's metadata.
-pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
+pub fn calibrate(a: &CalibrateArgs) -> Result<(), CliError> {
     let &CalibrateArgs {
         model: ModelOnData {
             ref data,
@@ -493,87 +420,73 @@ pub fn calibrate(a: &CalibrateArgs) -> ExitCode {
         device: ref device_arg,
     } = a;
     let device_choice = &device_arg.choice;
-    let run = || -> Result<serde_json::Value, String> {
-        if !(max_fnr.is_finite() && (0.0..1.0).contains(&max_fnr)) {
-            return Err(format!("--max-fnr {max_fnr} must be within [0, 1)"));
-        }
-        if out.exists() && !force {
-            return Err(format!(
-                "{} exists: --force to replace it, or another --out",
-                out.display()
-            ));
-        }
-        let device = device(device_choice)?;
-        let trained =
-            PonNet::from_checkpoint(checkpoint, None, &device).map_err(|e| e.to_string())?;
-        let folded = trained.clone().into_inference();
-        let size = trained.config().input_size;
-        let predictions = |split: Split| -> Result<Vec<ponnet_train::SamplePrediction>, String> {
-            let ds = open_split(data, split, size, None).map_err(|e| e.to_string())?;
-            let bar = ponnet_train::bar(
-                true,
-                burn::data::dataset::Dataset::len(&ds) as u64,
-                &format!("{split}"),
-            );
-            let (_, preds) =
-                ponnet_train::evaluate(&folded, &ds, 32, &device, |n| bar.inc(n as u64))
-                    .map_err(|e| e.to_string())?;
-            bar.finish_and_clear();
-            Ok(preds)
-        };
-        let (valid, test) = (predictions(Split::Valid)?, predictions(Split::Test)?);
-        // The checkpoint's own probabilities are at its stored temperature: fit on margins.
-        let t = calibration::fit_temperature(&valid);
-        let threshold = calibration::operating_point(&calibration::scored(&valid, t), max_fnr)
-            .ok_or_else(|| {
-                "the valid split has no damaging collision to set a false-negative rate on"
-                    .to_string()
-            })?;
-        let old = trained.config().clone();
-        let report = serde_json::json!({
-            "checkpoint": checkpoint.display().to_string(),
-            "calibrated": out.display().to_string(),
-            "max_fnr": max_fnr,
-            "valid": {
-                "before": CalibrationReport::of(&valid, old.temperature, old.threshold),
-                "after": CalibrationReport::of(&valid, t, threshold),
-            },
-            "test": {
-                "before": CalibrationReport::of(&test, old.temperature, old.threshold),
-                "after": CalibrationReport::of(&test, t, threshold),
-            },
+    if !(max_fnr.is_finite() && (0.0..1.0).contains(&max_fnr)) {
+        return Err(CliError::Flag {
+            flag: "--max-fnr",
+            value: max_fnr.to_string(),
+            rule: "must be within [0, 1)",
         });
-        let mut calibrated = trained;
-        calibrated.config.temperature = t;
-        calibrated.config.threshold = threshold;
-        calibrated.save_reference(out).map_err(|e| e.to_string())?;
-        let plots = out.with_extension("calibration");
-        calibration::write_plots(&plots, &test, &[("before", old.temperature), ("after", t)])?;
-        Ok(report)
-    };
-    match run() {
-        Ok(v) => {
-            println!("{v}");
-            ExitCode::SUCCESS
-        }
-        Err(e) => fail(e),
     }
+    if out.exists() && !force {
+        return Err(CliError::Exists(out.clone()));
+    }
+    let device = device(device_choice)?;
+    let trained = PonNet::from_checkpoint(checkpoint, None, &device)?;
+    let folded = trained.clone().into_inference();
+    let size = trained.config().input_size;
+    let predictions = |split: Split| -> Result<Vec<ponnet_train::SamplePrediction>, CliError> {
+        let ds = open_split(data, split, size, None)?;
+        let bar = ponnet_train::bar(
+            true,
+            burn::data::dataset::Dataset::len(&ds) as u64,
+            &format!("{split}"),
+        );
+        let (_, preds) = ponnet_train::evaluate(&folded, &ds, 32, &device, |n| bar.inc(n as u64))?;
+        bar.finish_and_clear();
+        Ok(preds)
+    };
+    let (valid, test) = (predictions(Split::Valid)?, predictions(Split::Test)?);
+    // The checkpoint's own probabilities are at its stored temperature: fit on margins.
+    let t = calibration::fit_temperature(&valid);
+    let threshold = calibration::operating_point(&calibration::scored(&valid, t), max_fnr)
+        .ok_or(CliError::NoPositives)?;
+    let old = trained.config().clone();
+    let report = serde_json::json!({
+        "checkpoint": checkpoint.display().to_string(),
+        "calibrated": out.display().to_string(),
+        "max_fnr": max_fnr,
+        "valid": {
+            "before": CalibrationReport::of(&valid, old.temperature, old.threshold),
+            "after": CalibrationReport::of(&valid, t, threshold),
+        },
+        "test": {
+            "before": CalibrationReport::of(&test, old.temperature, old.threshold),
+            "after": CalibrationReport::of(&test, t, threshold),
+        },
+    });
+    let mut calibrated = trained;
+    calibrated.config.temperature = t;
+    calibrated.config.threshold = threshold;
+    calibrated.save_reference(out)?;
+    let plots = out.with_extension("calibration");
+    calibration::write_plots(&plots, &test, &[("before", old.temperature), ("after", t)])?;
+    println!("{report}");
+    Ok(())
 }
 
 /// The device, the inference model and the two images of a [`LiveFrame`].
-fn open_live(live: &LiveFrame) -> Result<(Device, InferencePonNet, RgbFrame, DepthFrame), String> {
+fn open_live(
+    live: &LiveFrame,
+) -> Result<(Device, InferencePonNet, RgbFrame, DepthFrame), CliError> {
     let device = device(&live.device.choice)?;
-    let model = PonNet::from_checkpoint(&live.checkpoint, None, &device)
-        .map_err(|e| e.to_string())?
-        .into_inference();
-    let rgb = load_rgb(&live.rgb).map_err(|e| e.to_string())?;
+    let model = PonNet::from_checkpoint(&live.checkpoint, None, &device)?.into_inference();
+    let rgb = load_rgb(&live.rgb)?;
     let depth = load_depth(
         &live.depth,
         DepthEncoding::Png16,
         0.001,
         (rgb.width, rgb.height),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     Ok((device, model, rgb, depth))
 }
 
@@ -592,67 +505,63 @@ impl LiveFrame {
 }
 
 /// `ponnet rank`: the candidates (given, or on a grid) ranked by p(DC), lowest first.
-pub fn rank(a: &RankArgs) -> ExitCode {
-    let run = || -> Result<(), String> {
-        if a.roi.is_empty() && a.grid.is_none() {
-            return Err("give candidates with --roi x,y,w,h (repeatable) or --grid SIDE".into());
-        }
-        let (device, model, rgb, depth) = open_live(&a.frame)?;
-        let mut rois = a.roi.clone();
-        if let Some(side) = a.grid {
-            let grid = ponnet_data::grid_rois(rgb.width, rgb.height, side, (side / 2).max(1));
-            if grid.is_empty() && rois.is_empty() {
-                return Err(format!(
-                    "--grid {side}: no square of that side fits the {}x{} frame",
-                    rgb.width, rgb.height
-                ));
-            }
-            rois.extend(grid);
-        }
-        let frame = a.frame.frame(&rgb, &depth, rois[0]);
-        let ranked = ponnet_data::rank_rois(&model, &frame, &rois, &device)
-            .map_err(|e| format!("{}: {e}", a.frame.rgb.display()))?;
-        let threshold = model.config().threshold;
-        if let Some(path) = &a.heatmap {
-            ponnet_train::plots::risk_map(&rgb, &ranked)
-                .save(path)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
-        }
-        if a.json {
-            let list: Vec<serde_json::Value> = ranked
-                .iter()
-                .map(|r| {
-                    serde_json::json!({
-                        "roi": [r.roi.x, r.roi.y, r.roi.w, r.roi.h],
-                        "p_dc": r.p_dc,
-                        "damaging_collision": r.p_dc as f64 >= threshold,
-                    })
-                })
-                .collect();
-            let value = serde_json::json!({"threshold": threshold, "ranked": list});
-            println!("{value}");
-        } else {
-            for (k, r) in ranked.iter().enumerate() {
-                println!(
-                    "{:>3}. roi {},{},{},{}  p(DC) {:.4}  {}",
-                    k + 1,
-                    r.roi.x,
-                    r.roi.y,
-                    r.roi.w,
-                    r.roi.h,
-                    r.p_dc,
-                    if r.p_dc as f64 >= threshold {
-                        "DC"
-                    } else {
-                        "place"
-                    }
-                );
-            }
-        }
-        Ok(())
-    };
-    match run() {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => fail(e),
+pub fn rank(a: &RankArgs) -> Result<(), CliError> {
+    if a.roi.is_empty() && a.grid.is_none() {
+        return Err(CliError::NoCandidates);
     }
+    let (device, model, rgb, depth) = open_live(&a.frame)?;
+    let mut rois = a.roi.clone();
+    if let Some(side) = a.grid {
+        let grid = ponnet_data::grid_rois(rgb.width, rgb.height, side, (side / 2).max(1));
+        if grid.is_empty() && rois.is_empty() {
+            return Err(CliError::Flag {
+                flag: "--grid",
+                value: side.to_string(),
+                rule: "no square of that side fits the frame",
+            });
+        }
+        rois.extend(grid);
+    }
+    let frame = a.frame.frame(&rgb, &depth, rois[0]);
+    let ranked =
+        ponnet_data::rank_rois(&model, &frame, &rois, &device).map_err(|e| CliError::Frame {
+            path: a.frame.rgb.clone(),
+            source: e.into(),
+        })?;
+    let threshold = model.config().threshold;
+    if let Some(path) = &a.heatmap {
+        save_image(&ponnet_train::plots::risk_map(&rgb, &ranked), path)?;
+    }
+    if a.json {
+        let list: Vec<serde_json::Value> = ranked
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "roi": [r.roi.x, r.roi.y, r.roi.w, r.roi.h],
+                    "p_dc": r.p_dc,
+                    "damaging_collision": r.p_dc as f64 >= threshold,
+                })
+            })
+            .collect();
+        let value = serde_json::json!({"threshold": threshold, "ranked": list});
+        println!("{value}");
+    } else {
+        for (k, r) in ranked.iter().enumerate() {
+            println!(
+                "{:>3}. roi {},{},{},{}  p(DC) {:.4}  {}",
+                k + 1,
+                r.roi.x,
+                r.roi.y,
+                r.roi.w,
+                r.roi.h,
+                r.p_dc,
+                if r.p_dc as f64 >= threshold {
+                    "DC"
+                } else {
+                    "place"
+                }
+            );
+        }
+    }
+    Ok(())
 }

@@ -7,8 +7,10 @@ use ponnet_data::Split;
 
 mod args;
 mod commands;
+mod error;
 
 use args::*;
+use error::CliError;
 
 /// PonNet: predict damaging collisions of robotic placing from RGB-D.
 #[derive(Parser, Debug)]
@@ -59,19 +61,12 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match &cli.command {
+    error::exit(match &cli.command {
         Command::Validate(a) => validate(a),
         Command::Difficulty(a) => {
-            match ponnet_data::Splits::open(&a.data, ponnet_data::DEFAULT_SPLIT_SEED)
-                .map_err(|e| e.to_string())
+            ponnet_data::Splits::open(&a.data, ponnet_data::DEFAULT_SPLIT_SEED)
+                .map_err(CliError::from)
                 .and_then(|splits| write_difficulty(&splits))
-            {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    ExitCode::FAILURE
-                }
-            }
         }
         Command::Train(a) => commands::train(a),
         Command::Evaluate(a) => commands::evaluate(a),
@@ -85,35 +80,39 @@ fn main() -> ExitCode {
         Command::AttentionEval(a) => commands::attention_eval(a),
         Command::Devices => commands::devices(),
         Command::Simulate(a) => simulate(a),
-    }
+    })
 }
 
 /// Computes the difficulty report of `data`, writes `data/difficulty.json` atomically and
 /// prints its summary.
-fn write_difficulty(splits: &ponnet_data::Splits) -> Result<(), String> {
+fn write_difficulty(splits: &ponnet_data::Splits) -> Result<(), CliError> {
     let data = splits.root();
     let scored = splits.records(Split::Valid).len() + splits.records(Split::Test).len();
     let bar = ponnet_train::bar(true, scored as u64, "difficulty");
-    let report = ponnet_baseline::difficulty(splits, || bar.inc(1)).map_err(|e| e.to_string());
+    let report = ponnet_baseline::difficulty(splits, || bar.inc(1));
     bar.finish_and_clear();
     let report = report?;
     let path = data.join("difficulty.json");
-    let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
+    let json =
+        serde_json::to_string_pretty(&report).map_err(CliError::json("difficulty report"))?;
     ponnet_fs::write_bytes_atomic(&path, &json)?;
     println!("{}", report.report());
     println!("difficulty report: {}", path.display());
     Ok(())
 }
 
-fn simulate(a: &SimulateArgs) -> ExitCode {
+fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
     let mode = match (a.resume, a.force) {
         (true, _) => ponnet_sim::WriteMode::Resume,
         (_, true) => ponnet_sim::WriteMode::Overwrite,
         _ => ponnet_sim::WriteMode::New,
     };
-    if a.threads.is_some_and(|t| !(1..=1024).contains(&t)) {
-        eprintln!("error: --threads must be within 1..=1024");
-        return ExitCode::from(2);
+    if let Some(t) = a.threads.filter(|t| !(1..=1024).contains(t)) {
+        return Err(CliError::Flag {
+            flag: "--threads",
+            value: t.to_string(),
+            rule: "must be within 1..=1024",
+        });
     }
     let cfg = sim_config(a);
     let range = ponnet_sim::shard_range(a.samples, a.shard);
@@ -132,30 +131,14 @@ fn simulate(a: &SimulateArgs) -> ExitCode {
     let result = match a.threads {
         Some(t) => match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
             Ok(pool) => pool.install(run),
-            Err(e) => {
-                eprintln!("error: cannot start {t} threads: {e}");
-                return ExitCode::from(2);
-            }
+            Err(e) => return Err(CliError::flag("--threads")(e)),
         },
         None => run(),
     };
     bar.finish_and_clear();
-    match result {
-        Ok(summary) => {
-            println!("{}", summary.report());
-            finish_dataset(&a.out, a.samples)
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            // generate checks the settings first: a bad flag is a usage error.
-            match e {
-                ponnet_sim::SimError::Config(_) | ponnet_sim::SimError::Shard(_) => {
-                    ExitCode::from(2)
-                }
-                _ => ExitCode::FAILURE,
-            }
-        }
-    }
+    // generate checks the settings first: a bad flag is a usage error (CliError::exit_code).
+    println!("{}", result?.report());
+    finish_dataset(&a.out, a.samples)
 }
 
 /// The simulator's settings from the flags.
@@ -176,49 +159,33 @@ fn sim_config(a: &SimulateArgs) -> ponnet_sim::SimConfig {
 }
 
 /// After a shard: the difficulty report once all `samples` are in, else how many are.
-fn finish_dataset(out: &std::path::Path, samples: u64) -> ExitCode {
-    let splits = ponnet_data::Splits::open(out, ponnet_data::DEFAULT_SPLIT_SEED);
-    match splits.map(|s| (s.manifest().records.len() as u64, s)) {
-        Ok((n, splits)) if n == samples => {
-            if let Err(e) = write_difficulty(&splits) {
-                eprintln!("error: {e}");
-                return ExitCode::FAILURE;
-            }
-        }
-        Ok((n, _)) => println!(
+fn finish_dataset(out: &std::path::Path, samples: u64) -> Result<(), CliError> {
+    let splits = ponnet_data::Splits::open(out, ponnet_data::DEFAULT_SPLIT_SEED)?;
+    let n = splits.manifest().records.len() as u64;
+    if n == samples {
+        write_difficulty(&splits)?;
+    } else {
+        println!(
             "difficulty report: written when all {samples} samples are in (now {n}; add the other shards with --resume)"
-        ),
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::FAILURE;
-        }
+        );
     }
     println!("dataset: {}", out.display());
-    ExitCode::SUCCESS
+    Ok(())
 }
 
-fn validate(a: &ValidateArgs) -> ExitCode {
+fn validate(a: &ValidateArgs) -> Result<(), CliError> {
     let &ValidateArgs {
         ref data,
         size,
         json,
     } = a;
-    if let Err(e) = ponnet_data::preprocess::check_input_size(size) {
-        eprintln!("error: --size: {e}");
-        return ExitCode::from(2);
-    }
-    let report = match ponnet_data::validate(data, size) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    ponnet_data::preprocess::check_input_size(size).map_err(CliError::flag("--size"))?;
+    // A folder that holds no dataset is a wrong --data: a usage error.
+    let report = ponnet_data::validate(data, size).map_err(CliError::flag("--data"))?;
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report).expect("report serialises")
-        );
+        let text =
+            serde_json::to_string_pretty(&report).map_err(CliError::json("validation report"))?;
+        println!("{text}");
     } else {
         for s in &report.invalid {
             println!("invalid: {}", s.message);
@@ -235,15 +202,14 @@ fn validate(a: &ValidateArgs) -> ExitCode {
     }
     if report.total == 0 {
         // A dataset without samples is valid for nothing: no split can train or score.
-        eprintln!(
-            "error: {}: the manifest lists no samples",
-            data.join(ponnet_data::format::MANIFEST).display()
-        );
-        return ExitCode::FAILURE;
+        let manifest = data.join(ponnet_data::format::MANIFEST);
+        return Err(CliError::EmptyManifest(manifest));
     }
-    if report.invalid.is_empty() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
+    if !report.invalid.is_empty() {
+        return Err(CliError::InvalidSamples {
+            invalid: report.invalid.len(),
+            total: report.total,
+        });
     }
+    Ok(())
 }

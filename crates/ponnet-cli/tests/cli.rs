@@ -43,6 +43,8 @@ fn validate_lists_invalid_samples_and_exits_non_zero() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("2 of 2 samples are invalid"), "{err}");
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["total"], 2);
     assert_eq!(report["valid"], 0);
@@ -596,15 +598,15 @@ fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
         assert_eq!(out.status.code(), Some(code), "{flag} {value}: {stderr}");
         assert!(stderr.contains(rule), "{flag} {value}: {stderr}");
     }
-    // train: sizes, rates and overwriting.
-    for (args, rule) in [
-        (vec!["--batch", "0"], "--batch"),
-        (vec!["--size", "0"], "--size"),
-        (vec!["--size", "100000"], "--size"),
-        (vec!["--lr", "-1"], "--lr"),
-        (vec!["--lr", "NaN"], "--lr"),
-        (vec!["--epochs", "0"], "--epochs"),
-        (vec![], "already holds a run"),
+    // train: sizes and rates are usage errors (2), overwriting a run a failure (1).
+    for (args, code, rule) in [
+        (vec!["--batch", "0"], 2, "--batch"),
+        (vec!["--size", "0"], 2, "--size"),
+        (vec!["--size", "100000"], 2, "--size"),
+        (vec!["--lr", "-1"], 2, "--lr"),
+        (vec!["--lr", "NaN"], 2, "--lr"),
+        (vec!["--epochs", "0"], 2, "--epochs"),
+        (vec![], 1, "already holds a run"),
     ] {
         let mut all = vec![
             "train",
@@ -616,8 +618,8 @@ fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
             run.to_str().unwrap(),
         ];
         all.extend(args.iter());
-        let (code, stderr) = fails(&all);
-        assert_eq!(code, Some(1), "{args:?}: {stderr}");
+        let (got, stderr) = fails(&all);
+        assert_eq!(got, Some(code), "{args:?}: {stderr}");
         assert!(stderr.contains(rule), "{args:?}: {stderr}");
     }
     // simulate: an existing dataset, absurd counts, overflowing shards, bad sizes.

@@ -47,9 +47,9 @@ pub use normals::surface_normals;
 pub use ponnet_domain::{
     CollisionType, Confusion, DEFAULT_SPLIT_SEED, DataError, DatasetInfo, DatasetWriter,
     DepthEncoding, DepthFrame, FolderLock, InstanceMask, Intrinsics, InvalidReason, Labels,
-    Manifest, RgbFrame, Roi, SampleRecord, Split, SplitCounts, SplitMix64, Splits, TargetSize,
-    WriteMode, image_size, load_depth, load_mask, load_record_depth, load_record_images, load_rgb,
-    parse_camera_height, shuffle, split_records,
+    Manifest, ParseError, RgbFrame, Roi, SampleRecord, Split, SplitCounts, SplitMix64, Splits,
+    TargetSize, WriteMode, image_size, load_depth, load_mask, load_record_depth,
+    load_record_images, load_rgb, parse_camera_height, shuffle, split_records,
 };
 pub use preprocess::{
     Frame, PreparedFrame, frames_to_input, live_input, prepare_frame, prepare_rois,

@@ -47,13 +47,17 @@ impl fmt::Display for CollisionType {
 }
 
 impl FromStr for CollisionType {
-    type Err = String;
+    type Err = crate::parse::ParseError;
 
     /// Parses `AO`, `TO`, `OO` or `OD` (any case).
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Self::ALL
             .into_iter()
             .find(|t| t.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| format!("collision type '{s}' is not one of AO, TO, OO, OD"))
+            .ok_or_else(|| crate::parse::ParseError::Unknown {
+                what: "collision type",
+                value: s.to_string(),
+                choices: "AO, TO, OO, OD",
+            })
     }
 }

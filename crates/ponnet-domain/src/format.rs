@@ -233,13 +233,17 @@ pub enum Split {
 }
 
 impl std::str::FromStr for Split {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::parse::ParseError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "train" => Ok(Self::Train),
             "valid" | "val" | "validation" => Ok(Self::Valid),
             "test" => Ok(Self::Test),
-            other => Err(format!("unknown split '{other}' (train, valid, test)")),
+            other => Err(crate::parse::ParseError::Unknown {
+                what: "split",
+                value: other.to_string(),
+                choices: "train, valid, test",
+            }),
         }
     }
 }

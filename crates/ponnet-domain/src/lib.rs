@@ -31,5 +31,5 @@ pub use format::{
     DatasetInfo, DatasetWriter, DepthEncoding, FolderLock, Intrinsics, Labels, Manifest, Roi,
     SampleRecord, Split, TargetSize, WriteMode,
 };
-pub use parse::parse_camera_height;
+pub use parse::{ParseError, parse_camera_height};
 pub use split::{DEFAULT_SPLIT_SEED, SplitCounts, SplitMix64, Splits, shuffle, split_records};

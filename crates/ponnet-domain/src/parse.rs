@@ -4,70 +4,130 @@
 
 use std::str::FromStr;
 
+use crate::error::InvalidReason;
 use crate::format::{Intrinsics, Roi, TargetSize, check_camera_height};
 
+/// A spelling that does not parse (a flag's value, a split, a collision type); names the
+/// value and the rule.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParseError {
+    /// Not the expected layout.
+    #[error("'{value}': expected {expected}")]
+    Layout {
+        /// The text given.
+        value: String,
+        /// The layout wanted, in words.
+        expected: &'static str,
+    },
+    /// A number that is NaN or infinite.
+    #[error("'{value}': {number} is not a finite number")]
+    NotFinite {
+        /// The text given.
+        value: String,
+        /// The offending number.
+        number: f32,
+    },
+    /// A value that parses but breaks its rule.
+    #[error("'{value}': {reason}")]
+    Invalid {
+        /// The text given.
+        value: String,
+        /// The rule it breaks.
+        reason: InvalidReason,
+    },
+    /// Not one of a closed list of names.
+    #[error("{what} '{value}' is not one of {choices}")]
+    Unknown {
+        /// What was named (`split`, `collision type`, ...).
+        what: &'static str,
+        /// The text given.
+        value: String,
+        /// The names allowed.
+        choices: &'static str,
+    },
+}
+
+impl ParseError {
+    /// `value` does not have the layout `expected`.
+    pub fn layout(value: &str, expected: &'static str) -> Self {
+        Self::Layout {
+            value: value.to_string(),
+            expected,
+        }
+    }
+
+    /// `value` breaks the rule `reason`.
+    pub fn invalid(value: &str, reason: InvalidReason) -> Self {
+        Self::Invalid {
+            value: value.to_string(),
+            reason,
+        }
+    }
+}
+
 /// `N` comma-separated finite numbers.
-fn floats<const N: usize>(s: &str, layout: &str) -> Result<[f32; N], String> {
-    let expected = || format!("'{s}': expected {N} comma-separated numbers ({layout})");
+fn floats<const N: usize>(s: &str, expected: &'static str) -> Result<[f32; N], ParseError> {
     let v: Vec<f32> = s
         .split(',')
         .map(|x| x.trim().parse::<f32>())
         .collect::<Result<_, _>>()
-        .map_err(|_| expected())?;
+        .map_err(|_| ParseError::layout(s, expected))?;
     if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("'{s}': {bad} is not a finite number"));
+        return Err(ParseError::NotFinite {
+            value: s.to_string(),
+            number: *bad,
+        });
     }
-    v.try_into().map_err(|_| expected())
+    v.try_into().map_err(|_| ParseError::layout(s, expected))
 }
 
 /// `fx,fy,cx,cy` in pixels: positive finite focal lengths, a finite principal point.
 impl FromStr for Intrinsics {
-    type Err = String;
+    type Err = ParseError;
 
-    fn from_str(s: &str) -> Result<Self, String> {
-        let [fx, fy, cx, cy] = floats::<4>(s, "fx,fy,cx,cy")?;
+    fn from_str(s: &str) -> Result<Self, ParseError> {
+        let [fx, fy, cx, cy] = floats::<4>(s, "4 comma-separated numbers (fx,fy,cx,cy)")?;
         let k = Intrinsics { fx, fy, cx, cy };
-        k.check().map_err(|e| e.to_string())?;
+        k.check().map_err(|e| ParseError::invalid(s, e))?;
         Ok(k)
     }
 }
 
 /// `x,y,w,h` in whole pixels (inside the frame is checked once the image is known).
 impl FromStr for Roi {
-    type Err = String;
+    type Err = ParseError;
 
-    fn from_str(s: &str) -> Result<Self, String> {
-        let expected =
-            || format!("'{s}': expected 4 comma-separated whole pixel counts ≥ 0 (x,y,w,h)");
+    fn from_str(s: &str) -> Result<Self, ParseError> {
+        let expected = "4 comma-separated whole pixel counts ≥ 0 (x,y,w,h)";
         let v: Vec<u32> = s
             .split(',')
             .map(|x| x.trim().parse::<u32>())
             .collect::<Result<_, _>>()
-            .map_err(|_| expected())?;
-        let [x, y, w, h]: [u32; 4] = v.try_into().map_err(|_| expected())?;
+            .map_err(|_| ParseError::layout(s, expected))?;
+        let [x, y, w, h]: [u32; 4] = v.try_into().map_err(|_| ParseError::layout(s, expected))?;
         Ok(Roi { x, y, w, h })
     }
 }
 
 /// `w,h,l` in metres, each checked (see [`crate::format::check_metres`]).
 impl FromStr for TargetSize {
-    type Err = String;
+    type Err = ParseError;
 
-    fn from_str(s: &str) -> Result<Self, String> {
-        let [w, h, l] = floats::<3>(s, "w,h,l")?;
+    fn from_str(s: &str) -> Result<Self, ParseError> {
+        let [w, h, l] = floats::<3>(s, "3 comma-separated numbers (w,h,l)")?;
         let t = TargetSize { w, h, l };
-        t.check().map_err(|e| e.to_string())?;
+        t.check().map_err(|e| ParseError::invalid(s, e))?;
         Ok(t)
     }
 }
 
 /// A camera height in metres, checked (see [`check_camera_height`]).
-pub fn parse_camera_height(s: &str) -> Result<f32, String> {
+pub fn parse_camera_height(s: &str) -> Result<f32, ParseError> {
     let h: f32 = s
         .trim()
         .parse()
-        .map_err(|_| format!("'{s}': expected a number (metres)"))?;
-    check_camera_height(h).map_err(|e| e.to_string())?;
+        .map_err(|_| ParseError::layout(s, "a number (metres)"))?;
+    check_camera_height(h).map_err(|e| ParseError::invalid(s, e))?;
     Ok(h)
 }
 
@@ -86,7 +146,13 @@ mod tests {
                 h: 4
             })
         );
-        assert!("1,2,3".parse::<Roi>().unwrap_err().contains("x,y,w,h"));
+        assert!(
+            "1,2,3"
+                .parse::<Roi>()
+                .unwrap_err()
+                .to_string()
+                .contains("x,y,w,h")
+        );
         assert!("-1,2,3,4".parse::<Roi>().is_err());
         let t: TargetSize = "0.07,0.12,0.07".parse().unwrap();
         assert_eq!((t.w, t.h, t.l), (0.07, 0.12, 0.07));
@@ -94,6 +160,7 @@ mod tests {
             "0.07,nan,0.07"
                 .parse::<TargetSize>()
                 .unwrap_err()
+                .to_string()
                 .contains("finite")
         );
         assert!("0.07,-1,0.07".parse::<TargetSize>().is_err());
@@ -101,6 +168,15 @@ mod tests {
         assert!("0,577,320,240".parse::<Intrinsics>().is_err());
         assert_eq!(parse_camera_height("1.1"), Ok(1.1));
         assert!(parse_camera_height("-1").is_err());
-        assert!(parse_camera_height("high").unwrap_err().contains("metres"));
+        assert!(
+            parse_camera_height("high")
+                .unwrap_err()
+                .to_string()
+                .contains("metres")
+        );
+        assert!(matches!(
+            "0.07,-1,0.07".parse::<TargetSize>(),
+            Err(ParseError::Invalid { .. })
+        ));
     }
 }

@@ -97,13 +97,16 @@ impl SplitCounts {
 }
 
 impl std::str::FromStr for SplitCounts {
-    type Err = String;
+    type Err = crate::parse::ParseError;
 
     /// `TRAIN,VALID,TEST`, each at least 1.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let parts: Vec<&str> = s.split(',').map(str::trim).collect();
         let bad = || {
-            format!("split '{s}' is not TRAIN,VALID,TEST (three counts ≥ 1, e.g. 3000,1000,2000)")
+            crate::parse::ParseError::layout(
+                s,
+                "TRAIN,VALID,TEST (three counts ≥ 1 whose sum fits, e.g. 3000,1000,2000)",
+            )
         };
         let [train, valid, test] = parts.as_slice() else {
             return Err(bad());

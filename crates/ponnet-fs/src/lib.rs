@@ -8,6 +8,27 @@
 
 use std::path::{Path, PathBuf};
 
+/// An I/O failure on a named file or folder.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", path.display())]
+pub struct FileError {
+    /// The file or folder.
+    pub path: PathBuf,
+    /// What the system said.
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl FileError {
+    /// The failure `source` on `path`.
+    pub fn new(path: &Path, source: std::io::Error) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
 /// The temporary sibling [`write_atomic`] writes before the rename: `.NAME.tmp-PID`.
 pub fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
@@ -44,19 +65,13 @@ pub fn write_atomic<E>(
     done
 }
 
-/// [`write_atomic`] with errors as text naming the file.
-pub fn write_atomic_str(
-    path: &Path,
-    write: impl FnOnce(&Path) -> Result<(), String>,
-) -> Result<(), String> {
-    write_atomic(path, write, |p, e| format!("{}: {e}", p.display()))
-}
-
-/// Writes `bytes` to `path` with [`write_atomic`]; errors as text naming the file.
-pub fn write_bytes_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), String> {
-    write_atomic_str(path, |tmp| {
-        std::fs::write(tmp, bytes.as_ref()).map_err(|e| format!("{}: {e}", tmp.display()))
-    })
+/// Writes `bytes` to `path` with [`write_atomic`].
+pub fn write_bytes_atomic(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), FileError> {
+    write_atomic(
+        path,
+        |tmp| std::fs::write(tmp, bytes.as_ref()).map_err(|e| FileError::new(tmp, e)),
+        FileError::new,
+    )
 }
 
 /// Appends `line` and a newline to `path` (created if missing) and syncs it to disk: a
@@ -123,22 +138,22 @@ mod tests {
     fn a_failed_write_leaves_the_old_file_and_no_temporary() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("a.json");
-        write_atomic_str(&path, |tmp| {
-            std::fs::write(tmp, "old").map_err(|e| e.to_string())
-        })
-        .unwrap();
-        let err = write_atomic_str(&path, |tmp| {
-            std::fs::write(tmp, "half").unwrap();
-            Err("disk full".to_string())
-        })
+        write_bytes_atomic(&path, "old").unwrap();
+        let full = || std::io::Error::other("disk full");
+        let err = write_atomic(
+            &path,
+            |tmp| {
+                std::fs::write(tmp, "half").unwrap();
+                Err(FileError::new(tmp, full()))
+            },
+            FileError::new,
+        )
         .unwrap_err();
-        assert_eq!(err, "disk full");
+        assert_eq!(err.path, temp_path(&path));
+        assert!(err.to_string().ends_with(": disk full"), "{err}");
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "old");
         assert!(!temp_path(&path).exists());
-        write_atomic_str(&path, |tmp| {
-            std::fs::write(tmp, "new").map_err(|e| e.to_string())
-        })
-        .unwrap();
+        write_bytes_atomic(&path, "new").unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
     }
 

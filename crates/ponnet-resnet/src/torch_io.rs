@@ -368,10 +368,17 @@ pub fn save_file_with_metadata<M: Module>(
         })
         .collect::<Result<_, _>>()?;
     metadata.insert("format".to_string(), "pt".to_string());
-    ponnet_fs::write_atomic_str(path, |tmp| {
-        safetensors::serialize_to_file(views, Some(metadata), tmp).map_err(|e| e.to_string())
-    })
-    .map_err(write_err)
+    ponnet_fs::write_atomic(
+        path,
+        |tmp| {
+            safetensors::serialize_to_file(views, Some(metadata), tmp)
+                .map_err(|e| write_err(e.to_string()))
+        },
+        |p, e| WeightsError::Write {
+            path: p.to_path_buf(),
+            message: e.to_string(),
+        },
+    )
 }
 
 /// Trainable parameters of a module: every float tensor except BatchNorm running statistics

@@ -64,13 +64,7 @@ impl ResNet {
                 .get("conv1.weight")
                 .filter(|t| t.shape.as_slice().len() == 4 && t.shape.as_slice()[1] == 3)
             {
-                let expanded =
-                    repeat_rgb_filters(w, &self.conv1.weight.device()).map_err(|message| {
-                        WeightsError::Read {
-                            path: path.into(),
-                            message,
-                        }
-                    })?;
+                let expanded = repeat_rgb_filters(w, &self.conv1.weight.device(), path)?;
                 tensors.insert("conv1.weight".into(), expanded);
             }
         }
@@ -94,8 +88,17 @@ impl ResNet {
     }
 }
 
-fn repeat_rgb_filters(w: &PackTensor, device: &burn::tensor::Device) -> Result<PackTensor, String> {
-    let data: TensorData = bridge::to_data(w).map_err(|e| e.to_string())?;
+/// torchvision's RGB stem filters repeated over a 6-channel stem and halved, so an input
+/// whose two 3-channel halves agree gets the RGB model's response.
+fn repeat_rgb_filters(
+    w: &PackTensor,
+    device: &burn::tensor::Device,
+    path: &Path,
+) -> Result<PackTensor, WeightsError> {
+    let data: TensorData = bridge::to_data(w).map_err(|e| WeightsError::Read {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
     let t: Tensor<4> = Tensor::from_data(data.convert::<f32>(), device);
     let six = Tensor::cat(vec![t.clone(), t], 1).mul_scalar(0.5);
     Ok(bridge::from_data(

@@ -444,7 +444,7 @@ fn fixed_split_sizes_are_written_into_the_records_and_must_add_up() {
     );
     for bad in ["6,3", "0,3,3", "a,b,c", "1,2,3,4"] {
         let e = bad.parse::<ponnet_data::SplitCounts>().unwrap_err();
-        assert!(e.contains("TRAIN,VALID,TEST"), "{bad}: {e}");
+        assert!(e.to_string().contains("TRAIN,VALID,TEST"), "{bad}: {e}");
     }
 }
 

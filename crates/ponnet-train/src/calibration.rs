@@ -247,9 +247,9 @@ pub fn write_plots(
     dir: &std::path::Path,
     preds: &[SamplePrediction],
     temperatures: &[(&str, f64)],
-) -> Result<Vec<std::path::PathBuf>, String> {
+) -> Result<Vec<std::path::PathBuf>, crate::plots::PlotError> {
     use crate::plots::{Series, xy_plot};
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
     let unit = ((0.0, 1.0), (0.0, 1.0));
     let curves: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<(f64, f64)>)> = temperatures
         .iter()

@@ -74,9 +74,9 @@ pub fn write_checkpoint(
         bytes.extend_from_slice(&(block.len() as u64).to_le_bytes());
         bytes.extend_from_slice(block);
     }
-    ponnet_fs::write_bytes_atomic(path, &bytes).map_err(|message| CheckpointFileError {
-        path: path.into(),
-        message,
+    ponnet_fs::write_bytes_atomic(path, &bytes).map_err(|e| CheckpointFileError {
+        path: e.path,
+        message: e.source.to_string(),
     })
 }
 
@@ -115,29 +115,35 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
     let model = blocks.pop().expect("3 blocks");
     let state: TrainState =
         serde_json::from_slice(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
-    state.check().map_err(err)?;
+    state.check(path)?;
     Ok((state, model, optim))
 }
 
 impl TrainState {
     /// The state agrees with itself: no more epochs done than its configuration runs, one
     /// history record per epoch done, the best epoch among them.
-    fn check(&self) -> Result<(), String> {
+    fn check(&self, path: &Path) -> Result<(), CheckpointFileError> {
         let (done, planned) = (self.epochs_done, self.config.epochs);
+        let inconsistent = |message: String| {
+            Err(CheckpointFileError {
+                path: path.into(),
+                message: format!("inconsistent state: {message}"),
+            })
+        };
         if done > planned {
-            return Err(format!(
-                "inconsistent state: {done} epochs done of a run configured for {planned}"
+            return inconsistent(format!(
+                "{done} epochs done of a run configured for {planned}"
             ));
         }
         if self.history.len() != done {
-            return Err(format!(
-                "inconsistent state: {done} epochs done but {} epoch records",
+            return inconsistent(format!(
+                "{done} epochs done but {} epoch records",
                 self.history.len()
             ));
         }
         if self.best_epoch > done {
-            return Err(format!(
-                "inconsistent state: best epoch {} after the {done} epochs done",
+            return inconsistent(format!(
+                "best epoch {} after the {done} epochs done",
                 self.best_epoch
             ));
         }

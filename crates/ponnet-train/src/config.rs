@@ -76,39 +76,59 @@ impl TrainConfig {
     }
 }
 
+/// A training setting that breaks its rule; names the setting, its value and its flag.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum InvalidTrainConfig {
+    /// The model's configuration.
+    #[error("model: {0} (--size, --preset)")]
+    Model(#[from] ponnet_model::InvalidConfig),
+    /// A training setting.
+    #[error("{setting} {value} {rule} ({flag})")]
+    Setting {
+        /// The setting, in words.
+        setting: &'static str,
+        /// Its value, as written.
+        value: String,
+        /// The rule it breaks.
+        rule: &'static str,
+        /// Where it is set.
+        flag: &'static str,
+    },
+}
+
 impl TrainConfig {
-    /// Checks every number before a run starts; the message names the setting and its flag.
-    pub fn check(&self) -> Result<(), String> {
-        self.model
-            .check()
-            .map_err(|e| format!("model: {e} (--size, --preset)"))?;
+    /// Checks every number before a run starts; the error names the setting and its flag.
+    pub fn check(&self) -> Result<(), InvalidTrainConfig> {
+        self.model.check()?;
+        let bad = |setting, value: &dyn std::fmt::Display, rule, flag| {
+            Err(InvalidTrainConfig::Setting {
+                setting,
+                value: value.to_string(),
+                rule,
+                flag,
+            })
+        };
         if !(1..=1_000_000).contains(&self.epochs) {
-            return Err(format!(
-                "epochs {} is outside 1..=1000000 (--epochs)",
-                self.epochs
-            ));
+            return bad("epochs", &self.epochs, "is outside 1..=1000000", "--epochs");
         }
         if !(1..=4096).contains(&self.batch_size) {
-            return Err(format!(
-                "batch size {} is outside 1..=4096 (--batch)",
-                self.batch_size
-            ));
+            return bad(
+                "batch size",
+                &self.batch_size,
+                "is outside 1..=4096",
+                "--batch",
+            );
         }
-        if !(self.learning_rate.is_finite()
-            && self.learning_rate > 0.0
-            && self.learning_rate <= 1.0)
-        {
-            return Err(format!(
-                "learning rate {} must be finite, > 0 and ≤ 1 (--lr)",
-                self.learning_rate
-            ));
+        let lr = self.learning_rate;
+        if !(lr.is_finite() && lr > 0.0 && lr <= 1.0) {
+            return bad("learning rate", &lr, "must be finite, > 0 and ≤ 1", "--lr");
         }
         if self.train_samples == Some(0) {
-            return Err("train samples 0: at least 1 is needed (--train-samples)".into());
+            return bad("train samples", &0, "is below 1", "--train-samples");
         }
-        for (name, b) in [("beta_1", self.beta_1), ("beta_2", self.beta_2)] {
+        for (name, b) in [("Adam beta_1", self.beta_1), ("Adam beta_2", self.beta_2)] {
             if !(b.is_finite() && (0.0..1.0).contains(&b)) {
-                return Err(format!("Adam {name} {b} must be within [0, 1)"));
+                return bad(name, &b, "must be within [0, 1)", "config.json");
             }
         }
         Ok(())

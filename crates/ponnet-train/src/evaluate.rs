@@ -106,7 +106,7 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError> + Sync>(
                 .into_data()
                 .convert::<f32>()
                 .try_into_vec()
-                .map_err(|e| TrainError::Other(format!("model output: {e:?}")))?;
+                .map_err(|e| TrainError::conversion("model output", &e))?;
             let margins: Vec<f32> = logits.chunks_exact(2).map(|z| z[1] - z[0]).collect();
             let t = model.config().temperature;
             let p: Vec<f32> = margins
@@ -118,10 +118,11 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError> + Sync>(
                 .position(|v| !v.is_finite())
                 .or((!loss.is_finite()).then_some(0))
             {
-                return Err(TrainError::Other(format!(
-                    "sample '{}': the model output is not finite (p(DC) {}, batch loss {loss}): the checkpoint or the input is broken",
-                    batch.ids[k], p[k]
-                )));
+                return Err(TrainError::NonFiniteOutput {
+                    id: batch.ids[k].clone(),
+                    p_dc: p[k],
+                    loss,
+                });
             }
             accumulate(&mut m, &out, &batch, loss);
             let truth = host_i64(batch.targets.any.clone());

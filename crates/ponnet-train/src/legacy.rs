@@ -45,19 +45,32 @@ fn legacy_path(path: &str) -> String {
     }
 }
 
+/// Why an older record cannot be put on the current tree.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum UpgradeError {
+    /// A record's bytes do not parse, or the renamed record cannot be written.
+    #[error("record: {0}")]
+    Record(String),
+    /// A tensor of the old record has no place in the model.
+    #[error("tensor '{0}' has no place in this model")]
+    Unplaced(String),
+}
+
 /// A reader over a burnpack record's bytes.
-fn reader(bytes: &[u8]) -> Result<Reader, String> {
-    Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec())).map_err(|e| e.to_string())
+fn reader(bytes: &[u8]) -> Result<Reader, UpgradeError> {
+    Reader::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()))
+        .map_err(|e| UpgradeError::Record(e.to_string()))
 }
 
 /// `bytes` (a model record) renamed to `model`'s tree when it is in the flat one; `None`
 /// when it already fits `model`. An error names the first tensor with no place in it.
-pub fn upgrade_record(bytes: &[u8], model: &PonNet) -> Result<Option<Vec<u8>>, String> {
+pub fn upgrade_record(bytes: &[u8], model: &PonNet) -> Result<Option<Vec<u8>>, UpgradeError> {
+    let record = |e: &dyn std::fmt::Debug| UpgradeError::Record(format!("{e:?}"));
     let current = model
         .clone()
         .into_record()
         .into_bytes()
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(|e| record(&e))?;
     let current = reader(&current)?;
     let current: HashSet<&str> = current.tensor_names().into_iter().collect();
     let old = reader(bytes)?;
@@ -66,16 +79,14 @@ pub fn upgrade_record(bytes: &[u8], model: &PonNet) -> Result<Option<Vec<u8>>, S
     }
     let by_legacy: HashMap<String, &str> = current.iter().map(|n| (legacy_path(n), *n)).collect();
     let mut renamed = Vec::new();
-    for tensor in old.into_tensors().map_err(|e| e.to_string())? {
-        let (name, dtype, shape, id, data) = tensor.into_parts().map_err(|e| e.to_string())?;
+    for tensor in old.into_tensors().map_err(|e| record(&e))? {
+        let (name, dtype, shape, id, data) = tensor.into_parts().map_err(|e| record(&e))?;
         let Some(new) = by_legacy.get(&name) else {
-            return Err(format!("tensor '{name}' has no place in this model"));
+            return Err(UpgradeError::Unplaced(name));
         };
         renamed.push(Tensor::new(new.to_string(), dtype, shape, id, data));
     }
-    let bytes = Writer::new(renamed)
-        .into_bytes()
-        .map_err(|e| e.to_string())?;
+    let bytes = Writer::new(renamed).into_bytes().map_err(|e| record(&e))?;
     Ok(Some(bytes.to_vec()))
 }
 
@@ -131,7 +142,7 @@ mod tests {
         let flat = flat_record(&resnet50.init(&device));
         match upgrade_record(&flat, &other) {
             Err(e) => assert!(
-                e.contains("Bottleneck") && e.contains("has no place"),
+                matches!(&e, UpgradeError::Unplaced(name) if name.contains("Bottleneck")),
                 "{e}"
             ),
             Ok(_) => panic!("a ResNet-50 record upgraded into a ResNet-18 model"),

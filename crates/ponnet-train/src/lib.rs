@@ -38,7 +38,7 @@ mod trainer;
 pub use adam::FusedAdam;
 pub use bar::{LINE_INTERVAL, LINE_PERCENT_STEP, LineSink, Progress, bar};
 pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
-pub use config::{BN_RECALIBRATION_BATCHES, TrainConfig};
+pub use config::{BN_RECALIBRATION_BATCHES, InvalidTrainConfig, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
 pub use progress::{ConsoleProgress, TrainEvent};

@@ -1,9 +1,34 @@
 //! Loss and accuracy curves, ROC / PR curves and reliability diagrams as PNG (drawn
 //! directly, with a built-in 3×5 font, so no system font is needed), and attention overlays.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use image::{Rgb, RgbImage};
+
+/// A plot that cannot be written; names the file or folder.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The folder cannot be created.
+    #[error(transparent)]
+    Folder(#[from] ponnet_fs::FileError),
+    /// The image cannot be encoded or written.
+    #[error("{}: {source}", path.display())]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What the encoder said.
+        #[source]
+        source: image::ImageError,
+    },
+}
+
+/// Writes `img` to `path` (the format from its extension).
+pub fn save_image(img: &RgbImage, path: &Path) -> Result<(), PlotError> {
+    img.save(path).map_err(|source| PlotError::Image {
+        path: path.to_path_buf(),
+        source,
+    })
+}
 
 /// 3×5 glyphs for tick labels, titles and legends (letters drawn upper case).
 fn glyph(c: char) -> [u8; 5] {
@@ -187,7 +212,7 @@ pub fn xy_plot(
     (x_label, y_label): (&str, &str),
     series: &[Series<'_>],
     (x_range, y_range): ((f64, f64), (f64, f64)),
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     // The legend gets a row each below the axes, so it never hides a curve.
     let legend = 16 * series.len() as u32;
     let (w, h) = (640u32, 480u32 + legend);
@@ -262,6 +287,5 @@ pub fn xy_plot(
         line(&mut img, (lx, ly), (lx + 18.0, ly), c, 4);
         text(&mut img, lx as i64 + 24, ly as i64 - 5, s.name, black);
     }
-    img.save(path)
-        .map_err(|e| format!("{}: {e}", path.display()))
+    save_image(&img, path)
 }

@@ -13,7 +13,7 @@ use serde::Serialize;
 use crate::checkpoint::TrainState;
 use crate::evaluate::{SamplePrediction, evaluate};
 use crate::metrics::SplitMetrics;
-use crate::plots::{Series, map_values, overlay, xy_plot};
+use crate::plots::{PlotError, Series, map_values, overlay, save_image, xy_plot};
 use crate::trainer::TrainError;
 
 /// Test figures of a run.
@@ -34,9 +34,9 @@ pub struct TestReport {
 
 /// `RUN/plots/loss.png` (train and valid) and `accuracy.png` (train and valid perception,
 /// valid RGB and depth branches), with titles, axis labels and legends.
-pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, String> {
+pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, PlotError> {
     let dir = run.join("plots");
-    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&dir).map_err(|e| ponnet_fs::FileError::new(&dir, e))?;
     let h = &state.history;
     let get =
         |f: &dyn Fn(&crate::metrics::EpochRecord) -> f64| h.iter().map(f).collect::<Vec<f64>>();
@@ -108,8 +108,7 @@ pub fn write_overlays(
     out: &Path,
     device: &Device,
 ) -> Result<Vec<(String, String, Vec<PathBuf>)>, TrainError> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| TrainError::Other(format!("{}: {e}", out.display())))?;
+    std::fs::create_dir_all(out).map_err(|e| ponnet_fs::FileError::new(out, e))?;
     let case = |p: &SamplePrediction| match (p.truth == 1, p.p_dc >= threshold) {
         (true, true) => "TP",
         (false, true) => "FP",
@@ -154,9 +153,7 @@ pub fn write_overlays(
                 continue;
             }
             let path = out.join(format!("{stem}-{suffix}.png"));
-            overlay(img, m, side)
-                .save(&path)
-                .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
+            save_image(&overlay(img, m, side), &path)?;
             files.push(path);
         }
         written.push((name.to_string(), p.id.clone(), files));
@@ -171,9 +168,8 @@ pub fn test_best<D: Dataset<PonNetSample, DataError>>(
     test: &D,
     device: &Device,
 ) -> Result<(TestReport, InferencePonNet), TrainError> {
-    let best = PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)
-        .map_err(|e| TrainError::Other(e.to_string()))?
-        .into_inference();
+    let best =
+        PonNet::from_checkpoint(&run.join("best.safetensors"), None, device)?.into_inference();
     let (m, preds) = evaluate(&best, test, state.config.batch_size, device, |_| {})?;
     let report = TestReport {
         best_epoch: state.best_epoch,
@@ -259,7 +255,7 @@ pub fn finish(
     state: &TrainState,
     device: &Device,
 ) -> Result<TestReport, TrainError> {
-    write_curves(out, state).map_err(TrainError::Other)?;
+    write_curves(out, state)?;
     let test = PonNetDataset::open(
         data,
         ponnet_data::Split::Test,
@@ -285,14 +281,13 @@ pub fn finish(
             .collect();
         extra += &format!("{case} {id}: {}\n\n", imgs.join(" "));
     }
-    let json = serde_json::to_string_pretty(&rep).map_err(|e| TrainError::Other(e.to_string()))?;
+    let json = serde_json::to_string_pretty(&rep)
+        .map_err(|e| TrainError::conversion("test report", &e))?;
     for (name, body) in [
         ("report.md", markdown(state, &rep, &extra)),
         ("test.json", json),
     ] {
-        let path = out.join(name);
-        ponnet_fs::write_bytes_atomic(&path, body)
-            .map_err(|e| TrainError::Other(format!("{}: {e}", path.display())))?;
+        ponnet_fs::write_bytes_atomic(&out.join(name), body)?;
     }
     Ok(rep)
 }

@@ -21,7 +21,7 @@ use ponnet_resnet::TorchvisionLoad;
 
 use crate::adam::FusedAdam;
 use crate::checkpoint::{CheckpointFileError, TrainState, read_checkpoint, write_checkpoint};
-use crate::config::TrainConfig;
+use crate::config::{InvalidTrainConfig, TrainConfig};
 use crate::evaluate::{accumulate, evaluate};
 use crate::metrics::{EpochRecord, SplitMetrics};
 use crate::progress::TrainEvent;
@@ -43,9 +43,89 @@ pub enum TrainError {
     /// Weights that do not fit.
     #[error(transparent)]
     Weights(#[from] ponnet_resnet::WeightsError),
-    /// Anything else, with context.
-    #[error("{0}")]
-    Other(String),
+    /// A model checkpoint (`best.safetensors`) that cannot be loaded.
+    #[error(transparent)]
+    Model(#[from] ponnet_model::CheckpointError),
+    /// A file or folder that cannot be created or written.
+    #[error(transparent)]
+    File(#[from] ponnet_fs::FileError),
+    /// A plot that cannot be written.
+    #[error(transparent)]
+    Plot(#[from] crate::plots::PlotError),
+    /// A setting that breaks its rule.
+    #[error(transparent)]
+    Config(#[from] InvalidTrainConfig),
+    /// The data's train or valid split has no samples.
+    #[error("{}: the train and valid splits must not be empty", data.display())]
+    EmptySplit {
+        /// The dataset folder.
+        data: PathBuf,
+    },
+    /// The run folder holds a run and neither `--resume` nor `--force` was given.
+    #[error(
+        "{} already holds a run: --resume to continue it, --force to start it afresh, or another --out",
+        run.display()
+    )]
+    RunExists {
+        /// The run folder.
+        run: PathBuf,
+    },
+    /// `--resume` on data other than the run's.
+    #[error(
+        "{}: the run was trained on another dataset (or it changed since, or an older ponnet keyed its data differently); resume it on the same data, or start afresh with --force",
+        checkpoint.display()
+    )]
+    OtherDataset {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+    },
+    /// `--resume` with options other than the run's (the epoch count aside).
+    #[error(
+        "{}: the checkpoint was made with another configuration; resume with the same options",
+        checkpoint.display()
+    )]
+    OtherConfig {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+    },
+    /// The training loss is NaN or infinite.
+    #[error("epoch {epoch}: the loss became {value}")]
+    Diverged {
+        /// The epoch (1-based).
+        epoch: usize,
+        /// The loss.
+        value: f32,
+    },
+    /// The model's output on a sample is NaN or infinite.
+    #[error(
+        "sample '{id}': the model output is not finite (p(DC) {p_dc}, batch loss {loss}): the checkpoint or the input is broken"
+    )]
+    NonFiniteOutput {
+        /// The sample.
+        id: String,
+        /// Its p(DC).
+        p_dc: f32,
+        /// Its batch's loss.
+        loss: f32,
+    },
+    /// A record (the model, the optimiser, a report) that cannot be converted.
+    #[error("cannot convert the {what}: {detail}")]
+    Conversion {
+        /// What was converted.
+        what: &'static str,
+        /// What the converter said.
+        detail: String,
+    },
+}
+
+impl TrainError {
+    /// `what` failed to convert, as `detail` says.
+    pub fn conversion(what: &'static str, detail: &dyn std::fmt::Debug) -> Self {
+        Self::Conversion {
+            what,
+            detail: format!("{detail:?}"),
+        }
+    }
 }
 
 /// Files of a run folder.
@@ -156,8 +236,7 @@ fn open_split_keyed(
     let Some((dir, fingerprint)) = cache else {
         return Ok(SplitData::Files(files));
     };
-    std::fs::create_dir_all(dir)
-        .map_err(|e| TrainError::Other(format!("cannot create {}: {e}", dir.display())))?;
+    std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
     let path = dir.join(format!("{split}-{size}.cache"));
     // Reused only when built from this very dataset (files, labels, preprocessing).
     if let Ok(c) = CachedDataset::open(&path) {
@@ -210,7 +289,7 @@ fn record_bytes(model: &PonNet) -> Result<Vec<u8>, TrainError> {
         .clone()
         .into_record()
         .into_bytes()
-        .map_err(|e| TrainError::Other(format!("cannot serialise the model: {e:?}")))?
+        .map_err(|e| TrainError::conversion("model record", &e))?
         .to_vec())
 }
 
@@ -230,7 +309,7 @@ pub fn train(
     opts: &TrainOptions,
     progress: &mut dyn FnMut(&TrainEvent<'_>),
 ) -> Result<TrainOutcome, TrainError> {
-    cfg.check().map_err(TrainError::Other)?;
+    cfg.check()?;
     let paths = RunPaths {
         root: run.to_path_buf(),
     };
@@ -250,8 +329,9 @@ pub fn train(
             TrainState::new(cfg.clone(), fingerprint),
         )
     };
-    let json = serde_json::to_string_pretty(cfg).map_err(|e| TrainError::Other(e.to_string()))?;
-    ponnet_fs::write_bytes_atomic(&paths.config(), json).map_err(TrainError::Other)?;
+    let json = serde_json::to_string_pretty(cfg)
+        .map_err(|e| TrainError::conversion("configuration", &e))?;
+    ponnet_fs::write_bytes_atomic(&paths.config(), json)?;
 
     let mut steps = 0usize;
     for epoch in state.epochs_done + 1..=cfg.epochs {
@@ -314,10 +394,7 @@ fn open_training_data(
     let train_set = open_split_keyed(&splits, Split::Train, size, keyed, progress)?;
     let valid_set = open_split_keyed(&splits, Split::Valid, size, keyed, progress)?;
     if train_set.len() == 0 || valid_set.len() == 0 {
-        return Err(TrainError::Other(format!(
-            "{}: the train and valid splits must not be empty",
-            data.display()
-        )));
+        return Err(TrainError::EmptySplit { data: data.into() });
     }
     Ok((train_set, valid_set, fingerprint))
 }
@@ -377,19 +454,14 @@ fn claim_run(
     opts: &TrainOptions,
 ) -> Result<(ponnet_data::FolderLock, bool), TrainError> {
     let run = &paths.root;
-    std::fs::create_dir_all(run).map_err(|e| {
-        TrainError::Other(format!("cannot create run folder {}: {e}", run.display()))
-    })?;
+    std::fs::create_dir_all(run).map_err(|e| ponnet_fs::FileError::new(run, e))?;
     let lock = ponnet_data::FolderLock::acquire(run)?;
     // Holding the lock, any temporary file here is what a killed process left.
     ponnet_fs::remove_stale_temps(run);
     ponnet_fs::remove_stale_temps(&paths.cache());
     let resuming = opts.resume && paths.checkpoint().is_file();
     if !resuming && !opts.force && paths.checkpoint().is_file() {
-        return Err(TrainError::Other(format!(
-            "{} already holds a run: --resume to continue it, --force to start it afresh, or another --out",
-            run.display()
-        )));
+        return Err(TrainError::RunExists { run: run.clone() });
     }
     if !resuming {
         let _ = std::fs::remove_file(paths.checkpoint());
@@ -415,10 +487,9 @@ fn resume(
         })
     };
     if state.dataset_fingerprint.is_some_and(|f| f != fingerprint) {
-        return Err(TrainError::Other(format!(
-            "{}: the run was trained on another dataset (or it changed since, or an older ponnet keyed its data differently); resume it on the same data, or start afresh with --force",
-            checkpoint.display(),
-        )));
+        return Err(TrainError::OtherDataset {
+            checkpoint: checkpoint.clone(),
+        });
     }
     let same = TrainConfig {
         epochs: cfg.epochs,
@@ -426,16 +497,15 @@ fn resume(
     }
     .same_as(cfg);
     if !same {
-        return Err(TrainError::Other(format!(
-            "{}: the checkpoint was made with another configuration; resume with the same options",
-            checkpoint.display()
-        )));
+        return Err(TrainError::OtherConfig {
+            checkpoint: checkpoint.clone(),
+        });
     }
     let fresh = state.config.model.init(ad);
     // A run started by an older ponnet names its tensors by the flat module tree.
     let model_bytes = match crate::legacy::upgrade_record(&model_bytes, &fresh) {
         Ok(upgraded) => upgraded.unwrap_or(model_bytes),
-        Err(e) => return Err(broken("model", e)),
+        Err(e) => return Err(broken("model", e.to_string())),
     };
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(model_bytes))
         .map_err(|e| broken("model", format!("{e:?}")))?;
@@ -506,9 +576,7 @@ impl EpochRun<'_> {
                 let loss = model.loss(&out, &batch.targets);
                 let value: f32 = loss.total.clone().into_scalar();
                 if !value.is_finite() {
-                    return Err(TrainError::Other(format!(
-                        "epoch {epoch}: the loss became {value}"
-                    )));
+                    return Err(TrainError::Diverged { epoch, value });
                 }
                 accumulate(&mut train_m, &out, &batch, value);
                 let grads = GradientsParams::from_grads(loss.total.backward(), &model);
@@ -538,7 +606,7 @@ fn persist(
 ) -> Result<(), TrainError> {
     let optim_bytes = optim
         .into_bytes()
-        .map_err(|e| TrainError::Other(format!("cannot serialise the optimiser: {e:?}")))?
+        .map_err(|e| TrainError::conversion("optimiser record", &e))?
         .to_vec();
     write_checkpoint(
         &paths.checkpoint(),
@@ -548,8 +616,8 @@ fn persist(
     )?;
     let mut lines = String::new();
     for r in &state.history {
-        lines += &serde_json::to_string(r).map_err(|e| TrainError::Other(e.to_string()))?;
+        lines += &serde_json::to_string(r).map_err(|e| TrainError::conversion("metrics", &e))?;
         lines.push('\n');
     }
-    ponnet_fs::write_bytes_atomic(&paths.metrics(), &lines).map_err(TrainError::Other)
+    Ok(ponnet_fs::write_bytes_atomic(&paths.metrics(), &lines)?)
 }

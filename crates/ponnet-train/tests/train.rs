@@ -84,7 +84,12 @@ fn train_samples_cuts_the_train_split_only_and_names_the_flag_when_too_many() {
         train_samples: Some(0),
         ..cfg
     };
-    assert!(zero.check().unwrap_err().contains("--train-samples"));
+    assert!(
+        zero.check()
+            .unwrap_err()
+            .to_string()
+            .contains("--train-samples")
+    );
 }
 
 /// The story of a learning curve on a dataset still being simulated: a run cut to its first

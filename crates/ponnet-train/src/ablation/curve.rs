@@ -179,7 +179,7 @@ impl LearningCurve {
 
     /// Test accuracy against log10(training samples), one line per row with its
     /// intervals, and the plane baseline as a flat line; a PNG at `path`.
-    pub fn plot(&self, path: &Path, title: &str) -> Result<(), String> {
+    pub fn plot(&self, path: &Path, title: &str) -> Result<(), crate::plots::PlotError> {
         let mut rows: Vec<&str> = self.points.iter().map(|p| p.row.as_str()).collect();
         rows.dedup();
         // Rows side by side at each size (a small dodge), so that their intervals show.

@@ -74,14 +74,18 @@ impl AblationScale {
 }
 
 impl FromStr for AblationScale {
-    type Err = String;
+    type Err = ponnet_data::ParseError;
 
     /// `small` or `paper`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "small" => Ok(Self::Small),
             "paper" => Ok(Self::Paper),
-            other => Err(format!("scale '{other}' is not one of small, paper")),
+            other => Err(ponnet_data::ParseError::Unknown {
+                what: "scale",
+                value: other.to_string(),
+                choices: "small, paper",
+            }),
         }
     }
 }
@@ -203,7 +207,8 @@ pub fn ablate(
         ),
     ] {
         let path = out.join(name);
-        ponnet_fs::write_bytes_atomic(&path, body).map_err(|e| AblationError::file(&path, e))?;
+        ponnet_fs::write_bytes_atomic(&path, body)
+            .map_err(|e| AblationError::file(e.path, e.source))?;
     }
     Ok(table)
 }

@@ -89,14 +89,15 @@ pub enum AttentionError {
         /// The rule it breaks.
         rule: &'static str,
     },
-    /// An output file could not be written.
-    #[error("{path}: {message}")]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// What went wrong.
-        message: String,
-    },
+    /// An output file or folder could not be written.
+    #[error(transparent)]
+    File(#[from] ponnet_fs::FileError),
+    /// A plot or overlay could not be written.
+    #[error(transparent)]
+    Plot(#[from] crate::plots::PlotError),
+    /// The report does not serialise.
+    #[error("cannot serialise the attention report: {0}")]
+    Report(#[from] serde_json::Error),
 }
 
 /// A scored sample kept for its curves or its overlay.
@@ -381,11 +382,7 @@ fn run_curves(
 /// at the ROI's resolution, involved bodies outlined, the placing point crossed.
 fn write_overlays(data: &Path, kept: &[Kept], out: &Path) -> Result<Vec<PathBuf>, AttentionError> {
     let dir = out.join("overlays");
-    let write_err = |path: &Path, e: &dyn std::fmt::Display| AttentionError::Write {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    std::fs::create_dir_all(&dir).map_err(|e| write_err(&dir, &e))?;
+    std::fs::create_dir_all(&dir).map_err(|e| ponnet_fs::FileError::new(&dir, e))?;
     let mut written = Vec::new();
     for k in kept {
         let size = k.sample.frame.size;
@@ -407,9 +404,7 @@ fn write_overlays(data: &Path, kept: &[Kept], out: &Path) -> Result<Vec<PathBuf>
             })
             .collect();
         let path = dir.join(format!("{}.png", k.record.id));
-        side_by_side(&panels)
-            .save(&path)
-            .map_err(|e| write_err(&path, &e))?;
+        crate::plots::save_image(&side_by_side(&panels), &path)?;
         written.push(path);
     }
     Ok(written)

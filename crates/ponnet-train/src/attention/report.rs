@@ -363,15 +363,11 @@ impl AttentionReport {
     /// Writes `attention.json`, `attention.md` and `curves-rgb.png` / `curves-depth.png`
     /// (each stream's mean deletion and insertion curves per order) into `out`.
     pub fn write(&self, out: &Path, title: &str) -> Result<Vec<PathBuf>, AttentionError> {
-        let err = |path: &Path, message: String| AttentionError::Write {
-            path: path.to_path_buf(),
-            message,
-        };
-        let json = serde_json::to_string_pretty(self).map_err(|e| err(out, e.to_string()))?;
+        let json = serde_json::to_string_pretty(self)?;
         let mut files = Vec::new();
         for (name, body) in [("attention.json", json), ("attention.md", self.markdown())] {
             let path = out.join(name);
-            ponnet_fs::write_bytes_atomic(&path, body).map_err(|e| err(&path, e.to_string()))?;
+            ponnet_fs::write_bytes_atomic(&path, body)?;
             files.push(path);
         }
         for stream in Stream::ALL {
@@ -418,8 +414,7 @@ impl AttentionReport {
                 ),
                 &series,
                 ((0.0, 1.0), (0.0, 1.0)),
-            )
-            .map_err(|e| err(&path, e))?;
+            )?;
             files.push(path);
         }
         Ok(files)
