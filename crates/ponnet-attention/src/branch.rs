@@ -144,16 +144,6 @@ impl AttentionBranchConfig {
 }
 
 impl AttentionBranch {
-    /// Every BatchNorm of the branch.
-    pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
-        let mut out = Vec::new();
-        for block in &mut self.blocks {
-            out.extend([&mut block.bn1, &mut block.bn2]);
-        }
-        out.extend([&mut self.bn_att, &mut self.bn_att2, &mut self.bn_att3]);
-        out
-    }
-
     /// The same branch with every foldable BatchNorm folded into a convolution (inference
     /// only): `bn2` of each block, `bn_att2` into `att_conv`, `bn_att3` into `att_conv3`.
     pub fn fold_batch_norm(self) -> AttentionBranch<Folded> {

@@ -167,11 +167,6 @@ impl PonNet {
         }
     }
 
-    /// Every BatchNorm of the model: backbones, then attention branches.
-    pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
-        self.streams.batch_norms_mut()
-    }
-
     /// The backbone of the RGB (or only) stream, which a shared backbone is.
     pub fn backbone_mut(&mut self) -> &mut ponnet_resnet::ResNet {
         self.streams.backbone_mut()

@@ -249,31 +249,6 @@ impl Streams {
         }
     }
 
-    /// Every BatchNorm: backbones, then attention branches.
-    pub fn batch_norms_mut(&mut self) -> Vec<&mut BatchNorm> {
-        match self {
-            Streams::Plain(s) => s.backbone.batch_norms_mut(),
-            Streams::Attended(s) => {
-                let mut out = s.backbone.batch_norms_mut();
-                out.extend(s.att_rgb.batch_norms_mut());
-                out
-            }
-            Streams::Two(s) => {
-                let mut out = match &mut s.backbone {
-                    Backbones::Shared(b) => b.batch_norms_mut(),
-                    Backbones::Separate(pair) => {
-                        let mut out = pair.rgb.batch_norms_mut();
-                        out.extend(pair.depth.batch_norms_mut());
-                        out
-                    }
-                };
-                out.extend(s.att_rgb.batch_norms_mut());
-                out.extend(s.att_depth.batch_norms_mut());
-                out
-            }
-        }
-    }
-
     /// Every backbone passed through `f` (e.g. loading torchvision weights into each).
     pub fn try_map_backbones<E>(
         self,

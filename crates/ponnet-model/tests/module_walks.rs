@@ -1,33 +1,29 @@
-//! The hand-written walks over the model (every BatchNorm for recalibration and per-stream
-//! statistics, folding for inference) against Burn's own walk of the module tree, for
-//! every preset: a layer added to a variant cannot be skipped by them unnoticed.
+//! Burn's walks over the model for every preset: every BatchNorm's running statistics are
+//! reached by the re-estimation's walk (`ponnet_resnet::running_statistics`), and folding
+//! for inference leaves only the BatchNorms that follow no convolution.
 
 use burn::tensor::Device;
 use ponnet_model::Preset;
-use ponnet_resnet::batch_norm_paths;
+use ponnet_resnet::{batch_norm_paths, running_statistics};
 
 #[test]
 fn every_preset_walks_reach_every_batch_norm_and_folding_leaves_only_the_unfoldable() {
     let device = Device::flex();
     for preset in Preset::all() {
-        let mut model = preset.config().with_input_size(32).init(&device);
+        let model = preset.config().with_input_size(32).init(&device);
         let paths = batch_norm_paths(&model);
         assert!(!paths.is_empty(), "{preset:?}");
-        let walked = model.batch_norms_mut();
-        assert_eq!(
-            walked.len(),
-            paths.len(),
-            "{preset:?}: batch_norms_mut misses some"
-        );
-        // Each one once: the walk's layers are distinct (by the ids of their γ).
-        let mut ids: Vec<_> = walked.iter().map(|bn| bn.gamma.id).collect();
-        ids.sort();
-        ids.dedup();
-        assert_eq!(
-            ids.len(),
-            paths.len(),
-            "{preset:?}: a BatchNorm walked twice"
-        );
+        let stats = running_statistics(&model);
+        for path in &paths {
+            for stat in ["running_mean", "running_var"] {
+                let key = format!("{path}.{stat}");
+                assert!(stats.contains_key(&key), "{preset:?}: {key} not reached");
+            }
+        }
+        // A shared backbone's BatchNorms also keep the depth stream's pair.
+        let depth = stats.keys().filter(|k| k.ends_with("_depth")).count();
+        assert_eq!(stats.len(), 2 * paths.len() + depth, "{preset:?}");
+        assert!(depth % 2 == 0, "{preset:?}");
         let unfolded = model.into_inference().unfolded_batch_norms();
         let unfoldable = |p: &String| {
             p.contains("att_")

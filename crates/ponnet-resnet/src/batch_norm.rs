@@ -49,11 +49,11 @@ pub struct BatchNorm {
     pub momentum: f64,
     /// Added to the variance for numerical stability.
     pub epsilon: f64,
-    /// Normalise with batch statistics and update the running ones on any device, not
-    /// only in training on autodiff (the end-of-epoch re-estimation sets it on a copy of
-    /// the model without autodiff: no graph is built).
-    #[module(skip)]
-    pub batch_statistics: bool,
+    /// Re-estimation mode: normalise with the batch's statistics on any device and store
+    /// them as the running ones (momentum 1). The end-of-epoch re-estimation sets it through
+    /// [`crate::running_statistics::with_statistics_estimation`] on a copy of the model
+    /// without autodiff (no graph is built) and averages what each batch stored.
+    pub batch_statistics: Param<Flag>,
 }
 
 impl BatchNormConfig {
@@ -70,7 +70,7 @@ impl BatchNormConfig {
             running_var_depth: None,
             momentum: self.momentum,
             epsilon: self.epsilon,
-            batch_statistics: false,
+            batch_statistics: Param::from_bool(false),
         }
     }
 }
@@ -103,7 +103,7 @@ impl BatchNorm {
     /// Whether a forward on `device` normalises with batch statistics (and updates the
     /// running ones) rather than with the running statistics.
     pub fn uses_batch_statistics(&self, device: &Device) -> bool {
-        self.batch_statistics || (device.is_autodiff() && self.training.is_enabled())
+        self.batch_statistics.is_enabled() || (device.is_autodiff() && self.training.is_enabled())
     }
 
     fn forward_train<const D: usize>(&self, input: Tensor<D>, then: Fused<D>) -> Tensor<D> {
@@ -129,7 +129,11 @@ impl BatchNorm {
         } else {
             1.0
         };
-        let m = self.momentum;
+        let m = if self.batch_statistics.is_enabled() {
+            1.0
+        } else {
+            self.momentum
+        };
         let mean = self
             .running_mean
             .value_sync()

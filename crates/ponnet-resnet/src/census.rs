@@ -1,7 +1,7 @@
 //! Where a module's BatchNorms are, found by Burn's own walk of the module tree
-//! ([`ModuleVisitor`]) rather than by a hand-written list: what the hand-written walks
-//! (`batch_norms_mut`, per-stream statistics, folding) are checked against, so a layer
-//! added to a network cannot be skipped by them unnoticed.
+//! ([`ModuleVisitor`]) rather than by a hand-written list: what the one hand-written walk
+//! left (`ResNet::norms_mut`, behind the depth stream's statistics) and folding are checked
+//! against, so a layer added to a network cannot be skipped by them unnoticed.
 
 use burn::module::{Module, ModuleVisitor};
 

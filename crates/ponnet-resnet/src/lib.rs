@@ -6,7 +6,8 @@
 //! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]); for inference
 //! [`ResNet::fold_batch_norm`] folds every BatchNorm into its convolution, giving the
 //! inference-only `ResNet<Folded>` ([`norm`]). [`batch_norm_paths`] finds every BatchNorm
-//! of any module by Burn's own walk of its tree, to check the hand-written walks against.
+//! of any module by Burn's own walk of its tree, and [`running_statistics`] reads, replaces
+//! and re-estimates every BatchNorm's running statistics through Burn's walks.
 //!
 //! ```no_run
 //! use burn::tensor::{Device, Tensor};
@@ -31,6 +32,7 @@ pub mod cpu_pool;
 pub mod fold;
 pub mod norm;
 mod resnet;
+pub mod running_statistics;
 pub mod stream_statistics;
 pub mod torch_io;
 mod weights;
@@ -44,5 +46,8 @@ pub use norm::{Folded, Norm};
 /// What follows a convolution in its own pass (residual, ReLU): the `then` of [`conv_bn`].
 pub use ponnet_ops::Fused;
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};
+pub use running_statistics::{
+    RunningStatistics, running_statistics, with_running_statistics, with_statistics_estimation,
+};
 pub use torch_io::{KeyMap, LoadOptions, WeightsError, trainable_param_count};
 pub use weights::{TorchvisionLoad, torchvision_key_map};

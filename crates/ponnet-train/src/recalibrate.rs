@@ -6,20 +6,25 @@
 
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
-use burn::module::{Module, RunningState};
-use burn::tensor::{Device, Tensor};
+use burn::module::Module;
+use burn::tensor::Device;
 use ponnet_data::{DataError, PonNetBatcher, PonNetSample, prefetch};
 use ponnet_model::PonNet;
+use ponnet_resnet::{
+    RunningStatistics, running_statistics, with_running_statistics, with_statistics_estimation,
+};
 
 use crate::trainer::TrainError;
 
 /// Replaces every BatchNorm's running statistics of `model` (an autodiff model) by their
-/// average over the first `batches` batches of `order` in `data`: batch `k` enters with
-/// momentum `1 / (k + 1)`, an equal-weight mean. The forward passes run on a copy without
-/// autodiff on `device` (the inner device: forward-only passes on autodiff would leave
-/// graphs that are never consumed); the weights are not touched. No-op for 0 batches.
+/// mean over the first `batches` batches of `order` in `data`, each batch's statistics with
+/// equal weight. The forward passes run on a copy without autodiff on `device` (the inner
+/// device: forward-only passes on autodiff would leave graphs that are never consumed) in
+/// re-estimation mode; the weights are not touched. Every BatchNorm is reached through
+/// Burn's walk of the module tree ([`ponnet_resnet::running_statistics`]). No-op for 0
+/// batches.
 pub fn recalibrate_batch_norm<D>(
-    mut model: PonNet,
+    model: PonNet,
     data: &D,
     order: &[usize],
     batch_size: usize,
@@ -33,31 +38,34 @@ where
     if take == 0 {
         return Ok(model);
     }
-    let mut inner = model.valid();
-    for bn in inner.batch_norms_mut() {
-        bn.batch_statistics = true;
-    }
+    let inner = with_statistics_estimation(model.valid(), true);
+    let mut sums = RunningStatistics::new();
+    let mut seen = 0usize;
     let make = |_: &[usize], samples: Vec<PonNetSample>| PonNetBatcher.batch(samples, device);
     prefetch(data, &order[..take], batch_size, make, |batches| {
-        for (k, batch) in batches.enumerate() {
-            let batch = batch?;
-            for bn in inner.batch_norms_mut() {
-                bn.momentum = 1.0 / (k as f64 + 1.0);
+        for batch in batches {
+            let _ = inner.forward(batch?.input);
+            // Each forward left its batch's statistics as the running ones.
+            for (path, stat) in running_statistics(&inner) {
+                let sum = match sums.remove(&path) {
+                    Some(sum) => sum + stat,
+                    None => stat,
+                };
+                sums.insert(path, sum);
             }
-            let _ = inner.forward(batch.input);
+            seen += 1;
         }
         Ok::<(), TrainError>(())
     })?;
-    let lift = |s: &RunningState<Tensor<1>>| RunningState::new(Tensor::from_inner(s.value_sync()));
-    for (bn, fresh) in model
-        .batch_norms_mut()
+    let means: RunningStatistics = sums
         .into_iter()
-        .zip(inner.batch_norms_mut())
-    {
-        bn.running_mean = lift(&fresh.running_mean);
-        bn.running_var = lift(&fresh.running_var);
-        bn.running_mean_depth = fresh.running_mean_depth.as_ref().map(lift);
-        bn.running_var_depth = fresh.running_var_depth.as_ref().map(lift);
-    }
+        .map(|(path, sum)| (path, sum.div_scalar(seen as f64)))
+        .collect();
+    let (model, written) = with_running_statistics(model, &means);
+    debug_assert_eq!(
+        written,
+        means.len(),
+        "every statistic measured is written back"
+    );
     Ok(model)
 }

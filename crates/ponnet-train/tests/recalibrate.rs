@@ -10,22 +10,16 @@ use common::tiny_dataset;
 use ponnet_model::Preset;
 use ponnet_train::*;
 
-/// The running means of every BatchNorm, flattened.
-fn running_means(model: &mut ponnet_model::PonNet) -> Vec<f32> {
-    model
-        .batch_norms_mut()
+/// The running means of every BatchNorm (both streams' of a shared backbone), flattened.
+fn running_means(model: &ponnet_model::PonNet) -> Vec<f32> {
+    ponnet_resnet::running_statistics(model)
         .into_iter()
-        .flat_map(|bn| {
-            let mut v: Vec<f32> = bn
-                .running_mean
-                .value_sync()
-                .into_data()
-                .try_into_vec()
-                .unwrap();
-            if let Some(d) = &bn.running_mean_depth {
-                v.extend(d.value_sync().into_data().try_into_vec::<f32>().unwrap());
-            }
-            v
+        .filter(|(path, _)| path.contains("running_mean"))
+        .flat_map(|(_, v)| {
+            v.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap()
         })
         .collect()
 }
@@ -41,24 +35,24 @@ fn batch_norm_recalibration_forgets_the_old_statistics() {
         ..TrainConfig::short_run(Preset::Tiny.config(), 1)
     };
     let fresh = init_model(&cfg, &device, None).unwrap();
-    // The same weights with every running mean moved by 5.
-    let mut shifted = fresh.clone();
-    shifted = {
-        let mut m = shifted;
-        for bn in m.batch_norms_mut() {
-            bn.running_mean =
-                burn::module::RunningState::new(bn.running_mean.value_sync().add_scalar(5.0));
-        }
-        m
-    };
     let order: Vec<usize> = (0..train_set.len()).collect();
     let recal = |m| {
         recalibrate::recalibrate_batch_norm(m, &train_set, &order, 8, 3, &Device::flex()).unwrap()
     };
-    let mut before = fresh.clone();
-    let before = running_means(&mut before);
-    let (mut a, mut b) = (recal(fresh.clone()), recal(shifted));
-    let (ma, mb) = (running_means(&mut a), running_means(&mut b));
+    // Values are copied out at each step: a model's clones share its running statistics.
+    let before = running_means(&fresh);
+    let a = recal(fresh);
+    let ma = running_means(&a);
+    // The same weights with every running statistic moved by 5, recalibrated again.
+    let moved: ponnet_resnet::RunningStatistics = ponnet_resnet::running_statistics(&a)
+        .into_iter()
+        .map(|(path, v)| (path, v.add_scalar(5.0)))
+        .collect();
+    let (shifted, written) = ponnet_resnet::with_running_statistics(a, &moved);
+    assert_eq!(written, moved.len());
+    let ms = running_means(&shifted);
+    assert!(ms.iter().zip(&ma).all(|(s, m)| (s - m - 5.0).abs() < 1e-4));
+    let mb = running_means(&recal(shifted));
     let diff = ma
         .iter()
         .zip(&mb)
@@ -71,5 +65,4 @@ fn batch_norm_recalibration_forgets_the_old_statistics() {
         .map(|(x, y)| (x - y).abs())
         .fold(0f32, f32::max);
     assert!(moved > 1e-3, "recalibration changed nothing");
-    assert!(a.batch_norms_mut().iter().all(|bn| bn.momentum == 0.1));
 }
