@@ -164,7 +164,8 @@ impl AttentionBranch {
 }
 
 impl<N: Norm> AttentionBranch<N> {
-    /// `f` `[B, C, 14, 14]` → logits `[B, 2]`, map `[B, 1, 14, 14]`, weighted features.
+    /// `f` `[B, C, S/16, S/16]` (layer3 of an `S × S` input) → logits `[B, 2]`, map
+    /// `[B, 1, S/16, S/16]`, weighted features.
     pub fn forward(&self, f: Tensor<4>) -> AttentionOutput {
         let mut x = f.clone();
         for block in &self.blocks {
