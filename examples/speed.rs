@@ -115,6 +115,7 @@ fn main() {
                         &ad,
                     ),
                     types: None,
+                    privileged: None,
                 };
                 for i in 0..reps + 2 {
                     let t = Instant::now();
@@ -168,5 +169,5 @@ fn two_calls(model: &ponnet::PonNet, x: PonNetInput) -> Tensor<2> {
         .fc_depth
         .forward(global_avg_pool(backbone.forward_post(a_d.weighted)));
     let m = fusion.forward(o_r, o_d).fused;
-    model.heads.forward(m, x.x_h).0
+    model.heads.forward(m, x.x_h).logits_p
 }

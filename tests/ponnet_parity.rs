@@ -42,6 +42,7 @@ fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
         PonNetTargets {
             any: io.int("y", device),
             types: None,
+            privileged: None,
         },
     )
 }

@@ -1,10 +1,12 @@
 //! A preprocessed cache: one contiguous, memory-mapped file per split, so later epochs do
 //! not decode PNGs again.
 //!
-//! Layout: a 64-byte header (`PONNETC2`, size, count, record bytes, the dataset's
+//! Layout: a 64-byte header (`PONNETC3`, size, count, record bytes, the dataset's
 //! [`fingerprint`](crate::fingerprint)) then fixed-size records: RGB `[3, S, S]` u8, normals
 //! `[3, S, S]` u8 (both = round(255·value), error ≤ 0.5/255), `x_h` 4 × f32, labels 5 × u8
-//! (any, AO, TO, OO, OD; 255 = unknown), id [`MAX_ID_BYTES`] bytes (UTF-8, zero-padded).
+//! (any, AO, TO, OO, OD; 255 = unknown), the privileged labels (4 peak speeds and the
+//! travel as f32, swept-path hit and phase as u8; hit 255 = none recorded), id
+//! [`MAX_ID_BYTES`] bytes (UTF-8, zero-padded). A cache of another version is rebuilt.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -15,14 +17,54 @@ use memmap2::Mmap;
 use crate::dataset::PonNetSample;
 use crate::format::{Labels, MAX_ID_BYTES};
 use crate::preprocess::PreparedFrame;
-use ponnet_domain::{DataError, InvalidReason};
+use ponnet_domain::{DataError, DcPhase, InvalidReason, Privileged};
 
-const MAGIC: &[u8; 8] = b"PONNETC2";
+const MAGIC: &[u8; 8] = b"PONNETC3";
 const HEADER: usize = 64;
 const ID_BYTES: usize = MAX_ID_BYTES;
 
+/// The privileged labels' bytes: 5 f32, 2 u8.
+const PRIVILEGED_BYTES: usize = 5 * 4 + 2;
+
 fn record_bytes(size: usize) -> usize {
-    2 * 3 * size * size + 16 + 5 + ID_BYTES
+    2 * 3 * size * size + 16 + 5 + PRIVILEGED_BYTES + ID_BYTES
+}
+
+/// The privileged labels as cache bytes (absent: zeros and a hit of 255).
+fn privileged_bytes(p: Option<Privileged>) -> [u8; PRIVILEGED_BYTES] {
+    let mut out = [0u8; PRIVILEGED_BYTES];
+    let Some(p) = p else {
+        out[20] = 255;
+        return out;
+    };
+    let floats = [
+        p.peak_speeds[0],
+        p.peak_speeds[1],
+        p.peak_speeds[2],
+        p.peak_speeds[3],
+    ];
+    for (k, v) in floats.into_iter().chain([p.max_displacement]).enumerate() {
+        out[4 * k..4 * k + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    out[20] = p.swept_path_hit as u8;
+    out[21] = p.dc_phase.index() as u8;
+    out
+}
+
+/// The privileged labels of cache bytes.
+fn privileged_of(b: &[u8]) -> Option<Privileged> {
+    let f = |k: usize| f32::from_le_bytes([b[4 * k], b[4 * k + 1], b[4 * k + 2], b[4 * k + 3]]);
+    let swept_path_hit = match b[20] {
+        0 => false,
+        1 => true,
+        _ => return None,
+    };
+    Some(Privileged {
+        peak_speeds: [f(0), f(1), f(2), f(3)],
+        swept_path_hit,
+        max_displacement: f(4),
+        dc_phase: *DcPhase::ALL.get(b[21] as usize)?,
+    })
 }
 
 fn quantize(v: f32) -> u8 {
@@ -116,6 +158,7 @@ fn write_block(
         let l = s.labels;
         rec.push(l.any);
         rec.extend([l.ao, l.to, l.oo, l.od].map(|v| v.unwrap_or(255)));
+        rec.extend(privileged_bytes(s.privileged));
         let mut id = [0u8; ID_BYTES];
         let bytes = s.id.as_bytes();
         let n = bytes.len();
@@ -225,7 +268,8 @@ impl Dataset<PonNetSample, DataError> for CachedDataset {
         };
         let lab = &r[2 * n + 16..2 * n + 21];
         let opt = |v: u8| (v != 255).then_some(v);
-        let id_bytes = &r[2 * n + 21..];
+        let privileged = privileged_of(&r[2 * n + 21..2 * n + 21 + PRIVILEGED_BYTES]);
+        let id_bytes = &r[2 * n + 21 + PRIVILEGED_BYTES..];
         let id_len = id_bytes.iter().position(|b| *b == 0).unwrap_or(ID_BYTES);
         Ok(PonNetSample {
             id: String::from_utf8_lossy(&id_bytes[..id_len]).into_owned(),
@@ -242,10 +286,38 @@ impl Dataset<PonNetSample, DataError> for CachedDataset {
                 oo: opt(lab[3]),
                 od: opt(lab[4]),
             },
+            privileged,
         })
     }
 
     fn len(&self) -> usize {
         self.len
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn privileged_labels_round_trip_through_the_record_bytes() {
+        let p = Privileged {
+            peak_speeds: [0.25, 0.0, 1.5, 0.125],
+            swept_path_hit: true,
+            max_displacement: 0.0375,
+            dc_phase: DcPhase::Retract,
+        };
+        assert_eq!(privileged_of(&privileged_bytes(Some(p))), Some(p));
+        let none = Privileged {
+            swept_path_hit: false,
+            dc_phase: DcPhase::None,
+            ..p
+        };
+        assert_eq!(privileged_of(&privileged_bytes(Some(none))), Some(none));
+        assert_eq!(privileged_of(&privileged_bytes(None)), None);
+        // A phase byte past the classes is no label, not a wrong one.
+        let mut bad = privileged_bytes(Some(p));
+        bad[21] = DcPhase::ALL.len() as u8;
+        assert_eq!(privileged_of(&bad), None);
     }
 }

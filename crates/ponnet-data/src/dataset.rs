@@ -5,12 +5,12 @@ use std::path::{Path, PathBuf};
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use ponnet_model::{PonNetInput, PonNetTargets};
+use ponnet_model::{PonNetInput, PonNetTargets, PrivilegedTargets};
 
 use crate::decode::load_record_images;
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
 use ponnet_domain::{DataError, DepthFrame, InvalidReason, RgbFrame};
-use ponnet_domain::{Labels, SampleRecord, Split, Splits};
+use ponnet_domain::{Labels, Privileged, SampleRecord, Split, Splits};
 
 /// One preprocessed sample with its labels.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,6 +21,8 @@ pub struct PonNetSample {
     pub frame: PreparedFrame,
     /// Its labels.
     pub labels: Labels,
+    /// The simulator's privileged labels, when the record has them.
+    pub privileged: Option<Privileged>,
 }
 
 /// A manifest record's decoded images.
@@ -84,6 +86,7 @@ pub fn load_record_sizes(
             id: record.id.clone(),
             frame: prepared,
             labels: record.labels,
+            privileged: record.privileged(),
         })
     };
     sizes.iter().map(|&size| prepare(size)).collect()
@@ -164,7 +167,7 @@ impl Dataset<PonNetSample, DataError> for PonNetDataset {
 pub struct PonNetBatch {
     /// Model input.
     pub input: PonNetInput,
-    /// Labels (types only when every sample has all four).
+    /// Labels (types, and privileged labels, only when every sample has them).
     pub targets: PonNetTargets,
     /// Sample ids, in batch order.
     pub ids: Vec<String>,
@@ -185,12 +188,14 @@ impl Batcher<PonNetSample, PonNetBatch> for PonNetBatcher {
             .map(|s| s.labels.types())
             .collect::<Option<Vec<[u8; 4]>>>()
             .map(|t| t.into_iter().flatten().map(i64::from).collect());
+        let privileged: Option<Vec<Privileged>> = items.iter().map(|s| s.privileged).collect();
         PonNetBatch {
             input,
             targets: PonNetTargets {
                 any: Tensor::<1, Int>::from_data(TensorData::new(any, [b]), device),
                 types: types
                     .map(|t| Tensor::<2, Int>::from_data(TensorData::new(t, [b, 4]), device)),
+                privileged: privileged.map(|p| PrivilegedTargets::of(&p, device)),
             },
             ids: items.into_iter().map(|s| s.id).collect(),
         }

@@ -198,6 +198,7 @@ impl Dataset<PonNetSample, DataError> for LabDataset {
                 x_h: r.x_h,
             },
             labels: r.labels,
+            privileged: None,
         })
     }
 

@@ -78,6 +78,7 @@ mod tests {
                     normals: vec![0.0; 3],
                     x_h: [0.0; 4],
                 },
+                privileged: None,
                 labels: Labels::default(),
             })
         }

@@ -6,6 +6,7 @@
 //! - [`format`](mod@format): the native dataset format (`dataset.json` + `manifest.jsonl`): records,
 //!   labels, intrinsics, ROI, its reader and writer; documented in `docs/dataset-format.md`.
 //! - [`decode`]: RGB (PNG/JPEG) and depth (16-bit PNG or raw f32) frames, checked.
+//! - [`privileged`]: what the simulator knows and a camera cannot label, for auxiliary heads.
 //! - [`split`]: the seeded 10:1:1 split and [`Splits`], a manifest read once and split.
 //!
 //! Every failure is a [`DataError`] naming the file (and manifest line) and the problem.
@@ -18,6 +19,7 @@ pub mod decode;
 mod error;
 pub mod format;
 pub mod parse;
+pub mod privileged;
 pub mod split;
 
 pub use collision::CollisionType;
@@ -32,4 +34,5 @@ pub use format::{
     SampleRecord, Split, TargetSize, WriteMode,
 };
 pub use parse::{ParseError, parse_camera_height};
+pub use privileged::{DcPhase, Privileged};
 pub use split::{DEFAULT_SPLIT_SEED, SplitCounts, SplitMix64, Splits, shuffle, split_records};

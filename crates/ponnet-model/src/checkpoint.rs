@@ -55,7 +55,12 @@ pub fn reference_key_map(config: &PonNetConfig) -> KeyMap {
         r"^streams\.",
         "",
     )
-    .rename_regex(r"^(head|type_heads)\.", "heads.$1.", r"^heads\.", "")
+    .rename_regex(
+        r"^(head|type_heads|privileged_heads)\.",
+        "heads.$1.",
+        r"^heads\.",
+        "",
+    )
 }
 
 impl PonNet {
@@ -141,5 +146,29 @@ pub fn read_config(path: &Path) -> Result<PonNetConfig, CheckpointError> {
                 "no '{CONFIG_METADATA_KEY}' in the metadata; pass the configuration explicitly"
             ))
         })?;
-    serde_json::from_str(json).map_err(|e| err(format!("invalid configuration JSON ({e})")))
+    serde_json::from_str(json)
+        .and_then(PonNetConfig::from_json_value)
+        .map_err(|e| err(format!("invalid configuration JSON ({e})")))
+}
+
+impl PonNetConfig {
+    /// Reads a configuration written by this ponnet or an older one: a field an older
+    /// version did not have (Burn's `Config` requires every field) takes its default.
+    pub fn from_json_value(mut value: serde_json::Value) -> Result<Self, serde_json::Error> {
+        Self::fill_defaults(&mut value);
+        serde_json::from_value(value)
+    }
+
+    /// Adds to `value` (a configuration's JSON object) the fields it lacks, with their
+    /// defaults; anything else is left for deserialisation to judge.
+    pub fn fill_defaults(value: &mut serde_json::Value) {
+        let serde_json::Value::Object(fields) = value else {
+            return;
+        };
+        if let Ok(serde_json::Value::Object(defaults)) = serde_json::to_value(Self::new()) {
+            for (key, default) in defaults {
+                fields.entry(key).or_insert(default);
+            }
+        }
+    }
 }

@@ -44,6 +44,10 @@ pub enum CollisionHeads {
     /// The main `Any` output plus one 2-class output each for AO, TO, OO, OD
     /// (paper, Table "collisions").
     PerType,
+    /// The main `Any` output plus auxiliary heads trained on the simulator's privileged
+    /// labels (beyond the paper; [`ponnet_domain::Privileged`]): the inputs at test time
+    /// are unchanged, the auxiliary outputs only shape the features in training.
+    Privileged,
 }
 
 /// A configuration value that breaks its rule: the field, its value and the rule
@@ -107,6 +111,10 @@ pub struct PonNetConfig {
     /// Loss weight of each per-type head (used only with `CollisionHeads::PerType`).
     #[config(default = 0.3)]
     pub lambda_type: f64,
+    /// Loss weight of the auxiliary heads, their four losses summed (used only with
+    /// `CollisionHeads::Privileged`).
+    #[config(default = 0.3)]
+    pub lambda_privileged: f64,
     /// Decision threshold on p(DC).
     #[config(default = 0.5)]
     pub threshold: f64,
@@ -144,6 +152,7 @@ impl PonNetConfig {
             ("lambda_d", self.lambda_d),
             ("lambda_p", self.lambda_p),
             ("lambda_type", self.lambda_type),
+            ("lambda_privileged", self.lambda_privileged),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return invalid(name, &v, "must be finite and ≥ 0");

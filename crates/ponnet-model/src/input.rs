@@ -20,4 +20,49 @@ pub struct PonNetTargets {
     pub any: Tensor<1, Int>,
     /// AO, TO, OO, OD labels, for models with per-type heads. `[B, 4]`
     pub types: Option<Tensor<2, Int>>,
+    /// The simulator's privileged labels, for models with auxiliary heads (when every
+    /// sample of the batch has them).
+    pub privileged: Option<PrivilegedTargets>,
+}
+
+/// A batch's privileged labels ([`ponnet_domain::Privileged`]), as the auxiliary heads'
+/// targets.
+#[derive(Debug, Clone)]
+pub struct PrivilegedTargets {
+    /// `ln(1 + v / 0.1 m/s)` of the peak contact speed per type, AO, TO, OO, OD. `[B, 4]`
+    pub peak_speeds: Tensor<2>,
+    /// Whether the swept path hits an obstacle (class 1). `[B]`
+    pub swept_path_hit: Tensor<1, Int>,
+    /// `ln(1 + d / 1 cm)` of the most-displaced obstacle's travel. `[B]`
+    pub max_displacement: Tensor<1>,
+    /// The phase of the first damaging collision ([`ponnet_domain::DcPhase::index`]). `[B]`
+    pub dc_phase: Tensor<1, Int>,
+}
+
+/// The speed (m/s) and the travel (m) the privileged regression targets are scaled by.
+pub const PRIVILEGED_SCALES: (f32, f32) = (0.1, 0.01);
+
+impl PrivilegedTargets {
+    /// The targets of `labels` (one per sample) on `device`.
+    pub fn of(labels: &[ponnet_domain::Privileged], device: &burn::tensor::Device) -> Self {
+        use burn::tensor::TensorData;
+        let b = labels.len();
+        let (speed, travel) = PRIVILEGED_SCALES;
+        let speeds: Vec<f32> = labels
+            .iter()
+            .flat_map(|l| l.peak_speeds.map(|v| (v / speed).ln_1p()))
+            .collect();
+        let hit: Vec<i64> = labels.iter().map(|l| l.swept_path_hit as i64).collect();
+        let moved: Vec<f32> = labels
+            .iter()
+            .map(|l| (l.max_displacement / travel).ln_1p())
+            .collect();
+        let phase: Vec<i64> = labels.iter().map(|l| l.dc_phase.index() as i64).collect();
+        Self {
+            peak_speeds: Tensor::from_data(TensorData::new(speeds, [b, 4]), device),
+            swept_path_hit: Tensor::from_data(TensorData::new(hit, [b]), device),
+            max_displacement: Tensor::from_data(TensorData::new(moved, [b]), device),
+            dc_phase: Tensor::from_data(TensorData::new(phase, [b]), device),
+        }
+    }
 }

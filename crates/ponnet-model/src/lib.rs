@@ -47,10 +47,13 @@ pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, referenc
 pub use config::{
     AttentionKind, CollisionHeads, FusionKind, InvalidConfig, Modality, PonNetConfig,
 };
-pub use heads::{AnyHead, Heads, PerTypeHeads};
+pub use heads::{
+    AnyHead, Heads, HeadsOutput, PRIVILEGED_OUTPUTS, PerTypeHeads, PrivilegedHeads,
+    PrivilegedOutput,
+};
 pub use inference::InferencePonNet;
-pub use input::{PonNetInput, PonNetTargets};
-pub use loss::{PonNetLoss, cross_entropy};
+pub use input::{PRIVILEGED_SCALES, PonNetInput, PonNetTargets, PrivilegedTargets};
+pub use loss::{PonNetLoss, cross_entropy, privileged_loss};
 pub use ponnet::{PonNet, PonNetOutput};
 pub use predict::Prediction;
 pub use preset::{Preset, UnknownPreset};

@@ -4,7 +4,8 @@
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Int, Tensor};
 
-use crate::input::PonNetTargets;
+use crate::heads::PrivilegedOutput;
+use crate::input::{PonNetTargets, PrivilegedTargets};
 use crate::ponnet::{PonNet, PonNetOutput};
 
 /// The total loss and its parts (each unweighted).
@@ -20,6 +21,9 @@ pub struct PonNetLoss {
     pub depth: Option<Tensor<1>>,
     /// Sum of the per-type cross-entropies. `[1]`
     pub types: Option<Tensor<1>>,
+    /// Sum of the auxiliary heads' losses: mean squared errors of the scaled peak speeds
+    /// and travel, cross-entropies of the swept-path hit and the phase. `[1]`
+    pub privileged: Option<Tensor<1>>,
 }
 
 /// Batch-mean cross-entropy of `logits` `[B, C]` against class indices `y` `[B]`.
@@ -69,12 +73,35 @@ impl<N: ponnet_resnet::Norm> PonNet<N> {
         if let Some(j) = &types {
             total = total + j.clone().mul_scalar(c.lambda_type);
         }
+        let privileged = match (&out.privileged, &targets.privileged) {
+            (Some(o), Some(y)) => Some(privileged_loss(o, y)),
+            _ => None,
+        };
+        if let Some(j) = &privileged {
+            total = total + j.clone().mul_scalar(c.lambda_privileged);
+        }
         PonNetLoss {
             total,
             perception,
             rgb,
             depth,
             types,
+            privileged,
         }
     }
+}
+
+/// The auxiliary heads' loss: MSE of the four scaled peak speeds (averaged) and of the
+/// scaled travel, plus the cross-entropies of the swept-path hit and the phase.
+pub fn privileged_loss(out: &PrivilegedOutput, y: &PrivilegedTargets) -> Tensor<1> {
+    let mse = |a: Tensor<2>, b: Tensor<2>| (a - b).powi_scalar(2).mean().reshape([1]);
+    let [b] = y.max_displacement.dims();
+    let speeds = mse(out.peak_speeds.clone(), y.peak_speeds.clone());
+    let travel = mse(
+        out.max_displacement.clone().reshape([b, 1]),
+        y.max_displacement.clone().reshape([b, 1]),
+    );
+    let hit = cross_entropy(out.swept_path_hit.clone(), y.swept_path_hit.clone());
+    let phase = cross_entropy(out.dc_phase.clone(), y.dc_phase.clone());
+    speeds + travel + hit + phase
 }

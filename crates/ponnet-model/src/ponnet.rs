@@ -9,7 +9,10 @@ use ponnet_domain::CollisionType;
 use ponnet_resnet::{BatchNorm, Folded, Norm, ResNetConfig};
 
 use crate::config::{AttentionKind, CollisionHeads, FusionKind, PonNetConfig};
-use crate::heads::{AnyHead, Heads, PerTypeHeads, head_layers};
+use crate::heads::{
+    AnyHead, Heads, PRIVILEGED_OUTPUTS, PerTypeHeads, PrivilegedHeads, PrivilegedOutput,
+    head_layers,
+};
 use crate::input::PonNetInput;
 use crate::streams::{
     AttendedStream, BackbonePair, Backbones, ConcatFusion, Fusion, PlainStream, Streams, TwoStreams,
@@ -33,6 +36,8 @@ pub struct PonNetOutput {
     pub alpha: Option<Tensor<2>>,
     /// Per-type logits in [`CollisionType::ALL`] order. `[B, 4, 2]`
     pub logits_types: Option<Tensor<3>>,
+    /// The auxiliary heads' outputs (`CollisionHeads::Privileged`).
+    pub privileged: Option<PrivilegedOutput>,
 }
 
 /// PonNet: shared (or separate) ResNet backbone split after layer3, one attention branch per
@@ -67,6 +72,10 @@ impl PonNetConfig {
             CollisionHeads::PerType => Heads::PerType(PerTypeHeads {
                 head,
                 type_heads: LinearConfig::new(16, 2 * CollisionType::ALL.len()).init(device),
+            }),
+            CollisionHeads::Privileged => Heads::Privileged(PrivilegedHeads {
+                head,
+                privileged_heads: LinearConfig::new(16, PRIVILEGED_OUTPUTS).init(device),
             }),
         };
         PonNet {
@@ -130,17 +139,18 @@ impl<N: Norm> PonNet<N> {
     pub fn forward(&self, input: PonNetInput) -> PonNetOutput {
         let PonNetInput { x_r, x_d, x_h } = input;
         let out = self.streams.forward(x_r, x_d, self.config.modality);
-        let (logits_p, logits_types) = self.heads.forward(out.m, x_h);
+        let heads = self.heads.forward(out.m, x_h);
         let (logits_r, att_r) = out.rgb.unzip();
         let (logits_d, att_d) = out.depth.unzip();
         PonNetOutput {
-            logits_p,
+            logits_p: heads.logits_p,
             logits_r,
             logits_d,
             att_r,
             att_d,
             alpha: out.alpha,
-            logits_types,
+            logits_types: heads.logits_types,
+            privileged: heads.privileged,
         }
     }
 

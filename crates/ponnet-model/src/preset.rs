@@ -14,7 +14,8 @@ use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality};
 /// attention), `type2-*` (ResNet-18, no attention), `type3-*` (ResNet-18, one attention
 /// branch) on RGB, depth or both channels stacked; `type4` (two streams with attention,
 /// concatenated) and `ponnet` (self-attention fusion). Then `ponnet-types` (per-type heads),
-/// `small` (PonNet at 64², CPU training in minutes) and `tiny` (at 32², for tests).
+/// `ponnet-privileged` (auxiliary heads on the simulator's privileged labels), `small`
+/// (PonNet at 64², CPU training in minutes) and `tiny` (at 32², for tests).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[allow(missing_docs)] // each variant is its name, documented above
 pub enum Preset {
@@ -30,6 +31,7 @@ pub enum Preset {
     Type4,
     PonNet,
     PonNetTypes,
+    PonNetPrivileged,
     Small,
     Tiny,
 }
@@ -43,9 +45,9 @@ pub struct UnknownPreset {
 }
 
 impl Preset {
-    /// Every preset: the paper's rows in the table's order, then `ponnet-types`, `small`,
-    /// `tiny`.
-    pub const ALL: [Preset; 14] = [
+    /// Every preset: the paper's rows in the table's order, then `ponnet-types`,
+    /// `ponnet-privileged`, `small`, `tiny`.
+    pub const ALL: [Preset; 15] = [
         Preset::Type1Rgb,
         Preset::Type1Depth,
         Preset::Type1Rgbd,
@@ -58,6 +60,7 @@ impl Preset {
         Preset::Type4,
         Preset::PonNet,
         Preset::PonNetTypes,
+        Preset::PonNetPrivileged,
         Preset::Small,
         Preset::Tiny,
     ];
@@ -74,7 +77,10 @@ impl Preset {
 
     /// Whether it is a row of the paper's table.
     pub fn is_paper_row(self) -> bool {
-        !matches!(self, Preset::PonNetTypes | Preset::Small | Preset::Tiny)
+        !matches!(
+            self,
+            Preset::PonNetTypes | Preset::PonNetPrivileged | Preset::Small | Preset::Tiny
+        )
     }
 
     /// Every name, in [`Preset::ALL`] order.
@@ -97,6 +103,7 @@ impl Preset {
             Preset::Type4 => "type4",
             Preset::PonNet => "ponnet",
             Preset::PonNetTypes => "ponnet-types",
+            Preset::PonNetPrivileged => "ponnet-privileged",
             Preset::Small => "small",
             Preset::Tiny => "tiny",
         }
@@ -126,6 +133,7 @@ impl Preset {
             Preset::Type4 => PonNetConfig::new().with_fusion(FusionKind::Concat),
             Preset::PonNet => PonNetConfig::new(),
             Preset::PonNetTypes => PonNetConfig::new().with_heads(CollisionHeads::PerType),
+            Preset::PonNetPrivileged => PonNetConfig::new().with_heads(CollisionHeads::Privileged),
             Preset::Small => PonNetConfig::new().with_input_size(64),
             Preset::Tiny => PonNetConfig::new().with_input_size(32),
         }

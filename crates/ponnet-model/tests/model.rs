@@ -5,7 +5,8 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
-use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, Preset};
+use ponnet_domain::{DcPhase, Privileged};
+use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, Preset, PrivilegedTargets};
 use ponnet_resnet::trainable_param_count;
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -32,11 +33,25 @@ fn batch(b: usize, size: usize, device: &Device, seed_shift: f64) -> (PonNetInpu
     let types = Tensor::<1, Int>::from_ints(labels.repeat(4).as_slice(), device)
         .reshape([4, b])
         .transpose();
+    // Privileged labels that follow the class (a DC sample hit in the lowering phase).
+    let privileged: Vec<Privileged> = (0..b)
+        .map(|i| Privileged {
+            peak_speeds: [0.2 * (i % 2) as f32, 0.01, 0.0, 0.05 * i as f32],
+            swept_path_hit: i % 2 == 1,
+            max_displacement: 0.02 * (i % 2) as f32,
+            dc_phase: if i % 2 == 1 {
+                DcPhase::Lower
+            } else {
+                DcPhase::None
+            },
+        })
+        .collect();
     (
         PonNetInput { x_r, x_d, x_h },
         PonNetTargets {
             any,
             types: Some(types),
+            privileged: Some(PrivilegedTargets::of(&privileged, device)),
         },
     )
 }
@@ -101,7 +116,11 @@ fn reached(grads: Vec<(String, Option<Vec<f32>>)>) -> Vec<(String, Vec<f32>)> {
 #[test]
 fn one_backward_reaches_every_trainable_parameter() {
     let device = Device::flex().autodiff();
-    for preset in [Preset::PonNet, Preset::PonNetTypes] {
+    for preset in [
+        Preset::PonNet,
+        Preset::PonNetTypes,
+        Preset::PonNetPrivileged,
+    ] {
         let model = preset.config().with_input_size(64).init(&device);
         let (x, y) = batch(4, 64, &device, 0.3);
         let out = model.forward(x);
@@ -151,7 +170,42 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
         if let Some(t) = &out.logits_types {
             assert_eq!(t.dims(), [2, 4, 2]);
         }
+        let loss = model.loss(&out, &y);
+        let privileged = preset == Preset::PonNetPrivileged;
+        assert_eq!(out.privileged.is_some(), privileged, "{name}");
+        assert_eq!(loss.privileged.is_some(), privileged, "{name}");
+        if let Some(p) = &out.privileged {
+            assert_eq!(
+                (p.peak_speeds.dims(), p.swept_path_hit.dims()),
+                ([2, 4], [2, 2])
+            );
+            assert_eq!(
+                (p.max_displacement.dims(), p.dc_phase.dims()),
+                ([2], [2, DcPhase::ALL.len()])
+            );
+            // J_total = λ_r J_r + λ_d J_d + λ_p J_p + λ_priv J_priv.
+            let c = &config;
+            let part = |t: &Option<Tensor<1>>| t.clone().map_or(0.0, |t| t.into_scalar::<f32>());
+            let want = c.lambda_r * part(&loss.rgb) as f64
+                + c.lambda_d * part(&loss.depth) as f64
+                + c.lambda_p * loss.perception.clone().into_scalar::<f32>() as f64
+                + c.lambda_privileged * part(&loss.privileged) as f64;
+            let got: f32 = loss.total.into_scalar();
+            assert!((got as f64 - want).abs() < 1e-4, "{got} vs {want}");
+        }
     }
+}
+
+/// A configuration written before the auxiliary heads (no `lambda_privileged`) still reads,
+/// with the default weight, and builds the model it describes.
+#[test]
+fn a_configuration_from_before_the_privileged_heads_still_loads() {
+    let mut json: serde_json::Value = serde_json::from_str(&PonNetConfig::new().to_json()).unwrap();
+    json.as_object_mut().unwrap().remove("lambda_privileged");
+    assert!(serde_json::from_value::<PonNetConfig>(json.clone()).is_err());
+    let old = PonNetConfig::from_json_value(json).unwrap();
+    assert_eq!(old.lambda_privileged, PonNetConfig::new().lambda_privileged);
+    assert_eq!(old.to_json(), PonNetConfig::new().to_json());
 }
 
 /// A tiny batch is overfit. Measured: the perception loss J_p falls to ~0 within 25 Adam steps
@@ -266,6 +320,7 @@ fn training_on_the_fast_path_tracks_burns_path() {
         let y = PonNetTargets {
             any: y.any.clone().to_device(&ad),
             types: y.types.clone().map(|t| t.to_device(&ad)),
+            privileged: None,
         };
         let gradients = |model: &ponnet_model::PonNet| {
             let total = model.loss(&model.forward(x.clone()), &y).total;
@@ -288,6 +343,7 @@ fn training_on_the_fast_path_tracks_burns_path() {
         let y_nd = PonNetTargets {
             any: y.any.clone().to_device(&nd),
             types: y.types.clone().map(|t| t.to_device(&nd)),
+            privileged: None,
         };
         let model_nd = model.clone().fork(&nd);
         let total = model_nd.loss(&model_nd.forward(x_nd), &y_nd).total;

@@ -113,10 +113,19 @@ pub fn read_checkpoint(path: &Path) -> Result<(TrainState, Vec<u8>, Vec<u8>), Ch
     }
     let optim = blocks.pop().expect("3 blocks");
     let model = blocks.pop().expect("3 blocks");
-    let state: TrainState =
-        serde_json::from_slice(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
+    let state = parse_state(&blocks[0]).map_err(|e| err(format!("bad state JSON: {e}")))?;
     state.check(path)?;
     Ok((state, model, optim))
+}
+
+/// The state of a checkpoint written by this ponnet or an older one: model settings added
+/// since take their defaults ([`ponnet_model::PonNetConfig::fill_defaults`]).
+fn parse_state(json: &[u8]) -> Result<TrainState, serde_json::Error> {
+    let mut value: serde_json::Value = serde_json::from_slice(json)?;
+    if let Some(model) = value.pointer_mut("/config/model") {
+        ponnet_model::PonNetConfig::fill_defaults(model);
+    }
+    serde_json::from_value(value)
 }
 
 impl TrainState {
@@ -186,5 +195,24 @@ mod tests {
                 "{e}"
             );
         }
+    }
+    #[test]
+    fn a_checkpoint_of_an_older_ponnet_reads_with_the_new_settings_defaulted() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("old.ponnet");
+        let config = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
+        let mut json = serde_json::to_value(TrainState::new(config.clone(), 7)).unwrap();
+        // What a ponnet from before the auxiliary heads wrote.
+        let model = json.pointer_mut("/config/model").unwrap();
+        model.as_object_mut().unwrap().remove("lambda_privileged");
+        let json = serde_json::to_vec(&json).unwrap();
+        let mut bytes = MAGIC.to_vec();
+        for block in [&json[..], b"model", b"optim"] {
+            bytes.extend((block.len() as u64).to_le_bytes());
+            bytes.extend(block);
+        }
+        std::fs::write(&path, bytes).unwrap();
+        let (state, _, _) = read_checkpoint(&path).unwrap();
+        assert!(state.config.same_as(&config), "the same run, resumable");
     }
 }

@@ -166,6 +166,7 @@ impl AblationTable {
             BASELINE_ROW => "Plane detect.".to_string(),
             "ponnet" => "PonNet".to_string(),
             "ponnet-types" => "PonNet, per-type heads".to_string(),
+            "ponnet-privileged" => "PonNet + privileged heads".to_string(),
             r => r.to_string(),
         };
         let mut md = format!(
