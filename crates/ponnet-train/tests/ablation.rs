@@ -122,6 +122,29 @@ fn a_killed_ablation_resumes_to_the_table_of_an_uninterrupted_one() {
     );
     let lines = std::fs::read_to_string(&results).unwrap();
     assert_eq!(lines.lines().count(), 5, "baseline + 4 trials, each once");
+    // A trial's time counts every epoch of its run, those of the killed process too.
+    for line in lines.lines() {
+        let r: serde_json::Value = serde_json::from_str(line).unwrap();
+        let (row, trial) = (r["row"].as_str().unwrap(), r["trial"].as_u64().unwrap());
+        if row == "plane" {
+            continue;
+        }
+        let metrics = out.path().join(format!("{row}-trial{trial}/metrics.jsonl"));
+        let epochs: f64 = std::fs::read_to_string(metrics)
+            .unwrap()
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["seconds"]
+                    .as_f64()
+                    .unwrap()
+            })
+            .sum();
+        let seconds = r["seconds"].as_f64().unwrap();
+        assert!(
+            seconds >= epochs,
+            "{row} {trial}: {seconds} s < its epochs' {epochs} s"
+        );
+    }
 
     // The same plan without interruption gives the same accuracies.
     let straight = tempfile::tempdir().unwrap();

@@ -63,7 +63,8 @@ pub struct TrialRecord {
     pub types: BTreeMap<CollisionType, Confusion>,
     /// `1` where the test sample (in the split's order) was classified right, else `0`.
     pub correct: String,
-    /// Wall time of the trial, seconds.
+    /// Wall time of the trial, seconds: its epochs as the run's history records them (across
+    /// resumes) and the test evaluation.
     pub seconds: f64,
 }
 

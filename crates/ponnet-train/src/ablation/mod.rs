@@ -327,7 +327,6 @@ impl Run<'_> {
         steps_left: &mut Option<usize>,
         progress: &mut dyn FnMut(&AblationEvent<'_>),
     ) -> Result<Option<TrialRecord>, AblationError> {
-        let start = Instant::now();
         let cfg = self.plan.scale.config(row, self.plan, trial as u64);
         let run_dir = self.out.join(format!("{row}-trial{trial}"));
         let opts = TrainOptions {
@@ -344,7 +343,11 @@ impl Run<'_> {
         if !outcome.finished {
             return Ok(None);
         }
+        let scoring = Instant::now();
         let rep = crate::report::finish(self.data, &run_dir, &outcome.state, self.device)?;
+        // A resumed run's epochs ran in earlier processes: count them from its history.
+        let epochs: f64 = outcome.state.history.iter().map(|e| e.seconds).sum();
+        let seconds = epochs + scoring.elapsed().as_secs_f64();
         let by_id: HashMap<&str, bool> = rep
             .predictions
             .iter()
@@ -361,7 +364,7 @@ impl Run<'_> {
             depth: rep.test.depth,
             types: rep.test.types.clone(),
             correct: correct_string(self.test_ids, &by_id)?,
-            seconds: start.elapsed().as_secs_f64(),
+            seconds,
         }))
     }
 }
