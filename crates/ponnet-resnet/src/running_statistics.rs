@@ -36,6 +36,19 @@ impl Path {
     }
 }
 
+/// The `enter_module` / `exit_module` pair of a walk that keeps its module path in
+/// `self.path`.
+macro_rules! track_path {
+    () => {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.enter(name);
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.exit();
+        }
+    };
+}
+
 #[derive(Default)]
 struct Reader {
     path: Path,
@@ -43,12 +56,7 @@ struct Reader {
 }
 
 impl ModuleVisitor for Reader {
-    fn enter_module(&mut self, name: &str, _container_type: &str) {
-        self.path.enter(name);
-    }
-    fn exit_module(&mut self, _name: &str, _container_type: &str) {
-        self.path.exit();
-    }
+    track_path!();
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if is_running(self.path.field()) {
             let n = param.dims().iter().product::<usize>();
@@ -74,12 +82,7 @@ struct Writer<'a> {
 }
 
 impl ModuleMapper for Writer<'_> {
-    fn enter_module(&mut self, name: &str, _container_type: &str) {
-        self.path.enter(name);
-    }
-    fn exit_module(&mut self, _name: &str, _container_type: &str) {
-        self.path.exit();
-    }
+    track_path!();
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
         if !is_running(self.path.field()) {
             return param;
@@ -121,12 +124,7 @@ struct Estimation {
 }
 
 impl ModuleMapper for Estimation {
-    fn enter_module(&mut self, name: &str, _container_type: &str) {
-        self.path.enter(name);
-    }
-    fn exit_module(&mut self, _name: &str, _container_type: &str) {
-        self.path.exit();
-    }
+    track_path!();
     fn map_flag(&mut self, flag: Param<Flag>) -> Param<Flag> {
         if self.path.field() == "batch_statistics" {
             flag.with_value(self.on)
