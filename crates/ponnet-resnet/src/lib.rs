@@ -6,8 +6,9 @@
 //! checkpoints ([`ResNet::load_torchvision`], [`ResNet::save_torchvision`]); for inference
 //! [`ResNet::fold_batch_norm`] folds every BatchNorm into its convolution, giving the
 //! inference-only `ResNet<Folded>` ([`norm`]). [`batch_norm_paths`] finds every BatchNorm
-//! of any module by Burn's own walk of its tree, and [`running_statistics`] reads, replaces
-//! and re-estimates every BatchNorm's running statistics through Burn's walks.
+//! of any module by Burn's own walk of its tree, and
+//! [`running_statistics`](mod@running_statistics) reads, replaces and re-estimates every
+//! BatchNorm's running statistics through Burn's walks.
 //!
 //! ```no_run
 //! use burn::tensor::{Device, Tensor};

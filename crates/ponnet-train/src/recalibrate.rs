@@ -21,7 +21,7 @@ use crate::trainer::TrainError;
 /// equal weight. The forward passes run on a copy without autodiff on `device` (the inner
 /// device: forward-only passes on autodiff would leave graphs that are never consumed) in
 /// re-estimation mode; the weights are not touched. Every BatchNorm is reached through
-/// Burn's walk of the module tree ([`ponnet_resnet::running_statistics`]). No-op for 0
+/// Burn's walk of the module tree ([`ponnet_resnet::running_statistics()`]). No-op for 0
 /// batches.
 pub fn recalibrate_batch_norm<D>(
     model: PonNet,
