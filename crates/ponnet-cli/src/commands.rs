@@ -190,7 +190,7 @@ pub fn predict(a: &PredictArgs) -> Result<(), CliError> {
     }
     let mut files = vec![];
     if let Some(dir) = out {
-        std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
+        ponnet_fs::create_dir_all(dir)?;
         for (name, img, m) in [
             (
                 "rgb-attention",
@@ -268,7 +268,7 @@ pub fn baseline(a: &BaselineArgs) -> Result<(), CliError> {
     let splits = Splits::open(data, ponnet_train::SPLIT_SEED)?;
     let rep = ponnet_baseline::run_baseline(&splits, split, |_| {})?;
     if let Some(dir) = debug {
-        std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
+        ponnet_fs::create_dir_all(dir)?;
         for (_, r) in splits.records(split).iter().take(8) {
             let (_, seg, _) = ponnet_baseline::frame_scores(data, r)?;
             let place = ponnet_baseline::Placement {
@@ -395,7 +395,7 @@ pub fn attention_eval(a: &AttentionEvalArgs) -> Result<(), CliError> {
 /// `ponnet curve`: the learning curve of finished ablations.
 pub fn curve(a: &CurveArgs) -> Result<(), CliError> {
     let curve = ponnet_train::ablation::LearningCurve::read(&a.ablations)?;
-    std::fs::create_dir_all(&a.out).map_err(|e| ponnet_fs::FileError::new(&a.out, e))?;
+    ponnet_fs::create_dir_all(&a.out)?;
     let md = curve.markdown();
     ponnet_fs::write_bytes_atomic(&a.out.join("curve.md"), &md)?;
     let json = serde_json::to_string_pretty(&curve).map_err(CliError::json("learning curve"))?;

@@ -37,13 +37,12 @@ fn privileged_bytes(p: Option<Privileged>) -> [u8; PRIVILEGED_BYTES] {
         out[20] = 255;
         return out;
     };
-    let floats = [
-        p.peak_speeds[0],
-        p.peak_speeds[1],
-        p.peak_speeds[2],
-        p.peak_speeds[3],
-    ];
-    for (k, v) in floats.into_iter().chain([p.max_displacement]).enumerate() {
+    for (k, v) in p
+        .peak_speeds
+        .into_iter()
+        .chain([p.max_displacement])
+        .enumerate()
+    {
         out[4 * k..4 * k + 4].copy_from_slice(&v.to_le_bytes());
     }
     out[20] = p.swept_path_hit as u8;

@@ -29,6 +29,11 @@ impl FileError {
     }
 }
 
+/// Creates `dir` and its parents (nothing when they exist); the error names the folder.
+pub fn create_dir_all(dir: &Path) -> Result<(), FileError> {
+    std::fs::create_dir_all(dir).map_err(|e| FileError::new(dir, e))
+}
+
 /// The temporary sibling [`write_atomic`] writes before the rename: `.NAME.tmp-PID`.
 pub fn temp_path(path: &Path) -> PathBuf {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");

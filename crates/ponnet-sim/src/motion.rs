@@ -65,7 +65,14 @@ mod tests {
         for (i, p) in Phase::ALL.into_iter().enumerate() {
             assert_eq!(p.index(), i);
             assert_eq!(serde_json::to_value(p).unwrap(), p.name());
+            // The privileged labels read the word back (ponnet-domain keeps its own list).
+            let read = ponnet_domain::DcPhase::from_extra(&serde_json::to_value(p).unwrap());
+            assert_eq!(read, Some(ponnet_domain::DcPhase::ALL[i + 1]), "{p:?}");
         }
+        assert_eq!(
+            ponnet_domain::DcPhase::from_extra(&serde_json::Value::Null),
+            Some(ponnet_domain::DcPhase::None)
+        );
         assert_eq!(serde_json::to_value(ArmResult::Stalled).unwrap(), "stalled");
         assert_eq!(serde_json::to_value(ArmResult::Placed).unwrap(), "placed");
     }

@@ -249,7 +249,7 @@ pub fn write_plots(
     temperatures: &[(&str, f64)],
 ) -> Result<Vec<std::path::PathBuf>, crate::plots::PlotError> {
     use crate::plots::{Series, xy_plot};
-    std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
+    ponnet_fs::create_dir_all(dir)?;
     let unit = ((0.0, 1.0), (0.0, 1.0));
     let curves: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<(f64, f64)>)> = temperatures
         .iter()

@@ -36,7 +36,7 @@ pub struct TestReport {
 /// valid RGB and depth branches), with titles, axis labels and legends.
 pub fn write_curves(run: &Path, state: &TrainState) -> Result<Vec<PathBuf>, PlotError> {
     let dir = run.join("plots");
-    std::fs::create_dir_all(&dir).map_err(|e| ponnet_fs::FileError::new(&dir, e))?;
+    ponnet_fs::create_dir_all(&dir)?;
     let h = &state.history;
     let get =
         |f: &dyn Fn(&crate::metrics::EpochRecord) -> f64| h.iter().map(f).collect::<Vec<f64>>();
@@ -108,7 +108,7 @@ pub fn write_overlays(
     out: &Path,
     device: &Device,
 ) -> Result<Vec<(String, String, Vec<PathBuf>)>, TrainError> {
-    std::fs::create_dir_all(out).map_err(|e| ponnet_fs::FileError::new(out, e))?;
+    ponnet_fs::create_dir_all(out)?;
     let case = |p: &SamplePrediction| match (p.truth == 1, p.p_dc >= threshold) {
         (true, true) => "TP",
         (false, true) => "FP",

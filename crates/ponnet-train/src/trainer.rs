@@ -236,7 +236,7 @@ fn open_split_keyed(
     let Some((dir, fingerprint)) = cache else {
         return Ok(SplitData::Files(files));
     };
-    std::fs::create_dir_all(dir).map_err(|e| ponnet_fs::FileError::new(dir, e))?;
+    ponnet_fs::create_dir_all(dir)?;
     let path = dir.join(format!("{split}-{size}.cache"));
     // Reused only when built from this very dataset (files, labels, preprocessing).
     if let Ok(c) = CachedDataset::open(&path) {
@@ -454,7 +454,7 @@ fn claim_run(
     opts: &TrainOptions,
 ) -> Result<(ponnet_data::FolderLock, bool), TrainError> {
     let run = &paths.root;
-    std::fs::create_dir_all(run).map_err(|e| ponnet_fs::FileError::new(run, e))?;
+    ponnet_fs::create_dir_all(run)?;
     let lock = ponnet_data::FolderLock::acquire(run)?;
     // Holding the lock, any temporary file here is what a killed process left.
     ponnet_fs::remove_stale_temps(run);

@@ -382,7 +382,7 @@ fn run_curves(
 /// at the ROI's resolution, involved bodies outlined, the placing point crossed.
 fn write_overlays(data: &Path, kept: &[Kept], out: &Path) -> Result<Vec<PathBuf>, AttentionError> {
     let dir = out.join("overlays");
-    std::fs::create_dir_all(&dir).map_err(|e| ponnet_fs::FileError::new(&dir, e))?;
+    ponnet_fs::create_dir_all(&dir)?;
     let mut written = Vec::new();
     for k in kept {
         let size = k.sample.frame.size;
