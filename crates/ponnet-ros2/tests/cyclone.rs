@@ -374,26 +374,31 @@ fn load_from_a_cyclone_camera() {
         "p99 latency {p99:.1} ms vs processing p99 {inf99:.1} ms + 50 ms"
     );
 
-    // The burst: the newest pair answered, the stale ones dropped and counted.
+    // The burst: the newest pair the node holds answered, the stale ones dropped and counted.
     let burst = step(&results, "burst");
     let sent: Vec<Value> = serde_json::from_value(burst["sent"].clone()).unwrap();
     let answered: Vec<Value> = serde_json::from_value(burst["answered"].clone()).unwrap();
     let (_, dropped) = answered_lines(&log, 2_000_000_000_000, 3_000_000_000_000);
+    // No backlog: the last answer comes within about one inference of the burst's end.
+    // (Which frames reach the node is best effort's choice: a full socket buffer loses
+    // any of them, the last ones included, so the newest answer's stamp is not checked.)
+    let answered_s: Vec<f64> = serde_json::from_value(burst["answered_s"].clone()).unwrap();
+    assert!(!answered_s.is_empty(), "no frame of the burst was answered");
+    let last_s = answered_s.iter().copied().fold(f64::NAN, f64::max);
+    let send_s = burst["send_s"].as_f64().unwrap();
+    let after_ms = (last_s - send_s) * 1000.0;
     eprintln!(
-        "burst: {} frames in {:.2} s, {} answered, {dropped} stale pairs dropped by the node, \
-         {} lost before it (DDS keep-last)",
+        "burst: {} frames in {send_s:.2} s, {} answered (the last {after_ms:.0} ms after the \
+         last frame), {dropped} stale pairs dropped by the node, {} lost before it (DDS \
+         keep-last)",
         sent.len(),
-        burst["send_s"].as_f64().unwrap(),
         answered.len(),
         sent.len() - answered.len() - dropped
     );
-    // The newest answer is one of the burst's last frames (best effort may lose the very
-    // last one to a full socket buffer): the node did not work through a backlog.
-    let newest = answered.last().map(stamp_ns);
-    let tail = sent[sent.len().saturating_sub(10)..].iter().map(stamp_ns);
     assert!(
-        tail.clone().any(|s| Some(s) == newest),
-        "the newest answer ({newest:?}) is not among the burst's last 10 frames"
+        after_ms <= 2.0 * inf99 + 150.0,
+        "the burst's last answer came {after_ms:.0} ms after its last frame (processing \
+         p99 {inf99:.1} ms): a backlog"
     );
     assert!(
         dropped > 0 && answered.len() < sent.len(),

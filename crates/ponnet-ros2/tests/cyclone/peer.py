@@ -310,7 +310,7 @@ def run_request(peer, step):
 
 def run_stream(peer, step, frame):
     """Frames at ``hz`` for ``seconds`` (or ``count`` frames with ``hz`` 0: a burst), their
-    stamps ``period_ns`` apart."""
+    stamps ``period_ns`` apart; each answer's latency and its arrival since the first send."""
     first = tuple(step["stamp"])
     sent = []
     start = time.monotonic()
@@ -329,14 +329,16 @@ def run_stream(peer, step, frame):
         sent.append((stamp, time.monotonic()))
         i += 1
     time.sleep(step["drain_s"])
-    answered, latency = [], []
+    answered, latency, answered_s = [], [], []
     for stamp, at in sent:
         answer = peer.received.answer(stamp)
         if answer is not None:
             answered.append(list(stamp))
             latency.append((answer["received"] - at) * 1000)
+            answered_s.append(answer["received"] - start)
     return {"sent": [list(s) for s, _ in sent], "answered": answered,
-            "latency_ms": latency, "send_s": sent[-1][1] - start if sent else 0.0}
+            "latency_ms": latency, "answered_s": answered_s,
+            "send_s": sent[-1][1] - start if sent else 0.0}
 
 
 def main():
