@@ -41,6 +41,7 @@ mod loss;
 mod ponnet;
 mod predict;
 mod preset;
+mod schedule;
 mod streams;
 
 pub use checkpoint::{CONFIG_METADATA_KEY, CheckpointError, read_config, reference_key_map};

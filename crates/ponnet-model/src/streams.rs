@@ -13,6 +13,7 @@ use ponnet_attention::{AttentionBranch, SelfAttentionFusion};
 use ponnet_resnet::{BatchNorm, Folded, Norm, ResNet, global_avg_pool};
 
 use crate::config::Modality;
+use crate::schedule::StreamSchedule;
 
 /// The stream layout of a PonNet variant.
 #[derive(Module, Debug)]
@@ -178,12 +179,27 @@ impl<N: Norm> PlainStream<N> {
 impl<N: Norm> AttendedStream<N> {
     /// `(o, branch logits, attention map)`. `[B, F]`, `[B, 2]`, `[B, 1, S/16, S/16]`
     fn forward(&self, x: Tensor<4>) -> (Tensor<2>, Tensor<2>, Tensor<4>) {
-        let out = self.att_rgb.forward(self.backbone.forward_pre(x));
-        let o = self
-            .fc_rgb
-            .forward(global_avg_pool(self.backbone.forward_post(out.weighted)));
-        (o, out.logits, out.map)
+        attended(&self.backbone, &self.att_rgb, &self.fc_rgb, x)
     }
+}
+
+/// Both streams' `(o, branch logits, attention map)`, RGB first.
+type StreamPair = (
+    (Tensor<2>, Tensor<2>, Tensor<4>),
+    (Tensor<2>, Tensor<2>, Tensor<4>),
+);
+
+/// One stream with its branch: `(o, branch logits, attention map)` of `x`.
+/// `[B, F]`, `[B, 2]`, `[B, 1, S/16, S/16]`
+fn attended<N: Norm>(
+    backbone: &ResNet<N>,
+    branch: &AttentionBranch<N>,
+    fc: &Linear,
+    x: Tensor<4>,
+) -> (Tensor<2>, Tensor<2>, Tensor<4>) {
+    let out = branch.forward(backbone.forward_pre(x));
+    let o = fc.forward(global_avg_pool(backbone.forward_post(out.weighted)));
+    (o, out.logits, out.map)
 }
 
 impl<N: Norm> TwoStreams<N> {
@@ -199,14 +215,50 @@ impl<N: Norm> TwoStreams<N> {
             }
             Backbones::Shared(b) => (b, b),
         };
-        // Training: one backbone call per stream, so each stream's BN sees its own batch.
-        // Evaluation with one backbone and one set of running statistics: one call on
-        // [x_r; x_d], the same numbers with twice the work per convolution call.
-        let batched = matches!(&self.backbone, Backbones::Shared(b) if !b.has_depth_statistics())
-            && !backbone_r.bn1.uses_batch_statistics(&x_r.device());
+        let schedule = StreamSchedule::choose(
+            &x_r.device(),
+            backbone_r.bn1.uses_batch_statistics(&x_r.device()),
+            matches!(&self.backbone, Backbones::Shared(b) if !b.has_depth_statistics()),
+        );
+        let ((o_r, logits_r, map_r), (o_d, logits_d, map_d)) = match schedule {
+            // Each stream start to end on its own thread: one hand-off for the whole pass.
+            StreamSchedule::Concurrent => rayon::join(
+                || attended(backbone_r, &self.att_rgb, &self.fc_rgb, x_r),
+                || attended(backbone_d, &self.att_depth, &self.fc_depth, x_d),
+            ),
+            _ => self.in_phases(
+                schedule == StreamSchedule::Batched,
+                (backbone_r, backbone_d),
+                (x_r, x_d),
+            ),
+        };
+        let (m, alpha) = match &self.fusion {
+            Fusion::SelfAttention(fusion) => {
+                let out = fusion.forward(o_r, o_d);
+                (out.fused, Some(out.alpha))
+            }
+            Fusion::Concat(_) => (Tensor::cat(vec![o_r, o_d], 1), None), // [B, 2F]
+        };
+        StreamsOutput {
+            m,
+            rgb: Some((logits_r, map_r)),
+            depth: Some((logits_d, map_d)),
+            alpha,
+        }
+    }
+
+    /// Both streams phase by phase (backbones to layer3, branches, layer4 and pooling), each
+    /// backbone phase one call per stream (in training, each stream's BatchNorm sees its own
+    /// batch) or, `batched`, one call on both.
+    fn in_phases(
+        &self,
+        batched: bool,
+        (backbone_r, backbone_d): (&ResNet<N>, &ResNet<N>),
+        x: (Tensor<4>, Tensor<4>),
+    ) -> StreamPair {
         let (f_r, f_d) = streams(
             batched,
-            (x_r, x_d),
+            x,
             |x| backbone_r.forward_pre(x),
             |x| backbone_d.forward_pre(x),
         ); // [B, C3, S/16, S/16]
@@ -220,19 +272,7 @@ impl<N: Norm> TwoStreams<N> {
         ); // [B, C4]
         let o_r = self.fc_rgb.forward(g_r); // [B, F]
         let o_d = self.fc_depth.forward(g_d); // [B, F]
-        let (m, alpha) = match &self.fusion {
-            Fusion::SelfAttention(fusion) => {
-                let out = fusion.forward(o_r, o_d);
-                (out.fused, Some(out.alpha))
-            }
-            Fusion::Concat(_) => (Tensor::cat(vec![o_r, o_d], 1), None), // [B, 2F]
-        };
-        StreamsOutput {
-            m,
-            rgb: Some((a_r.logits, a_r.map)),
-            depth: Some((a_d.logits, a_d.map)),
-            alpha,
-        }
+        ((o_r, a_r.logits, a_r.map), (o_d, a_d.logits, a_d.map))
     }
 }
 
@@ -314,5 +354,65 @@ impl Streams {
                 })
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::{Device, Distribution, Tensor};
+
+    use super::*;
+    use crate::{PonNetConfig, Preset};
+
+    /// The two-stream part of a tiny PonNet (random weights) and a random pair of inputs.
+    fn two_streams(config: PonNetConfig) -> (TwoStreams, [Tensor<4>; 2]) {
+        let device = Device::flex();
+        let Streams::Two(streams) = config.init(&device).streams else {
+            panic!("PonNet has two streams");
+        };
+        let x = || Tensor::random([2, 3, 32, 32], Distribution::Normal(0.0, 1.0), &device);
+        (streams, [x(), x()])
+    }
+
+    #[test]
+    fn the_concurrent_streams_give_the_phased_and_the_batched_numbers() {
+        // Separate backbones, one shared with one set of statistics, one shared with the
+        // depth stream's own (the default).
+        for (shared, per_stream) in [(false, false), (true, false), (true, true)] {
+            let mut config = Preset::Tiny.config();
+            config.shared_backbone = shared;
+            config.per_stream_statistics = per_stream;
+            let (s, [x_r, x_d]) = two_streams(config);
+            let concurrent = s.forward(x_r.clone(), x_d.clone());
+            let depth_view;
+            let (b_r, b_d) = match &s.backbone {
+                Backbones::Separate(pair) => (&pair.rgb, &pair.depth),
+                Backbones::Shared(b) if per_stream => {
+                    depth_view = b.depth_view();
+                    (b, &depth_view)
+                }
+                Backbones::Shared(b) => (b, b),
+            };
+            let (phased_r, phased_d) = s.in_phases(false, (b_r, b_d), (x_r.clone(), x_d.clone()));
+            // The same kernels on the same batches: the same numbers.
+            let (map_r, map_d) = (concurrent.rgb.unwrap().1, concurrent.depth.unwrap().1);
+            map_r.clone().into_data().assert_eq(&phased_r.2.into_data(), true);
+            map_d.into_data().assert_eq(&phased_d.2.into_data(), true);
+            concurrent.m.into_data().assert_eq(&fused(&s, phased_r.0, phased_d.0), true);
+            if shared && !per_stream {
+                // One call on both streams: the same numbers up to float rounding.
+                let (batched_r, _) = s.in_phases(true, (b_r, b_r), (x_r, x_d));
+                let diff = (map_r - batched_r.2).abs().max().into_scalar::<f32>();
+                assert!(diff < 1e-5, "batched and concurrent maps differ by {diff}");
+            }
+        }
+    }
+
+    /// `m` of the streams' features (self-attention fusion: the tiny preset's).
+    fn fused(s: &TwoStreams, o_r: Tensor<2>, o_d: Tensor<2>) -> burn::tensor::TensorData {
+        let Fusion::SelfAttention(fusion) = &s.fusion else {
+            panic!("the tiny preset fuses by self-attention");
+        };
+        fusion.forward(o_r, o_d).fused.into_data()
     }
 }

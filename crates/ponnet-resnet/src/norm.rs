@@ -15,7 +15,7 @@ use crate::conv_bn::conv_forward;
 
 /// What a layer applies to a convolution's output (or, before a 1×1 convolution, to its
 /// input).
-pub trait Norm: Module + ModuleDisplay + core::fmt::Debug {
+pub trait Norm: Module + ModuleDisplay + core::fmt::Debug + Sync {
     /// `norm(conv(x))`, then `then` (residual, ReLU).
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4>;
 
