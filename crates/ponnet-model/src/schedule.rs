@@ -33,7 +33,6 @@ impl StreamSchedule {
             Self::Sequential
         }
     }
-
 }
 
 #[cfg(test)]
@@ -47,7 +46,10 @@ mod tests {
         assert_eq!(StreamSchedule::choose(&flex, false, true), Concurrent);
         assert_eq!(StreamSchedule::choose(&flex, false, false), Concurrent);
         assert_eq!(StreamSchedule::choose(&flex, true, true), Sequential);
-        assert_eq!(StreamSchedule::choose(&flex.clone().autodiff(), false, true), Sequential);
+        assert_eq!(
+            StreamSchedule::choose(&flex.clone().autodiff(), false, true),
+            Sequential
+        );
         // Off the extension (Burn's own ops: the reference path, wgpu), one batch where one
         // set of weights and statistics serves both streams.
         ponnet_ops::with_burn_ops(|| {

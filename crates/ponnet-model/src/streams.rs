@@ -396,9 +396,15 @@ mod tests {
             let (phased_r, phased_d) = s.in_phases(false, (b_r, b_d), (x_r.clone(), x_d.clone()));
             // The same kernels on the same batches: the same numbers.
             let (map_r, map_d) = (concurrent.rgb.unwrap().1, concurrent.depth.unwrap().1);
-            map_r.clone().into_data().assert_eq(&phased_r.2.into_data(), true);
+            map_r
+                .clone()
+                .into_data()
+                .assert_eq(&phased_r.2.into_data(), true);
             map_d.into_data().assert_eq(&phased_d.2.into_data(), true);
-            concurrent.m.into_data().assert_eq(&fused(&s, phased_r.0, phased_d.0), true);
+            concurrent
+                .m
+                .into_data()
+                .assert_eq(&fused(&s, phased_r.0, phased_d.0), true);
             if shared && !per_stream {
                 // One call on both streams: the same numbers up to float rounding.
                 let (batched_r, _) = s.in_phases(true, (b_r, b_r), (x_r, x_d));

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
-use crate::metrics::EpochRecord;
+use crate::metrics::{EpochRecord, SplitMetrics};
 
 const MAGIC: &[u8; 8] = b"PONNETCK";
 
@@ -33,6 +33,24 @@ pub struct TrainState {
     /// another dataset is an error (absent in checkpoints of older versions).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dataset_fingerprint: Option<u64>,
+    /// The unfinished epoch's steps, when the checkpoint was saved inside an epoch
+    /// ([`TrainOptions::checkpoint_every`](crate::TrainOptions::checkpoint_every)).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialEpoch>,
+}
+
+/// The steps of an unfinished epoch that a checkpoint holds: a resumed run continues the
+/// epoch's (seeded) order from the next step, so it ends where an uninterrupted one would.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartialEpoch {
+    /// The epoch (1-based): the one after `epochs_done`.
+    pub epoch: usize,
+    /// Optimiser steps done in it.
+    pub steps: usize,
+    /// Its training metrics so far.
+    pub train: SplitMetrics,
+    /// Seconds spent on it so far.
+    pub seconds: f64,
 }
 
 impl TrainState {
@@ -46,6 +64,7 @@ impl TrainState {
             history: vec![],
             config,
             dataset_fingerprint: Some(fingerprint),
+            partial: None,
         }
     }
 }
@@ -130,7 +149,8 @@ fn parse_state(json: &[u8]) -> Result<TrainState, serde_json::Error> {
 
 impl TrainState {
     /// The state agrees with itself: no more epochs done than its configuration runs, one
-    /// history record per epoch done, the best epoch among them.
+    /// history record per epoch done, the best epoch among them, an unfinished epoch's
+    /// steps (if any) of the next epoch.
     fn check(&self, path: &Path) -> Result<(), CheckpointFileError> {
         let (done, planned) = (self.epochs_done, self.config.epochs);
         let inconsistent = |message: String| {
@@ -154,6 +174,16 @@ impl TrainState {
             return inconsistent(format!(
                 "best epoch {} after the {done} epochs done",
                 self.best_epoch
+            ));
+        }
+        if let Some(p) = self
+            .partial
+            .as_ref()
+            .filter(|p| p.epoch != done + 1 || p.steps == 0)
+        {
+            return inconsistent(format!(
+                "{} steps of epoch {} saved after the {done} epochs done",
+                p.steps, p.epoch
             ));
         }
         Ok(())
@@ -184,6 +214,15 @@ mod tests {
             },
             TrainState {
                 best_epoch: 1,
+                ..fresh.clone()
+            },
+            TrainState {
+                partial: Some(PartialEpoch {
+                    epoch: 2,
+                    steps: 3,
+                    train: SplitMetrics::default(),
+                    seconds: 1.0,
+                }),
                 ..fresh
             },
         ];

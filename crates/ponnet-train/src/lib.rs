@@ -37,12 +37,12 @@ mod trainer;
 
 pub use adam::FusedAdam;
 pub use bar::{LINE_INTERVAL, LINE_PERCENT_STEP, LineSink, Progress, bar};
-pub use checkpoint::{CheckpointFileError, TrainState, read_checkpoint};
+pub use checkpoint::{CheckpointFileError, PartialEpoch, TrainState, read_checkpoint};
 pub use config::{BN_RECALIBRATION_BATCHES, InvalidTrainConfig, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, SplitMetrics};
 pub use progress::{ConsoleProgress, TrainEvent};
 pub use trainer::{
-    RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome, epoch_order,
-    init_model, open_split, train,
+    CHECKPOINT_EVERY, RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome,
+    epoch_order, init_model, open_split, train,
 };

@@ -4,7 +4,7 @@
 //! figure at the epoch of best validation accuracy) is a few lines here.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
@@ -20,7 +20,9 @@ use ponnet_model::PonNet;
 use ponnet_resnet::TorchvisionLoad;
 
 use crate::adam::FusedAdam;
-use crate::checkpoint::{CheckpointFileError, TrainState, read_checkpoint, write_checkpoint};
+use crate::checkpoint::{
+    CheckpointFileError, PartialEpoch, TrainState, read_checkpoint, write_checkpoint,
+};
 use crate::config::{InvalidTrainConfig, TrainConfig};
 use crate::evaluate::{accumulate, evaluate};
 use crate::metrics::{EpochRecord, SplitMetrics};
@@ -158,19 +160,38 @@ impl RunPaths {
     }
 }
 
+/// How often an epoch saves its steps so far by default ([`TrainOptions::checkpoint_every`]).
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(600);
+
 /// Run-time options that are not part of the configuration.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct TrainOptions {
     /// Continue from `RUN/checkpoint.ponnet` if it exists.
     pub resume: bool,
-    /// Stop after this many optimiser steps (simulates a kill; nothing of the unfinished
-    /// epoch is saved).
+    /// Stop after this many optimiser steps (simulates a kill: of the unfinished epoch only
+    /// what [`checkpoint_every`](Self::checkpoint_every) saved stays).
     pub max_steps: Option<usize>,
+    /// Inside an epoch, save the steps so far (model, optimiser, the epoch's metrics) once
+    /// this long has passed since the last save, so that a killed run loses at most this
+    /// much; `None`: finished epochs only. Default [`CHECKPOINT_EVERY`].
+    pub checkpoint_every: Option<Duration>,
     /// A torchvision ResNet checkpoint for the backbone (ImageNet initialisation).
     pub backbone_weights: Option<PathBuf>,
     /// Start afresh in a run folder that already holds a run (without it, that is an error:
     /// a run is never overwritten by accident).
     pub force: bool,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        Self {
+            resume: false,
+            max_steps: None,
+            checkpoint_every: Some(CHECKPOINT_EVERY),
+            backbone_weights: None,
+            force: false,
+        }
+    }
 }
 
 /// How a [`train`] call ended.
@@ -337,14 +358,25 @@ pub fn train(
     for epoch in state.epochs_done + 1..=cfg.epochs {
         let start = Instant::now();
         let budget = opts.max_steps.map(|m| m.saturating_sub(steps));
+        let resumed = state.partial.take();
+        let earlier = resumed.as_ref().map_or(0.0, |p| p.seconds);
         let epoch_run = EpochRun {
             cfg,
             epoch,
             data: &train_set,
             device: &ad,
             max_steps: budget,
+            resumed,
+            save_every: opts.checkpoint_every,
         };
-        let (trained, train_m, done) = epoch_run.train(model, &mut optim, progress)?;
+        let mut save = |model: &PonNet, optim: &ModuleOptimizer, partial: PartialEpoch| {
+            let state = TrainState {
+                partial: Some(partial),
+                ..state.clone()
+            };
+            persist(&paths, &state, model, optim)
+        };
+        let (trained, train_m, done) = epoch_run.train(model, &mut optim, &mut save, progress)?;
         steps += done;
         if opts.max_steps.is_some_and(|m| steps >= m) {
             return Ok(TrainOutcome {
@@ -367,6 +399,7 @@ pub fn train(
             valid: &valid_set,
             device,
             start,
+            earlier,
         };
         close.validate_and_save(&model, &optim, train_m, &mut state, progress)?;
     }
@@ -405,8 +438,10 @@ struct EpochClose<'a> {
     valid: &'a SplitData,
     /// The inner (non-autodiff) device.
     device: &'a Device,
-    /// When the epoch began.
+    /// When this process began the epoch.
     start: Instant,
+    /// Seconds an earlier process spent on it (a mid-epoch checkpoint's).
+    earlier: f64,
 }
 
 impl EpochClose<'_> {
@@ -429,7 +464,7 @@ impl EpochClose<'_> {
             epoch,
             train,
             valid,
-            seconds: self.start.elapsed().as_secs_f64(),
+            seconds: self.earlier + self.start.elapsed().as_secs_f64(),
         };
         let best = record.valid.accuracy() > state.best_valid_accuracy;
         if best {
@@ -448,7 +483,8 @@ impl EpochClose<'_> {
 }
 
 /// Takes the run folder: its lock, stale temporary files removed, and whether to resume.
-/// A checkpoint is at least one finished epoch: never thrown away without `force`.
+/// A checkpoint (a finished epoch, or an epoch's steps so far) is never thrown away
+/// without `force`.
 fn claim_run(
     paths: &RunPaths,
     opts: &TrainOptions,
@@ -529,16 +565,27 @@ struct EpochRun<'a> {
     device: &'a Device,
     /// Steps left before the run stops (simulated kill), if limited.
     max_steps: Option<usize>,
+    /// The epoch's steps a mid-epoch checkpoint holds: training continues after them.
+    resumed: Option<PartialEpoch>,
+    /// How often to save the steps so far ([`TrainOptions::checkpoint_every`]).
+    save_every: Option<Duration>,
 }
 
+/// Saves a mid-epoch checkpoint of the model, the optimiser and the epoch's steps.
+type SavePartial<'a> =
+    dyn FnMut(&PonNet, &ModuleOptimizer, PartialEpoch) -> Result<(), TrainError> + 'a;
+
 impl EpochRun<'_> {
-    /// Trains `model` over the epoch's seeded order (flips seeded by epoch and sample); the
-    /// loader decodes the next batches while this thread trains. Returns the model, the
-    /// epoch's metrics and the steps taken (fewer than the epoch's when `max_steps` ran out).
+    /// Trains `model` over the epoch's seeded order (flips seeded by epoch and sample) from
+    /// the step after the resumed ones, saving the steps so far through `save` every
+    /// `save_every`; the loader decodes the next batches while this thread trains. Returns
+    /// the model, the epoch's metrics and the steps this call took (fewer than the epoch's
+    /// when `max_steps` ran out).
     fn train(
         &self,
         mut model: PonNet,
         optim: &mut ModuleOptimizer,
+        save: &mut SavePartial<'_>,
         progress: &mut dyn FnMut(&TrainEvent<'_>),
     ) -> Result<(PonNet, SplitMetrics, usize), TrainError> {
         let &Self {
@@ -547,10 +594,16 @@ impl EpochRun<'_> {
             data,
             device,
             max_steps,
+            save_every,
+            ..
         } = self;
         let order = epoch_order(data.len(), cfg.seed, epoch);
         let steps = order.len().div_ceil(cfg.batch_size);
-        let mut train_m = SplitMetrics::default();
+        let (skip, mut train_m, earlier) = match &self.resumed {
+            Some(p) => (p.steps, p.train.clone(), p.seconds),
+            None => (0, SplitMetrics::default(), 0.0),
+        };
+        let rest = &order[(skip * cfg.batch_size).min(order.len())..];
         let make = |chunk: &[usize], samples: Vec<PonNetSample>| {
             let samples = samples
                 .into_iter()
@@ -565,34 +618,60 @@ impl EpochRun<'_> {
                 .collect();
             PonNetBatcher.batch(samples, device)
         };
+        let (began, mut saved) = (Instant::now(), Instant::now());
         let run = move |batches: &mut dyn Iterator<Item = Result<PonNetBatch, DataError>>| {
             let mut done = 0usize;
             for batch in batches {
                 if max_steps.is_some_and(|m| done >= m) {
                     break;
                 }
-                let batch = batch?;
-                let out = model.forward(batch.input.clone());
-                let loss = model.loss(&out, &batch.targets);
-                let value: f32 = loss.total.clone().into_scalar();
-                if !value.is_finite() {
-                    return Err(TrainError::Diverged { epoch, value });
-                }
-                accumulate(&mut train_m, &out, &batch, value);
-                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                model = optim.step(cfg.learning_rate, model, grads);
+                model = self.step(model, optim, &batch?, &mut train_m)?;
                 done += 1;
+                let step = skip + done;
+                if step < steps && save_every.is_some_and(|every| saved.elapsed() >= every) {
+                    let partial = PartialEpoch {
+                        epoch,
+                        steps: step,
+                        train: train_m.clone(),
+                        seconds: earlier + began.elapsed().as_secs_f64(),
+                    };
+                    save(&model, optim, partial)?;
+                    saved = Instant::now();
+                }
                 progress(&TrainEvent::Step {
                     epoch,
                     epochs: cfg.epochs,
-                    step: done,
+                    step,
                     steps,
                     train: &train_m,
                 });
             }
             Ok((model, train_m, done))
         };
-        prefetch(data, &order, cfg.batch_size, make, run)
+        prefetch(data, rest, cfg.batch_size, make, run)
+    }
+
+    /// One optimiser step on `batch`: forward, loss (a non-finite one stops the run),
+    /// metrics, backward, update.
+    fn step(
+        &self,
+        model: PonNet,
+        optim: &mut ModuleOptimizer,
+        batch: &PonNetBatch,
+        train_m: &mut SplitMetrics,
+    ) -> Result<PonNet, TrainError> {
+        let out = model.forward(batch.input.clone());
+        let loss = model.loss(&out, &batch.targets);
+        let value: f32 = loss.total.clone().into_scalar();
+        if !value.is_finite() {
+            return Err(TrainError::Diverged {
+                epoch: self.epoch,
+                value,
+            });
+        }
+        accumulate(train_m, &out, batch, value);
+        let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+        Ok(optim.step(self.cfg.learning_rate, model, grads))
     }
 }
 

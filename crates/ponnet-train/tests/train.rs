@@ -247,6 +247,60 @@ fn training_resume_and_determinism() {
         "resume changed the run"
     );
 
+    // Killed at the same step, saving inside epochs (after every step here): the checkpoint
+    // holds epoch 2's first two steps, and the resumed run goes on from the third to the
+    // uninterrupted run's history.
+    let d = tempfile::tempdir().unwrap();
+    let every_step = TrainOptions {
+        max_steps: Some(7),
+        checkpoint_every: Some(std::time::Duration::ZERO),
+        ..Default::default()
+    };
+    train(
+        data.path(),
+        d.path(),
+        &cfg,
+        &device,
+        &every_step,
+        &mut |_| {},
+    )
+    .unwrap();
+    let saved = RunPaths {
+        root: d.path().to_path_buf(),
+    };
+    let state = read_checkpoint(&saved.checkpoint()).unwrap().0;
+    let partial = state.partial.expect("a checkpoint inside epoch 2");
+    assert_eq!((state.epochs_done, partial.epoch, partial.steps), (1, 2, 2));
+    assert_eq!(partial.train.samples, 16);
+    let mut first_step = None;
+    let resumed = train(
+        data.path(),
+        d.path(),
+        &cfg,
+        &device,
+        &TrainOptions {
+            resume: true,
+            ..Default::default()
+        },
+        &mut |e| {
+            if let TrainEvent::Step { step, .. } = e {
+                first_step.get_or_insert(*step);
+            }
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        first_step,
+        Some(3),
+        "the resumed run did not start at step 3"
+    );
+    assert_eq!(
+        metrics(&resumed.state.history),
+        metrics(h),
+        "a mid-epoch resume changed the run"
+    );
+    assert!(resumed.state.partial.is_none());
+
     // Test evaluation at the best epoch; the confusion matrix counts every test sample.
     let test = open_split(data.path(), ponnet_data::Split::Test, 32, None).unwrap();
     let (rep, _) = report::test_best(a.path(), &full.state, &test, &device).unwrap();
