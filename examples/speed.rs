@@ -14,19 +14,22 @@
 //! an Adam update (the trainer's `FusedAdam`), on `device.autodiff()`. Variant `burn-ops`
 //! (both cases) runs every convolution and BatchNorm on Burn's own ops instead of the
 //! project's (`ponnet::ops`), and Burn's own Adam.
-//! Two warm-up repetitions are not timed.
+//! `--isa avx2|baseline` runs the project's own loops at that instruction set or narrower
+//! (`ponnet::ops::limit_isa`; gemm picks its kernels itself). Two warm-up repetitions are
+//! not timed.
 
 use std::time::Instant;
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Distribution, Int};
 use ponnet::device::DeviceChoice;
+use ponnet::ops::Isa;
 use ponnet::{Device, PonNetConfig, PonNetInput, Tensor};
 use ponnet_model::PonNetTargets;
 
 fn usage() -> ! {
     eprintln!(
-        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded|two-calls|burn-ops] [--device flex|ndarray|wgpu[:N]]"
+        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded|two-calls|burn-ops] [--device flex|ndarray|wgpu[:N]] [--isa avx512|avx2|baseline]"
     );
     std::process::exit(2)
 }
@@ -71,6 +74,15 @@ fn main() {
         Err(e) => {
             eprintln!("{e}");
             std::process::exit(1)
+        }
+    };
+    let isa = match flag("--isa").as_deref() {
+        None | Some("avx512") => ponnet::ops::limit_isa(Isa::Avx512),
+        Some("avx2") => ponnet::ops::limit_isa(Isa::Avx2),
+        Some("baseline") => ponnet::ops::limit_isa(Isa::Baseline),
+        Some(other) => {
+            eprintln!("--isa {other}: expected avx512, avx2 or baseline");
+            usage()
         }
     };
     let config = PonNetConfig::new();
@@ -143,7 +155,7 @@ fn main() {
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     println!(
-        "{{\"impl\":\"burn-{choice}\",\"case\":\"{case}\",\"batch\":{b},\"size\":{s},\"variant\":\"{variant}\",\"median_ms\":{median:.2},\"min_ms\":{:.2},\"max_ms\":{:.2},\"reps\":{reps}}}",
+        "{{\"impl\":\"burn-{choice}\",\"case\":\"{case}\",\"batch\":{b},\"size\":{s},\"variant\":\"{variant}\",\"isa\":\"{isa:?}\",\"median_ms\":{median:.2},\"min_ms\":{:.2},\"max_ms\":{:.2},\"reps\":{reps}}}",
         sorted[0],
         sorted[sorted.len() - 1]
     );

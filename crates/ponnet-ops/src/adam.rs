@@ -6,6 +6,8 @@
 
 use rayon::prelude::*;
 
+use crate::isa::multiversion;
+
 /// The hyper-parameters of one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamStep {
@@ -41,11 +43,21 @@ pub fn step(s: &AdamStep, param: &mut [f32], grad: &[f32], m: &mut [f32], v: &mu
         .par_chunks_mut(CHUNK)
         .zip(grad.par_chunks(CHUNK))
         .zip(m.par_chunks_mut(CHUNK).zip(v.par_chunks_mut(CHUNK)))
-        .for_each(|((p, g), (m, v))| {
-            for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                *p -= lr * (*m * c / (v.sqrt() + eps));
-            }
-        });
+        .for_each(|((p, g), (m, v))| chunk(p, g, m, v, [b1, b2, lr, c, eps]));
+}
+
+multiversion! {
+    /// [`step`] on one chunk; `k = [β₁, β₂, lr, c, ε·√(1−β₂ᵗ)]`.
+    fn chunk(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: [f32; 5]) => chunk_body
+}
+
+/// [`chunk`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn chunk_body(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: [f32; 5]) {
+    let [b1, b2, lr, c, eps] = k;
+    for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        *m = b1 * *m + (1.0 - b1) * g;
+        *v = b2 * *v + (1.0 - b2) * g * g;
+        *p -= lr * (*m * c / (v.sqrt() + eps));
+    }
 }

@@ -19,6 +19,8 @@
 use gemm::Parallelism;
 use rayon::prelude::*;
 
+use crate::isa::multiversion;
+
 use crate::winograd;
 
 /// The shape of one convolution: input and output maps, kernel, stride and padding.
@@ -97,6 +99,7 @@ impl Epilogue<'_> {
 }
 
 /// `dst = max(src + bias [+ residual], floor)`: one output row of an epilogue.
+#[inline(always)]
 pub(crate) fn finish_row(
     dst: &mut [f32],
     src: &[f32],
@@ -523,8 +526,14 @@ fn im2col_batch(g: &ConvGeometry, x: &[f32], col: &mut [f32]) {
     });
 }
 
-/// Row `r = (c, ki, kj)` of one image's `im2col`: `P` values, every one written.
-fn fill_row(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
+multiversion! {
+    /// Row `r = (c, ki, kj)` of one image's `im2col`: `P` values, every one written.
+    fn fill_row(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) => fill_row_body
+}
+
+/// [`fill_row`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn fill_row_body(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
     let [kh, kw] = g.kernel;
     let [sh, sw] = g.stride;
     let [pt, pl, ..] = g.padding;
@@ -612,8 +621,15 @@ fn col2im_batch(g: &ConvGeometry, dcol: &[f32], dx: &mut [f32]) {
     });
 }
 
-/// Adds tap `t = (ki, kj)`'s row of `dcol` (`P` values of one image) into its input plane.
-fn add_row(g: &ConvGeometry, t: usize, src_row: &[f32], plane: &mut [f32]) {
+multiversion! {
+    /// Adds tap `t = (ki, kj)`'s row of `dcol` (`P` values of one image) into its input
+    /// plane.
+    fn add_row(g: &ConvGeometry, t: usize, src_row: &[f32], plane: &mut [f32]) => add_row_body
+}
+
+/// [`add_row`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn add_row_body(g: &ConvGeometry, t: usize, src_row: &[f32], plane: &mut [f32]) {
     let kw = g.kernel[1];
     let [sh, sw] = g.stride;
     let [pt, pl, ..] = g.padding;

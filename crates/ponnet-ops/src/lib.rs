@@ -25,12 +25,14 @@ pub mod adam;
 mod autodiff;
 mod backend;
 pub mod conv;
+pub mod isa;
 pub mod norm;
 mod tensor;
 mod winograd;
 
 pub use adam::AdamStep;
 pub use backend::{OptionalTensor, PonNetOps};
+pub use isa::{Isa, limit_isa};
 pub use tensor::{
     BatchNormTrain, Fused, adam_step, batch_norm_train, conv2d, runs_extension, with_burn_ops,
 };

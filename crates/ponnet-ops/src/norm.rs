@@ -11,6 +11,8 @@
 
 use rayon::prelude::*;
 
+use crate::isa::multiversion;
+
 /// `[B, C, HW]` of a BatchNorm input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct NormGeometry {
@@ -65,8 +67,15 @@ const TASK: usize = 4096;
 /// Lanes of the `f64` accumulators (independent sums the compiler can vectorise).
 const LANES: usize = 8;
 
-/// `Σ f(i, v[i])` in `f64`, in `LANES` interleaved partial sums.
-fn sum(v: &[f32], f: impl Fn(usize, f32) -> f64) -> f64 {
+multiversion! {
+    /// `Σ f(i, v[i])` in `f64`, in `LANES` interleaved partial sums (the same order, so the
+    /// same bits, at every vector width).
+    fn sum(v: &[f32], f: impl Fn(usize, f32) -> f64) -> f64 => sum_body
+}
+
+/// [`sum`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn sum_body(v: &[f32], f: impl Fn(usize, f32) -> f64) -> f64 {
     let mut acc = [0f64; LANES];
     let chunks = v.chunks_exact(LANES);
     let tail = chunks.remainder();
@@ -141,18 +150,8 @@ pub fn forward(
         .with_min_len(g.min_planes())
         .enumerate()
         .for_each(|(j, dst)| {
-            let [a, b] = affine[j % g.channels];
-            let src = g.plane(x, j);
-            match residual {
-                Some(r) => dst
-                    .iter_mut()
-                    .zip(src.iter().zip(g.plane(r, j)))
-                    .for_each(|(d, (s, r))| *d = (a * s + b + r).max(floor)),
-                None => dst
-                    .iter_mut()
-                    .zip(src)
-                    .for_each(|(d, s)| *d = (a * s + b).max(floor)),
-            }
+            let residual = residual.map(|r| g.plane(r, j));
+            affine_plane(dst, g.plane(x, j), residual, affine[j % g.channels], floor);
         });
     NormForward {
         output,
@@ -196,9 +195,7 @@ pub fn backward(
                 .with_min_len(g.min_planes())
                 .enumerate()
                 .map(|(j, dst)| {
-                    dst.iter_mut()
-                        .zip(g.plane(dy, j).iter().zip(g.plane(y, j)))
-                        .for_each(|(d, (dv, yv))| *d = if *yv > 0.0 { *dv } else { 0.0 });
+                    mask_plane(dst, g.plane(dy, j), g.plane(y, j));
                     plane_sums(j, dst)
                 })
                 .collect();
@@ -222,10 +219,7 @@ pub fn backward(
         .collect();
     let mut dx = vec![0f32; x.len()];
     dx.par_chunks_mut(g.plane).enumerate().for_each(|(j, dst)| {
-        let [k, slope, offset] = coef[j % g.channels];
-        dst.iter_mut()
-            .zip(g.plane(x, j).iter().zip(g.plane(gs, j)))
-            .for_each(|(d, (xv, gv))| *d = k * gv - slope * xv + offset);
+        input_grad_plane(dst, g.plane(x, j), g.plane(gs, j), coef[j % g.channels]);
     });
     NormBackward {
         x: dx,
@@ -237,4 +231,62 @@ pub fn backward(
         beta: sums.iter().map(|s| s[0] as f32).collect(),
         masked,
     }
+}
+
+multiversion! {
+    /// One plane of `relu(a·x + b [+ residual])` (`floor` −∞ without ReLU), `ab = [a, b]`.
+    fn affine_plane(
+        dst: &mut [f32],
+        src: &[f32],
+        residual: Option<&[f32]>,
+        ab: [f32; 2],
+        floor: f32,
+    ) => affine_plane_body
+}
+
+/// [`affine_plane`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn affine_plane_body(
+    dst: &mut [f32],
+    src: &[f32],
+    residual: Option<&[f32]>,
+    [a, b]: [f32; 2],
+    floor: f32,
+) {
+    match residual {
+        Some(r) => dst
+            .iter_mut()
+            .zip(src.iter().zip(r))
+            .for_each(|(d, (s, r))| *d = (a * s + b + r).max(floor)),
+        None => dst
+            .iter_mut()
+            .zip(src)
+            .for_each(|(d, s)| *d = (a * s + b).max(floor)),
+    }
+}
+
+multiversion! {
+    /// One plane of `dy·[y > 0]`.
+    fn mask_plane(dst: &mut [f32], dy: &[f32], y: &[f32]) => mask_plane_body
+}
+
+/// [`mask_plane`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn mask_plane_body(dst: &mut [f32], dy: &[f32], y: &[f32]) {
+    dst.iter_mut()
+        .zip(dy.iter().zip(y))
+        .for_each(|(d, (dv, yv))| *d = if *yv > 0.0 { *dv } else { 0.0 });
+}
+
+multiversion! {
+    /// One plane of the input gradient `k·g − slope·x + offset`, `coef = [k, slope, offset]`.
+    fn input_grad_plane(dst: &mut [f32], x: &[f32], gs: &[f32], coef: [f32; 3]) => input_grad_plane_body
+}
+
+/// [`input_grad_plane`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn input_grad_plane_body(dst: &mut [f32], x: &[f32], gs: &[f32], [k, slope, offset]: [f32; 3]) {
+    dst.iter_mut()
+        .zip(x.iter().zip(gs))
+        .for_each(|(d, (xv, gv))| *d = k * gv - slope * xv + offset);
 }

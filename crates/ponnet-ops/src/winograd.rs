@@ -13,6 +13,7 @@ use gemm::Parallelism;
 use rayon::prelude::*;
 
 use crate::conv::{ConvGeometry, Epilogue, finish_row, matmul, with_buffer};
+use crate::isa::multiversion;
 
 /// Convolutions with fewer input or output channels than this keep im2col (the attention
 /// map's 2 → 1 convolution: its transforms would cost more than its GEMM).
@@ -113,11 +114,28 @@ fn tiles_forward(g: &ConvGeometry, x: &[f32], u: &[f32], epilogue: Epilogue<'_>)
     out
 }
 
-/// One block of `count` tile rows from tile row `first`: input transform into `v`
-/// (`[16, C_in, n]`), 16 GEMMs into `m` (`[16, C_out, n]`, threaded when `thin`), output
-/// transform and epilogue into `out`.
+multiversion! {
+    /// One block of `count` tile rows from tile row `first` (`rows`): input transform into
+    /// `v` (`[16, C_in, n]`), 16 GEMMs into `m` (`[16, C_out, n]`, threaded when `thin`),
+    /// output transform and epilogue into `out`; the transforms at this CPU's vector width.
+    #[allow(clippy::too_many_arguments)]
+    fn block(
+        g: &ConvGeometry,
+        x: &[f32],
+        u: &[f32],
+        epilogue: Epilogue<'_>,
+        out: &Output,
+        rows: (usize, usize),
+        thin: bool,
+        v: &mut [f32],
+        m: &mut [f32],
+    ) => block_body
+}
+
+/// [`block`]'s body (inlined into each instruction set's copy).
 #[allow(clippy::too_many_arguments)]
-fn block(
+#[inline(always)]
+fn block_body(
     g: &ConvGeometry,
     x: &[f32],
     u: &[f32],
@@ -204,6 +222,7 @@ thread_local! {
 /// `dst(ξ) + tx` for each of the 16 entries ξ. `s` is scratch of `4 · (2·tw + 2)` floats.
 ///
 /// `Bᵀ` rows: (1, 0, −1, 0), (0, 1, 1, 0), (0, −1, 1, 0), (0, 1, 0, −1).
+#[inline(always)]
 fn input_row(
     plane: &[f32],
     [h, w]: [usize; 2],
@@ -254,6 +273,7 @@ fn input_row(
 
 /// `Aᵀ m A` of a tile row: `tile(ξ)` gives entry ξ of its `tw` tiles; `y` (2 rows of
 /// `2·tw`) receives the two output rows. `Aᵀ` rows: (1, 1, 1, 0), (0, 1, −1, −1).
+#[inline(always)]
 fn output_row<'a>(tile: impl Fn(usize) -> &'a [f32], tw: usize, y: &mut [f32]) {
     let m: [&[f32]; 16] = std::array::from_fn(|xi| &tile(xi)[..tw]);
     let (top, bottom) = y.split_at_mut(2 * tw);
