@@ -295,15 +295,8 @@ fn depth_rules(
     (train, valid, test): (&[&SampleRecord], &[&SampleRecord], &[&SampleRecord]),
     progress: &(impl Fn() + Send + Sync),
 ) -> Result<Vec<RuleResult>, DataError> {
-    const RULES: [&str; 5] = [
-        "plane baseline",
-        "free distance (depth)",
-        "free-distance stump (whole frame)",
-        "depth statistics (logistic)",
-        "depth statistics + x_h (logistic)",
-    ];
     if train.is_empty() || valid.is_empty() || test.is_empty() {
-        return Ok(RULES
+        return Ok(DEPTH_RULES
             .map(|rule| RuleResult {
                 rule,
                 accuracy: None,
@@ -312,81 +305,123 @@ fn depth_rules(
             .into());
     }
     let fit_on = &train[..train.len().min(DEPTH_FIT_SAMPLES)];
-    let (y_fit, y_valid, y_test) = (any_labels(fit_on), any_labels(valid), any_labels(test));
-    let fr = depth_features(root, fit_on, progress)?;
-    let (fv, ft) = (
-        depth_features(root, valid, progress)?,
-        depth_features(root, test, progress)?,
-    );
-    let score =
-        |decide: &dyn Fn(usize) -> bool| accuracy((0..ft.len()).map(|i| (decide(i), y_test[i])));
+    let fit = depth_features(root, fit_on, progress)?;
+    let valid = (depth_features(root, valid, progress)?, any_labels(valid));
+    let rules = DepthRules::fit((&fit, fit_on), (&valid.0, &valid.1));
+    let features = depth_features(root, test, progress)?;
+    Ok(rules.score(&features, test))
+}
 
-    let plane = FreeAreaRule::tune(&fv.iter().map(|f| f.0).collect::<Vec<_>>(), &y_valid);
-    let cut = Threshold::tune(
-        &fv.iter().map(|f| f.1.free_distance_roi).collect::<Vec<_>>(),
-        &y_valid,
-    );
-    let stump = Threshold::tune(
-        &fr.iter()
-            .map(|f| f.1.free_distance_frame)
-            .collect::<Vec<_>>(),
-        &y_fit,
-    );
-    let stats = |f: &([f32; MARGINS.len()], DepthStats)| [f.1.row(), f.0.to_vec()].concat();
-    let with_xh = |f: &([f32; MARGINS.len()], DepthStats), r: &SampleRecord| {
-        [
-            stats(f),
-            vec![r.target.w, r.target.h, r.target.l, r.camera_height],
-        ]
-        .concat()
-    };
-    let logistic = Logistic::fit(&fr.iter().map(stats).collect::<Vec<_>>(), &y_fit);
-    let rows: Vec<Vec<f32>> = fr.iter().zip(fit_on).map(|(f, r)| with_xh(f, r)).collect();
-    let logistic_xh = Logistic::fit(&rows, &y_fit);
-    let n = fit_on.len();
-    let side = |t: &Threshold| if t.below { "closer than" } else { "at least" };
-    Ok(vec![
-        RuleResult {
-            rule: RULES[0],
-            accuracy: score(&|i| plane.decide(&ft[i].0)),
-            detail: format!(
-                "free-area rule (margin {} m, threshold {}) tuned on valid",
-                plane.margin, plane.threshold
+/// The names of [`depth_rules`]' rules, in its order.
+const DEPTH_RULES: [&str; 5] = [
+    "plane baseline",
+    "free distance (depth)",
+    "free-distance stump (whole frame)",
+    "depth statistics (logistic)",
+    "depth statistics + x_h (logistic)",
+];
+
+/// One sample's plane-rule scores and depth statistics.
+type DepthFeatures = ([f32; MARGINS.len()], DepthStats);
+
+/// [`depth_rules`]' rules once fitted.
+struct DepthRules {
+    plane: FreeAreaRule,
+    cut: Threshold,
+    stump: Threshold,
+    logistic: Logistic,
+    logistic_xh: Logistic,
+    /// Training samples the stump and regressions were fit on.
+    n: usize,
+}
+
+/// The logistic regressions' features: the depth statistics and the plane rule's scores.
+fn stats(f: &DepthFeatures) -> Vec<f32> {
+    [f.1.row(), f.0.to_vec()].concat()
+}
+
+/// [`stats`] with the target size and camera height.
+fn with_xh(f: &DepthFeatures, r: &SampleRecord) -> Vec<f32> {
+    let xh = [r.target.w, r.target.h, r.target.l, r.camera_height];
+    [stats(f), xh.to_vec()].concat()
+}
+
+impl DepthRules {
+    /// The plane rule and the ROI cut tuned on `valid`, the rest fit on `fit`.
+    fn fit(
+        (fit, fit_on): (&[DepthFeatures], &[&SampleRecord]),
+        (valid, y_valid): (&[DepthFeatures], &[u8]),
+    ) -> Self {
+        let y_fit = any_labels(fit_on);
+        let column = |f: &[DepthFeatures], v: fn(&DepthFeatures) -> f32| -> Vec<f32> {
+            f.iter().map(v).collect()
+        };
+        let rows: Vec<Vec<f32>> = fit.iter().zip(fit_on).map(|(f, r)| with_xh(f, r)).collect();
+        DepthRules {
+            plane: FreeAreaRule::tune(&valid.iter().map(|f| f.0).collect::<Vec<_>>(), y_valid),
+            cut: Threshold::tune(&column(valid, |f| f.1.free_distance_roi), y_valid),
+            stump: Threshold::tune(&column(fit, |f| f.1.free_distance_frame), &y_fit),
+            logistic: Logistic::fit(&fit.iter().map(stats).collect::<Vec<_>>(), &y_fit),
+            logistic_xh: Logistic::fit(&rows, &y_fit),
+            n: fit_on.len(),
+        }
+    }
+
+    /// Each rule's accuracy on the test samples `test` (features `ft`) and what it is.
+    fn score(&self, ft: &[DepthFeatures], test: &[&SampleRecord]) -> Vec<RuleResult> {
+        let y_test = any_labels(test);
+        let score = |decide: &dyn Fn(usize) -> bool| {
+            accuracy((0..ft.len()).map(|i| (decide(i), y_test[i])))
+        };
+        let side = |t: &Threshold| if t.below { "closer than" } else { "at least" };
+        let (plane, n) = (&self.plane, self.n);
+        let results = [
+            (
+                score(&|i| plane.decide(&ft[i].0)),
+                format!(
+                    "free-area rule (margin {} m, threshold {}) tuned on valid",
+                    plane.margin, plane.threshold
+                ),
             ),
-        },
-        RuleResult {
-            rule: RULES[1],
-            accuracy: score(&|i| cut.decide(ft[i].1.free_distance_roi)),
-            detail: format!(
-                "DC when the nearest ROI pixel {ABOVE_PLANE} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
-                side(&cut),
-                cut.value
+            (
+                score(&|i| self.cut.decide(ft[i].1.free_distance_roi)),
+                format!(
+                    "DC when the nearest ROI pixel {ABOVE_PLANE} m above the support plane is {} {:.3} m from the placing point; tuned on valid",
+                    side(&self.cut),
+                    self.cut.value
+                ),
             ),
-        },
-        RuleResult {
-            rule: RULES[2],
-            accuracy: score(&|i| stump.decide(ft[i].1.free_distance_frame)),
-            detail: format!(
-                "DC when the nearest point of the frame {ABOVE_PLANE} m above the support plane is {} {:.3} m from the placing point; tuned on {n} training samples",
-                side(&stump),
-                stump.value
+            (
+                score(&|i| self.stump.decide(ft[i].1.free_distance_frame)),
+                format!(
+                    "DC when the nearest point of the frame {ABOVE_PLANE} m above the support plane is {} {:.3} m from the placing point; tuned on {n} training samples",
+                    side(&self.stump),
+                    self.stump.value
+                ),
             ),
-        },
-        RuleResult {
-            rule: RULES[3],
-            accuracy: score(&|i| logistic.decide(&stats(&ft[i]))),
-            detail: format!(
-                "free distances (frame, ROI), shares of the ROI above {ABOVE_PLANE} and {TALL} m, its highest point, the plane rule's four scores; fit on {n} training samples"
+            (
+                score(&|i| self.logistic.decide(&stats(&ft[i]))),
+                format!(
+                    "free distances (frame, ROI), shares of the ROI above {ABOVE_PLANE} and {TALL} m, its highest point, the plane rule's four scores; fit on {n} training samples"
+                ),
             ),
-        },
-        RuleResult {
-            rule: RULES[4],
-            accuracy: score(&|i| logistic_xh.decide(&with_xh(&ft[i], test[i]))),
-            detail: format!(
-                "the same with the target size and camera height; fit on {n} training samples"
+            (
+                score(&|i| self.logistic_xh.decide(&with_xh(&ft[i], test[i]))),
+                format!(
+                    "the same with the target size and camera height; fit on {n} training samples"
+                ),
             ),
-        },
-    ])
+        ];
+        DEPTH_RULES
+            .into_iter()
+            .zip(results)
+            .map(|(rule, (accuracy, detail))| RuleResult {
+                rule,
+                accuracy,
+                detail,
+            })
+            .collect()
+    }
 }
 
 impl DifficultyReport {
