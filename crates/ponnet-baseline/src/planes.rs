@@ -316,13 +316,13 @@ fn planar_blocks(
                     let t = params.dz_a * p[2].abs() + params.dz_b;
                     for (du, dv) in [(1usize, 0usize), (0, 1)] {
                         let (nu, nv) = (u + du, v + dv);
-                        if nu < (bx + 1) * bs && nv < (by + 1) * bs {
-                            if let Some(q) = points[nv * width + nu] {
-                                if (q[2] - p[2]).abs() > t {
-                                    ok = false;
-                                    break 'px;
-                                }
-                            }
+                        if nu < (bx + 1) * bs
+                            && nv < (by + 1) * bs
+                            && let Some(q) = points[nv * width + nu]
+                            && (q[2] - p[2]).abs() > t
+                        {
+                            ok = false;
+                            break 'px;
                         }
                     }
                     st.push(p);

@@ -753,7 +753,7 @@ pub(crate) fn with_buffer<R>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     //! The kernels against the definition of a convolution, summed in `f64`, at the stem's
     //! geometry and the strided 3×3, at odd and even map sizes, over every kernel path
     //! (per image, batched, the turned-kernel input gradient).
@@ -761,7 +761,7 @@ mod tests {
     use super::*;
 
     /// A deterministic value in [-1, 1) per index (no tie structure, reproducible).
-    fn values(n: usize, salt: u64) -> Vec<f32> {
+    pub(crate) fn values(n: usize, salt: u64) -> Vec<f32> {
         let mut s = salt.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
         (0..n)
             .map(|_| {

@@ -144,8 +144,8 @@ mod training_tests {
             let [_, _, oh, ow] = y.dims();
             let r = Tensor::<4>::random(y.dims(), Distribution::Normal(0.0, 1.0), &ad);
             let grads = (y * r.clone()).sum().backward();
-            let got = host(x.grad(&grads).expect("x is tracked").into());
-            let (xs, rs) = (host(x.inner().into()), host(r.inner().into()));
+            let got = host(x.grad(&grads).expect("x is tracked"));
+            let (xs, rs) = (host(x.inner()), host(r.inner()));
             let mut want = vec![0f64; xs.len()];
             for plane in 0..6 {
                 for (oy, ox) in (0..oh).flat_map(|y| (0..ow).map(move |x| (y, x))) {

@@ -194,11 +194,11 @@ pub fn read_tensors(path: &Path) -> Result<BTreeMap<String, PackTensor>, Weights
     match ext.as_str() {
         "safetensors" => SafetensorsStore::from_file(path)
             .get_all_tensors()
-            .map(Clone::clone)
+            .cloned()
             .map_err(|e| read_err(e.to_string())),
         "pth" | "pt" | "bin" => PytorchStore::from_file(path)
             .get_all_tensors()
-            .map(Clone::clone)
+            .cloned()
             .map_err(|e| read_err(e.to_string())),
         other => Err(read_err(format!(
             "unknown extension '.{other}' (expected .safetensors, .pth or .pt)"

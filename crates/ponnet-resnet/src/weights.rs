@@ -59,14 +59,14 @@ impl ResNet {
         how: &TorchvisionLoad,
     ) -> Result<Self, WeightsError> {
         let mut tensors = torch_io::read_tensors(path)?;
-        if how.conv1_from_rgb && self.in_channels() == 6 {
-            if let Some(w) = tensors
+        if how.conv1_from_rgb
+            && self.in_channels() == 6
+            && let Some(w) = tensors
                 .get("conv1.weight")
                 .filter(|t| t.shape.as_slice().len() == 4 && t.shape.as_slice()[1] == 3)
-            {
-                let expanded = repeat_rgb_filters(w, &self.conv1.weight.device(), path)?;
-                tensors.insert("conv1.weight".into(), expanded);
-            }
+        {
+            let expanded = repeat_rgb_filters(w, &self.conv1.weight.device(), path)?;
+            tensors.insert("conv1.weight".into(), expanded);
         }
         // torchvision's layout has one set of BatchNorm statistics: both streams of a
         // network with depth statistics start from it.

@@ -80,9 +80,7 @@ pub fn make_sample(seed: u64, index: u64, cfg: &SimConfig) -> SimSample {
             if attempt == MAX_ATTEMPTS {
                 scene.obstacles.clear();
             }
-            if scene.roi().is_none() {
-                return None;
-            }
+            scene.roi()?;
             match simulate(&scene, &cfg.physics) {
                 Ok(outcome) => Some((scene, outcome)),
                 Err(why) => {

@@ -175,10 +175,10 @@ impl Geometry {
     pub fn cast(&self, o: Vector, d: Vector) -> Option<RayHit> {
         let mut best: Option<RayHit> = None;
         for piece in &self.pieces {
-            if let Some(h) = piece.cast(o, d) {
-                if best.is_none_or(|b| h.t_in < b.t_in) {
-                    best = Some(h);
-                }
+            if let Some(h) = piece.cast(o, d)
+                && best.is_none_or(|b| h.t_in < b.t_in)
+            {
+                best = Some(h);
             }
         }
         best

@@ -66,21 +66,39 @@ pub struct Rendered {
 
 /// Everything the camera can see for a scene whose obstacles are at `obstacles`.
 pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
-    let loc = scene.location;
-    let dest = scene.destination;
-    let fixed = |c: Vector, h: Vector, surface: Surface, body: Body| {
+    let mut out = room_solids(scene);
+    out.extend(destination_solids(scene));
+    out.extend(obstacles.iter().map(|b| {
+        let o = &scene.obstacles[b.index];
         Solid::new(
-            Pose::from_translation(c),
-            &SharedShape::cuboid(h.x, h.y, h.z),
-            surface,
-            body,
+            b.pose,
+            &collider_shape(o.kind.shape),
+            o.surface,
+            Body::Obstacle(b.index),
         )
-    };
+    }));
+    out
+}
+
+/// A box at centre `c` with half extents `h`.
+fn fixed(c: Vector, h: Vector, surface: Surface, body: Body) -> Solid {
+    Solid::new(
+        Pose::from_translation(c),
+        &SharedShape::cuboid(h.x, h.y, h.z),
+        surface,
+        body,
+    )
+}
+
+/// The floor and three walls (they cast no shadows).
+fn room_solids(scene: &Scene) -> Vec<Solid> {
+    let loc = scene.location;
     let floor_pattern = if loc.tiles {
         Pattern::Checker
     } else {
         Pattern::Grain
     };
+    let wall = Surface::matte(loc.wall, Pattern::Plain);
     let mut out = vec![
         fixed(
             FLOOR.0,
@@ -91,26 +109,33 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
         fixed(
             Vector::new(0.0, 1.5, 2.0),
             Vector::new(6.0, 1.5, 0.05),
-            Surface::matte(loc.wall, Pattern::Plain),
+            wall,
             Body::Room,
         ),
         fixed(
             Vector::new(-3.0, 1.5, 0.0),
             Vector::new(0.05, 1.5, 6.0),
-            Surface::matte(loc.wall, Pattern::Plain),
+            wall,
             Body::Room,
         ),
         fixed(
             Vector::new(3.0, 1.5, 0.0),
             Vector::new(0.05, 1.5, 6.0),
-            Surface::matte(loc.wall, Pattern::Plain),
+            wall,
             Body::Room,
         ),
     ];
     for room in &mut out {
         room.occluder = false;
     }
+    out
+}
+
+/// The destination's boxes, then its legs (or a solid base for the sofa: picture only).
+fn destination_solids(scene: &Scene) -> Vec<Solid> {
+    let dest = scene.destination;
     let color = dest.color.map(|v| v * dest.reflectance);
+    let mut out = Vec::new();
     for (i, (c, h)) in destination_boxes(scene).into_iter().enumerate() {
         let pattern = if dest.grain && i == 0 {
             Pattern::Grain
@@ -124,7 +149,6 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
             Body::Destination,
         ));
     }
-    // Legs (or a solid base for the sofa): picture only.
     let (sx, sz) = dest.size;
     let plain = Surface::matte(color, Pattern::Plain);
     if dest.name == "sofa" {
@@ -134,27 +158,18 @@ pub fn solids(scene: &Scene, obstacles: &[BodyPose]) -> Vec<Solid> {
             plain,
             Body::Destination,
         ));
-    } else {
-        for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
-            out.push(fixed(
-                Vector::new(
-                    x * (sx / 2.0 - 0.04),
-                    dest.height / 2.0,
-                    z * (sz / 2.0 - 0.04),
-                ),
-                Vector::new(0.025, dest.height / 2.0, 0.025),
-                plain,
-                Body::Destination,
-            ));
-        }
+        return out;
     }
-    for b in obstacles {
-        let o = &scene.obstacles[b.index];
-        out.push(Solid::new(
-            b.pose,
-            &collider_shape(o.kind.shape),
-            o.surface,
-            Body::Obstacle(b.index),
+    for (x, z) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+        out.push(fixed(
+            Vector::new(
+                x * (sx / 2.0 - 0.04),
+                dest.height / 2.0,
+                z * (sz / 2.0 - 0.04),
+            ),
+            Vector::new(0.025, dest.height / 2.0, 0.025),
+            plain,
+            Body::Destination,
         ));
     }
     out
@@ -215,10 +230,10 @@ fn nearest(solids: &[Solid], o: Vector, d: Vector) -> Option<(f32, Vector, usize
     let mut best: Option<(f32, Vector, usize, f32)> = None;
     let dd = d.length_squared();
     for (i, s) in solids.iter().enumerate() {
-        if let Some(h) = cast(s, o, d, dd) {
-            if best.is_none_or(|(bt, ..)| h.t_in < bt) {
-                best = Some((h.t_in, s.pose.transform_vector(h.normal), i, h.t_out));
-            }
+        if let Some(h) = cast(s, o, d, dd)
+            && best.is_none_or(|(bt, ..)| h.t_in < bt)
+        {
+            best = Some((h.t_in, s.pose.transform_vector(h.normal), i, h.t_out));
         }
     }
     best

@@ -461,6 +461,6 @@ impl Scene {
         let (left, top) = ((cu - side / 2.0).round(), (cv - side / 2.0).round());
         let (w, h) = (self.camera.width as f32, self.camera.height as f32);
         (left >= 0.0 && top >= 0.0 && left + side <= w && top + side <= h && side >= 4.0)
-            .then(|| (left as u32, top as u32, side as u32, side as u32))
+            .then_some((left as u32, top as u32, side as u32, side as u32))
     }
 }

@@ -260,10 +260,12 @@ fn open_split_keyed(
     ponnet_fs::create_dir_all(dir)?;
     let path = dir.join(format!("{split}-{size}.cache"));
     // Reused only when built from this very dataset (files, labels, preprocessing).
-    if let Ok(c) = CachedDataset::open(&path) {
-        if c.len() == files.len() && c.size() == size && c.fingerprint() == fingerprint {
-            return Ok(SplitData::Cached(c));
-        }
+    if let Ok(c) = CachedDataset::open(&path)
+        && c.len() == files.len()
+        && c.size() == size
+        && c.fingerprint() == fingerprint
+    {
+        return Ok(SplitData::Cached(c));
     }
     let (mut done, total) = (0, files.len());
     build_cache(&files, size, &path, 64, fingerprint, |n| {
