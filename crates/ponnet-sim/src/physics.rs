@@ -537,52 +537,8 @@ pub fn simulate(scene: &Scene, cfg: &PhysicsConfig) -> Result<Outcome, Invalid> 
         phase_peak: [[0f32; 4]; Phase::ALL.len()],
         log: ContactLog::default(),
     };
-    let dt = cfg.dt;
-    // Extend.
-    let fwd = scene.forward();
-    let speed = scene.arm_speed;
-    let mut result = ArmResult::Placed;
-    let steps = ((p.above - p.start).length() / speed / dt).round() as usize;
-    for _ in 0..steps {
-        let (_, lag) = arm.drive(&mut world, fwd * speed, Phase::Extend);
-        if lag > 0.05 {
-            result = ArmResult::Stalled;
-        }
-    }
-    // Lower until the release height, a contact of the target, or a stall.
-    let lower = Vector::new(0.0, -cfg.lower_speed, 0.0);
-    let max_lower = ((p.above.y - p.release.y + 0.05) / cfg.lower_speed / dt) as usize;
-    for _ in 0..max_lower {
-        let (contacts, lag) = arm.drive(&mut world, lower, Phase::Lower);
-        let y = world.w.bodies[robot].translation().y;
-        if contacts.target_supported || y <= p.release.y || lag > 0.015 {
-            break;
-        }
-    }
-    // Release: the target becomes its own body, moving as the hand did.
-    arm.reference = release_target(&mut world, scene, robot, target_collider).translation;
-    let release_height = arm.reference.y - (p.release.y - cfg.release_gap);
-    arm.hold(
-        &mut world,
-        Vector::ZERO,
-        Phase::Release,
-        (0.3 / dt) as usize,
-    );
-    // Lift, retract, and let things come to rest.
-    let lift = Vector::new(0.0, cfg.lower_speed, 0.0);
-    arm.hold(
-        &mut world,
-        lift,
-        Phase::Retract,
-        (0.05 / cfg.lower_speed / dt) as usize,
-    );
-    arm.hold(
-        &mut world,
-        -fwd * speed,
-        Phase::Retract,
-        (1.0 / dt) as usize,
-    );
-    arm.hold(&mut world, Vector::ZERO, Phase::Rest, (1.0 / dt) as usize);
+    let result = arm.extend_and_lower(&mut world, scene, &p);
+    let release_height = arm.release_and_retract(&mut world, scene, target_collider, &p);
     let mut peak = [0f32; 4];
     for p in &arm.phase_peak {
         for (a, b) in peak.iter_mut().zip(p) {
@@ -619,6 +575,53 @@ struct Controller<'a> {
 }
 
 impl Controller<'_> {
+    /// Extends to above the placing point, then lowers until the release height, a
+    /// contact of the target or a stall; [`ArmResult::Stalled`] when the extension lagged.
+    fn extend_and_lower(&mut self, world: &mut World, scene: &Scene, p: &Path) -> ArmResult {
+        let (cfg, dt) = (self.cfg, self.cfg.dt);
+        let (fwd, speed) = (scene.forward(), scene.arm_speed);
+        let mut result = ArmResult::Placed;
+        let steps = ((p.above - p.start).length() / speed / dt).round() as usize;
+        for _ in 0..steps {
+            let (_, lag) = self.drive(world, fwd * speed, Phase::Extend);
+            if lag > 0.05 {
+                result = ArmResult::Stalled;
+            }
+        }
+        let lower = Vector::new(0.0, -cfg.lower_speed, 0.0);
+        let max_lower = ((p.above.y - p.release.y + 0.05) / cfg.lower_speed / dt) as usize;
+        for _ in 0..max_lower {
+            let (contacts, lag) = self.drive(world, lower, Phase::Lower);
+            let y = world.w.bodies[self.robot].translation().y;
+            if contacts.target_supported || y <= p.release.y || lag > 0.015 {
+                break;
+            }
+        }
+        result
+    }
+
+    /// Releases the target (its own body, moving as the hand did), lifts, retracts and lets
+    /// things come to rest; returns the release height above the support.
+    fn release_and_retract(
+        &mut self,
+        world: &mut World,
+        scene: &Scene,
+        target_collider: Option<ColliderHandle>,
+        p: &Path,
+    ) -> f32 {
+        let (cfg, dt) = (self.cfg, self.cfg.dt);
+        let (fwd, speed) = (scene.forward(), scene.arm_speed);
+        self.reference = release_target(world, scene, self.robot, target_collider).translation;
+        let release_height = self.reference.y - (p.release.y - cfg.release_gap);
+        self.hold(world, Vector::ZERO, Phase::Release, (0.3 / dt) as usize);
+        let lift = Vector::new(0.0, cfg.lower_speed, 0.0);
+        let lift_steps = (0.05 / cfg.lower_speed / dt) as usize;
+        self.hold(world, lift, Phase::Retract, lift_steps);
+        self.hold(world, -fwd * speed, Phase::Retract, (1.0 / dt) as usize);
+        self.hold(world, Vector::ZERO, Phase::Rest, (1.0 / dt) as usize);
+        release_height
+    }
+
     /// One control step in `phase`: the reference moves at `v` and the arm follows it with
     /// a force-limited impulse. The step's contacts and the arm's lag behind the reference.
     fn drive(&mut self, world: &mut World, v: Vector, phase: Phase) -> (StepContacts, f32) {
