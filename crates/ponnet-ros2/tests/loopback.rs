@@ -2,9 +2,8 @@
 //! RGB-D frame and its camera info; the PonNet node's answer must be `predict`'s on the
 //! same frame; a placing request changes what the next frames are scored for, a bad one is
 //! reported and changes nothing. A frame in an unsupported encoding is reported, not
-//! answered. No multicast group is joined (checked in /proc/net/igmp; on a host whose `lo`
-//! is multicast-capable a join on `lo` is allowed, as it stays on the host) and every wait
-//! has a deadline.
+//! answered. No multicast group is joined off `lo` (checked in /proc/net/igmp; a join on
+//! `lo` stays on the host) and every wait has a deadline.
 
 mod common;
 
@@ -159,8 +158,8 @@ fn node_answers_like_predict_over_loopback_dds() {
         image_of(&att_d_sub, stamp, start),
     );
     let overlay = image_of(&overlay_sub, stamp, start);
-    // Both participants are up: no interface joined the DDS multicast group 239.255.0.1,
-    // except `lo` where a host made it multicast-capable (traffic still stays on it).
+    // Both participants are up: no interface but `lo` joined the DDS multicast group
+    // 239.255.0.1 (what joins `lo` stays on the host).
     common::assert_no_multicast_off_lo();
 
     // The same frame through the library's robot path.

@@ -232,16 +232,14 @@ pub fn assert_no_multicast_off_lo() {
     }
 }
 
-/// What joined the DDS multicast group 239.255.0.1 on an interface other than `lo` (or on
-/// a `lo` that is not multicast-capable), if anything: this host's /proc/net/igmp, so every
-/// process's joins (Linux; elsewhere nothing is checked).
+/// What joined the DDS multicast group 239.255.0.1 on an interface other than `lo`, if
+/// anything: this host's /proc/net/igmp, so every process's joins (Linux; elsewhere nothing
+/// is checked). A join on `lo` stays on the host, multicast-capable or not (RustDDS joins a
+/// multicast-capable `lo`; Linux also lets a socket join a `lo` without IFF_MULTICAST, where
+/// no multicast packet moves): only other interfaces fail the check.
 pub fn multicast_off_lo() -> Option<String> {
     let igmp = std::fs::read_to_string("/proc/net/igmp").ok()?;
     let joined = devices_in_group(&igmp, "0100FFEF");
-    let lo_multicast = std::fs::read_to_string("/sys/class/net/lo/flags")
-        .ok()
-        .and_then(|f| u32::from_str_radix(f.trim().trim_start_matches("0x"), 16).ok())
-        .is_some_and(|flags| flags & 0x1000 != 0); // IFF_MULTICAST
-    (!joined.iter().all(|d| lo_multicast && d == "lo"))
+    (!joined.iter().all(|d| d == "lo"))
         .then(|| format!("DDS multicast group joined on {joined:?}:\n{igmp}"))
 }
