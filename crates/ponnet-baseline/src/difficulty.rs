@@ -306,10 +306,10 @@ fn depth_rules(
     }
     let fit_on = &train[..train.len().min(DEPTH_FIT_SAMPLES)];
     let fit = depth_features(root, fit_on, progress)?;
-    let valid = (depth_features(root, valid, progress)?, any_labels(valid));
-    let rules = DepthRules::fit((&fit, fit_on), (&valid.0, &valid.1));
-    let features = depth_features(root, test, progress)?;
-    Ok(rules.score(&features, test))
+    let fv = depth_features(root, valid, progress)?;
+    let rules = DepthRules::fit((&fit, fit_on), (&fv, valid));
+    let ft = depth_features(root, test, progress)?;
+    Ok(rules.score(&ft, test))
 }
 
 /// The names of [`depth_rules`]' rules, in its order.
@@ -347,19 +347,20 @@ fn with_xh(f: &DepthFeatures, r: &SampleRecord) -> Vec<f32> {
 }
 
 impl DepthRules {
-    /// The plane rule and the ROI cut tuned on `valid`, the rest fit on `fit`.
+    /// The plane rule and the ROI cut tuned on `valid` (features of `valid_on`), the rest fit
+    /// on `fit` (features of `fit_on`).
     fn fit(
         (fit, fit_on): (&[DepthFeatures], &[&SampleRecord]),
-        (valid, y_valid): (&[DepthFeatures], &[u8]),
+        (valid, valid_on): (&[DepthFeatures], &[&SampleRecord]),
     ) -> Self {
-        let y_fit = any_labels(fit_on);
+        let (y_fit, y_valid) = (any_labels(fit_on), any_labels(valid_on));
         let column = |f: &[DepthFeatures], v: fn(&DepthFeatures) -> f32| -> Vec<f32> {
             f.iter().map(v).collect()
         };
         let rows: Vec<Vec<f32>> = fit.iter().zip(fit_on).map(|(f, r)| with_xh(f, r)).collect();
         DepthRules {
-            plane: FreeAreaRule::tune(&valid.iter().map(|f| f.0).collect::<Vec<_>>(), y_valid),
-            cut: Threshold::tune(&column(valid, |f| f.1.free_distance_roi), y_valid),
+            plane: FreeAreaRule::tune(&valid.iter().map(|f| f.0).collect::<Vec<_>>(), &y_valid),
+            cut: Threshold::tune(&column(valid, |f| f.1.free_distance_roi), &y_valid),
             stump: Threshold::tune(&column(fit, |f| f.1.free_distance_frame), &y_fit),
             logistic: Logistic::fit(&fit.iter().map(stats).collect::<Vec<_>>(), &y_fit),
             logistic_xh: Logistic::fit(&rows, &y_fit),

@@ -6,6 +6,8 @@
 //! Field names are the reference layout's (docs/model.md): checkpoints name tensors
 //! `backbone.*`, `att_rgb.*`, … ([`crate::reference_key_map`] adds the `streams.` prefix).
 
+use std::borrow::Cow;
+
 use burn::module::Module;
 use burn::nn::Linear;
 use burn::tensor::Tensor;
@@ -203,18 +205,20 @@ fn attended<N: Norm>(
 }
 
 impl<N: Norm> TwoStreams<N> {
+    /// The RGB and the depth stream's backbone: a shared backbone with per-stream statistics
+    /// runs the depth stream through a view reading (and in training updating) its depth
+    /// statistics.
+    fn stream_backbones(&self) -> (&ResNet<N>, Cow<'_, ResNet<N>>) {
+        match &self.backbone {
+            Backbones::Separate(pair) => (&pair.rgb, Cow::Borrowed(&pair.depth)),
+            Backbones::Shared(b) if b.has_depth_statistics() => (b, Cow::Owned(b.depth_view())),
+            Backbones::Shared(b) => (b, Cow::Borrowed(b)),
+        }
+    }
+
     fn forward(&self, x_r: Tensor<4>, x_d: Tensor<4>) -> StreamsOutput {
-        // A shared backbone with per-stream statistics runs the depth stream through a view
-        // reading (and in training updating) its depth statistics.
-        let depth_view;
-        let (backbone_r, backbone_d) = match &self.backbone {
-            Backbones::Separate(pair) => (&pair.rgb, &pair.depth),
-            Backbones::Shared(b) if b.has_depth_statistics() => {
-                depth_view = b.depth_view();
-                (b, &depth_view)
-            }
-            Backbones::Shared(b) => (b, b),
-        };
+        let (backbone_r, backbone_d) = self.stream_backbones();
+        let backbone_d = &*backbone_d;
         let schedule = StreamSchedule::choose(
             &x_r.device(),
             backbone_r.bn1.uses_batch_statistics(&x_r.device()),
@@ -384,16 +388,8 @@ mod tests {
             config.per_stream_statistics = per_stream;
             let (s, [x_r, x_d]) = two_streams(config);
             let concurrent = s.forward(x_r.clone(), x_d.clone());
-            let depth_view;
-            let (b_r, b_d) = match &s.backbone {
-                Backbones::Separate(pair) => (&pair.rgb, &pair.depth),
-                Backbones::Shared(b) if per_stream => {
-                    depth_view = b.depth_view();
-                    (b, &depth_view)
-                }
-                Backbones::Shared(b) => (b, b),
-            };
-            let (phased_r, phased_d) = s.in_phases(false, (b_r, b_d), (x_r.clone(), x_d.clone()));
+            let (b_r, b_d) = s.stream_backbones();
+            let (phased_r, phased_d) = s.in_phases(false, (b_r, &*b_d), (x_r.clone(), x_d.clone()));
             // The same kernels on the same batches: the same numbers.
             let (map_r, map_d) = (concurrent.rgb.unwrap().1, concurrent.depth.unwrap().1);
             map_r

@@ -27,13 +27,9 @@ static LIMIT: AtomicU8 = AtomicU8::new(u8::MAX);
 
 /// The [`Isa`] the kernels run now: this CPU's widest, or less under [`limit_isa`].
 pub fn isa() -> Isa {
-    let limit = LIMIT.load(Ordering::Relaxed);
-    let detected = detected();
-    Isa::ALL
-        .into_iter()
-        .filter(|&isa| isa <= detected && (isa as u8) <= limit)
-        .max()
-        .unwrap_or(Isa::Baseline)
+    // `ALL` is indexed by discriminant; past its end (`u8::MAX`) there is no limit.
+    let limit = Isa::ALL.get(usize::from(LIMIT.load(Ordering::Relaxed)));
+    detected().min(limit.copied().unwrap_or(Isa::Avx512))
 }
 
 /// Lets the kernels use at most `widest` from now on (in every thread); returns the [`Isa`]

@@ -339,13 +339,9 @@ pub fn train(
     let (_lock, resuming) = claim_run(&paths, opts)?;
     let (train_set, valid_set, fingerprint) = open_training_data(data, &paths, cfg, progress)?;
     let ad = device.clone().autodiff();
-    let start = Start {
-        paths: &paths,
-        cfg,
-        fingerprint,
-        device: &ad,
-    };
-    let (mut model, mut optim, mut state) = start.fresh_or_resumed(resuming, opts)?;
+    let weights = opts.backbone_weights.as_deref();
+    let (mut model, mut optim, mut state) =
+        fresh_or_resumed(&paths, cfg, fingerprint, &ad, resuming, weights)?;
     let json = serde_json::to_string_pretty(cfg)
         .map_err(|e| TrainError::conversion("configuration", &e))?;
     ponnet_fs::write_bytes_atomic(&paths.config(), json)?;
@@ -501,38 +497,30 @@ fn claim_run(
     Ok((lock, resuming))
 }
 
+/// The model, optimiser and state to train on: read from the checkpoint in `paths` when
+/// `resuming` (its epochs extended to this run's), or new (`backbone_weights`: see
+/// [`TrainOptions::backbone_weights`]).
+fn fresh_or_resumed(
+    paths: &RunPaths,
+    cfg: &TrainConfig,
+    fingerprint: u64,
+    device: &Device,
+    resuming: bool,
+    backbone_weights: Option<&Path>,
+) -> Result<(PonNet, ModuleOptimizer, TrainState), TrainError> {
+    let adam = FusedAdam::new(cfg.beta_1, cfg.beta_2);
+    if resuming {
+        let (model, optim, mut state) = resume(paths, cfg, fingerprint, device, &adam)?;
+        state.config.epochs = cfg.epochs; // a resumed run may be extended
+        return Ok((model, optim, state));
+    }
+    let model = init_model(cfg, device, backbone_weights)?;
+    let state = TrainState::new(cfg.clone(), fingerprint);
+    Ok((model, adam.init(), state))
+}
+
 /// The model, optimiser and state of the checkpoint in `paths`, which must have been made
 /// with `cfg` (epochs aside) on the dataset of `fingerprint`.
-/// Where a training run starts from: a fresh model or its run folder's checkpoint.
-struct Start<'a> {
-    paths: &'a RunPaths,
-    cfg: &'a TrainConfig,
-    fingerprint: u64,
-    device: &'a Device,
-}
-
-impl Start<'_> {
-    /// The model, optimiser and state to train on: read from the checkpoint when
-    /// `resuming` (its epochs extended to this run's), or new.
-    fn fresh_or_resumed(
-        &self,
-        resuming: bool,
-        opts: &TrainOptions,
-    ) -> Result<(PonNet, ModuleOptimizer, TrainState), TrainError> {
-        let (cfg, device) = (self.cfg, self.device);
-        let adam = FusedAdam::new(cfg.beta_1, cfg.beta_2);
-        if resuming {
-            let (model, optim, mut state) =
-                resume(self.paths, cfg, self.fingerprint, device, &adam)?;
-            state.config.epochs = cfg.epochs; // a resumed run may be extended
-            return Ok((model, optim, state));
-        }
-        let model = init_model(cfg, device, opts.backbone_weights.as_deref())?;
-        let state = TrainState::new(cfg.clone(), self.fingerprint);
-        Ok((model, adam.init(), state))
-    }
-}
-
 fn resume(
     paths: &RunPaths,
     cfg: &TrainConfig,
