@@ -59,10 +59,11 @@ impl PreActBlock {
 
     /// The block with `bn2` folded into `conv1` (inference only).
     pub fn fold_batch_norm(self) -> PreActBlock<Folded> {
+        let conv1 = fold_conv_bn(self.conv1, &self.bn2);
         PreActBlock {
             bn1: self.bn1,
-            conv1: fold_conv_bn(self.conv1, &self.bn2),
-            bn2: Folded,
+            bn2: Folded::of(&conv1),
+            conv1,
             conv2: self.conv2,
         }
     }
@@ -147,6 +148,8 @@ impl AttentionBranch {
     /// The same branch with every foldable BatchNorm folded into a convolution (inference
     /// only): `bn2` of each block, `bn_att2` into `att_conv`, `bn_att3` into `att_conv3`.
     pub fn fold_batch_norm(self) -> AttentionBranch<Folded> {
+        let att_conv = fold_conv_bn(self.att_conv, &self.bn_att2);
+        let att_conv3 = fold_conv_bn(self.att_conv3, &self.bn_att3);
         AttentionBranch {
             blocks: self
                 .blocks
@@ -154,11 +157,11 @@ impl AttentionBranch {
                 .map(PreActBlock::fold_batch_norm)
                 .collect(),
             bn_att: self.bn_att,
-            att_conv: fold_conv_bn(self.att_conv, &self.bn_att2),
-            bn_att2: Folded,
+            bn_att2: Folded::of(&att_conv),
+            att_conv,
             att_conv2: self.att_conv2,
-            att_conv3: fold_conv_bn(self.att_conv3, &self.bn_att3),
-            bn_att3: Folded,
+            bn_att3: Folded::of(&att_conv3),
+            att_conv3,
         }
     }
 }

@@ -65,6 +65,29 @@ pub trait PonNetOps: Backend {
         epilogue::<Self>(y, residual.into_option(), relu)
     }
 
+    /// A 3×3 convolution's `weight` `[C_out, C_in, 3, 3]` in the domain of Winograd's
+    /// F(2×2, 3×3), `[16, C_out, C_in]`: `(G ⊗ G) · w` per kernel (see [`crate::conv`]).
+    fn transform_kernels(weight: FloatTensor<Self>) -> FloatTensor<Self> {
+        burn_transform_kernels::<Self>(weight)
+    }
+
+    /// [`PonNetOps::conv_forward`] with `kernels` = [`PonNetOps::transform_kernels`] of
+    /// `weight`, which a backend may use instead of transforming `weight` itself (Flex does,
+    /// on maps large enough for Winograd's path); the same result.
+    #[allow(clippy::too_many_arguments)]
+    fn conv_forward_transformed(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        kernels: FloatTensor<Self>,
+        #[extension_type] bias: OptionalTensor<Self>,
+        #[extension_type] residual: OptionalTensor<Self>,
+        options: ConvOptions<2>,
+        relu: bool,
+    ) -> FloatTensor<Self> {
+        drop(kernels);
+        Self::conv_forward(x, weight, bias, residual, options, relu)
+    }
+
     /// The gradient of `conv2d(x, weight)` with respect to `x`, given the output's `grad`.
     fn conv_input_backward(
         x: FloatTensor<Self>,
@@ -213,6 +236,17 @@ pub(crate) fn burn_adam_step<B: Backend>(
     (p, m, v)
 }
 
+/// [`PonNetOps::transform_kernels`] on Burn's ops of `B`: `(G ⊗ G) · w` of each 3×3 kernel.
+fn burn_transform_kernels<B: Backend>(weight: FloatTensor<B>) -> FloatTensor<B> {
+    let s = weight.shape();
+    let (c_out, c_in) = (s[0], s[1]);
+    let g = TensorData::new(crate::winograd::kron_g().to_vec(), [16, 9]);
+    let g = B::float_from_data(g, &weight.device());
+    let w = B::float_reshape(weight, Shape::new([c_out * c_in, 9]));
+    let u = B::float_matmul(g, B::float_transpose(w)); // [16, C_out·C_in]
+    B::float_reshape(u, Shape::new([16, c_out, c_in]))
+}
+
 /// `grad` `[B, C, …]` summed over every dimension but 1, on Burn's ops of `B`: `[C]`.
 fn sum_but_channels<B: Backend>(grad: FloatTensor<B>) -> FloatTensor<B> {
     let dims = grad.shape();
@@ -298,6 +332,44 @@ fn owned(t: FlexTensor) -> FlexTensor {
     }
 }
 
+/// Flex's convolution with its epilogue; with `kernels` (the transformed weights of
+/// [`PonNetOps::transform_kernels`]) where given and `f32`.
+#[allow(clippy::too_many_arguments)]
+fn flex_conv(
+    x: FlexTensor,
+    weight: FlexTensor,
+    kernels: Option<FlexTensor>,
+    bias: OptionalTensor<Flex>,
+    residual: OptionalTensor<Flex>,
+    options: ConvOptions<2>,
+    relu: bool,
+) -> FlexTensor {
+    let (bias, residual) = (bias.into_option(), residual.into_option());
+    let g = geometry(&x, &weight, &options);
+    let tensors = [Some(&x), Some(&weight), bias.as_ref(), residual.as_ref()];
+    let Some(g) = g.filter(|_| all_f32(&tensors)) else {
+        return epilogue::<Flex>(Flex::conv2d(x, weight, bias, options), residual, relu);
+    };
+    let [oh, ow] = g.output().expect("checked by geometry");
+    let shape = [g.batch, g.c_out, oh, ow];
+    let (b, r) = (bias.as_ref().map(values), residual.as_ref().map(values));
+    if let Some(r) = &r {
+        assert_eq!(r.len(), shape.iter().product::<usize>(), "residual shape");
+    }
+    let epilogue = Epilogue {
+        bias: b.as_deref(),
+        residual: r.as_deref(),
+        relu,
+    };
+    let (x, w) = (values(&x), values(&weight));
+    let kernels = kernels.filter(|k| all_f32(&[Some(k)]) && conv::takes_transformed_kernels(&g));
+    let y = match kernels {
+        Some(k) => conv::forward_transformed(&g, &x, &w, &values(&k), epilogue),
+        None => conv::forward(&g, &x, &w, epilogue),
+    };
+    tensor(y, shape)
+}
+
 impl PonNetOps for Flex {
     fn conv_forward(
         x: FlexTensor,
@@ -307,27 +379,28 @@ impl PonNetOps for Flex {
         options: ConvOptions<2>,
         relu: bool,
     ) -> FlexTensor {
-        let (bias, residual) = (bias.into_option(), residual.into_option());
-        let g = geometry(&x, &weight, &options);
-        let tensors = [Some(&x), Some(&weight), bias.as_ref(), residual.as_ref()];
-        let Some(g) = g.filter(|_| all_f32(&tensors)) else {
-            return epilogue::<Self>(Self::conv2d(x, weight, bias, options), residual, relu);
-        };
-        let [oh, ow] = g.output().expect("checked by geometry");
-        let shape = [g.batch, g.c_out, oh, ow];
-        let (b, r) = (bias.as_ref().map(values), residual.as_ref().map(values));
-        if let Some(r) = &r {
-            assert_eq!(r.len(), shape.iter().product::<usize>(), "residual shape");
+        flex_conv(x, weight, None, bias, residual, options, relu)
+    }
+
+    fn transform_kernels(weight: FlexTensor) -> FlexTensor {
+        let s = weight.shape();
+        if weight.dtype() != DType::F32 || s.num_dims() != 4 || (s[2], s[3]) != (3, 3) {
+            return burn_transform_kernels::<Self>(weight);
         }
-        let epilogue = Epilogue {
-            bias: b.as_deref(),
-            residual: r.as_deref(),
-            relu,
-        };
-        tensor(
-            conv::forward(&g, &values(&x), &values(&weight), epilogue),
-            shape,
-        )
+        let u = conv::transform_kernels(&values(&weight));
+        tensor(u, [16, s[0], s[1]])
+    }
+
+    fn conv_forward_transformed(
+        x: FlexTensor,
+        weight: FlexTensor,
+        kernels: FlexTensor,
+        bias: OptionalTensor<Self>,
+        residual: OptionalTensor<Self>,
+        options: ConvOptions<2>,
+        relu: bool,
+    ) -> FlexTensor {
+        flex_conv(x, weight, Some(kernels), bias, residual, options, relu)
     }
 
     fn conv_input_backward(

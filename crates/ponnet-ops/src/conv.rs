@@ -186,6 +186,44 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
     out
 }
 
+/// Whether [`forward_transformed`] reads the transformed kernels for `g` (where the map is
+/// large enough): 3×3, stride 1, padding 1, 16 channels or more in and out. `g.batch` and
+/// `g.input` are not read.
+pub fn takes_transformed_kernels(g: &ConvGeometry) -> bool {
+    winograd::kernels_apply(g)
+}
+
+/// 3×3 kernels `w` `[C_out, C_in·9]` in the domain of Winograd's F(2×2, 3×3),
+/// `[16, C_out, C_in]`: what [`forward`] computes from `w` on every call that takes
+/// Winograd's path, once for [`forward_transformed`].
+pub fn transform_kernels(w: &[f32]) -> Vec<f32> {
+    winograd::transform_weights(w)
+}
+
+/// [`forward`] with `kernels` = [`transform_kernels`] of the same `w`: the same result,
+/// without transforming `w` again (`kernels` read where Winograd's path is taken, `w`
+/// elsewhere).
+///
+/// # Panics
+/// If `kernels` is not `16 · C_out · C_in` long.
+pub fn forward_transformed(
+    g: &ConvGeometry,
+    x: &[f32],
+    w: &[f32],
+    kernels: &[f32],
+    epilogue: Epilogue<'_>,
+) -> Vec<f32> {
+    assert_eq!(
+        kernels.len(),
+        16 * g.c_out * g.c_in,
+        "transformed kernels' length"
+    );
+    if winograd::applies(g) {
+        return winograd::transformed_forward(g, x, kernels, epilogue);
+    }
+    forward(g, x, w, epilogue)
+}
+
 /// The input gradient `dx` `[B, C_in, H, W]` from `dy` `[B, C_out, OH, OW]` and `w`.
 pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
     let thick = (TRANSPOSED_FROM..BATCHED_BELOW).contains(&g.p());

@@ -34,5 +34,6 @@ pub use adam::AdamStep;
 pub use backend::{OptionalTensor, PonNetOps};
 pub use isa::{Isa, limit_isa};
 pub use tensor::{
-    BatchNormTrain, Fused, adam_step, batch_norm_train, conv2d, runs_extension, with_burn_ops,
+    BatchNormTrain, Fused, adam_step, batch_norm_train, conv2d, conv2d_transformed, runs_extension,
+    transform_kernels, with_burn_ops,
 };

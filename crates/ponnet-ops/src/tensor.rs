@@ -10,6 +10,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::adam::AdamStep;
 use crate::backend::{PonNetOps, burn_adam_step};
+use crate::conv::{ConvGeometry, takes_transformed_kernels};
 
 thread_local! {
     /// Set inside [`with_burn_ops`].
@@ -125,6 +126,56 @@ pub fn conv2d(
         return Tensor::from_dispatch(y);
     }
     then.apply(burn::tensor::module::conv2d(x, weight, bias, options))
+}
+
+/// `weight` `[C_out, C_in, 3, 3]` transformed once into the domain of Winograd's
+/// F(2×2, 3×3), `[16, C_out, C_in]`, for [`conv2d_transformed`]: for a network whose weights
+/// no longer change (the folded inference type), this saves every forward's transform of
+/// the kernels. `None` where no forward would read it: a device other than Flex without
+/// autodiff, or a convolution other than 3×3, stride 1, padding 1, no dilation or groups,
+/// with 16 channels or more in and out.
+pub fn transform_kernels(weight: &Tensor<4>, options: &ConvOptions<2>) -> Option<Tensor<3>> {
+    let flex = !BURN_OPS.get() && matches!(weight.device().as_dispatch(), DispatchDevice::Flex(_));
+    let [c_out, c_in, kh, kw] = weight.dims();
+    let geometry = ConvGeometry {
+        batch: 1,
+        c_in,
+        c_out,
+        input: [kh, kw],
+        kernel: [kh, kw],
+        stride: options.stride,
+        padding: [1; 4],
+    };
+    let plain = options.padding == [(1, 1); 2] && options.dilation == [1, 1] && options.groups == 1;
+    (flex && plain && takes_transformed_kernels(&geometry)).then(|| {
+        let u = <Dispatch as PonNetOps>::transform_kernels(weight.clone().into_dispatch());
+        Tensor::from_dispatch(u)
+    })
+}
+
+/// [`conv2d`] with `kernels` = [`transform_kernels`] of the same `weight`: the same result,
+/// without transforming the kernels again on Flex (elsewhere `kernels` is not read).
+pub fn conv2d_transformed(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    kernels: Tensor<3>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+    then: Fused<4>,
+) -> Tensor<4> {
+    if !runs_extension(&x.device()) {
+        return conv2d(x, weight, bias, options, then);
+    }
+    let y = <Dispatch as PonNetOps>::conv_forward_transformed(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        kernels.into_dispatch(),
+        bias.map(Tensor::into_dispatch).into(),
+        then.residual.map(Tensor::into_dispatch).into(),
+        options,
+        then.relu,
+    );
+    Tensor::from_dispatch(y)
 }
 
 /// The output and batch statistics of BatchNorm in training mode.

@@ -37,11 +37,16 @@ const MIN_TILES: usize = 64;
 /// Whether [`forward`] computes `g`: 3×3, stride 1, padding 1 on every side, on maps of at
 /// least [`MIN_SIDE`]² with at least [`MIN_CHANNELS`] channels in and out.
 pub(crate) fn applies(g: &ConvGeometry) -> bool {
+    kernels_apply(g) && g.input[0] >= MIN_SIDE && g.input[1] >= MIN_SIDE
+}
+
+/// The part of [`applies`] that the kernels decide (3×3, stride 1, padding 1, at least
+/// [`MIN_CHANNELS`] in and out; batch and map size are not read): where the kernels'
+/// transform ([`transform_weights`]) is worth keeping for later calls.
+pub(crate) fn kernels_apply(g: &ConvGeometry) -> bool {
     g.kernel == [3, 3]
         && g.stride == [1, 1]
         && g.padding == [1; 4]
-        && g.input[0] >= MIN_SIDE
-        && g.input[1] >= MIN_SIDE
         && g.c_in >= MIN_CHANNELS
         && g.c_out >= MIN_CHANNELS
 }
@@ -85,12 +90,25 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue
     let (c_in, c_out) = (g.c_in, g.c_out);
     with_buffer(&U, c_out * 16 * c_in, |u| {
         weight_transform(w, u); // [16, C_out, C_in]
-        tiles_forward(g, x, u, epilogue)
+        transformed_forward(g, x, u, epilogue)
     })
 }
 
-/// [`forward`] with the transformed weights `u`.
-fn tiles_forward(g: &ConvGeometry, x: &[f32], u: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+/// The kernels `w` `[C_out, C_in·9]` in Winograd's domain, `[16, C_out, C_in]`: what
+/// [`forward`] computes on every call, for [`transformed_forward`] to reuse.
+pub(crate) fn transform_weights(w: &[f32]) -> Vec<f32> {
+    let mut u = vec![0f32; 16 * (w.len() / 9)];
+    weight_transform(w, &mut u);
+    u
+}
+
+/// [`forward`] with the kernels already transformed by [`transform_weights`].
+pub(crate) fn transformed_forward(
+    g: &ConvGeometry,
+    x: &[f32],
+    u: &[f32],
+    epilogue: Epilogue<'_>,
+) -> Vec<f32> {
     let [h, wd] = g.input;
     let (th, tw) = (h.div_ceil(2), wd.div_ceil(2));
     let (c_in, c_out) = (g.c_in, g.c_out);
@@ -296,10 +314,9 @@ const G: [[f32; 3]; 4] = [
     [0.0, 0.0, 1.0],
 ];
 
-/// `U = G g Gᵀ` of every 3×3 kernel, `w` `[C_out·C_in, 9]` → `u` `[16, C_out·C_in]`: one GEMM
-/// `u = (G ⊗ G) · wᵀ` (16 × 9 coefficients, `wᵀ` read through strides).
-fn weight_transform(w: &[f32], u: &mut [f32]) {
-    let kernels = w.len() / 9;
+/// `G ⊗ G`, `[16, 9]` row-major: entry ξ = 4r + c of `G g Gᵀ` is row ξ times the kernel's
+/// nine taps.
+pub(crate) fn kron_g() -> [f32; 16 * 9] {
     let mut coefficients = [0f32; 16 * 9];
     for (row, dst) in coefficients.chunks_mut(9).enumerate() {
         let (r, c) = (row / 4, row % 4);
@@ -307,6 +324,14 @@ fn weight_transform(w: &[f32], u: &mut [f32]) {
             *value = G[r][tap / 3] * G[c][tap % 3];
         }
     }
+    coefficients
+}
+
+/// `U = G g Gᵀ` of every 3×3 kernel, `w` `[C_out·C_in, 9]` → `u` `[16, C_out·C_in]`: one GEMM
+/// `u = (G ⊗ G) · wᵀ` (16 × 9 coefficients, `wᵀ` read through strides).
+fn weight_transform(w: &[f32], u: &mut [f32]) {
+    let kernels = w.len() / 9;
+    let coefficients = kron_g();
     // SAFETY: u is 16×kernels row-major, the coefficients 16×9, and w read as 9×kernels
     // (column stride 9, row stride 1) stays inside w.
     unsafe {

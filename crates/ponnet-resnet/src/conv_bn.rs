@@ -15,8 +15,9 @@ use ponnet_ops::Fused;
 use crate::norm::Folded;
 use crate::norm::Norm;
 
-/// Burn's options of `conv` (asymmetric explicit padding as `(begin, end)` pairs).
-fn options(conv: &Conv2d) -> Option<ConvOptions<2>> {
+/// Burn's options of `conv` (asymmetric explicit padding as `(begin, end)` pairs); `None`
+/// for `Same` padding, which depends on the input's size.
+pub(crate) fn conv_options(conv: &Conv2d) -> Option<ConvOptions<2>> {
     let padding = match &conv.padding {
         PaddingConfig2d::Valid => [(0, 0), (0, 0)],
         PaddingConfig2d::Explicit(top, left, bottom, right) => [(*top, *bottom), (*left, *right)],
@@ -32,12 +33,26 @@ fn options(conv: &Conv2d) -> Option<ConvOptions<2>> {
 
 /// `conv(x)`, then `then` (residual, ReLU).
 pub fn conv_forward(conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
-    let Some(options) = options(conv) else {
+    let Some(options) = conv_options(conv) else {
         // `Same` padding: Burn's module computes it from the input size.
         return then.apply(conv.forward(x));
     };
     let bias = conv.bias.as_ref().map(|b| b.val());
     ponnet_ops::conv2d(x, conv.weight.val(), bias, options, then)
+}
+
+/// [`conv_forward`] with `kernels` = [`ponnet_ops::transform_kernels`] of `conv`'s weight.
+pub fn conv_forward_transformed(
+    conv: &Conv2d,
+    kernels: Tensor<3>,
+    x: Tensor<4>,
+    then: Fused<4>,
+) -> Tensor<4> {
+    let Some(options) = conv_options(conv) else {
+        return conv_forward(conv, x, then);
+    };
+    let bias = conv.bias.as_ref().map(|b| b.val());
+    ponnet_ops::conv2d_transformed(x, conv.weight.val(), kernels, bias, options, then)
 }
 
 /// `norm(conv(x))`, then `then`: one fused convolution once the norm is [`Folded`].

@@ -35,9 +35,10 @@ pub fn fold_conv_bn(mut conv: Conv2d, bn: &BatchNorm) -> Conv2d {
 impl Downsample {
     /// The projection with its BN folded into the 1×1 convolution.
     pub fn fold_batch_norm(self) -> Downsample<Folded> {
+        let conv = fold_conv_bn(self.conv, &self.bn);
         Downsample {
-            conv: fold_conv_bn(self.conv, &self.bn),
-            bn: Folded,
+            bn: Folded::of(&conv),
+            conv,
         }
     }
 }
@@ -46,11 +47,13 @@ impl BasicBlock {
     /// The block with `bn1` folded into `conv1`, `bn2` into `conv2` and the shortcut's BN
     /// into its convolution.
     pub fn fold_batch_norm(self) -> BasicBlock<Folded> {
+        let conv1 = fold_conv_bn(self.conv1, &self.bn1);
+        let conv2 = fold_conv_bn(self.conv2, &self.bn2);
         BasicBlock {
-            conv1: fold_conv_bn(self.conv1, &self.bn1),
-            bn1: Folded,
-            conv2: fold_conv_bn(self.conv2, &self.bn2),
-            bn2: Folded,
+            bn1: Folded::of(&conv1),
+            conv1,
+            bn2: Folded::of(&conv2),
+            conv2,
             downsample: self.downsample.map(Downsample::fold_batch_norm),
         }
     }
@@ -59,13 +62,16 @@ impl BasicBlock {
 impl Bottleneck {
     /// The block with each BN folded into the convolution before it (shortcut included).
     pub fn fold_batch_norm(self) -> Bottleneck<Folded> {
+        let conv1 = fold_conv_bn(self.conv1, &self.bn1);
+        let conv2 = fold_conv_bn(self.conv2, &self.bn2);
+        let conv3 = fold_conv_bn(self.conv3, &self.bn3);
         Bottleneck {
-            conv1: fold_conv_bn(self.conv1, &self.bn1),
-            bn1: Folded,
-            conv2: fold_conv_bn(self.conv2, &self.bn2),
-            bn2: Folded,
-            conv3: fold_conv_bn(self.conv3, &self.bn3),
-            bn3: Folded,
+            bn1: Folded::of(&conv1),
+            conv1,
+            bn2: Folded::of(&conv2),
+            conv2,
+            bn3: Folded::of(&conv3),
+            conv3,
             downsample: self.downsample.map(Downsample::fold_batch_norm),
         }
     }
@@ -93,9 +99,10 @@ impl ResNet {
                 .map(ResidualBlock::fold_batch_norm)
                 .collect()
         };
+        let conv1 = fold_conv_bn(self.conv1, &self.bn1);
         ResNet {
-            conv1: fold_conv_bn(self.conv1, &self.bn1),
-            bn1: Folded,
+            bn1: Folded::of(&conv1),
+            conv1,
             maxpool: self.maxpool,
             layer1: layer(self.layer1),
             layer2: layer(self.layer2),

@@ -11,7 +11,7 @@ use burn::tensor::{Device, Tensor};
 use ponnet_ops::Fused;
 
 use crate::batch_norm::BatchNorm;
-use crate::conv_bn::conv_forward;
+use crate::conv_bn::{conv_forward, conv_forward_transformed, conv_options};
 
 /// What a layer applies to a convolution's output (or, before a 1×1 convolution, to its
 /// input).
@@ -76,11 +76,29 @@ impl Norm for BatchNorm {
 /// folded.save_torchvision("resnet18.safetensors".as_ref()); // ResNet<Folded>: no such method
 /// ```
 #[derive(Module, Debug)]
-pub struct Folded;
+pub struct Folded {
+    /// The folded convolution's kernels transformed once for Winograd's path
+    /// ([`ponnet_ops::transform_kernels`]: a 3×3 stride-1 convolution on Flex), so that
+    /// no forward transforms them again; `None` where no forward would read them.
+    kernels: Option<Tensor<3>>,
+}
+
+impl Folded {
+    /// The slot of `conv` once a BatchNorm is folded into it (`conv` is the folded
+    /// convolution, whose weights no longer change).
+    pub fn of(conv: &Conv2d) -> Self {
+        let kernels = conv_options(conv)
+            .and_then(|options| ponnet_ops::transform_kernels(&conv.weight.val(), &options));
+        Self { kernels }
+    }
+}
 
 impl Norm for Folded {
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
-        conv_forward(conv, x, then)
+        match &self.kernels {
+            Some(kernels) => conv_forward_transformed(conv, kernels.clone(), x, then),
+            None => conv_forward(conv, x, then),
+        }
     }
 
     fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
