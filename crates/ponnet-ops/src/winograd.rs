@@ -276,16 +276,50 @@ fn input_row(
     combine(s1, get(d1), 1.0, get(d2), 1.0);
     combine(s2, get(d2), 1.0, get(d1), -1.0);
     combine(s3, get(d1), 1.0, get(d3), -1.0);
-    // (Bᵀ d) B along rows, for tile tx on padded columns 2tx .. 2tx+3.
+    // (Bᵀ d) B along rows, for tile tx on padded columns 2tx .. 2tx+3 = (a, b, c, d):
+    // split by parity, a = e[tx], b = o[tx], c = e[tx + 1], d = o[tx + 1], so that every
+    // entry is a contiguous (vectorisable) difference or sum of two shifted rows.
+    let mut e = [0f32; SPLIT];
+    let mut o = [0f32; SPLIT];
     for (i, si) in [&*s0, &*s1, &*s2, &*s3].into_iter().enumerate() {
         let [o0, o1, o2, o3] = [0, 1, 2, 3].map(|j| dst(4 * i + j));
-        for tx in 0..tw {
-            let (a, b, c, d) = (si[2 * tx], si[2 * tx + 1], si[2 * tx + 2], si[2 * tx + 3]);
-            v[o0 + tx] = a - c;
-            v[o1 + tx] = b + c;
-            v[o2 + tx] = c - b;
-            v[o3 + tx] = b - d;
+        for chunk in 0..tw.div_ceil(SPLIT - 1) {
+            let from = chunk * (SPLIT - 1);
+            let len = (SPLIT - 1).min(tw - from);
+            let (e, o) = (&mut e[..=len], &mut o[..=len]);
+            for ((e, o), pair) in e
+                .iter_mut()
+                .zip(o.iter_mut())
+                .zip(si[2 * from..].chunks_exact(2))
+            {
+                (*e, *o) = (pair[0], pair[1]);
+            }
+            let at = |offset: usize| offset + from..offset + from + len;
+            let (a, b, c, d) = (&e[..len], &o[..len], &e[1..], &o[1..]);
+            difference(&mut v[at(o0)], a, c);
+            sum(&mut v[at(o1)], b, c);
+            difference(&mut v[at(o2)], c, b);
+            difference(&mut v[at(o3)], b, d);
         }
+    }
+}
+
+/// Tiles per chunk of [`input_row`]'s parity split (on the stack), plus one.
+const SPLIT: usize = 65;
+
+/// `out = a − b` element by element.
+#[inline(always)]
+fn difference(out: &mut [f32], a: &[f32], b: &[f32]) {
+    for ((o, a), b) in out.iter_mut().zip(a).zip(b) {
+        *o = a - b;
+    }
+}
+
+/// `out = a + b` element by element.
+#[inline(always)]
+fn sum(out: &mut [f32], a: &[f32], b: &[f32]) {
+    for ((o, a), b) in out.iter_mut().zip(a).zip(b) {
+        *o = a + b;
     }
 }
 
@@ -295,14 +329,36 @@ fn input_row(
 fn output_row<'a>(tile: impl Fn(usize) -> &'a [f32], tw: usize, y: &mut [f32]) {
     let m: [&[f32]; 16] = std::array::from_fn(|xi| &tile(xi)[..tw]);
     let (top, bottom) = y.split_at_mut(2 * tw);
-    for tx in 0..tw {
-        // r_ij = Σ_k Aᵀ[i][k] m[4k + j]
-        let r0: [f32; 4] = std::array::from_fn(|j| m[j][tx] + m[4 + j][tx] + m[8 + j][tx]);
-        let r1: [f32; 4] = std::array::from_fn(|j| m[4 + j][tx] - m[8 + j][tx] - m[12 + j][tx]);
-        top[2 * tx] = r0[0] + r0[1] + r0[2];
-        top[2 * tx + 1] = r0[1] - r0[2] - r0[3];
-        bottom[2 * tx] = r1[0] + r1[1] + r1[2];
-        bottom[2 * tx + 1] = r1[1] - r1[2] - r1[3];
+    // The four outputs of each tile for up to SPLIT − 1 tiles at a time, each a contiguous
+    // (vectorisable) combination of the m's; then interleaved into the rows.
+    let mut r = [[0f32; SPLIT]; 4];
+    for chunk in 0..tw.div_ceil(SPLIT - 1) {
+        let from = chunk * (SPLIT - 1);
+        let len = (SPLIT - 1).min(tw - from);
+        let m: [&[f32]; 16] = m.map(|m| &m[from..from + len]);
+        let [r0, r1, r2, r3] = &mut r;
+        let (r0, r1, r2, r3) = (
+            &mut r0[..len],
+            &mut r1[..len],
+            &mut r2[..len],
+            &mut r3[..len],
+        );
+        for tx in 0..len {
+            // q_ij = Σ_k Aᵀ[i][k] m[4k + j]; the tile's outputs Σ_l q_il Aᵀ[j][l].
+            let q0: [f32; 4] = std::array::from_fn(|j| m[j][tx] + m[4 + j][tx] + m[8 + j][tx]);
+            let q1: [f32; 4] = std::array::from_fn(|j| m[4 + j][tx] - m[8 + j][tx] - m[12 + j][tx]);
+            r0[tx] = q0[0] + q0[1] + q0[2];
+            r1[tx] = q0[1] - q0[2] - q0[3];
+            r2[tx] = q1[0] + q1[1] + q1[2];
+            r3[tx] = q1[1] - q1[2] - q1[3];
+        }
+        let (t, b) = (
+            &mut top[2 * from..2 * (from + len)],
+            &mut bottom[2 * from..2 * (from + len)],
+        );
+        for (tx, (t, b)) in t.chunks_exact_mut(2).zip(b.chunks_exact_mut(2)).enumerate() {
+            (t[0], t[1], b[0], b[1]) = (r[0][tx], r[1][tx], r[2][tx], r[3][tx]);
+        }
     }
 }
 
@@ -409,6 +465,7 @@ mod tests {
             (3, 17, 16, 8, 11),
             (2, 32, 16, 10, 8),
             (2, 16, 16, 24, 22),
+            (1, 16, 16, 6, 134), // 67 tiles a row: more than one chunk of the parity split
         ] {
             let g = ConvGeometry {
                 batch,
