@@ -32,8 +32,37 @@ impl Fnv {
 /// test) each record and the length and modification time of its files, with
 /// [`PREPROCESS_VERSION`]. Only the records in the splits count: a train split cut to its
 /// first N (`--train-samples`) keeps its fingerprint while records are appended to the
-/// manifest.
+/// manifest. Cheap (no image is read): what the training cache is keyed on.
 pub fn dataset_fingerprint(splits: &Splits) -> Result<u64, DataError> {
+    fingerprint(splits, |h, _path, meta| {
+        let mtime = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_nanos() as u64);
+        h.u64(mtime);
+        Ok(())
+    })
+}
+
+/// [`dataset_fingerprint`] with each file's bytes in place of its modification time: the
+/// same for the same data made again or on another machine (the simulator's samples depend
+/// only on seed and index), different for any changed byte. Reads every image of the
+/// splits (seconds for 34,000 samples at 256×192): what ablation results are keyed on, so
+/// that results of several runs or machines on the same data can be merged.
+pub fn dataset_content_fingerprint(splits: &Splits) -> Result<u64, DataError> {
+    fingerprint(splits, |h, path, _meta| {
+        h.bytes(&crate::decode::read_file_bounded(path)?);
+        Ok(())
+    })
+}
+
+/// The walk of both fingerprints: `dataset.json`, each split's records and, per file of a
+/// record, its name, length and what `file` adds (given the path and its metadata).
+fn fingerprint(
+    splits: &Splits,
+    mut file: impl FnMut(&mut Fnv, &Path, &std::fs::Metadata) -> Result<(), DataError>,
+) -> Result<u64, DataError> {
     let root = splits.root();
     let mut h = Fnv::new();
     h.u64(PREPROCESS_VERSION);
@@ -50,20 +79,15 @@ pub fn dataset_fingerprint(splits: &Splits) -> Result<u64, DataError> {
                 message: format!("record '{}' does not serialise: {e}", r.id),
             })?;
             h.bytes(&bytes);
-            for file in [&r.rgb, &r.depth] {
-                let path = root.join(file);
+            for name in [&r.rgb, &r.depth] {
+                let path = root.join(name);
                 let meta = std::fs::metadata(&path).map_err(|e| DataError::Missing {
                     path: path.clone(),
                     message: e.to_string(),
                 })?;
-                h.bytes(file.as_os_str().as_encoded_bytes());
+                h.bytes(name.as_os_str().as_encoded_bytes());
                 h.u64(meta.len());
-                let mtime = meta
-                    .modified()
-                    .ok()
-                    .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-                    .map_or(0, |d| d.as_nanos() as u64);
-                h.u64(mtime);
+                file(&mut h, &path, &meta)?;
             }
         }
     }

@@ -39,7 +39,7 @@ pub use dataset::{
     PonNetBatch, PonNetBatcher, PonNetDataset, PonNetSample, RecordImages, load_record,
     load_record_sizes,
 };
-pub use fingerprint::{dataset_files, dataset_fingerprint};
+pub use fingerprint::{dataset_content_fingerprint, dataset_files, dataset_fingerprint};
 pub use heatmap::{blend_heat, heat, map_values, unit_byte};
 pub use lab::{LabDataset, LabRecord};
 pub use loader::{load_samples, prefetch};

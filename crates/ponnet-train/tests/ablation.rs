@@ -1,6 +1,7 @@
 //! `ablate` as an experiment: a tiny table (2 rows × 2 trials at 32²) killed part-way,
 //! refused without `--resume`, resumed over a torn results line, and equal to the table of
-//! an uninterrupted run; a results line of another plan is refused.
+//! an uninterrupted run; a results line of another plan is refused, and the plan key follows
+//! the data's bytes, not its files' times.
 
 mod common;
 
@@ -159,4 +160,31 @@ fn a_killed_ablation_resumes_to_the_table_of_an_uninterrupted_one() {
         err.contains("line 1") && err.contains("another plan"),
         "{err}"
     );
+}
+
+#[test]
+fn the_plan_key_follows_the_data_s_bytes_not_its_files_times() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    simulated_dataset(a.path(), 12, 9);
+    std::thread::sleep(std::time::Duration::from_millis(20)); // later modification times
+    simulated_dataset(b.path(), 12, 9);
+    let key = |dir: &Path| {
+        let splits = ponnet_data::Splits::open(dir, ponnet_train::SPLIT_SEED).unwrap();
+        ponnet_train::ablation::plan_key(&splits, &plan()).unwrap()
+    };
+    let fast = |dir: &Path| {
+        let splits = ponnet_data::Splits::open(dir, ponnet_train::SPLIT_SEED).unwrap();
+        ponnet_data::dataset_fingerprint(&splits).unwrap()
+    };
+    assert_ne!(fast(a.path()), fast(b.path()), "the cache's key reads the times");
+    assert_eq!(key(a.path()), key(b.path()), "the same data made again");
+    // One byte of one depth image changed, its length and every record kept.
+    let splits = ponnet_data::Splits::open(b.path(), ponnet_train::SPLIT_SEED).unwrap();
+    let (_, record) = &splits.records(ponnet_data::Split::Test)[0];
+    let path = b.path().join(&record.depth);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(&path, bytes).unwrap();
+    assert_ne!(key(a.path()), key(b.path()), "a changed byte");
 }

@@ -369,13 +369,14 @@ impl Run<'_> {
     }
 }
 
-/// What the results of `plan` on `splits` are keyed on: the fingerprint of the data its runs
-/// use (the train split cut to `train_samples`, as the trainer cuts it, so that records
-/// appended to the manifest later do not change it), scale, input size, epochs and the cut.
+/// What the results of `plan` on `splits` are keyed on: the content fingerprint of the data
+/// its runs use (the train split cut to `train_samples`, as the trainer cuts it, so that
+/// records appended to the manifest later do not change it; the files' bytes, not their
+/// times, so that the same data made again matches), scale, input size, epochs and the cut.
 pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationError> {
     let mut used = splits.clone();
     used.limit_train(plan.train_samples)?;
-    let fingerprint = ponnet_data::dataset_fingerprint(&used)?;
+    let fingerprint = ponnet_data::dataset_content_fingerprint(&used)?;
     let (size, epochs, _) = plan.scale.defaults();
     Ok(PlanKey {
         dataset: format!("{fingerprint:016x}"),
