@@ -166,7 +166,6 @@ fn a_killed_ablation_resumes_to_the_table_of_an_uninterrupted_one() {
 fn the_plan_key_follows_the_data_s_bytes_not_its_files_times() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     simulated_dataset(a.path(), 12, 9);
-    std::thread::sleep(std::time::Duration::from_millis(20)); // later modification times
     simulated_dataset(b.path(), 12, 9);
     let key = |dir: &Path| {
         let splits = ponnet_data::Splits::open(dir, ponnet_train::SPLIT_SEED).unwrap();
@@ -176,11 +175,22 @@ fn the_plan_key_follows_the_data_s_bytes_not_its_files_times() {
         let splits = ponnet_data::Splits::open(dir, ponnet_train::SPLIT_SEED).unwrap();
         ponnet_data::dataset_fingerprint(&splits).unwrap()
     };
-    assert_ne!(fast(a.path()), fast(b.path()), "the cache's key reads the times");
-    assert_eq!(key(a.path()), key(b.path()), "the same data made again");
-    // One byte of one depth image changed, its length and every record kept.
+    // Another modification time on one image of the second copy (set, so that the two
+    // copies' times differ on any file system's resolution).
     let splits = ponnet_data::Splits::open(b.path(), ponnet_train::SPLIT_SEED).unwrap();
     let (_, record) = &splits.records(ponnet_data::Split::Test)[0];
+    let then = std::time::UNIX_EPOCH + std::time::Duration::from_secs(1_000_000);
+    let file = std::fs::File::options()
+        .write(true)
+        .open(b.path().join(&record.rgb));
+    file.unwrap().set_modified(then).unwrap();
+    assert_ne!(
+        fast(a.path()),
+        fast(b.path()),
+        "the cache's key reads the times"
+    );
+    assert_eq!(key(a.path()), key(b.path()), "the same data made again");
+    // One byte of one depth image changed, its length and every record kept.
     let path = b.path().join(&record.depth);
     let mut bytes = std::fs::read(&path).unwrap();
     let last = bytes.len() - 1;
