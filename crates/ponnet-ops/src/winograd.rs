@@ -203,15 +203,26 @@ fn block_body(
         false => m.chunks_mut(c_out * n).enumerate().for_each(gemm),
     }
     let mut y = vec![0f32; 2 * 2 * tw];
+    let mut scratch = vec![0f32; 12 * n];
     for co in 0..c_out {
         let bias = epilogue.bias.map_or(0.0, |bias| bias[co]);
+        // The four outputs of every tile of the block (n of them, in tile-row order).
+        let entry = |xi: usize| &m[(xi * c_out + co) * n..][..n];
+        let [r0, r1, r2, r3] = output_tiles(entry, &mut scratch, n);
         for k in 0..count {
             let (b, ty) = ((first + k) / th, (first + k) % th);
-            let tile = |xi: usize| {
-                let at = (xi * c_out + co) * n + k * tw;
-                &m[at..at + tw]
-            };
-            output_row(tile, tw, &mut y);
+            let (top, bottom) = y.split_at_mut(2 * tw);
+            let tiles = k * tw..(k + 1) * tw;
+            let r = [
+                &r0[tiles.clone()],
+                &r1[tiles.clone()],
+                &r2[tiles.clone()],
+                &r3[tiles],
+            ];
+            let rows = top.chunks_exact_mut(2).zip(bottom.chunks_exact_mut(2));
+            for (tx, (t, bt)) in rows.enumerate() {
+                (t[0], t[1], bt[0], bt[1]) = (r[0][tx], r[1][tx], r[2][tx], r[3][tx]);
+            }
             let oy = 2 * ty;
             let height = 2.min(h - oy);
             let offset = (b * c_out + co) * p + oy * wd;
@@ -323,42 +334,51 @@ fn sum(out: &mut [f32], a: &[f32], b: &[f32]) {
     }
 }
 
-/// `Aᵀ m A` of a tile row: `tile(ξ)` gives entry ξ of its `tw` tiles; `y` (2 rows of
-/// `2·tw`) receives the two output rows. `Aᵀ` rows: (1, 1, 1, 0), (0, 1, −1, −1).
+/// `Aᵀ m A` of `n` tiles: `entry(ξ)` gives entry ξ of each; returns the tiles' four
+/// outputs (top left, top right, bottom left, bottom right), `n` each, inside `scratch`
+/// (`12·n` floats). `Aᵀ` rows: (1, 1, 1, 0), (0, 1, −1, −1). Each step is a contiguous
+/// three-term sum or difference over the tiles (vector loops).
 #[inline(always)]
-fn output_row<'a>(tile: impl Fn(usize) -> &'a [f32], tw: usize, y: &mut [f32]) {
-    let m: [&[f32]; 16] = std::array::from_fn(|xi| &tile(xi)[..tw]);
-    let (top, bottom) = y.split_at_mut(2 * tw);
-    // The four outputs of each tile for up to SPLIT − 1 tiles at a time, each a contiguous
-    // (vectorisable) combination of the m's; then interleaved into the rows.
-    let mut r = [[0f32; SPLIT]; 4];
-    for chunk in 0..tw.div_ceil(SPLIT - 1) {
-        let from = chunk * (SPLIT - 1);
-        let len = (SPLIT - 1).min(tw - from);
-        let m: [&[f32]; 16] = m.map(|m| &m[from..from + len]);
-        let [r0, r1, r2, r3] = &mut r;
-        let (r0, r1, r2, r3) = (
-            &mut r0[..len],
-            &mut r1[..len],
-            &mut r2[..len],
-            &mut r3[..len],
-        );
-        for tx in 0..len {
-            // q_ij = Σ_k Aᵀ[i][k] m[4k + j]; the tile's outputs Σ_l q_il Aᵀ[j][l].
-            let q0: [f32; 4] = std::array::from_fn(|j| m[j][tx] + m[4 + j][tx] + m[8 + j][tx]);
-            let q1: [f32; 4] = std::array::from_fn(|j| m[4 + j][tx] - m[8 + j][tx] - m[12 + j][tx]);
-            r0[tx] = q0[0] + q0[1] + q0[2];
-            r1[tx] = q0[1] - q0[2] - q0[3];
-            r2[tx] = q1[0] + q1[1] + q1[2];
-            r3[tx] = q1[1] - q1[2] - q1[3];
+fn output_tiles<'a, 's>(
+    entry: impl Fn(usize) -> &'a [f32],
+    scratch: &'s mut [f32],
+    n: usize,
+) -> [&'s [f32]; 4] {
+    let (q, r) = scratch.split_at_mut(8 * n);
+    // q_ij = Σ_k Aᵀ[i][k] m[4k + j]: q_0j = m_j + m_4+j + m_8+j, q_1j = m_4+j − m_8+j − m_12+j.
+    for (j, q) in q.chunks_exact_mut(n).enumerate() {
+        let (i, j) = (j / 4, j % 4);
+        match i {
+            0 => add3(q, entry(j), entry(4 + j), entry(8 + j)),
+            _ => sub3(q, entry(4 + j), entry(8 + j), entry(12 + j)),
         }
-        let (t, b) = (
-            &mut top[2 * from..2 * (from + len)],
-            &mut bottom[2 * from..2 * (from + len)],
-        );
-        for (tx, (t, b)) in t.chunks_exact_mut(2).zip(b.chunks_exact_mut(2)).enumerate() {
-            (t[0], t[1], b[0], b[1]) = (r[0][tx], r[1][tx], r[2][tx], r[3][tx]);
-        }
+    }
+    let q = &*q;
+    let q: [&[f32]; 8] = std::array::from_fn(|i| &q[i * n..(i + 1) * n]);
+    let (r01, r23) = r.split_at_mut(2 * n);
+    let (r0, r1) = r01.split_at_mut(n);
+    let (r2, r3) = r23.split_at_mut(n);
+    // The outputs Σ_l q_il Aᵀ[j][l].
+    add3(r0, q[0], q[1], q[2]);
+    sub3(r1, q[1], q[2], q[3]);
+    add3(r2, q[4], q[5], q[6]);
+    sub3(r3, q[5], q[6], q[7]);
+    [&*r0, &*r1, &*r2, &*r3]
+}
+
+/// `out = a + b + c` element by element.
+#[inline(always)]
+fn add3(out: &mut [f32], a: &[f32], b: &[f32], c: &[f32]) {
+    for (((o, a), b), c) in out.iter_mut().zip(a).zip(b).zip(c) {
+        *o = a + b + c;
+    }
+}
+
+/// `out = a − b − c` element by element.
+#[inline(always)]
+fn sub3(out: &mut [f32], a: &[f32], b: &[f32], c: &[f32]) {
+    for (((o, a), b), c) in out.iter_mut().zip(a).zip(b).zip(c) {
+        *o = a - b - c;
     }
 }
 
