@@ -44,6 +44,16 @@ impl PairedTest {
         };
         (delta, p)
     }
+
+    /// The p-value as a clause of a sentence: `p = 0.0116`, or `p < 0.0002` below the
+    /// bootstrap's resolution.
+    pub fn p_clause(&self) -> String {
+        let (_, p) = self.markdown();
+        match p.starts_with('<') {
+            true => format!("p {p}"),
+            false => format!("p = {p}"),
+        }
+    }
 }
 
 /// The 95 % Wilson score interval of an accuracy of `correct` out of `n` (it stays inside
@@ -134,6 +144,20 @@ mod tests {
         // Narrower with more samples at the same rate.
         let (a, b) = wilson_interval(400, 500);
         assert!(b - a < hi - lo && a < 0.8 && b > 0.8);
+    }
+
+    #[test]
+    fn a_p_value_below_the_resolution_reads_p_less_than_it() {
+        let test = |p_value| PairedTest {
+            difference: 0.02,
+            ci_low: 0.01,
+            ci_high: 0.03,
+            p_value,
+        };
+        assert_eq!(test(0.0116).p_clause(), "p = 0.0116");
+        let floor = 2.0 / RESAMPLES as f64;
+        assert_eq!(test(0.0).p_clause(), format!("p < {floor:.4}"));
+        assert_eq!(test(0.0).markdown().1, format!("< {floor:.4}"));
     }
 
     #[test]

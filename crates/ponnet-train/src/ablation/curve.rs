@@ -259,11 +259,11 @@ impl Crossing<'_> {
     /// One sentence: where the row first leads, whether any size resolves the lead.
     pub fn describe(&self) -> String {
         let at = |p: &CurvePoint| {
-            let (d, p_value) = p
-                .vs_plane
-                .map_or(("–".into(), "–".into()), |t| t.markdown());
+            let (d, p_value) = p.vs_plane.map_or(("–".into(), "p = –".into()), |t| {
+                (t.markdown().0, t.p_clause())
+            });
             format!(
-                "{} training samples ({d} points, p = {p_value})",
+                "{} training samples ({d} points, {p_value})",
                 p.train_samples
             )
         };
