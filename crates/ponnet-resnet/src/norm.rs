@@ -79,7 +79,9 @@ impl Norm for BatchNorm {
 pub struct Folded {
     /// The folded convolution's kernels transformed once for Winograd's path
     /// ([`ponnet_ops::transform_kernels`]: a 3×3 stride-1 convolution on Flex), so that
-    /// no forward transforms them again; `None` where no forward would read them.
+    /// no forward transforms them again; `None` where no forward would read them. A
+    /// constant of the module (no parameter: a `ModuleMapper` does not reach it), so a walk
+    /// that changes the folded weights must fold again.
     kernels: Option<Tensor<3>>,
 }
 
