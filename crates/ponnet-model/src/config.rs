@@ -125,6 +125,40 @@ pub struct PonNetConfig {
 }
 
 impl PonNetConfig {
+    /// The variant in words, for reports: backbone, streams and what they see, attention
+    /// branches, fusion (two streams only), heads and input size; e.g. `ResNet18, one
+    /// stream (depth), no attention branch, heads Any, input 64²`.
+    pub fn describe(&self) -> String {
+        let branch = match self.attention {
+            AttentionKind::None => "no attention branch",
+            _ => "one ABN attention branch",
+        };
+        let streams = match (self.attention, self.modality) {
+            (AttentionKind::Multi, _) => {
+                let backbone = match self.shared_backbone {
+                    true => "one shared backbone",
+                    false => "a backbone each",
+                };
+                let fusion = match self.fusion {
+                    FusionKind::SelfAttention => "self-attention fusion",
+                    FusionKind::Concat => "concatenation fusion",
+                };
+                format!(
+                    "two streams (RGB and depth, {backbone}), an ABN attention branch each, {fusion}"
+                )
+            }
+            (_, Modality::Rgb) => format!("one stream (RGB), {branch}"),
+            (_, Modality::Depth) => format!("one stream (depth), {branch}"),
+            (_, Modality::Rgbd) => {
+                format!("one stream (RGB and depth stacked, 6 channels), {branch}")
+            }
+        };
+        format!(
+            "{:?}, {streams}, heads {:?}, input {}²",
+            self.backbone, self.heads, self.input_size
+        )
+    }
+
     /// Checks the numbers a configuration (from a checkpoint's metadata or flags) carries:
     /// input side 16..=1024, feature width 1..=4096, `heuristic_dim` 4 (target w, h, l and
     /// camera height), finite non-negative loss weights, a finite threshold in [0, 1], a
@@ -186,6 +220,28 @@ impl PonNetConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_description_names_what_the_variant_has_and_nothing_it_lacks() {
+        let depth = crate::Preset::Type2Depth.config().describe();
+        assert!(
+            depth.contains("one stream (depth), no attention branch"),
+            "{depth}"
+        );
+        assert!(!depth.contains("fusion"), "{depth}");
+        let ponnet = crate::Preset::PonNet.config().describe();
+        assert!(
+            ponnet.contains("two streams") && ponnet.contains("self-attention fusion"),
+            "{ponnet}"
+        );
+        let type4 = crate::Preset::Type4.config().describe();
+        assert!(type4.contains("concatenation fusion"), "{type4}");
+        let type3 = crate::Preset::Type3Rgb.config().describe();
+        assert!(
+            type3.contains("one stream (RGB), one ABN attention branch"),
+            "{type3}"
+        );
+    }
 
     #[test]
     fn check_names_the_field_its_value_and_the_rule() {

@@ -186,13 +186,9 @@ pub fn markdown(state: &TrainState, test: &TestReport, extra: &str) -> String {
     let c = &state.config;
     let t = &test.test;
     let mut s = format!(
-        "# PonNet run report\n\nModel: backbone {:?}, attention {:?}, fusion {:?}, input {}², heads {:?}. \
+        "# PonNet run report\n\nModel: {}. \
          Adam lr {} β=({}, {}), batch {}, {} epochs, seed {}.\n\n",
-        c.model.backbone,
-        c.model.attention,
-        c.model.fusion,
-        c.model.input_size,
-        c.model.heads,
+        c.model.describe(),
         c.learning_rate,
         c.beta_1,
         c.beta_2,
