@@ -114,18 +114,7 @@ pub fn conv2d(
     options: ConvOptions<2>,
     then: Fused<4>,
 ) -> Tensor<4> {
-    if runs_extension(&x.device()) {
-        let y = <Dispatch as PonNetOps>::conv_forward(
-            x.into_dispatch(),
-            weight.into_dispatch(),
-            bias.map(Tensor::into_dispatch).into(),
-            then.residual.map(Tensor::into_dispatch).into(),
-            options,
-            then.relu,
-        );
-        return Tensor::from_dispatch(y);
-    }
-    then.apply(burn::tensor::module::conv2d(x, weight, bias, options))
+    fused_conv(x, weight, None, bias, options, then)
 }
 
 /// `weight` `[C_out, C_in, 3, 3]` transformed once into the domain of Winograd's
@@ -137,16 +126,17 @@ pub fn conv2d(
 pub fn transform_kernels(weight: &Tensor<4>, options: &ConvOptions<2>) -> Option<Tensor<3>> {
     let flex = !BURN_OPS.get() && matches!(weight.device().as_dispatch(), DispatchDevice::Flex(_));
     let [c_out, c_in, kh, kw] = weight.dims();
+    let [(top, bottom), (left, right)] = options.padding;
     let geometry = ConvGeometry {
         batch: 1,
         c_in,
         c_out,
-        input: [kh, kw],
+        input: [kh, kw], // not read by takes_transformed_kernels
         kernel: [kh, kw],
         stride: options.stride,
-        padding: [1; 4],
+        padding: [top, left, bottom, right],
     };
-    let plain = options.padding == [(1, 1); 2] && options.dilation == [1, 1] && options.groups == 1;
+    let plain = options.dilation == [1, 1] && options.groups == 1;
     (flex && plain && takes_transformed_kernels(&geometry)).then(|| {
         let u = <Dispatch as PonNetOps>::transform_kernels(weight.clone().into_dispatch());
         Tensor::from_dispatch(u)
@@ -163,18 +153,39 @@ pub fn conv2d_transformed(
     options: ConvOptions<2>,
     then: Fused<4>,
 ) -> Tensor<4> {
+    fused_conv(x, weight, Some(kernels), bias, options, then)
+}
+
+/// [`conv2d`] and [`conv2d_transformed`]: the extension on Flex (with the transformed
+/// kernels where given), Burn's convolution and [`Fused::apply`] elsewhere.
+fn fused_conv(
+    x: Tensor<4>,
+    weight: Tensor<4>,
+    kernels: Option<Tensor<3>>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<2>,
+    then: Fused<4>,
+) -> Tensor<4> {
     if !runs_extension(&x.device()) {
-        return conv2d(x, weight, bias, options, then);
+        return then.apply(burn::tensor::module::conv2d(x, weight, bias, options));
     }
-    let y = <Dispatch as PonNetOps>::conv_forward_transformed(
-        x.into_dispatch(),
-        weight.into_dispatch(),
-        kernels.into_dispatch(),
-        bias.map(Tensor::into_dispatch).into(),
-        then.residual.map(Tensor::into_dispatch).into(),
-        options,
-        then.relu,
-    );
+    let (x, weight) = (x.into_dispatch(), weight.into_dispatch());
+    let bias = bias.map(Tensor::into_dispatch).into();
+    let residual = then.residual.map(Tensor::into_dispatch).into();
+    let y = match kernels {
+        Some(k) => <Dispatch as PonNetOps>::conv_forward_transformed(
+            x,
+            weight,
+            k.into_dispatch(),
+            bias,
+            residual,
+            options,
+            then.relu,
+        ),
+        None => {
+            <Dispatch as PonNetOps>::conv_forward(x, weight, bias, residual, options, then.relu)
+        }
+    };
     Tensor::from_dispatch(y)
 }
 

@@ -37,21 +37,25 @@ impl PairedTest {
             100.0 * self.ci_low,
             100.0 * self.ci_high
         );
-        let floor = 2.0 / RESAMPLES as f64;
-        let p = match self.p_value {
-            p if p < floor => format!("< {floor:.4}"),
-            p => format!("{p:.4}"),
-        };
-        (delta, p)
+        (delta, self.p_text().1)
     }
 
     /// The p-value as a clause of a sentence: `p = 0.0116`, or `p < 0.0002` below the
     /// bootstrap's resolution.
     pub fn p_clause(&self) -> String {
-        let (_, p) = self.markdown();
-        match p.starts_with('<') {
-            true => format!("p {p}"),
-            false => format!("p = {p}"),
+        match self.p_text() {
+            (true, p) => format!("p {p}"),
+            (false, p) => format!("p = {p}"),
+        }
+    }
+
+    /// The p-value to the bootstrap's resolution with [`RESAMPLES`] resamples, and whether
+    /// it lies below that resolution (then `< 0.0002`).
+    fn p_text(&self) -> (bool, String) {
+        let floor = 2.0 / RESAMPLES as f64;
+        match self.p_value {
+            p if p < floor => (true, format!("< {floor:.4}")),
+            p => (false, format!("{p:.4}")),
         }
     }
 }
