@@ -7,8 +7,8 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use ponnet_resnet::{
-    BatchNorm, BatchNormConfig, Folded, Fused, Norm, conv_bn, conv_forward, fold_conv_bn,
-    global_avg_pool,
+    BatchNorm, BatchNormConfig, Folded, Fused, NoNorm, Norm, conv_bn, conv_forward,
+    fold_conv_bn, global_avg_pool,
 };
 
 fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
@@ -44,6 +44,9 @@ pub struct PreActBlock<N: Norm = BatchNorm> {
     pub bn2: N,
     /// Second 3×3 convolution.
     pub conv2: Conv2d,
+    /// What follows `conv2`: no norm ([`NoNorm`]); in the folded block a [`Folded`] that
+    /// holds `conv2`'s kernels transformed once, as every other folded convolution does.
+    pub after_conv2: N::Bare,
 }
 
 impl PreActBlock {
@@ -54,6 +57,7 @@ impl PreActBlock {
             conv1: conv([channels, channels], 3, device),
             bn2: BatchNormConfig::new(channels).init(device),
             conv2: conv([channels, channels], 3, device),
+            after_conv2: NoNorm::default(),
         }
     }
 
@@ -64,6 +68,7 @@ impl PreActBlock {
             bn1: self.bn1,
             bn2: Folded::of(&conv1),
             conv1,
+            after_conv2: Folded::of(&self.conv2),
             conv2: self.conv2,
         }
     }
@@ -74,7 +79,7 @@ impl<N: Norm> PreActBlock<N> {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let h = self.bn1.forward_act(x.clone(), Fused::relu());
         let h = conv_bn(&self.conv1, &self.bn2, h, Fused::relu());
-        conv_forward(&self.conv2, h, Fused::residual(x))
+        conv_bn(&self.conv2, &self.after_conv2, h, Fused::residual(x))
     }
 }
 
@@ -246,6 +251,26 @@ mod tests {
         );
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn a_folded_wide_branch_transforms_both_block_kernels_once_and_keeps_its_outputs() {
+        // 16 channels: the smallest width whose 3×3 convolutions take Winograd's path.
+        let device = Device::flex();
+        let branch = AttentionBranchConfig::new().with_channels(16).init(&device);
+        let f = Tensor::<4>::random([1, 16, 6, 6], Distribution::Normal(0.0, 1.0), &device);
+        let plain = branch.forward(f.clone());
+        let folded = branch.fold_batch_norm();
+        for block in &folded.blocks {
+            assert!(block.bn2.holds_kernels(), "conv1's kernels transformed");
+            assert!(block.after_conv2.holds_kernels(), "conv2's kernels transformed");
+        }
+        let folded = folded.forward(f);
+        for (a, b) in [(plain.map, folded.map), (plain.weighted, folded.weighted)] {
+            for (x, y) in host(a).iter().zip(host(b)) {
+                assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
+            }
         }
     }
 }

@@ -43,7 +43,7 @@ pub use block::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
 pub use census::batch_norm_paths;
 pub use conv_bn::{conv_bn, conv_forward};
 pub use fold::fold_conv_bn;
-pub use norm::{Folded, Norm};
+pub use norm::{Folded, NoNorm, Norm};
 /// What follows a convolution in its own pass (residual, ReLU): the `then` of [`conv_bn`].
 pub use ponnet_ops::Fused;
 pub use resnet::{ResNet, ResNetConfig, ResNetDepth, global_avg_pool};

@@ -1,5 +1,6 @@
 //! The normalisation slot of a layer: a trained [`BatchNorm`], or [`Folded`] once its affine
-//! map is part of the neighbouring convolution ([`crate::fold`]).
+//! map is part of the neighbouring convolution ([`crate::fold`]); [`NoNorm`] for a
+//! convolution that has none (which folds to a [`Folded`] all the same: its kernels).
 //!
 //! Every network type is generic over it (`ResNet<N = BatchNorm>`, …): one forward path,
 //! and the folded (inference-only) network is its own type, `ResNet<Folded>`, with no
@@ -16,6 +17,11 @@ use crate::conv_bn::{conv_forward, conv_forward_transformed, conv_options};
 /// What a layer applies to a convolution's output (or, before a 1×1 convolution, to its
 /// input).
 pub trait Norm: Module + ModuleDisplay + core::fmt::Debug + Sync {
+    /// The slot of a convolution with no norm after it, in this form of the network:
+    /// [`NoNorm`] where the norm is a [`BatchNorm`], [`Folded`] (kernels transformed once)
+    /// in a folded network.
+    type Bare: Norm;
+
     /// `norm(conv(x))`, then `then` (residual, ReLU).
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4>;
 
@@ -35,6 +41,8 @@ pub trait Norm: Module + ModuleDisplay + core::fmt::Debug + Sync {
 }
 
 impl Norm for BatchNorm {
+    type Bare = NoNorm;
+
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
         self.forward_act(conv_forward(conv, x, Fused::none()), then)
     }
@@ -93,14 +101,50 @@ impl Folded {
             .and_then(|options| ponnet_ops::transform_kernels(&conv.weight.val(), &options));
         Self { kernels }
     }
+
+    /// Whether the slot holds its convolution's transformed kernels (a forward on Flex of a
+    /// 3×3 stride-1 convolution with at least 16 channels reads them).
+    pub fn holds_kernels(&self) -> bool {
+        self.kernels.is_some()
+    }
 }
 
 impl Norm for Folded {
+    type Bare = Folded;
+
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
         match &self.kernels {
             Some(kernels) => conv_forward_transformed(conv, kernels.clone(), x, then),
             None => conv_forward(conv, x, then),
         }
+    }
+
+    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        then.apply(x)
+    }
+
+    fn uses_batch_statistics(&self, _device: &Device) -> bool {
+        false
+    }
+
+    fn has_depth_statistics(&self) -> bool {
+        false
+    }
+
+    fn use_depth_statistics(&mut self) {}
+}
+
+/// No norm: the slot of a convolution whose output goes on as it is (the second
+/// convolution of a pre-activation block). It holds nothing, so a trainable network's
+/// records and checkpoints are those of the network without it.
+#[derive(Module, Debug, Default)]
+pub struct NoNorm {}
+
+impl Norm for NoNorm {
+    type Bare = NoNorm;
+
+    fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        conv_forward(conv, x, then)
     }
 
     fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
