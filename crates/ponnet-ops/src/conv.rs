@@ -445,14 +445,18 @@ fn transposed_weight_gemm(
 }
 
 /// The weight gradient `dW` `[C_out, K]` from `x` and `dy`: one GEMM over the batch,
-/// `dW = dy[C_out, B·P] · im2col(x)[K, B·P]ᵀ`, threaded by gemm.
+/// `dW = dy[C_out, B·P] · cols[B·P, K]`, threaded by gemm. The columns are pixel-major
+/// ([`pixel_major`]): gemm reads its left operand along `K` (it computes `dWᵀ`), and from
+/// im2col's `[K, B·P]` it gathered them at a stride of `B·P`, in every thread — 11 % of a
+/// b16 64² training step.
 pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
-    let (p, k, c_out) = (g.p(), g.k(), g.c_out);
-    let n = g.batch * p;
-    let dy_t = channels_first(dy, [g.batch, c_out, p]); // [C_out, B·P]
+    let (k, c_out) = (g.k(), g.c_out);
+    let n = g.batch * g.p();
+    let dy_t = channels_first(dy, [g.batch, c_out, g.p()]); // [C_out, B·P]
     let mut dw = vec![0f32; c_out * k];
-    let mut gemm_with = |col: &[f32]| {
-        // SAFETY: dw is c_out×k, dy_t c_out×n, colᵀ n×k read with strides (n, 1).
+    with_buffer(&PIXELS, n * k, |cols| {
+        pixel_major(g, x, cols);
+        // SAFETY: dw is c_out×k, dy_t c_out×n and cols n×k, all row-major.
         unsafe {
             matmul(
                 c_out,
@@ -463,23 +467,57 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
                 false,
                 &dy_t,
                 (1, n),
-                col,
-                (n, 1),
+                cols,
+                (1, k),
                 gemm_parallelism(),
             )
         }
-    };
-    if g.direct() && g.batch == 1 {
-        gemm_with(x);
-    } else if g.direct() {
-        gemm_with(&channels_first(x, [g.batch, g.c_in, p]));
-    } else {
-        with_buffer(&SCRATCH, k * n, |col| {
-            im2col_batch(g, x, col);
-            gemm_with(col);
-        });
-    }
+    });
     dw
+}
+
+/// `cols[(i, oy, ox), (c, ki, kj)]`, `[B·P, K]`: im2col's columns of every image as rows
+/// (for a direct 1×1 convolution each image's `[C_in, P]` turned), images over the threads.
+/// Every element of `cols` is written.
+fn pixel_major(g: &ConvGeometry, x: &[f32], cols: &mut [f32]) {
+    let (p, k, img) = (g.p(), g.k(), g.c_in * g.hw());
+    cols.par_chunks_mut(p * k)
+        .enumerate()
+        .for_each(|(i, dst)| {
+            let src = &x[i * img..(i + 1) * img];
+            if g.direct() {
+                transpose(src, [k, p], dst);
+            } else {
+                with_buffer(&SCRATCH, k * p, |col| {
+                    im2col(g, src, col, false);
+                    transpose(col, [k, p], dst);
+                });
+            }
+        });
+}
+
+multiversion! {
+    /// `dst[c, r] = src[r, c]` of a `rows × cols` row-major `src`, in tiles that stay in
+    /// the first-level cache.
+    fn transpose(src: &[f32], shape: [usize; 2], dst: &mut [f32]) => transpose_body
+}
+
+/// [`transpose`]'s body (inlined into each instruction set's copy).
+#[inline(always)]
+fn transpose_body(src: &[f32], [rows, cols]: [usize; 2], dst: &mut [f32]) {
+    const TILE: usize = 16;
+    let (src, dst) = (&src[..rows * cols], &mut dst[..rows * cols]);
+    for r0 in (0..rows).step_by(TILE) {
+        let r1 = (r0 + TILE).min(rows);
+        for c0 in (0..cols).step_by(TILE) {
+            for c in c0..(c0 + TILE).min(cols) {
+                let out = &mut dst[c * rows + r0..c * rows + r1];
+                for (r, o) in (r0..r1).zip(out) {
+                    *o = src[r * cols + c];
+                }
+            }
+        }
+    }
 }
 
 /// `Σ_{b, p} dy[b, c, p]` per channel of `dy` `[B, C, P]`.
@@ -769,6 +807,8 @@ pub(crate) fn gemm_parallelism() -> Parallelism {
 thread_local! {
     /// Per-thread im2col buffer, reused across calls (no allocation, no page faults).
     static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// Per-thread buffer of the weight gradient's pixel-major columns ([`pixel_major`]).
+    static PIXELS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Runs `f` on `len` floats of this thread's buffer `slot` (contents unspecified: every
