@@ -7,8 +7,8 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 use ponnet_resnet::{
-    BatchNorm, BatchNormConfig, Folded, Fused, NoNorm, Norm, conv_bn, conv_forward,
-    fold_conv_bn, global_avg_pool,
+    BatchNorm, BatchNormConfig, Folded, Fused, NoNorm, Norm, conv_bn, conv_forward, fold_conv_bn,
+    global_avg_pool,
 };
 
 fn conv(channels: [usize; 2], kernel: usize, device: &Device) -> Conv2d {
@@ -264,7 +264,10 @@ mod tests {
         let folded = branch.fold_batch_norm();
         for block in &folded.blocks {
             assert!(block.bn2.holds_kernels(), "conv1's kernels transformed");
-            assert!(block.after_conv2.holds_kernels(), "conv2's kernels transformed");
+            assert!(
+                block.after_conv2.holds_kernels(),
+                "conv2's kernels transformed"
+            );
         }
         let folded = folded.forward(f);
         for (a, b) in [(plain.map, folded.map), (plain.weighted, folded.weighted)] {

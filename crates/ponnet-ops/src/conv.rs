@@ -481,19 +481,17 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
 /// Every element of `cols` is written.
 fn pixel_major(g: &ConvGeometry, x: &[f32], cols: &mut [f32]) {
     let (p, k, img) = (g.p(), g.k(), g.c_in * g.hw());
-    cols.par_chunks_mut(p * k)
-        .enumerate()
-        .for_each(|(i, dst)| {
-            let src = &x[i * img..(i + 1) * img];
-            if g.direct() {
-                transpose(src, [k, p], dst);
-            } else {
-                with_buffer(&SCRATCH, k * p, |col| {
-                    im2col(g, src, col, false);
-                    transpose(col, [k, p], dst);
-                });
-            }
-        });
+    cols.par_chunks_mut(p * k).enumerate().for_each(|(i, dst)| {
+        let src = &x[i * img..(i + 1) * img];
+        if g.direct() {
+            transpose(src, [k, p], dst);
+        } else {
+            with_buffer(&SCRATCH, k * p, |col| {
+                im2col(g, src, col, false);
+                transpose(col, [k, p], dst);
+            });
+        }
+    });
 }
 
 multiversion! {
