@@ -445,53 +445,81 @@ fn transposed_weight_gemm(
 }
 
 /// The weight gradient `dW` `[C_out, K]` from `x` and `dy`: one GEMM over the batch,
-/// `dW = dy[C_out, B·P] · cols[B·P, K]`, threaded by gemm. The columns are pixel-major
-/// ([`pixel_major`]): gemm reads its left operand along `K` (it computes `dWᵀ`), and from
-/// im2col's `[K, B·P]` it gathered them at a stride of `B·P`, in every thread — 11 % of a
-/// b16 64² training step.
+/// `dW' = dy[C_out, B·P] · rows[B·P, K]`, threaded by gemm, on tap-major rows
+/// ([`tap_major_rows`]), then `dW'`'s columns put back in `(c, ki, kj)` order. gemm reads its
+/// left operand along `K` (it computes `dWᵀ`): from im2col's `[K, B·P]` it gathered it at a
+/// stride of `B·P`, in every thread — 11 % of a b16 64² training step.
 pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, c_out) = (g.k(), g.c_out);
     let n = g.batch * g.p();
     let dy_t = channels_first(dy, [g.batch, c_out, g.p()]); // [C_out, B·P]
-    let mut dw = vec![0f32; c_out * k];
-    with_buffer(&PIXELS, n * k, |cols| {
-        pixel_major(g, x, cols);
-        // SAFETY: dw is c_out×k, dy_t c_out×n and cols n×k, all row-major.
+    let mut dw_taps = vec![0f32; c_out * k];
+    with_buffer(&PIXELS, n * k, |rows| {
+        tap_major_rows(g, x, rows);
+        // SAFETY: dw_taps is c_out×k, dy_t c_out×n and rows n×k, all row-major.
         unsafe {
             matmul(
                 c_out,
                 k,
                 n,
-                &mut dw,
+                &mut dw_taps,
                 (1, k),
                 false,
                 &dy_t,
                 (1, n),
-                cols,
+                rows,
                 (1, k),
                 gemm_parallelism(),
             )
         }
     });
+    let (c_in, taps) = (g.c_in, g.kernel[0] * g.kernel[1]);
+    let mut dw = vec![0f32; c_out * k];
+    for (dst, src) in dw.chunks_exact_mut(k).zip(dw_taps.chunks_exact(k)) {
+        transpose(src, [taps, c_in], dst); // (ki, kj, c) → (c, ki, kj)
+    }
     dw
 }
 
-/// `cols[(i, oy, ox), (c, ki, kj)]`, `[B·P, K]`: im2col's columns of every image as rows
-/// (for a direct 1×1 convolution each image's `[C_in, P]` turned), images over the threads.
-/// Every element of `cols` is written.
-fn pixel_major(g: &ConvGeometry, x: &[f32], cols: &mut [f32]) {
-    let (p, k, img) = (g.p(), g.k(), g.c_in * g.hw());
-    cols.par_chunks_mut(p * k).enumerate().for_each(|(i, dst)| {
-        let src = &x[i * img..(i + 1) * img];
+/// `rows[(i, oy, ox), (ki, kj, c)] = x[i, c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside),
+/// `[B·P, K]`: each image turned channels-last once, then every tap of a pixel is one
+/// contiguous run of `C_in` values. Images over the threads; every element is written.
+fn tap_major_rows(g: &ConvGeometry, x: &[f32], rows: &mut [f32]) {
+    let (p, k, hw, c_in) = (g.p(), g.k(), g.hw(), g.c_in);
+    rows.par_chunks_mut(p * k).enumerate().for_each(|(i, dst)| {
+        let src = &x[i * c_in * hw..(i + 1) * c_in * hw];
         if g.direct() {
-            transpose(src, [k, p], dst);
-        } else {
-            with_buffer(&SCRATCH, k * p, |col| {
-                im2col(g, src, col, false);
-                transpose(col, [k, p], dst);
-            });
+            transpose(src, [c_in, hw], dst);
+            return;
         }
+        with_buffer(&SCRATCH, hw * c_in, |last| {
+            transpose(src, [c_in, hw], last); // [H·W, C_in]
+            gather_taps(g, last, dst);
+        });
     });
+}
+
+/// [`tap_major_rows`] of one image from its channels-last map `last` `[H·W, C_in]`.
+fn gather_taps(g: &ConvGeometry, last: &[f32], dst: &mut [f32]) {
+    let ([h, w], [oh, ow], c_in) = (g.input, g.out(), g.c_in);
+    let ([kh, kw], [sh, sw], [pt, pl, _, _]) = (g.kernel, g.stride, g.padding);
+    for (j, row) in dst.chunks_exact_mut(g.k()).enumerate() {
+        let (oy, ox) = (j / ow, j % ow);
+        debug_assert!(oy < oh);
+        for (t, run) in row.chunks_exact_mut(c_in).enumerate() {
+            let (iy, ix) = (
+                (oy * sh + t / kw).checked_sub(pt),
+                (ox * sw + t % kw).checked_sub(pl),
+            );
+            match (iy, ix) {
+                (Some(iy), Some(ix)) if iy < h && ix < w => {
+                    run.copy_from_slice(&last[(iy * w + ix) * c_in..(iy * w + ix + 1) * c_in])
+                }
+                _ => run.fill(0.0),
+            }
+        }
+        debug_assert_eq!(row.len(), kh * kw * c_in);
+    }
 }
 
 multiversion! {
@@ -805,7 +833,7 @@ pub(crate) fn gemm_parallelism() -> Parallelism {
 thread_local! {
     /// Per-thread im2col buffer, reused across calls (no allocation, no page faults).
     static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
-    /// Per-thread buffer of the weight gradient's pixel-major columns ([`pixel_major`]).
+    /// Per-thread buffer of the weight gradient's tap-major rows ([`tap_major_rows`]).
     static PIXELS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
