@@ -358,38 +358,103 @@ fn batched(g: &ConvGeometry) -> bool {
     g.batch > 1 && g.p() < BATCHED_BELOW
 }
 
-/// [`input_grad`] as one GEMM `dcol[K, B·P] = Wᵀ · dy[C_out, B·P]`, then `col2im`.
+/// [`input_grad`] as one GEMM over the batch. A direct 1×1 convolution's is
+/// `dx[C_in, B·P] = Wᵀ · dy[C_out, B·P]`; any other's gives tap-major rows,
+/// `rows[B·P, K] = dyᵀ · W'` (`W'`'s columns in `(ki, kj, c)` order, as in [`weight_grad`]),
+/// each tap's run of `C_in` values added into a channels-last map ([`add_taps`]), then
+/// turned back: where im2col's `[K, B·P]` added rows of `P` pixels (16 at layer3 of a 64²
+/// input, 7 % of a training step), every add is a run of `C_in` channels.
 fn input_grad_batched(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
-    let (p, k, c_out) = (g.p(), g.k(), g.c_out);
+    let (p, k, c_out, c_in) = (g.p(), g.k(), g.c_out, g.c_in);
     let n = g.batch * p;
     let dy_t = channels_first(dy, [g.batch, c_out, p]); // [C_out, B·P]
-    // SAFETY: dcol is k×n, Wᵀ read through strides (k, 1) of w (row j at w[j]), dy_t c_out×n.
-    let gemm_into = |dcol: &mut [f32]| unsafe {
-        matmul(
-            k,
-            n,
-            c_out,
-            dcol,
-            (1, n),
-            false,
-            w,
-            (k, 1),
-            &dy_t,
-            (1, n),
-            gemm_parallelism(),
-        )
-    };
     if g.direct() {
         let mut dx_t = vec![0f32; k * n];
-        gemm_into(&mut dx_t);
-        return batch_first(&dx_t, [g.batch, g.c_in, p]);
+        // SAFETY: dx_t is k×n, Wᵀ read through strides (k, 1) of w, dy_t c_out×n.
+        unsafe {
+            matmul(
+                k,
+                n,
+                c_out,
+                &mut dx_t,
+                (1, n),
+                false,
+                w,
+                (k, 1),
+                &dy_t,
+                (1, n),
+                gemm_parallelism(),
+            )
+        };
+        return batch_first(&dx_t, [g.batch, c_in, p]);
     }
-    let mut dx = vec![0f32; g.batch * g.c_in * g.hw()];
-    with_buffer(&SCRATCH, k * n, |dcol| {
-        gemm_into(dcol);
-        col2im_batch(g, dcol, &mut dx);
+    let order = TapOrder::for_rows(g, n);
+    let w_rows = match order {
+        TapOrder::TapMajor => {
+            std::borrow::Cow::Owned(turn_kernels(w, [c_in, g.kernel[0] * g.kernel[1]]))
+        }
+        TapOrder::ChannelMajor => std::borrow::Cow::Borrowed(w),
+    };
+    let hw = g.hw();
+    let mut dx = vec![0f32; g.batch * c_in * hw];
+    with_buffer(&PIXELS, n * k, |rows| {
+        // SAFETY: rows is n×k, dyᵀ read through strides (n, 1) of dy_t, w_rows c_out×k.
+        unsafe {
+            matmul(
+                n,
+                k,
+                c_out,
+                rows,
+                (1, k),
+                false,
+                &dy_t,
+                (n, 1),
+                &w_rows,
+                (1, k),
+                gemm_parallelism(),
+            )
+        };
+        dx.par_chunks_mut(c_in * hw)
+            .zip(rows.par_chunks(p * k))
+            .for_each(|(dxi, rows)| {
+                with_buffer(&SCRATCH, hw * c_in, |last| {
+                    last.fill(0.0);
+                    add_taps(g, rows, last, order); // [H·W, C_in]
+                    transpose(last, [hw, c_in], dxi);
+                })
+            });
     });
     dx
+}
+
+multiversion! {
+    /// Adds one image's pixel rows (`[P, K]` in `order`, [`pixel_rows`]' layout) into its
+    /// channels-last map `last` `[H·W, C_in]`: the inverse of [`gather_taps`].
+    fn add_taps(g: &ConvGeometry, rows: &[f32], last: &mut [f32], order: TapOrder) => add_taps_body
+}
+
+/// [`add_taps`]' body (inlined into each instruction set's copy).
+#[inline(always)]
+fn add_taps_body(g: &ConvGeometry, rows: &[f32], last: &mut [f32], order: TapOrder) {
+    let (c_in, taps) = (g.c_in, g.kernel[0] * g.kernel[1]);
+    for (j, row) in rows.chunks_exact(g.k()).enumerate() {
+        for t in 0..taps {
+            let Some(q) = tap_source(g, j, t) else {
+                continue;
+            };
+            let dst = &mut last[q * c_in..(q + 1) * c_in];
+            match order {
+                TapOrder::TapMajor => {
+                    let run = &row[t * c_in..(t + 1) * c_in];
+                    dst.iter_mut().zip(run).for_each(|(d, s)| *d += s);
+                }
+                TapOrder::ChannelMajor => {
+                    let run = row[t..].iter().step_by(taps);
+                    dst.iter_mut().zip(run).for_each(|(d, s)| *d += s);
+                }
+            }
+        }
+    }
 }
 
 /// `[C, B·P]` → `[B, C, P]`, the inverse of [`channels_first`].
@@ -445,24 +510,25 @@ fn transposed_weight_gemm(
 }
 
 /// The weight gradient `dW` `[C_out, K]` from `x` and `dy`: one GEMM over the batch,
-/// `dW' = dy[C_out, B·P] · rows[B·P, K]`, threaded by gemm, on tap-major rows
-/// ([`tap_major_rows`]), then `dW'`'s columns put back in `(c, ki, kj)` order. gemm reads its
-/// left operand along `K` (it computes `dWᵀ`): from im2col's `[K, B·P]` it gathered it at a
+/// `dW = dy[C_out, B·P] · rows[B·P, K]`, threaded by gemm, on pixel rows ([`pixel_rows`];
+/// tap-major ones give `dW`'s columns in `(ki, kj, c)` order, put back after). gemm reads
+/// this operand along `K` (it computes `dWᵀ`): from im2col's `[K, B·P]` it gathered it at a
 /// stride of `B·P`, in every thread — 11 % of a b16 64² training step.
 pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, c_out) = (g.k(), g.c_out);
     let n = g.batch * g.p();
+    let order = TapOrder::for_rows(g, n);
     let dy_t = channels_first(dy, [g.batch, c_out, g.p()]); // [C_out, B·P]
-    let mut dw_taps = vec![0f32; c_out * k];
+    let mut dw = vec![0f32; c_out * k];
     with_buffer(&PIXELS, n * k, |rows| {
-        tap_major_rows(g, x, rows);
-        // SAFETY: dw_taps is c_out×k, dy_t c_out×n and rows n×k, all row-major.
+        pixel_rows(g, x, rows, order);
+        // SAFETY: dw is c_out×k, dy_t c_out×n and rows n×k, all row-major.
         unsafe {
             matmul(
                 c_out,
                 k,
                 n,
-                &mut dw_taps,
+                &mut dw,
                 (1, k),
                 false,
                 &dy_t,
@@ -473,18 +539,50 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
             )
         }
     });
-    let (c_in, taps) = (g.c_in, g.kernel[0] * g.kernel[1]);
-    let mut dw = vec![0f32; c_out * k];
-    for (dst, src) in dw.chunks_exact_mut(k).zip(dw_taps.chunks_exact(k)) {
-        transpose(src, [taps, c_in], dst); // (ki, kj, c) → (c, ki, kj)
+    match order {
+        TapOrder::TapMajor => turn_kernels(&dw, [g.kernel[0] * g.kernel[1], g.c_in]),
+        TapOrder::ChannelMajor => dw,
     }
-    dw
 }
 
-/// `rows[(i, oy, ox), (ki, kj, c)] = x[i, c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside),
-/// `[B·P, K]`: each image turned channels-last once, then every tap of a pixel is one
-/// contiguous run of `C_in` values. Images over the threads; every element is written.
-fn tap_major_rows(g: &ConvGeometry, x: &[f32], rows: &mut [f32]) {
+/// The order of a pixel row's `K = C_in · kh · kw` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TapOrder {
+    /// `(ki, kj, c)`: each tap one contiguous run of `C_in` channels.
+    TapMajor,
+    /// `(c, ki, kj)`, the weights' own order: a tap's channels `kh · kw` apart.
+    ChannelMajor,
+}
+
+impl TapOrder {
+    /// The cheaper order for `n` rows of `g`: tap-major rows move runs of channels but
+    /// need the kernels turned (`C_out · K` values, [`turn_kernels`]), channel-major ones
+    /// move single values (`n · K` of them); 1×1 kernels are both.
+    fn for_rows(g: &ConvGeometry, n: usize) -> Self {
+        match n >= g.c_out || g.kernel == [1, 1] {
+            true => TapOrder::TapMajor,
+            false => TapOrder::ChannelMajor,
+        }
+    }
+}
+
+/// Each row of `w` (`C_out` rows of `K = a · b` values, `[a, b]` row-major) turned to
+/// `[b, a]`: `(c, ki, kj)` ↔ `(ki, kj, c)` with `[a, b] = [C_in, kh·kw]` or `[kh·kw, C_in]`.
+fn turn_kernels(w: &[f32], [a, b]: [usize; 2]) -> Vec<f32> {
+    if a == 1 || b == 1 {
+        return w.to_vec();
+    }
+    let mut out = vec![0f32; w.len()];
+    out.par_chunks_mut(a * b)
+        .zip(w.par_chunks(a * b))
+        .for_each(|(dst, src)| transpose(src, [a, b], dst));
+    out
+}
+
+/// `rows[(i, oy, ox), ·] = x[i, c, oy·s + ki − pad, ox·s + kj − pad]` (0 outside) in
+/// `order`, `[B·P, K]`: each image turned channels-last once, then each tap of a pixel
+/// read as one run of `C_in` values. Images over the threads; every element is written.
+fn pixel_rows(g: &ConvGeometry, x: &[f32], rows: &mut [f32], order: TapOrder) {
     let (p, k, hw, c_in) = (g.p(), g.k(), g.hw(), g.c_in);
     rows.par_chunks_mut(p * k).enumerate().for_each(|(i, dst)| {
         let src = &x[i * c_in * hw..(i + 1) * c_in * hw];
@@ -494,31 +592,45 @@ fn tap_major_rows(g: &ConvGeometry, x: &[f32], rows: &mut [f32]) {
         }
         with_buffer(&SCRATCH, hw * c_in, |last| {
             transpose(src, [c_in, hw], last); // [H·W, C_in]
-            gather_taps(g, last, dst);
+            gather_taps(g, last, dst, order);
         });
     });
 }
 
-/// [`tap_major_rows`] of one image from its channels-last map `last` `[H·W, C_in]`.
-fn gather_taps(g: &ConvGeometry, last: &[f32], dst: &mut [f32]) {
-    let ([h, w], [oh, ow], c_in) = (g.input, g.out(), g.c_in);
-    let ([kh, kw], [sh, sw], [pt, pl, _, _]) = (g.kernel, g.stride, g.padding);
+/// The input pixel (`iy · W + ix`) that tap `t` of output pixel `j` reads; `None` in the
+/// padding.
+#[inline(always)]
+fn tap_source(g: &ConvGeometry, j: usize, t: usize) -> Option<usize> {
+    let ([h, w], ow, kw) = (g.input, g.out()[1], g.kernel[1]);
+    let ([sh, sw], [pt, pl, _, _]) = (g.stride, g.padding);
+    let (oy, ox) = (j / ow, j % ow);
+    let iy = (oy * sh + t / kw).checked_sub(pt).filter(|&y| y < h)?;
+    let ix = (ox * sw + t % kw).checked_sub(pl).filter(|&x| x < w)?;
+    Some(iy * w + ix)
+}
+
+/// [`pixel_rows`] of one image from its channels-last map `last` `[H·W, C_in]`.
+fn gather_taps(g: &ConvGeometry, last: &[f32], dst: &mut [f32], order: TapOrder) {
+    let (c_in, taps) = (g.c_in, g.kernel[0] * g.kernel[1]);
     for (j, row) in dst.chunks_exact_mut(g.k()).enumerate() {
-        let (oy, ox) = (j / ow, j % ow);
-        debug_assert!(oy < oh);
-        for (t, run) in row.chunks_exact_mut(c_in).enumerate() {
-            let (iy, ix) = (
-                (oy * sh + t / kw).checked_sub(pt),
-                (ox * sw + t % kw).checked_sub(pl),
-            );
-            match (iy, ix) {
-                (Some(iy), Some(ix)) if iy < h && ix < w => {
-                    run.copy_from_slice(&last[(iy * w + ix) * c_in..(iy * w + ix + 1) * c_in])
+        if order == TapOrder::ChannelMajor {
+            row.fill(0.0);
+        }
+        for t in 0..taps {
+            let src = tap_source(g, j, t).map(|q| &last[q * c_in..(q + 1) * c_in]);
+            match (order, src) {
+                (TapOrder::TapMajor, Some(src)) => {
+                    row[t * c_in..(t + 1) * c_in].copy_from_slice(src)
                 }
-                _ => run.fill(0.0),
+                (TapOrder::TapMajor, None) => row[t * c_in..(t + 1) * c_in].fill(0.0),
+                (TapOrder::ChannelMajor, Some(src)) => {
+                    for (d, v) in row[t..].iter_mut().step_by(taps).zip(src) {
+                        *d = *v;
+                    }
+                }
+                (TapOrder::ChannelMajor, None) => {}
             }
         }
-        debug_assert_eq!(row.len(), kh * kw * c_in);
     }
 }
 
@@ -528,20 +640,33 @@ multiversion! {
     fn transpose(src: &[f32], shape: [usize; 2], dst: &mut [f32]) => transpose_body
 }
 
-/// [`transpose`]'s body (inlined into each instruction set's copy).
+/// [`transpose`]'s body (inlined into each instruction set's copy): whole 8×8 blocks
+/// through a fixed-size array (loads and stores of 8 contiguous values, the turn in
+/// registers), the edges one value at a time.
 #[inline(always)]
 fn transpose_body(src: &[f32], [rows, cols]: [usize; 2], dst: &mut [f32]) {
-    const TILE: usize = 16;
+    const B: usize = 8;
     let (src, dst) = (&src[..rows * cols], &mut dst[..rows * cols]);
-    for r0 in (0..rows).step_by(TILE) {
-        let r1 = (r0 + TILE).min(rows);
-        for c0 in (0..cols).step_by(TILE) {
-            for c in c0..(c0 + TILE).min(cols) {
-                let out = &mut dst[c * rows + r0..c * rows + r1];
-                for (r, o) in (r0..r1).zip(out) {
-                    *o = src[r * cols + c];
+    let (full_rows, full_cols) = (rows / B * B, cols / B * B);
+    for r0 in (0..full_rows).step_by(B) {
+        for c0 in (0..full_cols).step_by(B) {
+            let block: [[f32; B]; B] = std::array::from_fn(|i| {
+                let at = (r0 + i) * cols + c0;
+                src[at..at + B].try_into().expect("8 values")
+            });
+            for j in 0..B {
+                let at = (c0 + j) * rows + r0;
+                let out: &mut [f32; B] = (&mut dst[at..at + B]).try_into().expect("8 values");
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = block[i][j];
                 }
             }
+        }
+    }
+    for r in 0..rows {
+        let from = if r < full_rows { full_cols } else { 0 };
+        for c in from..cols {
+            dst[c * rows + r] = src[r * cols + c];
         }
     }
 }
@@ -709,20 +834,6 @@ fn col2im(g: &ConvGeometry, dcol: &[f32], dx: &mut [f32], par: bool) {
     }
 }
 
-/// [`col2im`] of the whole batch from `dcol` `[K, B·P]` into `dx` `[B, C_in, H, W]`, one
-/// plane per task.
-fn col2im_batch(g: &ConvGeometry, dcol: &[f32], dx: &mut [f32]) {
-    let (p, n, hw, taps) = (g.p(), g.batch * g.p(), g.hw(), g.kernel[0] * g.kernel[1]);
-    dx.par_chunks_mut(hw).enumerate().for_each(|(j, plane)| {
-        let (i, c) = (j / g.c_in, j % g.c_in);
-        plane.fill(0.0);
-        for t in 0..taps {
-            let o = (c * taps + t) * n + i * p;
-            add_row(g, t, &dcol[o..o + p], plane);
-        }
-    });
-}
-
 multiversion! {
     /// Adds tap `t = (ki, kj)`'s row of `dcol` (`P` values of one image) into its input
     /// plane.
@@ -833,7 +944,7 @@ pub(crate) fn gemm_parallelism() -> Parallelism {
 thread_local! {
     /// Per-thread im2col buffer, reused across calls (no allocation, no page faults).
     static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
-    /// Per-thread buffer of the weight gradient's tap-major rows ([`tap_major_rows`]).
+    /// Per-thread buffer of the gradients' pixel rows ([`pixel_rows`]).
     static PIXELS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
@@ -929,6 +1040,66 @@ pub(crate) mod tests {
             .zip(want)
             .fold(0f64, |m, (g, w)| m.max((*g as f64 - w).abs()));
         diff / scale
+    }
+
+    #[test]
+    fn gradients_of_wide_convolutions_on_small_maps_match_the_definition() {
+        // Fewer pixel rows than output channels: the gradients' rows in the weights' own
+        // order (TapOrder::ChannelMajor), as at layer4 of a 64² input.
+        let kinds = [
+            (3, 1, [3, 2], 1),
+            (3, 1, [3, 2], 3),
+            (3, 2, [4, 4], 2),
+            (1, 2, [4, 5], 2),
+        ];
+        for (kernel, stride, input, batch) in kinds {
+            let g = ConvGeometry {
+                batch,
+                c_in: 4,
+                c_out: 40,
+                input,
+                kernel: [kernel; 2],
+                stride: [stride; 2],
+                padding: [kernel / 2; 4],
+            };
+            let [oh, ow] = g.out();
+            assert_eq!(
+                TapOrder::for_rows(&g, batch * oh * ow),
+                match kernel {
+                    1 => TapOrder::TapMajor,
+                    _ => TapOrder::ChannelMajor,
+                }
+            );
+            let x = values(batch * 4 * input[0] * input[1], 4);
+            let w = values(40 * 4 * kernel * kernel, 5);
+            let dy = values(batch * 40 * oh * ow, 6);
+            let [_, dx, dw] = definition(&g, &x, &w, &dy);
+            for (what, got, want) in [
+                ("dx", input_grad(&g, &w, &dy), dx),
+                ("dW", weight_grad(&g, &x, &dy), dw),
+            ] {
+                let err = relative(&got, &want);
+                assert!(err < 1e-5, "{g:?}: {what} off by {err:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_turns_whole_blocks_and_edges() {
+        for (rows, cols) in [(1, 1), (3, 10), (8, 8), (17, 9), (16, 24), (9, 3)] {
+            let src = values(rows * cols, 7);
+            let mut dst = vec![f32::NAN; rows * cols];
+            transpose(&src, [rows, cols], &mut dst);
+            for r in 0..rows {
+                for c in 0..cols {
+                    assert_eq!(
+                        dst[c * rows + r],
+                        src[r * cols + c],
+                        "{rows}×{cols} at ({r}, {c})"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
