@@ -654,12 +654,10 @@ fn transpose_body(src: &[f32], [rows, cols]: [usize; 2], dst: &mut [f32]) {
                 let at = (r0 + i) * cols + c0;
                 src[at..at + B].try_into().expect("8 values")
             });
-            for j in 0..B {
+            let turned: [[f32; B]; B] = std::array::from_fn(|j| block.map(|row| row[j]));
+            for (j, column) in turned.iter().enumerate() {
                 let at = (c0 + j) * rows + r0;
-                let out: &mut [f32; B] = (&mut dst[at..at + B]).try_into().expect("8 values");
-                for (i, o) in out.iter_mut().enumerate() {
-                    *o = block[i][j];
-                }
+                dst[at..at + B].copy_from_slice(column);
             }
         }
     }
