@@ -25,19 +25,26 @@ pub trait Norm: Module + ModuleDisplay + core::fmt::Debug + Sync {
     /// `norm(conv(x))`, then `then` (residual, ReLU).
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4>;
 
-    /// `norm(x)`, then `then`.
-    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4>;
+    /// `norm(x)`, then `then`; by default (a slot that normalises nothing) `then` alone.
+    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
+        then.apply(x)
+    }
 
     /// Whether a forward on `device` normalises with batch statistics (and updates the
-    /// running ones).
-    fn uses_batch_statistics(&self, device: &Device) -> bool;
+    /// running ones); by default no (no statistics).
+    fn uses_batch_statistics(&self, _device: &Device) -> bool {
+        false
+    }
 
-    /// Whether the layer keeps a second (depth-stream) set of running statistics.
-    fn has_depth_statistics(&self) -> bool;
+    /// Whether the layer keeps a second (depth-stream) set of running statistics; by
+    /// default no.
+    fn has_depth_statistics(&self) -> bool {
+        false
+    }
 
     /// Makes the depth-stream statistics the running ones (see
-    /// [`crate::stream_statistics`]); nothing without them.
-    fn use_depth_statistics(&mut self);
+    /// [`crate::stream_statistics`]); nothing without them (the default).
+    fn use_depth_statistics(&mut self) {}
 }
 
 impl Norm for BatchNorm {
@@ -118,20 +125,6 @@ impl Norm for Folded {
             None => conv_forward(conv, x, then),
         }
     }
-
-    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
-        then.apply(x)
-    }
-
-    fn uses_batch_statistics(&self, _device: &Device) -> bool {
-        false
-    }
-
-    fn has_depth_statistics(&self) -> bool {
-        false
-    }
-
-    fn use_depth_statistics(&mut self) {}
 }
 
 /// No norm: the slot of a convolution whose output goes on as it is (the second
@@ -146,18 +139,4 @@ impl Norm for NoNorm {
     fn conv_norm(&self, conv: &Conv2d, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
         conv_forward(conv, x, then)
     }
-
-    fn norm_act(&self, x: Tensor<4>, then: Fused<4>) -> Tensor<4> {
-        then.apply(x)
-    }
-
-    fn uses_batch_statistics(&self, _device: &Device) -> bool {
-        false
-    }
-
-    fn has_depth_statistics(&self) -> bool {
-        false
-    }
-
-    fn use_depth_statistics(&mut self) {}
 }
