@@ -203,8 +203,25 @@ mod tests {
 
     use super::*;
 
-    fn host(t: Tensor<4>) -> Vec<f32> {
+    fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().try_to_vec().unwrap()
+    }
+
+    /// The folded branch's map and weighted features (and logits, where `logits`) are the
+    /// plain branch's to 1e-4 relative.
+    fn assert_folding_kept(plain: AttentionOutput, folded: AttentionOutput, logits: bool) {
+        let mut pairs = vec![
+            (host(plain.map), host(folded.map)),
+            (host(plain.weighted), host(folded.weighted)),
+        ];
+        if logits {
+            pairs.push((host(plain.logits), host(folded.logits)));
+        }
+        for (a, b) in pairs {
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
+            }
+        }
     }
 
     #[test]
@@ -240,18 +257,7 @@ mod tests {
         );
         let plain = branch.forward(f.clone());
         let folded = branch.fold_batch_norm().forward(f);
-        for (a, b) in [(plain.map, folded.map), (plain.weighted, folded.weighted)] {
-            for (x, y) in host(a).iter().zip(host(b)) {
-                assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
-            }
-        }
-        let (a, b): (Vec<f32>, Vec<f32>) = (
-            plain.logits.into_data().try_to_vec().unwrap(),
-            folded.logits.into_data().try_to_vec().unwrap(),
-        );
-        for (x, y) in a.iter().zip(&b) {
-            assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
-        }
+        assert_folding_kept(plain, folded, true);
     }
 
     #[test]
@@ -269,11 +275,6 @@ mod tests {
                 "conv2's kernels transformed"
             );
         }
-        let folded = folded.forward(f);
-        for (a, b) in [(plain.map, folded.map), (plain.weighted, folded.weighted)] {
-            for (x, y) in host(a).iter().zip(host(b)) {
-                assert!((x - y).abs() <= 1e-4 * x.abs().max(1.0), "{x} vs {y}");
-            }
-        }
+        assert_folding_kept(plain, folded.forward(f), false);
     }
 }
