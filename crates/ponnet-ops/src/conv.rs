@@ -557,9 +557,10 @@ enum TapOrder {
 impl TapOrder {
     /// The cheaper order for `n` rows of `g`: tap-major rows move runs of channels but
     /// need the kernels turned (`C_out · K` values, [`turn_kernels`]), channel-major ones
-    /// move single values (`n · K` of them); 1×1 kernels are both.
+    /// move single values (`n · K` of them). For a 1×1 kernel the two orders are one, and
+    /// channel-major turns nothing.
     fn for_rows(g: &ConvGeometry, n: usize) -> Self {
-        match n >= g.c_out || g.kernel == [1, 1] {
+        match n >= g.c_out && g.kernel != [1, 1] {
             true => TapOrder::TapMajor,
             false => TapOrder::ChannelMajor,
         }
@@ -569,9 +570,6 @@ impl TapOrder {
 /// Each row of `w` (`C_out` rows of `K = a · b` values, `[a, b]` row-major) turned to
 /// `[b, a]`: `(c, ki, kj)` ↔ `(ki, kj, c)` with `[a, b] = [C_in, kh·kw]` or `[kh·kw, C_in]`.
 fn turn_kernels(w: &[f32], [a, b]: [usize; 2]) -> Vec<f32> {
-    if a == 1 || b == 1 {
-        return w.to_vec();
-    }
     let mut out = vec![0f32; w.len()];
     out.par_chunks_mut(a * b)
         .zip(w.par_chunks(a * b))
@@ -1042,8 +1040,9 @@ pub(crate) mod tests {
 
     #[test]
     fn gradients_of_wide_convolutions_on_small_maps_match_the_definition() {
-        // Fewer pixel rows than output channels: the gradients' rows in the weights' own
-        // order (TapOrder::ChannelMajor), as at layer4 of a 64² input.
+        // Fewer pixel rows than output channels (and 1×1 kernels, whose orders are one):
+        // the gradients' rows in the weights' own order (TapOrder::ChannelMajor), as at
+        // layer4 of a 64² input.
         let kinds = [
             (3, 1, [3, 2], 1),
             (3, 1, [3, 2], 3),
@@ -1063,10 +1062,7 @@ pub(crate) mod tests {
             let [oh, ow] = g.out();
             assert_eq!(
                 TapOrder::for_rows(&g, batch * oh * ow),
-                match kernel {
-                    1 => TapOrder::TapMajor,
-                    _ => TapOrder::ChannelMajor,
-                }
+                TapOrder::ChannelMajor
             );
             let x = values(batch * 4 * input[0] * input[1], 4);
             let w = values(40 * 4 * kernel * kernel, 5);
