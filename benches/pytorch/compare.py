@@ -24,6 +24,7 @@ CASES = [  # (case, batch, size, reps)
     ("forward", 8, 224, 5),
     ("train", 8, 64, 5),
     ("train", 8, 96, 4),
+    ("train", 8, 128, 4),
     ("train", 8, 224, 3),
 ]
 
@@ -48,6 +49,10 @@ def main():
     cases = CASES
     if a.cases:
         want = set(a.cases.split(","))
+        known = {f"{c[0]}-{c[1]}-{c[2]}" for c in CASES}
+        if want - known:
+            p.error(f"--cases: unknown {', '.join(sorted(want - known))}; "
+                    f"known: {', '.join(sorted(known))}")
         cases = [c for c in CASES if f"{c[0]}-{c[1]}-{c[2]}" in want]
     variants = a.variants.split(",")
     train_variants = a.train_variants.split(",")

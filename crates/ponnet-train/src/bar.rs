@@ -33,6 +33,9 @@ struct Lines {
 
 struct LineState {
     start: Instant,
+    /// The first position reported and when: the rate counts from it, so that a job resumed
+    /// at step 236 does not claim 236 steps in its first millisecond.
+    first: Option<(Instant, u64)>,
     last_line: Instant,
     /// The next share of the total (in percent) that prints a line.
     next_percent: u64,
@@ -92,6 +95,7 @@ impl Progress {
                 interval,
                 state: Mutex::new(LineState {
                     start: now,
+                    first: None,
                     last_line: now,
                     next_percent: LINE_PERCENT_STEP,
                     message: String::new(),
@@ -106,9 +110,15 @@ impl Progress {
         self.log(false);
     }
 
-    /// Sets the steps done.
+    /// Sets the steps done. A first position past the start (a resumed job) is where the
+    /// rate starts counting, on a bar as in the lines.
     pub fn set_position(&self, pos: u64) {
+        let resumed = self.bar.position() == 0 && pos > 1;
         self.bar.set_position(pos);
+        if resumed {
+            self.bar.tick();
+            self.bar.reset_eta();
+        }
         self.log(false);
     }
 
@@ -137,6 +147,8 @@ impl Progress {
         let (pos, len) = (self.bar.position(), self.bar.length().unwrap_or(0));
         let mut state = lock(&lines.state);
         let now = Instant::now();
+        let (since, first_pos) = *state.first.get_or_insert((now, pos));
+        let rate = steps_per_second(pos.saturating_sub(first_pos), now.duration_since(since));
         let percent = (pos * 100).checked_div(len).unwrap_or(100);
         let due = now.duration_since(state.last_line) >= lines.interval;
         if !(last || due || percent >= state.next_percent) {
@@ -149,6 +161,7 @@ impl Progress {
         let line = line(
             &lines.what,
             (pos, len, percent),
+            rate,
             now.duration_since(state.start),
             &state.message,
             last,
@@ -169,16 +182,23 @@ impl std::fmt::Debug for Progress {
     }
 }
 
-/// `what: done/total (p %), rate/s, ETA 1m 05s[, message]`, or the closing `… done in`.
+/// Steps per second over `steps` done in `span`; 0 where nothing is measured yet.
+fn steps_per_second(steps: u64, span: Duration) -> f64 {
+    let secs = span.as_secs_f64();
+    if secs > 0.0 { steps as f64 / secs } else { 0.0 }
+}
+
+/// `what: done/total (p %), rate/s, ETA 1m 05s[, message]`, or the closing `… done in`
+/// (`elapsed` since the display started).
 fn line(
     what: &str,
     (pos, len, percent): (u64, u64, u64),
+    rate: f64,
     elapsed: Duration,
     message: &str,
     last: bool,
 ) -> String {
     let secs = elapsed.as_secs_f64();
-    let rate = if secs > 0.0 { pos as f64 / secs } else { 0.0 };
     let timing = if last {
         format!("done in {}", clock(secs))
     } else if rate > 0.0 {
@@ -289,6 +309,26 @@ mod tests {
         let lines: Vec<&str> = out.lines().collect();
         assert_eq!(lines.len(), 2, "{out}");
         assert!(lines[1].starts_with("simulate: 20/100 (20 %)"), "{out}");
+    }
+
+    #[test]
+    fn a_resumed_job_counts_its_rate_from_where_it_resumed() {
+        let (s, buf) = sink();
+        let p = Progress::lines(1000, "epoch 2/3", Duration::ZERO, s);
+        p.set_position(500); // resumed here: no rate measured yet
+        std::thread::sleep(Duration::from_millis(50));
+        p.set_position(501);
+        let out = text(&buf);
+        let lines: Vec<&str> = out.lines().collect();
+        assert_eq!(lines.len(), 2, "{out}");
+        assert!(lines[0].contains(", 0.0/s, ETA ?"), "{out}");
+        // One step in ≥ 50 ms: at most 20 steps a second, not 501 in the first moments.
+        let rate: f64 = lines[1]
+            .split(", ")
+            .find_map(|f| f.strip_suffix("/s"))
+            .and_then(|r| r.parse().ok())
+            .unwrap_or_else(|| panic!("no rate in {}", lines[1]));
+        assert!(rate > 0.0 && rate <= 20.0, "{out}");
     }
 
     #[test]
