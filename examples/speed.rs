@@ -11,7 +11,8 @@
 //! 2B), `folded` (`PonNet::into_inference`, the inference path of `ponnet predict`) and
 //! `two-calls` (the backbone called once per stream instead of once on the 2B batch: what
 //! the batching gains). `train`: one step = train-mode forward, weighted loss, backward and
-//! an Adam update (the trainer's `FusedAdam`), on `device.autodiff()`. Variant `burn-ops`
+//! an Adam update (the trainer's `FusedAdam`), on `device.autodiff()`, with freed buffers
+//! kept as the trainer keeps them (`ponnet::ops::keep_freed_buffers`). Variant `burn-ops`
 //! (both cases) runs every convolution and BatchNorm on Burn's own ops instead of the
 //! project's (`ponnet::ops`), and Burn's own Adam.
 //! `--isa avx2|baseline` runs the project's own loops at that instruction set or narrower
@@ -111,6 +112,8 @@ fn main() {
                 }
             }
             "train" => {
+                // What the trainer does before its first step.
+                ponnet::ops::keep_freed_buffers();
                 let ad = device.clone().autodiff();
                 let mut model = config.init(&ad);
                 // The paper's β as `TrainConfig` sets them, with the trainer's optimiser;

@@ -21,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod adam;
+pub mod allocator;
 #[cfg(feature = "autodiff")]
 mod autodiff;
 mod backend;
@@ -31,6 +32,7 @@ mod tensor;
 mod winograd;
 
 pub use adam::AdamStep;
+pub use allocator::{Allocator, keep_freed_buffers};
 pub use backend::{OptionalTensor, PonNetOps};
 pub use isa::{Isa, limit_isa};
 pub use tensor::{

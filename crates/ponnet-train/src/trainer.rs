@@ -333,6 +333,8 @@ pub fn train(
     progress: &mut dyn FnMut(&TrainEvent<'_>),
 ) -> Result<TrainOutcome, TrainError> {
     cfg.check()?;
+    // Every step frees and allocates the same buffers: keep them rather than fault them in again.
+    ponnet_ops::keep_freed_buffers();
     let paths = RunPaths {
         root: run.to_path_buf(),
     };
