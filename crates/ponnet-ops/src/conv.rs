@@ -226,8 +226,11 @@ pub fn forward_transformed(
 
 /// The input gradient `dx` `[B, C_in, H, W]` from `dy` `[B, C_out, OH, OW]` and `w`.
 pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
-    let thick = (TRANSPOSED_FROM..BATCHED_BELOW).contains(&g.p());
-    if let Some(gt) = transposed(g).filter(|_| thick) {
+    // Mid-sized maps, and large ones where the convolution of dy takes Winograd's path.
+    let takes = |gt: &ConvGeometry| {
+        g.p() >= TRANSPOSED_FROM && (g.p() < BATCHED_BELOW || winograd::applies(gt))
+    };
+    if let Some(gt) = transposed(g).filter(takes) {
         let wt = flipped_transposed(g, w);
         return forward(&gt, dy, &wt, Epilogue::default());
     }
@@ -252,12 +255,14 @@ pub fn input_grad(g: &ConvGeometry, w: &[f32], dy: &[f32]) -> Vec<f32> {
     dx
 }
 
-/// Maps of at least this many pixels (and fewer than [`BATCHED_BELOW`]) take the input
-/// gradient of a "same" convolution as a convolution of `dy` ([`transposed`]): per image,
-/// images over the threads, its GEMMs are deeper than the batched `Wᵀ · dy` (b8, 3×3:
-/// 64→64 at 24² 3.3–3.4 vs 4.6–4.7 ms, 128→128 at 12² 3.3–3.4 vs 3.8–3.9 ms); on smaller
-/// maps the batched GEMM is faster (512→512 at 2²: 2.2–2.5 vs 5.8–8.1 ms), and on larger ones
-/// col2im per image (64→64 at 56²: 21–25 vs 29–30 ms).
+/// Maps of at least this many pixels (and fewer than [`BATCHED_BELOW`], or any larger where
+/// that convolution takes Winograd's path) take the input gradient of a "same" convolution
+/// as a convolution of `dy` ([`transposed`]): per image, images over the threads, its GEMMs
+/// are deeper than the batched `Wᵀ · dy` (b8, 3×3: 64→64 at 24² 3.3–3.4 vs 4.6–4.7 ms,
+/// 128→128 at 12² 3.3–3.4 vs 3.8–3.9 ms); on smaller maps the batched GEMM is faster
+/// (512→512 at 2²: 2.2–2.5 vs 5.8–8.1 ms). On larger ones col2im per image beat the im2col
+/// GEMM (64→64 at 56²: 21–25 vs 29–30 ms) but not Winograd (b16, 64→64, medians of 8
+/// interleaved pairs: 6.3 vs 9.0 ms at 32², 18.0 vs 28.6 ms at 56²).
 const TRANSPOSED_FROM: usize = 64;
 
 /// The input gradient of a stride-1 convolution whose output has its input's size (the
@@ -1076,6 +1081,29 @@ pub(crate) mod tests {
                 assert!(err < 1e-5, "{g:?}: {what} off by {err:e}");
             }
         }
+    }
+
+    #[test]
+    fn the_input_gradient_of_a_large_map_through_winograd_matches_the_definition() {
+        // 33×32 = 1,056 pixels, at or above BATCHED_BELOW: the convolution of dy on
+        // Winograd's path (as layer1 at 128² and 224² input), odd height for the edge tiles.
+        let g = ConvGeometry {
+            batch: 2,
+            c_in: 16,
+            c_out: 24,
+            input: [33, 32],
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1; 4],
+        };
+        assert!(g.p() >= BATCHED_BELOW);
+        assert!(transposed(&g).is_some_and(|gt| winograd::applies(&gt)));
+        let x = values(2 * 16 * 33 * 32, 7);
+        let w = values(24 * 16 * 9, 8);
+        let dy = values(2 * 24 * 33 * 32, 9);
+        let [_, dx, _] = definition(&g, &x, &w, &dy);
+        let err = relative(&input_grad(&g, &w, &dy), &dx);
+        assert!(err < 1e-5, "dx off by {err:e}");
     }
 
     #[test]
