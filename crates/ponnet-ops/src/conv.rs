@@ -523,32 +523,56 @@ pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
     let (k, c_out) = (g.k(), g.c_out);
     let n = g.batch * g.p();
     let order = TapOrder::for_rows(g, n);
-    let dy_t = channels_first(dy, [g.batch, c_out, g.p()]); // [C_out, B·P]
+    let deep = n >= DEEP_FROM * k;
+    // dy as [C_out, B·P] (rows of dW), or where deep as [B·P, C_out] (columns of dWᵀ).
+    let dy_op = if deep {
+        channels_last(dy, [g.batch, c_out, g.p()])
+    } else {
+        channels_first(dy, [g.batch, c_out, g.p()])
+    };
     let mut dw = vec![0f32; c_out * k];
     with_buffer(&PIXELS, n * k, |rows| {
         pixel_rows(g, x, rows, order);
-        // SAFETY: dw is c_out×k, dy_t c_out×n and rows n×k, all row-major.
+        // (column, row) strides of dW or dWᵀ [K, C_out], and of dy's layout above.
+        let (dst, lhs) = if deep {
+            ((c_out, 1), (c_out, 1))
+        } else {
+            ((1, k), (1, n))
+        };
+        // SAFETY: dw holds c_out×k, dy_op c_out×n and rows n×k, laid out by those strides.
         unsafe {
             matmul(
                 c_out,
                 k,
                 n,
                 &mut dw,
-                (1, k),
+                dst,
                 false,
-                &dy_t,
-                (1, n),
+                &dy_op,
+                lhs,
                 rows,
                 (1, k),
                 gemm_parallelism(),
             )
         }
     });
+    if deep {
+        let mut turned = vec![0f32; dw.len()];
+        transpose(&dw, [k, c_out], &mut turned);
+        dw = turned;
+    }
     match order {
         TapOrder::TapMajor => turn_kernels(&dw, [g.kernel[0] * g.kernel[1], g.c_in]),
         TapOrder::ChannelMajor => dw,
     }
 }
+
+/// Pixel rows per column of `dW` from which the weight gradient's GEMM takes `dy`
+/// channels-last and writes `dWᵀ` (turned after): on such deep, narrow products (64×147 over
+/// 32,768 rows at the stem of b8 128², 64×576 over 8,192–25,088 at layer1) gemm ran that
+/// layout at 1.2–2× the rate of the row-major one, and slower on shallow ones (256×2304
+/// over 512 rows: 85 vs 118 GFLOP/s, 2 threads).
+const DEEP_FROM: usize = 4;
 
 /// The order of a pixel row's `K = C_in · kh · kw` values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -876,6 +900,15 @@ fn add_row_body(g: &ConvGeometry, t: usize, src_row: &[f32], plane: &mut [f32]) 
     }
 }
 
+/// `v` `[B, C, P]` → `[B·P, C]`: each image's planes turned channels-last.
+fn channels_last(v: &[f32], [_, c, p]: [usize; 3]) -> Vec<f32> {
+    let mut out = vec![0f32; v.len()];
+    out.par_chunks_mut(p * c)
+        .zip(v.par_chunks(c * p))
+        .for_each(|(dst, src)| transpose(src, [c, p], dst));
+    out
+}
+
 /// `[B, C, P]` → `[C, B·P]` (each channel's planes side by side), planes copied in parallel.
 fn channels_first(v: &[f32], [b, c, p]: [usize; 3]) -> Vec<f32> {
     let mut out = vec![0f32; v.len()];
@@ -1104,6 +1137,36 @@ pub(crate) mod tests {
         let [_, dx, _] = definition(&g, &x, &w, &dy);
         let err = relative(&input_grad(&g, &w, &dy), &dx);
         assert!(err < 1e-5, "dx off by {err:e}");
+    }
+
+    #[test]
+    fn weight_gradients_of_deep_products_match_the_definition() {
+        // Many pixel rows per column of dW (as at the stem and layer1): dy channels-last,
+        // dWᵀ turned after; tap-major rows (3×3, 7×7 stride 2) and channel-major ones (1×1).
+        let kinds = [
+            (3, 1, [17, 16], 4, 2),
+            (7, 2, [45, 44], 3, 2),
+            (1, 1, [9, 9], 8, 2),
+        ];
+        for (kernel, stride, input, c_in, batch) in kinds {
+            let g = ConvGeometry {
+                batch,
+                c_in,
+                c_out: 8,
+                input,
+                kernel: [kernel; 2],
+                stride: [stride; 2],
+                padding: [kernel / 2; 4],
+            };
+            let [oh, ow] = g.out();
+            assert!(batch * oh * ow >= DEEP_FROM * g.k(), "{g:?} is not deep");
+            let x = values(batch * c_in * input[0] * input[1], 10);
+            let w = values(8 * g.k(), 11);
+            let dy = values(batch * 8 * oh * ow, 12);
+            let [_, _, dw] = definition(&g, &x, &w, &dy);
+            let err = relative(&weight_grad(&g, &x, &dy), &dw);
+            assert!(err < 1e-5, "{g:?}: dW off by {err:e}");
+        }
     }
 
     #[test]
