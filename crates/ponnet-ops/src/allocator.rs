@@ -27,11 +27,15 @@ const MMAP_THRESHOLD: libc::c_int = 32 << 20;
 /// peak between steps. Does nothing where `GLIBC_TUNABLES` names a `glibc.malloc` setting
 /// or the C library is not glibc.
 pub fn keep_freed_buffers() -> Allocator {
-    let tuned = std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc."));
-    if tuned {
+    if user_tuned() {
         return Allocator::UserTuned;
     }
     set_thresholds()
+}
+
+/// Whether `GLIBC_TUNABLES` names a `glibc.malloc` setting.
+fn user_tuned() -> bool {
+    std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc."))
 }
 
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -82,8 +86,7 @@ mod tests {
     #[test]
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     fn a_freed_buffer_is_reused_without_faulting_its_pages_in_again() {
-        let user = std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("glibc.malloc."));
-        if user {
+        if user_tuned() {
             assert_eq!(keep_freed_buffers(), Allocator::UserTuned);
             return;
         }

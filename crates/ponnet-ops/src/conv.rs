@@ -1065,6 +1065,16 @@ pub(crate) mod tests {
         [y, dx, dw]
     }
 
+    /// `x`, `w` and `dy` of `g`'s sizes, drawn with salts `salt`, `salt + 1` and `salt + 2`,
+    /// and the definition's `[y, dx, dW]` of them.
+    fn drawn(g: &ConvGeometry, salt: u64) -> ([Vec<f32>; 3], [Vec<f64>; 3]) {
+        let x = values(g.batch * g.c_in * g.hw(), salt);
+        let w = values(g.c_out * g.k(), salt + 1);
+        let dy = values(g.batch * g.c_out * g.p(), salt + 2);
+        let want = definition(g, &x, &w, &dy);
+        ([x, w, dy], want)
+    }
+
     /// Largest |got − want| over the largest |want|.
     fn relative(got: &[f32], want: &[f64]) -> f64 {
         assert_eq!(got.len(), want.len());
@@ -1102,10 +1112,7 @@ pub(crate) mod tests {
                 TapOrder::for_rows(&g, batch * oh * ow),
                 TapOrder::ChannelMajor
             );
-            let x = values(batch * 4 * input[0] * input[1], 4);
-            let w = values(40 * 4 * kernel * kernel, 5);
-            let dy = values(batch * 40 * oh * ow, 6);
-            let [_, dx, dw] = definition(&g, &x, &w, &dy);
+            let ([x, w, dy], [_, dx, dw]) = drawn(&g, 4);
             for (what, got, want) in [
                 ("dx", input_grad(&g, &w, &dy), dx),
                 ("dW", weight_grad(&g, &x, &dy), dw),
@@ -1131,10 +1138,7 @@ pub(crate) mod tests {
         };
         assert!(g.p() >= BATCHED_BELOW);
         assert!(transposed(&g).is_some_and(|gt| winograd::applies(&gt)));
-        let x = values(2 * 16 * 33 * 32, 7);
-        let w = values(24 * 16 * 9, 8);
-        let dy = values(2 * 24 * 33 * 32, 9);
-        let [_, dx, _] = definition(&g, &x, &w, &dy);
+        let ([_, w, dy], [_, dx, _]) = drawn(&g, 7);
         let err = relative(&input_grad(&g, &w, &dy), &dx);
         assert!(err < 1e-5, "dx off by {err:e}");
     }
@@ -1160,10 +1164,7 @@ pub(crate) mod tests {
             };
             let [oh, ow] = g.out();
             assert!(batch * oh * ow >= DEEP_FROM * g.k(), "{g:?} is not deep");
-            let x = values(batch * c_in * input[0] * input[1], 10);
-            let w = values(8 * g.k(), 11);
-            let dy = values(batch * 8 * oh * ow, 12);
-            let [_, _, dw] = definition(&g, &x, &w, &dy);
+            let ([x, _, dy], [_, _, dw]) = drawn(&g, 10);
             let err = relative(&weight_grad(&g, &x, &dy), &dw);
             assert!(err < 1e-5, "{g:?}: dW off by {err:e}");
         }
@@ -1206,11 +1207,7 @@ pub(crate) mod tests {
                         stride: [stride; 2],
                         padding: [pad; 4],
                     };
-                    let [oh, ow] = g.out();
-                    let x = values(batch * c_in * input[0] * input[1], 1);
-                    let w = values(c_out * c_in * kernel * kernel, 2);
-                    let dy = values(batch * c_out * oh * ow, 3);
-                    let [y, dx, dw] = definition(&g, &x, &w, &dy);
+                    let ([x, w, dy], [y, dx, dw]) = drawn(&g, 1);
                     let case = format!("{kernel}x{kernel}/{stride} on {input:?}, batch {batch}");
                     let got = [
                         forward(&g, &x, &w, Epilogue::default()),
