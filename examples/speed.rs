@@ -131,6 +131,7 @@ fn main() {
                     ),
                     types: None,
                     privileged: None,
+                    involved: None,
                 };
                 for i in 0..reps + 2 {
                     let t = Instant::now();

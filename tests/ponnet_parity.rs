@@ -43,6 +43,7 @@ fn input(io: &Fixture, device: &Device) -> (PonNetInput, PonNetTargets) {
             any: io.int("y", device),
             types: None,
             privileged: None,
+            involved: None,
         },
     )
 }

@@ -34,6 +34,7 @@ fn batch(device: &Device) -> (PonNetInput, PonNetTargets) {
             any: Tensor::<1, Int>::from_data(TensorData::new(vec![0i64, 1, 1, 0], [BATCH]), device),
             types: None,
             privileged: None,
+            involved: None,
         },
     )
 }

@@ -37,7 +37,7 @@ pub struct TrainArgs {
     /// Run folder (config, metrics.jsonl, checkpoint.ponnet, best.safetensors, plots, report.md).
     #[arg(long)]
     pub out: PathBuf,
-    /// Model preset: ponnet, type1-rgb … type4, ponnet-types, ponnet-privileged, small, tiny.
+    /// Model preset: ponnet, type1-rgb … type4, ponnet-types, ponnet-privileged, ponnet-att-supervised, small, tiny.
     #[arg(long, default_value = "small")]
     pub preset: Preset,
     /// Epochs (paper: 150).

@@ -5,7 +5,8 @@
 //! [`fingerprint`](crate::fingerprint)) then fixed-size records: RGB `[3, S, S]` u8, normals
 //! `[3, S, S]` u8 (both = round(255·value), error ≤ 0.5/255), `x_h` 4 × f32, labels 5 × u8
 //! (any, AO, TO, OO, OD; 255 = unknown), the privileged labels (4 peak speeds and the
-//! travel as f32, swept-path hit and phase as u8; hit 255 = none recorded), id
+//! travel as f32, swept-path hit and phase as u8; hit 255 = none recorded), the involved
+//! cells (a flag byte, 1 = the sample has them, then `S × S` bytes of 0 or 1), id
 //! [`MAX_ID_BYTES`] bytes (UTF-8, zero-padded). A cache of another version is rebuilt.
 
 use std::io::Write;
@@ -16,10 +17,11 @@ use memmap2::Mmap;
 
 use crate::dataset::PonNetSample;
 use crate::format::{Labels, MAX_ID_BYTES};
+use crate::pointing::InvolvedCells;
 use crate::preprocess::PreparedFrame;
 use ponnet_domain::{DataError, DcPhase, InvalidReason, Privileged};
 
-const MAGIC: &[u8; 8] = b"PONNETC3";
+const MAGIC: &[u8; 8] = b"PONNETC4";
 const HEADER: usize = 64;
 const ID_BYTES: usize = MAX_ID_BYTES;
 
@@ -27,7 +29,30 @@ const ID_BYTES: usize = MAX_ID_BYTES;
 const PRIVILEGED_BYTES: usize = 5 * 4 + 2;
 
 fn record_bytes(size: usize) -> usize {
-    2 * 3 * size * size + 16 + 5 + PRIVILEGED_BYTES + ID_BYTES
+    2 * 3 * size * size + 16 + 5 + PRIVILEGED_BYTES + involved_bytes(size) + ID_BYTES
+}
+
+/// The involved cells' bytes at side `size`: a flag and one byte a cell.
+fn involved_bytes(size: usize) -> usize {
+    1 + size * size
+}
+
+/// The involved cells as cache bytes (absent: a flag of 0 and zeros).
+fn involved_to_bytes(cells: Option<&InvolvedCells>, size: usize) -> Vec<u8> {
+    let mut b = vec![0u8; involved_bytes(size)];
+    if let Some(c) = cells {
+        b[0] = 1;
+        for (dst, cell) in b[1..].iter_mut().zip(c.cells()) {
+            *dst = *cell as u8;
+        }
+    }
+    b
+}
+
+/// The involved cells of cache bytes.
+fn involved_of(b: &[u8], size: usize) -> Option<InvolvedCells> {
+    let cells = b[1..].iter().map(|v| *v == 1).collect();
+    (b[0] == 1).then(|| InvolvedCells::from_cells(size, cells))?
 }
 
 /// The privileged labels as cache bytes (absent: zeros and a hit of 255).
@@ -141,11 +166,12 @@ fn write_block(
         message: e.to_string(),
     };
     for s in samples {
-        if s.frame.size != size {
+        let involved_size = s.involved.as_ref().map_or(size, InvolvedCells::size);
+        if s.frame.size != size || involved_size != size {
             return Err(DataError::Invalid {
                 path: tmp.to_path_buf(),
                 reason: InvalidReason::Value(format!(
-                    "sample of size {} in a cache of size {size}",
+                    "sample of size {} (involved cells {involved_size}) in a cache of size {size}",
                     s.frame.size
                 )),
             });
@@ -158,6 +184,7 @@ fn write_block(
         rec.push(l.any);
         rec.extend([l.ao, l.to, l.oo, l.od].map(|v| v.unwrap_or(255)));
         rec.extend(privileged_bytes(s.privileged));
+        rec.extend(involved_to_bytes(s.involved.as_ref(), size));
         let mut id = [0u8; ID_BYTES];
         let bytes = s.id.as_bytes();
         let n = bytes.len();
@@ -268,7 +295,9 @@ impl Dataset<PonNetSample, DataError> for CachedDataset {
         let lab = &r[2 * n + 16..2 * n + 21];
         let opt = |v: u8| (v != 255).then_some(v);
         let privileged = privileged_of(&r[2 * n + 21..2 * n + 21 + PRIVILEGED_BYTES]);
-        let id_bytes = &r[2 * n + 21 + PRIVILEGED_BYTES..];
+        let at = 2 * n + 21 + PRIVILEGED_BYTES;
+        let involved = involved_of(&r[at..at + involved_bytes(s)], s);
+        let id_bytes = &r[at + involved_bytes(s)..];
         let id_len = id_bytes.iter().position(|b| *b == 0).unwrap_or(ID_BYTES);
         Ok(PonNetSample {
             id: String::from_utf8_lossy(&id_bytes[..id_len]).into_owned(),
@@ -286,6 +315,7 @@ impl Dataset<PonNetSample, DataError> for CachedDataset {
                 od: opt(lab[4]),
             },
             privileged,
+            involved,
         })
     }
 
@@ -318,5 +348,15 @@ mod tests {
         let mut bad = privileged_bytes(Some(p));
         bad[21] = DcPhase::ALL.len() as u8;
         assert_eq!(privileged_of(&bad), None);
+    }
+
+    #[test]
+    fn involved_cells_round_trip_through_the_record_bytes() {
+        let cells: Vec<bool> = (0..9).map(|i| i % 4 == 1).collect();
+        let c = InvolvedCells::from_cells(3, cells).unwrap();
+        let bytes = involved_to_bytes(Some(&c), 3);
+        assert_eq!(bytes.len(), involved_bytes(3));
+        assert_eq!(involved_of(&bytes, 3), Some(c));
+        assert_eq!(involved_of(&involved_to_bytes(None, 3), 3), None);
     }
 }

@@ -5,9 +5,10 @@ use std::path::{Path, PathBuf};
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::Dataset;
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use ponnet_model::{PonNetInput, PonNetTargets, PrivilegedTargets};
+use ponnet_model::{InvolvedTargets, PonNetInput, PonNetTargets, PrivilegedTargets};
 
 use crate::decode::load_record_images;
+use crate::pointing::{InvolvedCells, has_mask, record_involved_cells};
 use crate::preprocess::{Frame, PreparedFrame, frames_to_input, prepare_frame};
 use ponnet_domain::{DataError, DepthFrame, InvalidReason, RgbFrame};
 use ponnet_domain::{Labels, Privileged, SampleRecord, Split, Splits};
@@ -23,6 +24,27 @@ pub struct PonNetSample {
     pub labels: Labels,
     /// The simulator's privileged labels, when the record has them.
     pub privileged: Option<Privileged>,
+    /// The cells of the `S × S` input that show an obstacle of a damaging contact (none on
+    /// a sample without one), when the dataset has instance masks.
+    pub involved: Option<InvolvedCells>,
+}
+
+impl PonNetSample {
+    /// The mirrored sample (left–right): images, normals and involved cells.
+    pub fn flipped(self) -> Self {
+        Self {
+            frame: self.frame.flipped(),
+            involved: self.involved.as_ref().map(InvolvedCells::flipped),
+            ..self
+        }
+    }
+
+    /// The involved cells when the sample's attention maps are supervised: a damaging
+    /// collision with an involved obstacle in view.
+    pub fn supervised_cells(&self) -> Option<&[bool]> {
+        let involved = self.involved.as_ref().filter(|c| c.any())?;
+        (self.labels.any == 1).then(|| involved.cells())
+    }
 }
 
 /// A manifest record's decoded images.
@@ -74,6 +96,10 @@ pub fn load_record_sizes(
     let (rgb_path, depth_path) = (root.join(&record.rgb), root.join(&record.depth));
     let images = RecordImages::load(root, record)?;
     let frame = images.frame(record);
+    let involved = |size| match has_mask(record) {
+        true => record_involved_cells(root, record, size).map(Some),
+        false => Ok(None),
+    };
     let prepare = |size| {
         let prepared = prepare_frame(&frame, size).map_err(|reason| {
             let path = match reason {
@@ -87,6 +113,7 @@ pub fn load_record_sizes(
             frame: prepared,
             labels: record.labels,
             privileged: record.privileged(),
+            involved: involved(size)?,
         })
     };
     sizes.iter().map(|&size| prepare(size)).collect()
@@ -167,7 +194,8 @@ impl Dataset<PonNetSample, DataError> for PonNetDataset {
 pub struct PonNetBatch {
     /// Model input.
     pub input: PonNetInput,
-    /// Labels (types, and privileged labels, only when every sample has them).
+    /// Labels (types, privileged labels and involved cells only when every sample has
+    /// them).
     pub targets: PonNetTargets,
     /// Sample ids, in batch order.
     pub ids: Vec<String>,
@@ -189,6 +217,11 @@ impl Batcher<PonNetSample, PonNetBatch> for PonNetBatcher {
             .collect::<Option<Vec<[u8; 4]>>>()
             .map(|t| t.into_iter().flatten().map(i64::from).collect());
         let privileged: Option<Vec<Privileged>> = items.iter().map(|s| s.privileged).collect();
+        let involved = items
+            .iter()
+            .all(|s| s.involved.is_some())
+            .then(|| items.iter().map(PonNetSample::supervised_cells).collect::<Vec<_>>());
+        let size = frames.first().map_or(0, |f| f.size);
         PonNetBatch {
             input,
             targets: PonNetTargets {
@@ -196,6 +229,7 @@ impl Batcher<PonNetSample, PonNetBatch> for PonNetBatcher {
                 types: types
                     .map(|t| Tensor::<2, Int>::from_data(TensorData::new(t, [b, 4]), device)),
                 privileged: privileged.map(|p| PrivilegedTargets::of(&p, device)),
+                involved: involved.map(|m| InvolvedTargets::of(&m, size, device)),
             },
             ids: items.into_iter().map(|s| s.id).collect(),
         }

@@ -199,6 +199,7 @@ impl Dataset<PonNetSample, DataError> for LabDataset {
             },
             labels: r.labels,
             privileged: None,
+            involved: None,
         })
     }
 

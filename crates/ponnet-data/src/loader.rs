@@ -79,6 +79,7 @@ mod tests {
                     x_h: [0.0; 4],
                 },
                 privileged: None,
+                involved: None,
                 labels: Labels::default(),
             })
         }

@@ -82,9 +82,33 @@ impl InvolvedCells {
         Ok(Self { size, cells })
     }
 
+    /// `size × size` cells (row-major, `true` = involved); `None` if the count is not
+    /// `size²` or `size` is 0.
+    pub fn from_cells(size: usize, cells: Vec<bool>) -> Option<Self> {
+        (size > 0 && cells.len() == size * size).then_some(Self { size, cells })
+    }
+
     /// Side `S`.
     pub fn size(&self) -> usize {
         self.size
+    }
+
+    /// The cells, row-major (`true` = involved).
+    pub fn cells(&self) -> &[bool] {
+        &self.cells
+    }
+
+    /// The cells of the mirrored view (left–right), as [`crate::PreparedFrame::flipped`]
+    /// mirrors the images.
+    pub fn flipped(&self) -> Self {
+        let mut cells = self.cells.clone();
+        for row in cells.chunks_exact_mut(self.size) {
+            row.reverse();
+        }
+        Self {
+            size: self.size,
+            cells,
+        }
     }
 
     /// Whether any cell shows an involved body (a sample without one cannot be scored).
@@ -103,6 +127,11 @@ impl InvolvedCells {
         let span = |c: usize| c.saturating_sub(tolerance)..=(c + tolerance).min(self.size - 1);
         span(row).any(|r| span(col).any(|c| self.cells[r * self.size + c]))
     }
+}
+
+/// Whether a manifest record names an instance mask (its `mask` extra).
+pub fn has_mask(record: &SampleRecord) -> bool {
+    record.extras.get("mask").is_some()
 }
 
 /// The involved cells of a manifest record at side `size` (its `mask` and
@@ -284,6 +313,19 @@ mod tests {
         };
         assert!(InvolvedCells::from_mask(&mask(), (20, 10), outside, &[2], 4).is_err());
         assert!(InvolvedCells::from_mask(&mask()[1..], (20, 10), roi, &[2], 4).is_err());
+    }
+
+    #[test]
+    fn flipped_cells_mirror_the_view_and_cells_round_trip() {
+        let (_, cells) = obstacle_view();
+        let mut mirrored = InvolvedCells::from_cells(4, cells.cells().to_vec()).unwrap();
+        assert_eq!(mirrored, cells);
+        mirrored.cells[4] = true; // row 1, column 0
+        let f = mirrored.flipped();
+        assert!(f.near((1, 3), 0) && !f.near((1, 0), 0), "column 0 becomes column 3");
+        assert_eq!(f.flipped(), mirrored);
+        assert_eq!(InvolvedCells::from_cells(4, vec![false; 15]), None);
+        assert_eq!(InvolvedCells::from_cells(0, vec![]), None);
     }
 
     #[test]

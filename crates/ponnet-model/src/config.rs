@@ -115,6 +115,13 @@ pub struct PonNetConfig {
     /// `CollisionHeads::Privileged`).
     #[config(default = 0.3)]
     pub lambda_privileged: f64,
+    /// Loss weight of the attention maps' supervision by the simulator's instance masks
+    /// (beyond the paper): the binary cross-entropy of each map against the share of its
+    /// cell's pixels that show an obstacle of a damaging contact, on DC samples with such
+    /// an obstacle in view. 0 (the default, the paper's model): no supervision; above 0
+    /// training needs a dataset simulated with masks.
+    #[config(default = 0.0)]
+    pub lambda_attention: f64,
     /// Decision threshold on p(DC).
     #[config(default = 0.5)]
     pub threshold: f64,
@@ -153,8 +160,12 @@ impl PonNetConfig {
                 format!("one stream (RGB and depth stacked, 6 channels), {branch}")
             }
         };
+        let supervised = match self.lambda_attention > 0.0 {
+            true => format!(", attention maps supervised (λ {})", self.lambda_attention),
+            false => String::new(),
+        };
         format!(
-            "{:?}, {streams}, heads {:?}, input {}²",
+            "{:?}, {streams}{supervised}, heads {:?}, input {}²",
             self.backbone, self.heads, self.input_size
         )
     }
@@ -187,6 +198,7 @@ impl PonNetConfig {
             ("lambda_p", self.lambda_p),
             ("lambda_type", self.lambda_type),
             ("lambda_privileged", self.lambda_privileged),
+            ("lambda_attention", self.lambda_attention),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return invalid(name, &v, "must be finite and ≥ 0");

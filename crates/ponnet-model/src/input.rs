@@ -23,6 +23,48 @@ pub struct PonNetTargets {
     /// The simulator's privileged labels, for models with auxiliary heads (when every
     /// sample of the batch has them).
     pub privileged: Option<PrivilegedTargets>,
+    /// Where the damaging contacts' obstacles are in the input, for supervising the
+    /// attention maps (when every sample of the batch has an instance mask).
+    pub involved: Option<InvolvedTargets>,
+}
+
+/// A batch's involved-body masks at input resolution: the attention maps' targets
+/// (`lambda_attention`, beyond the paper). `cells` is 1 where the model's `S × S` input
+/// shows an obstacle of a damaging contact; `weight` is 1 for the samples whose maps are
+/// supervised (damaging collisions with an involved body in view), 0 for the others.
+#[derive(Debug, Clone)]
+pub struct InvolvedTargets {
+    /// Involved pixels (1) and others (0). `[B, 1, S, S]`
+    pub cells: Tensor<4>,
+    /// Which samples' maps are supervised. `[B]`
+    pub weight: Tensor<1>,
+}
+
+impl InvolvedTargets {
+    /// The targets of `masks` (one per sample, each `S × S` row-major; `None`: not
+    /// supervised) on `device`.
+    ///
+    /// # Panics
+    /// If a mask is not `size²` long.
+    pub fn of(masks: &[Option<&[bool]>], size: usize, device: &burn::tensor::Device) -> Self {
+        use burn::tensor::TensorData;
+        let b = masks.len();
+        let mut cells = Vec::with_capacity(b * size * size);
+        for mask in masks {
+            match mask {
+                Some(m) => {
+                    assert_eq!(m.len(), size * size, "an involved mask of side {size}");
+                    cells.extend(m.iter().map(|&c| c as u8 as f32));
+                }
+                None => cells.extend(std::iter::repeat_n(0.0, size * size)),
+            }
+        }
+        let weight: Vec<f32> = masks.iter().map(|m| m.is_some() as u8 as f32).collect();
+        Self {
+            cells: Tensor::from_data(TensorData::new(cells, [b, 1, size, size]), device),
+            weight: Tensor::from_data(TensorData::new(weight, [b]), device),
+        }
+    }
 }
 
 /// A batch's privileged labels ([`ponnet_domain::Privileged`]), as the auxiliary heads'

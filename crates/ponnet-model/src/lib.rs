@@ -53,7 +53,9 @@ pub use heads::{
     PrivilegedOutput,
 };
 pub use inference::InferencePonNet;
-pub use input::{PRIVILEGED_SCALES, PonNetInput, PonNetTargets, PrivilegedTargets};
+pub use input::{
+    InvolvedTargets, PRIVILEGED_SCALES, PonNetInput, PonNetTargets, PrivilegedTargets,
+};
 pub use loss::{PonNetLoss, cross_entropy, privileged_loss};
 pub use ponnet::{PonNet, PonNetOutput};
 pub use predict::Prediction;

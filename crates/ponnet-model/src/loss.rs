@@ -1,11 +1,12 @@
 //! The weighted loss `J_total = λ_r J_r + λ_d J_d + λ_p J_p` (paper, Eq. of the loss;
-//! λ = 1, 1, 0.3), each `J` the batch-mean cross-entropy.
+//! λ = 1, 1, 0.3), each `J` the batch-mean cross-entropy; beyond the paper, the per-type,
+//! privileged and attention-supervision terms their configurations ask for.
 
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Int, Tensor};
 
 use crate::heads::PrivilegedOutput;
-use crate::input::{PonNetTargets, PrivilegedTargets};
+use crate::input::{InvolvedTargets, PonNetTargets, PrivilegedTargets};
 use crate::ponnet::{PonNet, PonNetOutput};
 
 /// The total loss and its parts (each unweighted).
@@ -24,6 +25,9 @@ pub struct PonNetLoss {
     /// Sum of the auxiliary heads' losses: mean squared errors of the scaled peak speeds
     /// and travel, cross-entropies of the swept-path hit and the phase. `[1]`
     pub privileged: Option<Tensor<1>>,
+    /// Sum over the attention maps of their supervision loss ([`attention_loss`]), when
+    /// `lambda_attention` > 0. `[1]`
+    pub attention: Option<Tensor<1>>,
 }
 
 /// Batch-mean cross-entropy of `logits` `[B, C]` against class indices `y` `[B]`.
@@ -80,6 +84,18 @@ impl<N: ponnet_resnet::Norm> PonNet<N> {
         if let Some(j) = &privileged {
             total = total + j.clone().mul_scalar(c.lambda_privileged);
         }
+        let maps = [&out.att_r, &out.att_d];
+        let attention = match (c.lambda_attention > 0.0, &targets.involved) {
+            (true, Some(y)) => maps
+                .into_iter()
+                .flatten()
+                .map(|map| attention_loss(map.clone(), y))
+                .reduce(|a, b| a + b),
+            _ => None,
+        };
+        if let Some(j) = &attention {
+            total = total + j.clone().mul_scalar(c.lambda_attention);
+        }
         PonNetLoss {
             total,
             perception,
@@ -87,6 +103,7 @@ impl<N: ponnet_resnet::Norm> PonNet<N> {
             depth,
             types,
             privileged,
+            attention,
         }
     }
 }
@@ -104,4 +121,54 @@ pub fn privileged_loss(out: &PrivilegedOutput, y: &PrivilegedTargets) -> Tensor<
     let hit = cross_entropy(out.swept_path_hit.clone(), y.swept_path_hit.clone());
     let phase = cross_entropy(out.dc_phase.clone(), y.dc_phase.clone());
     speeds + travel + hit + phase
+}
+
+/// The supervision loss of one attention map `a` `[B, 1, h, w]` (values in (0, 1)): the
+/// binary cross-entropy of each cell against `t`, the share of its `S/h × S/w` input
+/// pixels that show an involved body (`y.cells` averaged over the cell), averaged over the
+/// cells, then over the supervised samples (`y.weight`; 0 when the batch has none).
+pub fn attention_loss(a: Tensor<4>, y: &InvolvedTargets) -> Tensor<1> {
+    let [b, _, h, w] = a.dims();
+    let [_, _, s, s2] = y.cells.dims();
+    let (kh, kw) = (s / h, s2 / w);
+    let t = y
+        .cells
+        .clone()
+        .reshape([b, h, kh, w, kw])
+        .mean_dim(4)
+        .mean_dim(2)
+        .reshape([b, 1, h, w]);
+    let a = a.clamp(1e-6, 1.0 - 1e-6);
+    let bce = (t.clone() * a.clone().log() + (t.neg() + 1.0) * (a.neg() + 1.0).log()).neg();
+    let per_sample = bce.reshape([b, h * w]).mean_dim(1).reshape([b]);
+    let supervised = y.weight.clone().sum().clamp_min(1.0);
+    (per_sample * y.weight.clone()).sum().div(supervised).reshape([1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::{Device, TensorData};
+
+    /// One 2×2 map over a 4×4 input: the loss is the mean BCE of the supervised sample's
+    /// cells against the pooled shares; the unsupervised sample does not count.
+    #[test]
+    fn the_supervision_loss_is_the_bce_against_pooled_shares_of_supervised_samples() {
+        let device = Device::flex();
+        // Sample 0: involved pixels fill cell (0, 0) and half of cell (1, 1).
+        let mut mask = [false; 16];
+        for i in [0, 1, 4, 5, 10, 11] {
+            mask[i] = true;
+        }
+        let y = InvolvedTargets::of(&[Some(&mask[..]), None], 4, &device);
+        let a = [0.9f32, 0.2, 0.3, 0.6, 0.5, 0.5, 0.5, 0.5];
+        let map = Tensor::<4>::from_data(TensorData::new(a.to_vec(), [2, 1, 2, 2]), &device);
+        let got: f32 = attention_loss(map, &y).into_scalar();
+        let bce = |t: f64, a: f64| -(t * a.ln() + (1.0 - t) * (1.0 - a).ln());
+        let want = (bce(1.0, 0.9) + bce(0.0, 0.2) + bce(0.0, 0.3) + bce(0.5, 0.6)) / 4.0;
+        assert!((got as f64 - want).abs() < 1e-5, "{got} vs {want}");
+        let none = InvolvedTargets::of(&[None, None], 4, &device);
+        let map = Tensor::<4>::from_data(TensorData::new(a.to_vec(), [2, 1, 2, 2]), &device);
+        assert_eq!(attention_loss(map, &none).into_scalar::<f32>(), 0.0);
+    }
 }

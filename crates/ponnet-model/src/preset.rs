@@ -14,7 +14,8 @@ use crate::config::{AttentionKind, CollisionHeads, FusionKind, Modality};
 /// attention), `type2-*` (ResNet-18, no attention), `type3-*` (ResNet-18, one attention
 /// branch) on RGB, depth or both channels stacked; `type4` (two streams with attention,
 /// concatenated) and `ponnet` (self-attention fusion). Then `ponnet-types` (per-type heads),
-/// `ponnet-privileged` (auxiliary heads on the simulator's privileged labels), `small`
+/// `ponnet-privileged` (auxiliary heads on the simulator's privileged labels),
+/// `ponnet-att-supervised` (attention maps supervised by the simulator's masks), `small`
 /// (PonNet at 64², CPU training in minutes) and `tiny` (at 32², for tests).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 #[allow(missing_docs)] // each variant is its name, documented above
@@ -32,6 +33,7 @@ pub enum Preset {
     PonNet,
     PonNetTypes,
     PonNetPrivileged,
+    PonNetAttSupervised,
     Small,
     Tiny,
 }
@@ -46,8 +48,8 @@ pub struct UnknownPreset {
 
 impl Preset {
     /// Every preset: the paper's rows in the table's order, then `ponnet-types`,
-    /// `ponnet-privileged`, `small`, `tiny`.
-    pub const ALL: [Preset; 15] = [
+    /// `ponnet-privileged`, `ponnet-att-supervised`, `small`, `tiny`.
+    pub const ALL: [Preset; 16] = [
         Preset::Type1Rgb,
         Preset::Type1Depth,
         Preset::Type1Rgbd,
@@ -61,6 +63,7 @@ impl Preset {
         Preset::PonNet,
         Preset::PonNetTypes,
         Preset::PonNetPrivileged,
+        Preset::PonNetAttSupervised,
         Preset::Small,
         Preset::Tiny,
     ];
@@ -79,7 +82,11 @@ impl Preset {
     pub fn is_paper_row(self) -> bool {
         !matches!(
             self,
-            Preset::PonNetTypes | Preset::PonNetPrivileged | Preset::Small | Preset::Tiny
+            Preset::PonNetTypes
+                | Preset::PonNetPrivileged
+                | Preset::PonNetAttSupervised
+                | Preset::Small
+                | Preset::Tiny
         )
     }
 
@@ -104,6 +111,7 @@ impl Preset {
             Preset::PonNet => "ponnet",
             Preset::PonNetTypes => "ponnet-types",
             Preset::PonNetPrivileged => "ponnet-privileged",
+            Preset::PonNetAttSupervised => "ponnet-att-supervised",
             Preset::Small => "small",
             Preset::Tiny => "tiny",
         }
@@ -134,11 +142,18 @@ impl Preset {
             Preset::PonNet => PonNetConfig::new(),
             Preset::PonNetTypes => PonNetConfig::new().with_heads(CollisionHeads::PerType),
             Preset::PonNetPrivileged => PonNetConfig::new().with_heads(CollisionHeads::Privileged),
+            Preset::PonNetAttSupervised => {
+                PonNetConfig::new().with_lambda_attention(ATTENTION_SUPERVISION)
+            }
             Preset::Small => PonNetConfig::new().with_input_size(64),
             Preset::Tiny => PonNetConfig::new().with_input_size(32),
         }
     }
 }
+
+/// `lambda_attention` of `ponnet-att-supervised`: the weight of each branch loss
+/// (`λ_r = λ_d = 1`), so a map's supervision counts as much as its branch's decision.
+pub const ATTENTION_SUPERVISION: f64 = 1.0;
 
 impl From<Preset> for PonNetConfig {
     fn from(preset: Preset) -> Self {

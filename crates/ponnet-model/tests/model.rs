@@ -6,7 +6,9 @@ use burn::optim::{AdamConfig, GradientsParams, SgdConfig};
 use burn::tensor::Gradients;
 use burn::tensor::{Device, Distribution, Int, Tensor};
 use ponnet_domain::{DcPhase, Privileged};
-use ponnet_model::{PonNet, PonNetConfig, PonNetInput, PonNetTargets, Preset, PrivilegedTargets};
+use ponnet_model::{
+    InvolvedTargets, PonNet, PonNetConfig, PonNetInput, PonNetTargets, Preset, PrivilegedTargets,
+};
 use ponnet_resnet::trainable_param_count;
 
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -46,14 +48,24 @@ fn batch(b: usize, size: usize, device: &Device, seed_shift: f64) -> (PonNetInpu
             },
         })
         .collect();
+    let square = involved_square(size);
+    let masks: Vec<Option<&[bool]>> = (0..b).map(|i| (i % 2 == 1).then_some(&square[..])).collect();
     (
         PonNetInput { x_r, x_d, x_h },
         PonNetTargets {
             any,
             types: Some(types),
             privileged: Some(PrivilegedTargets::of(&privileged, device)),
+            involved: Some(InvolvedTargets::of(&masks, size, device)),
         },
     )
+}
+
+/// An `S × S` mask whose top-left quarter shows the involved body.
+fn involved_square(size: usize) -> Vec<bool> {
+    (0..size * size)
+        .map(|i| i / size < size / 2 && i % size < size / 2)
+        .collect()
 }
 
 #[test]
@@ -174,6 +186,21 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
         let privileged = preset == Preset::PonNetPrivileged;
         assert_eq!(out.privileged.is_some(), privileged, "{name}");
         assert_eq!(loss.privileged.is_some(), privileged, "{name}");
+        let supervised = preset == Preset::PonNetAttSupervised;
+        assert_eq!(loss.attention.is_some(), supervised, "{name}");
+        if let Some(j) = &loss.attention {
+            // J_total = λ_r J_r + λ_d J_d + λ_p J_p + λ_att J_att.
+            let c = &config;
+            let part = |t: &Option<Tensor<1>>| t.clone().map_or(0.0, |t| t.into_scalar::<f32>());
+            let j = j.clone().into_scalar::<f32>() as f64;
+            assert!(j > 0.0, "{name}: attention loss {j}");
+            let want = c.lambda_r * part(&loss.rgb) as f64
+                + c.lambda_d * part(&loss.depth) as f64
+                + c.lambda_p * loss.perception.clone().into_scalar::<f32>() as f64
+                + c.lambda_attention * j;
+            let got: f32 = loss.total.clone().into_scalar();
+            assert!((got as f64 - want).abs() < 1e-4, "{got} vs {want}");
+        }
         if let Some(p) = &out.privileged {
             assert_eq!(
                 (p.peak_speeds.dims(), p.swept_path_hit.dims()),
@@ -196,16 +223,60 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
     }
 }
 
-/// A configuration written before the auxiliary heads (no `lambda_privileged`) still reads,
-/// with the default weight, and builds the model it describes.
+/// A configuration written before the auxiliary heads and the attention supervision (no
+/// `lambda_privileged`, no `lambda_attention`) still reads, with the default weights, and
+/// builds the model it describes.
 #[test]
 fn a_configuration_from_before_the_privileged_heads_still_loads() {
     let mut json: serde_json::Value = serde_json::from_str(&PonNetConfig::new().to_json()).unwrap();
     json.as_object_mut().unwrap().remove("lambda_privileged");
+    json.as_object_mut().unwrap().remove("lambda_attention");
     assert!(serde_json::from_value::<PonNetConfig>(json.clone()).is_err());
     let old = PonNetConfig::from_json_value(json).unwrap();
     assert_eq!(old.lambda_privileged, PonNetConfig::new().lambda_privileged);
+    assert_eq!(old.lambda_attention, 0.0, "unsupervised, as the paper's model");
     assert_eq!(old.to_json(), PonNetConfig::new().to_json());
+}
+
+/// The share of a map's mass in its top-left quarter (where [`involved_square`] puts the
+/// involved body), averaged over the DC samples (odd indices) of the batch.
+fn mass_on_the_square(map: Tensor<4>) -> f32 {
+    let [b, _, h, w] = map.dims();
+    let v = values(map);
+    let share = |i: usize| {
+        let m = &v[i * h * w..(i + 1) * h * w];
+        let on: f32 = (0..h * w).filter(|k| k / w < h / 2 && k % w < w / 2).map(|k| m[k]).sum();
+        on / m.iter().sum::<f32>()
+    };
+    let dc: Vec<f32> = (0..b).filter(|i| i % 2 == 1).map(share).collect();
+    dc.iter().sum::<f32>() / dc.len() as f32
+}
+
+/// Supervising the maps moves them onto the involved body: with only the supervision's
+/// loss, 40 Adam steps on a tiny batch lower it and raise both maps' share of mass on the
+/// involved quarter of the DC samples above the quarter a flat map puts there.
+#[test]
+fn supervised_maps_move_onto_the_involved_body() {
+    let device = Device::flex().autodiff();
+    device.seed(2);
+    let config = Preset::Tiny.config().with_input_size(64).with_lambda_attention(1.0);
+    let mut model = config.init(&device);
+    let mut optim = AdamConfig::new().init();
+    let (x, y) = batch(4, 64, &device, 0.3);
+    let mut losses = Vec::new();
+    for _ in 0..40 {
+        let out = model.forward(x.clone());
+        let j = model.loss(&out, &y).attention.expect("supervised");
+        losses.push(j.clone().into_scalar::<f32>());
+        let grads = GradientsParams::from_grads(j.backward(), &model);
+        model = optim.step(1e-2, model, grads);
+    }
+    let out = model.forward(x);
+    let (r, d) = (out.att_r.unwrap(), out.att_d.unwrap());
+    let (share_r, share_d) = (mass_on_the_square(r), mass_on_the_square(d));
+    eprintln!("J_att {} -> {}; mass on the body {share_r}, {share_d}", losses[0], losses[39]);
+    assert!(losses[39] < 0.5 * losses[0], "J_att {} -> {}", losses[0], losses[39]);
+    assert!(share_r > 0.5 && share_d > 0.5, "shares {share_r}, {share_d} (flat: 0.25)");
 }
 
 /// A tiny batch is overfit. Measured: the perception loss J_p falls to ~0 within 25 Adam steps
@@ -321,6 +392,7 @@ fn training_on_the_fast_path_tracks_burns_path() {
             any: y.any.clone().to_device(&ad),
             types: y.types.clone().map(|t| t.to_device(&ad)),
             privileged: None,
+            involved: None,
         };
         let gradients = |model: &ponnet_model::PonNet| {
             let total = model.loss(&model.forward(x.clone()), &y).total;
@@ -344,6 +416,7 @@ fn training_on_the_fast_path_tracks_burns_path() {
             any: y.any.clone().to_device(&nd),
             types: y.types.clone().map(|t| t.to_device(&nd)),
             privileged: None,
+            involved: None,
         };
         let model_nd = model.clone().fork(&nd);
         let total = model_nd.loss(&model_nd.forward(x_nd), &y_nd).total;

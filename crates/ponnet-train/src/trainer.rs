@@ -90,6 +90,20 @@ pub enum TrainError {
         /// The checkpoint.
         checkpoint: PathBuf,
     },
+    /// `lambda_attention` > 0 on a dataset whose train split has a sample without an
+    /// instance mask: its maps could not be supervised.
+    #[error(
+        "{}: sample '{id}' of the train split has no instance mask (extras.mask), and the configuration supervises the attention maps (lambda_attention {lambda}); simulate the dataset with this ponnet (it writes masks), or train with lambda_attention 0",
+        data.display()
+    )]
+    NoMasks {
+        /// The dataset folder.
+        data: PathBuf,
+        /// The first sample without a mask.
+        id: String,
+        /// The configuration's `lambda_attention`.
+        lambda: f64,
+    },
     /// The training loss is NaN or infinite.
     #[error("epoch {epoch}: the loss became {value}")]
     Diverged {
@@ -414,6 +428,15 @@ fn open_training_data(
 ) -> Result<(SplitData, SplitData, u64), TrainError> {
     let mut splits = Splits::open(data, SPLIT_SEED)?;
     splits.limit_train(cfg.train_samples)?;
+    let lambda = cfg.model.lambda_attention;
+    let unmasked = splits
+        .records(Split::Train)
+        .iter()
+        .find(|(_, r)| !ponnet_data::has_mask(r));
+    if let (true, Some((_, r))) = (lambda > 0.0, unmasked) {
+        let (data, id) = (data.to_path_buf(), r.id.clone());
+        return Err(TrainError::NoMasks { data, id, lambda });
+    }
     let fingerprint = ponnet_data::dataset_fingerprint(&splits)?;
     let size = cfg.model.input_size;
     let cache = cfg.cache.then(|| paths.cache());
@@ -625,10 +648,7 @@ impl EpochRun<'_> {
                 .into_iter()
                 .zip(chunk)
                 .map(|(s, &i)| match cfg.flip && flip_coin(cfg.seed, epoch, i) {
-                    true => PonNetSample {
-                        frame: s.frame.flipped(),
-                        ..s
-                    },
+                    true => s.flipped(),
                     false => s,
                 })
                 .collect();

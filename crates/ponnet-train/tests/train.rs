@@ -92,6 +92,60 @@ fn train_samples_cuts_the_train_split_only_and_names_the_flag_when_too_many() {
     );
 }
 
+/// Attention supervision (`lambda_attention` > 0): a run trains on the simulator's masks,
+/// the run's cache keeps each sample's involved cells as decoding gives them, and a dataset
+/// without masks is refused before any training, naming the sample and the setting.
+#[test]
+fn supervised_attention_trains_on_masks_and_refuses_data_without_them() {
+    let _serial = one_training_at_a_time();
+    let data = tempfile::tempdir().unwrap();
+    tiny_dataset(data.path());
+    let device = Device::flex();
+    let cfg = TrainConfig {
+        model: Preset::Tiny.config().with_lambda_attention(1.0),
+        epochs: 1,
+        ..tiny_config()
+    };
+    let run = tempfile::tempdir().unwrap();
+    let out = train(data.path(), run.path(), &cfg, &device, &TrainOptions::default(), &mut |_| {});
+    let loss = out.unwrap().state.history[0].train.loss;
+    assert!(loss.is_finite() && loss > 0.0, "{loss}");
+    let paths = RunPaths {
+        root: run.path().to_path_buf(),
+    };
+    let cached = open_split(data.path(), ponnet_data::Split::Train, 32, Some(&paths.cache()));
+    let decoded = open_split(data.path(), ponnet_data::Split::Train, 32, None).unwrap();
+    let cached = cached.unwrap();
+    let mut supervised = 0;
+    for i in 0..decoded.len() {
+        let (a, b) = (decoded.get(i).unwrap(), cached.get(i).unwrap());
+        assert!(a.involved.is_some(), "sample {}: the simulator writes masks", a.id);
+        assert_eq!(a.involved, b.involved, "sample {}", a.id);
+        supervised += a.supervised_cells().is_some() as usize;
+    }
+    assert!(supervised > 0, "no DC sample with an involved body in view");
+
+    // The same data with the masks taken out of the manifest.
+    let manifest = data.path().join("manifest.jsonl");
+    let lines: Vec<String> = std::fs::read_to_string(&manifest)
+        .unwrap()
+        .lines()
+        .map(|line| {
+            let mut r: serde_json::Value = serde_json::from_str(line).unwrap();
+            r["extras"].as_object_mut().unwrap().remove("mask");
+            r.to_string()
+        })
+        .collect();
+    std::fs::write(&manifest, lines.join("\n") + "\n").unwrap();
+    let other = tempfile::tempdir().unwrap();
+    let err = train(data.path(), other.path(), &cfg, &device, &TrainOptions::default(), &mut |_| {});
+    let err = err.unwrap_err().to_string();
+    assert!(
+        err.contains("no instance mask") && err.contains("lambda_attention 1") && err.contains("sample '"),
+        "{err}"
+    );
+}
+
 /// The story of a learning curve on a dataset still being simulated: a run cut to its first
 /// training samples resumes after the simulator appended more records to the manifest (its
 /// data, and so its fingerprint, did not change), and the whole train split's does change.

@@ -167,6 +167,7 @@ impl AblationTable {
             "ponnet" => "PonNet".to_string(),
             "ponnet-types" => "PonNet, per-type heads".to_string(),
             "ponnet-privileged" => "PonNet + privileged heads".to_string(),
+            "ponnet-att-supervised" => "PonNet, attention supervised by masks".to_string(),
             r => r.to_string(),
         };
         let mut md = format!(
