@@ -217,10 +217,12 @@ impl Batcher<PonNetSample, PonNetBatch> for PonNetBatcher {
             .collect::<Option<Vec<[u8; 4]>>>()
             .map(|t| t.into_iter().flatten().map(i64::from).collect());
         let privileged: Option<Vec<Privileged>> = items.iter().map(|s| s.privileged).collect();
-        let involved = items
-            .iter()
-            .all(|s| s.involved.is_some())
-            .then(|| items.iter().map(PonNetSample::supervised_cells).collect::<Vec<_>>());
+        let involved = items.iter().all(|s| s.involved.is_some()).then(|| {
+            items
+                .iter()
+                .map(PonNetSample::supervised_cells)
+                .collect::<Vec<_>>()
+        });
         let size = frames.first().map_or(0, |f| f.size);
         PonNetBatch {
             input,

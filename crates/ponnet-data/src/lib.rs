@@ -43,8 +43,8 @@ pub use fingerprint::{dataset_content_fingerprint, dataset_files, dataset_finger
 pub use heatmap::{blend_heat, heat, map_values, unit_byte};
 pub use lab::{LabDataset, LabRecord};
 pub use loader::{load_samples, prefetch};
-pub use pointing::{InvolvedCells, has_mask};
 pub use normals::surface_normals;
+pub use pointing::{InvolvedCells, has_mask};
 pub use ponnet_domain::{
     CollisionType, Confusion, DEFAULT_SPLIT_SEED, DataError, DatasetInfo, DatasetWriter,
     DepthEncoding, DepthFrame, FolderLock, InstanceMask, Intrinsics, InvalidReason, Labels,

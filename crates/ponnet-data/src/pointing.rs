@@ -131,7 +131,7 @@ impl InvolvedCells {
 
 /// Whether a manifest record names an instance mask (its `mask` extra).
 pub fn has_mask(record: &SampleRecord) -> bool {
-    record.extras.get("mask").is_some()
+    record.extras.contains_key("mask")
 }
 
 /// The involved cells of a manifest record at side `size` (its `mask` and
@@ -322,7 +322,10 @@ mod tests {
         assert_eq!(mirrored, cells);
         mirrored.cells[4] = true; // row 1, column 0
         let f = mirrored.flipped();
-        assert!(f.near((1, 3), 0) && !f.near((1, 0), 0), "column 0 becomes column 3");
+        assert!(
+            f.near((1, 3), 0) && !f.near((1, 0), 0),
+            "column 0 becomes column 3"
+        );
         assert_eq!(f.flipped(), mirrored);
         assert_eq!(InvolvedCells::from_cells(4, vec![false; 15]), None);
         assert_eq!(InvolvedCells::from_cells(0, vec![]), None);

@@ -142,7 +142,10 @@ pub fn attention_loss(a: Tensor<4>, y: &InvolvedTargets) -> Tensor<1> {
     let bce = (t.clone() * a.clone().log() + (t.neg() + 1.0) * (a.neg() + 1.0).log()).neg();
     let per_sample = bce.reshape([b, h * w]).mean_dim(1).reshape([b]);
     let supervised = y.weight.clone().sum().clamp_min(1.0);
-    (per_sample * y.weight.clone()).sum().div(supervised).reshape([1])
+    (per_sample * y.weight.clone())
+        .sum()
+        .div(supervised)
+        .reshape([1])
 }
 
 #[cfg(test)]

@@ -49,7 +49,9 @@ fn batch(b: usize, size: usize, device: &Device, seed_shift: f64) -> (PonNetInpu
         })
         .collect();
     let square = involved_square(size);
-    let masks: Vec<Option<&[bool]>> = (0..b).map(|i| (i % 2 == 1).then_some(&square[..])).collect();
+    let masks: Vec<Option<&[bool]>> = (0..b)
+        .map(|i| (i % 2 == 1).then_some(&square[..]))
+        .collect();
     (
         PonNetInput { x_r, x_d, x_h },
         PonNetTargets {
@@ -234,7 +236,10 @@ fn a_configuration_from_before_the_privileged_heads_still_loads() {
     assert!(serde_json::from_value::<PonNetConfig>(json.clone()).is_err());
     let old = PonNetConfig::from_json_value(json).unwrap();
     assert_eq!(old.lambda_privileged, PonNetConfig::new().lambda_privileged);
-    assert_eq!(old.lambda_attention, 0.0, "unsupervised, as the paper's model");
+    assert_eq!(
+        old.lambda_attention, 0.0,
+        "unsupervised, as the paper's model"
+    );
     assert_eq!(old.to_json(), PonNetConfig::new().to_json());
 }
 
@@ -245,7 +250,10 @@ fn mass_on_the_square(map: Tensor<4>) -> f32 {
     let v = values(map);
     let share = |i: usize| {
         let m = &v[i * h * w..(i + 1) * h * w];
-        let on: f32 = (0..h * w).filter(|k| k / w < h / 2 && k % w < w / 2).map(|k| m[k]).sum();
+        let on: f32 = (0..h * w)
+            .filter(|k| k / w < h / 2 && k % w < w / 2)
+            .map(|k| m[k])
+            .sum();
         on / m.iter().sum::<f32>()
     };
     let dc: Vec<f32> = (0..b).filter(|i| i % 2 == 1).map(share).collect();
@@ -259,7 +267,10 @@ fn mass_on_the_square(map: Tensor<4>) -> f32 {
 fn supervised_maps_move_onto_the_involved_body() {
     let device = Device::flex().autodiff();
     device.seed(2);
-    let config = Preset::Tiny.config().with_input_size(64).with_lambda_attention(1.0);
+    let config = Preset::Tiny
+        .config()
+        .with_input_size(64)
+        .with_lambda_attention(1.0);
     let mut model = config.init(&device);
     let mut optim = AdamConfig::new().init();
     let (x, y) = batch(4, 64, &device, 0.3);
@@ -274,9 +285,20 @@ fn supervised_maps_move_onto_the_involved_body() {
     let out = model.forward(x);
     let (r, d) = (out.att_r.unwrap(), out.att_d.unwrap());
     let (share_r, share_d) = (mass_on_the_square(r), mass_on_the_square(d));
-    eprintln!("J_att {} -> {}; mass on the body {share_r}, {share_d}", losses[0], losses[39]);
-    assert!(losses[39] < 0.5 * losses[0], "J_att {} -> {}", losses[0], losses[39]);
-    assert!(share_r > 0.5 && share_d > 0.5, "shares {share_r}, {share_d} (flat: 0.25)");
+    eprintln!(
+        "J_att {} -> {}; mass on the body {share_r}, {share_d}",
+        losses[0], losses[39]
+    );
+    assert!(
+        losses[39] < 0.5 * losses[0],
+        "J_att {} -> {}",
+        losses[0],
+        losses[39]
+    );
+    assert!(
+        share_r > 0.5 && share_d > 0.5,
+        "shares {share_r}, {share_d} (flat: 0.25)"
+    );
 }
 
 /// A tiny batch is overfit. Measured: the perception loss J_p falls to ~0 within 25 Adam steps

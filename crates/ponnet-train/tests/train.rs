@@ -107,19 +107,35 @@ fn supervised_attention_trains_on_masks_and_refuses_data_without_them() {
         ..tiny_config()
     };
     let run = tempfile::tempdir().unwrap();
-    let out = train(data.path(), run.path(), &cfg, &device, &TrainOptions::default(), &mut |_| {});
+    let out = train(
+        data.path(),
+        run.path(),
+        &cfg,
+        &device,
+        &TrainOptions::default(),
+        &mut |_| {},
+    );
     let loss = out.unwrap().state.history[0].train.loss;
     assert!(loss.is_finite() && loss > 0.0, "{loss}");
     let paths = RunPaths {
         root: run.path().to_path_buf(),
     };
-    let cached = open_split(data.path(), ponnet_data::Split::Train, 32, Some(&paths.cache()));
+    let cached = open_split(
+        data.path(),
+        ponnet_data::Split::Train,
+        32,
+        Some(&paths.cache()),
+    );
     let decoded = open_split(data.path(), ponnet_data::Split::Train, 32, None).unwrap();
     let cached = cached.unwrap();
     let mut supervised = 0;
     for i in 0..decoded.len() {
         let (a, b) = (decoded.get(i).unwrap(), cached.get(i).unwrap());
-        assert!(a.involved.is_some(), "sample {}: the simulator writes masks", a.id);
+        assert!(
+            a.involved.is_some(),
+            "sample {}: the simulator writes masks",
+            a.id
+        );
         assert_eq!(a.involved, b.involved, "sample {}", a.id);
         supervised += a.supervised_cells().is_some() as usize;
     }
@@ -138,10 +154,19 @@ fn supervised_attention_trains_on_masks_and_refuses_data_without_them() {
         .collect();
     std::fs::write(&manifest, lines.join("\n") + "\n").unwrap();
     let other = tempfile::tempdir().unwrap();
-    let err = train(data.path(), other.path(), &cfg, &device, &TrainOptions::default(), &mut |_| {});
+    let err = train(
+        data.path(),
+        other.path(),
+        &cfg,
+        &device,
+        &TrainOptions::default(),
+        &mut |_| {},
+    );
     let err = err.unwrap_err().to_string();
     assert!(
-        err.contains("no instance mask") && err.contains("lambda_attention 1") && err.contains("sample '"),
+        err.contains("no instance mask")
+            && err.contains("lambda_attention 1")
+            && err.contains("sample '"),
         "{err}"
     );
 }
