@@ -3,6 +3,7 @@
 //! privileged and attention-supervision terms their configurations ask for.
 
 use burn::tensor::activation::log_softmax;
+use burn::tensor::module::adaptive_avg_pool2d;
 use burn::tensor::{Int, Tensor};
 
 use crate::heads::PrivilegedOutput;
@@ -124,20 +125,13 @@ pub fn privileged_loss(out: &PrivilegedOutput, y: &PrivilegedTargets) -> Tensor<
 }
 
 /// The supervision loss of one attention map `a` `[B, 1, h, w]` (values in (0, 1)): the
-/// binary cross-entropy of each cell against `t`, the share of its `S/h × S/w` input
-/// pixels that show an involved body (`y.cells` averaged over the cell), averaged over the
-/// cells, then over the supervised samples (`y.weight`; 0 when the batch has none).
+/// binary cross-entropy of each cell against `t`, the share of its input pixels that show
+/// an involved body (`y.cells` average-pooled to `h × w`, adaptively where `S` is no
+/// multiple of `h`), averaged over the cells, then over the supervised samples
+/// (`y.weight`; 0 when the batch has none).
 pub fn attention_loss(a: Tensor<4>, y: &InvolvedTargets) -> Tensor<1> {
     let [b, _, h, w] = a.dims();
-    let [_, _, s, s2] = y.cells.dims();
-    let (kh, kw) = (s / h, s2 / w);
-    let t = y
-        .cells
-        .clone()
-        .reshape([b, h, kh, w, kw])
-        .mean_dim(4)
-        .mean_dim(2)
-        .reshape([b, 1, h, w]);
+    let t = adaptive_avg_pool2d(y.cells.clone(), [h, w]);
     let a = a.clamp(1e-6, 1.0 - 1e-6);
     let bce = (t.clone() * a.clone().log() + (t.neg() + 1.0) * (a.neg() + 1.0).log()).neg();
     let per_sample = bce.reshape([b, h * w]).mean_dim(1).reshape([b]);
@@ -169,6 +163,13 @@ mod tests {
         let got: f32 = attention_loss(map, &y).into_scalar();
         let bce = |t: f64, a: f64| -(t * a.ln() + (1.0 - t) * (1.0 - a).ln());
         let want = (bce(1.0, 0.9) + bce(0.0, 0.2) + bce(0.0, 0.3) + bce(0.5, 0.6)) / 4.0;
+        assert!((got as f64 - want).abs() < 1e-5, "{got} vs {want}");
+        // A side that the map's does not divide (5 pixels over 2 cells): every cell whole.
+        let all = [true; 25];
+        let y5 = InvolvedTargets::of(&[Some(&all[..]), None], 5, &device);
+        let map = Tensor::<4>::from_data(TensorData::new(a.to_vec(), [2, 1, 2, 2]), &device);
+        let got: f32 = attention_loss(map, &y5).into_scalar();
+        let want = (bce(1.0, 0.9) + bce(1.0, 0.2) + bce(1.0, 0.3) + bce(1.0, 0.6)) / 4.0;
         assert!((got as f64 - want).abs() < 1e-5, "{got} vs {want}");
         let none = InvolvedTargets::of(&[None, None], 4, &device);
         let map = Tensor::<4>::from_data(TensorData::new(a.to_vec(), [2, 1, 2, 2]), &device);
