@@ -96,11 +96,14 @@ pub fn load_record_sizes(
     let (rgb_path, depth_path) = (root.join(&record.rgb), root.join(&record.depth));
     let images = RecordImages::load(root, record)?;
     let frame = images.frame(record);
-    let involved = |size| match has_mask(record) {
-        true => record_involved_cells(root, record, size).map(Some),
-        false => Ok(None),
+    let involved: Vec<Option<InvolvedCells>> = match has_mask(record) {
+        true => record_involved_cells(root, record, sizes)?
+            .into_iter()
+            .map(Some)
+            .collect(),
+        false => vec![None; sizes.len()],
     };
-    let prepare = |size| {
+    let prepare = |size, involved| {
         let prepared = prepare_frame(&frame, size).map_err(|reason| {
             let path = match reason {
                 ponnet_domain::InvalidReason::EmptyDepth => depth_path.clone(),
@@ -113,10 +116,14 @@ pub fn load_record_sizes(
             frame: prepared,
             labels: record.labels,
             privileged: record.privileged(),
-            involved: involved(size)?,
+            involved,
         })
     };
-    sizes.iter().map(|&size| prepare(size)).collect()
+    sizes
+        .iter()
+        .zip(involved)
+        .map(|(&size, involved)| prepare(size, involved))
+        .collect()
 }
 
 /// The samples of one split of a native dataset, decoded on demand.

@@ -134,27 +134,33 @@ pub fn has_mask(record: &SampleRecord) -> bool {
     record.extras.contains_key("mask")
 }
 
-/// The involved cells of a manifest record at side `size` (its `mask` and
-/// `damaging_contacts` extras, docs/dataset-format.md). A record without a mask is an
-/// error naming it: datasets made before masks existed have to be simulated again (same
-/// seed and shard: the scenes are the same).
+/// The error of a record of the dataset at `root` without an instance mask, naming it and
+/// what to do.
+pub fn missing_mask(root: &Path, record: &SampleRecord) -> DataError {
+    DataError::Invalid {
+        path: root.join("manifest.jsonl"),
+        reason: InvalidReason::Value(format!(
+            "sample {} has no instance mask (extras.mask): simulate its shard again with this ponnet into a new folder",
+            record.id
+        )),
+    }
+}
+
+/// The involved cells of a manifest record at each side of `sizes` (its `mask` and
+/// `damaging_contacts` extras, docs/dataset-format.md; the mask decoded once). A record
+/// without a mask is an error naming it: datasets made before masks existed have to be
+/// simulated again (same seed and shard: the scenes are the same).
 pub fn record_involved_cells(
     root: &Path,
     record: &SampleRecord,
-    size: usize,
-) -> Result<InvolvedCells, DataError> {
+    sizes: &[usize],
+) -> Result<Vec<InvolvedCells>, DataError> {
     let Some(mask) = record
         .extras
         .get("mask")
         .and_then(serde_json::Value::as_str)
     else {
-        return Err(DataError::Invalid {
-            path: root.join("manifest.jsonl"),
-            reason: InvalidReason::Value(format!(
-                "sample {} has no instance mask (extras.mask): simulate its shard again with this ponnet into a new folder",
-                record.id
-            )),
-        });
+        return Err(missing_mask(root, record));
     };
     let path = root.join(mask);
     let mask = load_mask(&path)?;
@@ -164,14 +170,19 @@ pub fn record_involved_cells(
             .get("damaging_contacts")
             .unwrap_or(&serde_json::Value::Null),
     );
-    InvolvedCells::from_mask(
-        &mask.codes,
-        (mask.width, mask.height),
-        record.roi,
-        &codes,
-        size,
-    )
-    .map_err(|reason| DataError::Invalid { path, reason })
+    let cells = |size| {
+        let frame = (mask.width, mask.height);
+        InvolvedCells::from_mask(&mask.codes, frame, record.roi, &codes, size)
+    };
+    sizes
+        .iter()
+        .map(|&size| {
+            cells(size).map_err(|reason| DataError::Invalid {
+                path: path.clone(),
+                reason,
+            })
+        })
+        .collect()
 }
 
 /// How well one map points at the involved bodies.

@@ -191,18 +191,20 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
         let supervised = preset == Preset::PonNetAttSupervised;
         assert_eq!(loss.attention.is_some(), supervised, "{name}");
         if let Some(j) = &loss.attention {
-            // J_total = λ_r J_r + λ_d J_d + λ_p J_p + λ_att J_att.
-            let c = &config;
-            let part = |t: &Option<Tensor<1>>| t.clone().map_or(0.0, |t| t.into_scalar::<f32>());
-            let j = j.clone().into_scalar::<f32>() as f64;
+            let j = j.clone().into_scalar::<f32>();
             assert!(j > 0.0, "{name}: attention loss {j}");
-            let want = c.lambda_r * part(&loss.rgb) as f64
-                + c.lambda_d * part(&loss.depth) as f64
-                + c.lambda_p * loss.perception.clone().into_scalar::<f32>() as f64
-                + c.lambda_attention * j;
-            let got: f32 = loss.total.clone().into_scalar();
-            assert!((got as f64 - want).abs() < 1e-4, "{got} vs {want}");
         }
+        // J_total = λ_r J_r + λ_d J_d + λ_p J_p (+ λ_type J_type + λ_priv J_priv + λ_att J_att).
+        let c = &config;
+        let part = |t: &Option<Tensor<1>>| t.clone().map_or(0.0, |t| t.into_scalar::<f32>()) as f64;
+        let want = c.lambda_r * part(&loss.rgb)
+            + c.lambda_d * part(&loss.depth)
+            + c.lambda_p * loss.perception.clone().into_scalar::<f32>() as f64
+            + c.lambda_type * part(&loss.types)
+            + c.lambda_privileged * part(&loss.privileged)
+            + c.lambda_attention * part(&loss.attention);
+        let got: f32 = loss.total.clone().into_scalar();
+        assert!((got as f64 - want).abs() < 1e-4, "{name}: {got} vs {want}");
         if let Some(p) = &out.privileged {
             assert_eq!(
                 (p.peak_speeds.dims(), p.swept_path_hit.dims()),
@@ -212,15 +214,6 @@ fn every_preset_runs_a_forward_and_a_loss_at_64() {
                 (p.max_displacement.dims(), p.dc_phase.dims()),
                 ([2], [2, DcPhase::ALL.len()])
             );
-            // J_total = λ_r J_r + λ_d J_d + λ_p J_p + λ_priv J_priv.
-            let c = &config;
-            let part = |t: &Option<Tensor<1>>| t.clone().map_or(0.0, |t| t.into_scalar::<f32>());
-            let want = c.lambda_r * part(&loss.rgb) as f64
-                + c.lambda_d * part(&loss.depth) as f64
-                + c.lambda_p * loss.perception.clone().into_scalar::<f32>() as f64
-                + c.lambda_privileged * part(&loss.privileged) as f64;
-            let got: f32 = loss.total.into_scalar();
-            assert!((got as f64 - want).abs() < 1e-4, "{got} vs {want}");
         }
     }
 }

@@ -15,6 +15,23 @@ fn metrics(history: &[EpochRecord]) -> Vec<(&SplitMetrics, &SplitMetrics)> {
     history.iter().map(|r| (&r.train, &r.valid)).collect()
 }
 
+/// [`train`] with the default options and no progress reports.
+fn train_quietly(
+    data: &std::path::Path,
+    run: &std::path::Path,
+    cfg: &TrainConfig,
+    device: &Device,
+) -> Result<TrainOutcome, TrainError> {
+    train(
+        data,
+        run,
+        cfg,
+        device,
+        &TrainOptions::default(),
+        &mut |_| {},
+    )
+}
+
 fn tiny_config() -> TrainConfig {
     TrainConfig {
         model: Preset::Tiny.config(),
@@ -43,15 +60,7 @@ fn train_samples_cuts_the_train_split_only_and_names_the_flag_when_too_many() {
         ..tiny_config()
     };
     let run = tempfile::tempdir().unwrap();
-    let out = train(
-        data.path(),
-        run.path(),
-        &cfg,
-        &device,
-        &TrainOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap();
+    let out = train_quietly(data.path(), run.path(), &cfg, &device).unwrap();
     let epoch = &out.state.history[0];
     assert_eq!(epoch.train.samples, 12);
     let whole = open_split(data.path(), ponnet_data::Split::Valid, 32, None).unwrap();
@@ -66,16 +75,9 @@ fn train_samples_cuts_the_train_split_only_and_names_the_flag_when_too_many() {
         ..cfg.clone()
     };
     let other = tempfile::tempdir().unwrap();
-    let err = train(
-        data.path(),
-        other.path(),
-        &too_many,
-        &device,
-        &TrainOptions::default(),
-        &mut |_| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let err = train_quietly(data.path(), other.path(), &too_many, &device)
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains("--train-samples 1000") && err.contains("manifest.jsonl"),
         "{err}"
@@ -107,14 +109,7 @@ fn supervised_attention_trains_on_masks_and_refuses_data_without_them() {
         ..tiny_config()
     };
     let run = tempfile::tempdir().unwrap();
-    let out = train(
-        data.path(),
-        run.path(),
-        &cfg,
-        &device,
-        &TrainOptions::default(),
-        &mut |_| {},
-    );
+    let out = train_quietly(data.path(), run.path(), &cfg, &device);
     let loss = out.unwrap().state.history[0].train.loss;
     assert!(loss.is_finite() && loss > 0.0, "{loss}");
     let paths = RunPaths {
@@ -154,14 +149,7 @@ fn supervised_attention_trains_on_masks_and_refuses_data_without_them() {
         .collect();
     std::fs::write(&manifest, lines.join("\n") + "\n").unwrap();
     let other = tempfile::tempdir().unwrap();
-    let err = train(
-        data.path(),
-        other.path(),
-        &cfg,
-        &device,
-        &TrainOptions::default(),
-        &mut |_| {},
-    );
+    let err = train_quietly(data.path(), other.path(), &cfg, &device);
     let err = err.unwrap_err().to_string();
     assert!(
         err.contains("no instance mask")

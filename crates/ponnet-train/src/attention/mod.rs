@@ -210,12 +210,14 @@ fn score_all(
     for chunk in records.chunks(BATCH) {
         let mut batch = Vec::new();
         for record in chunk {
-            let involved = pointing::record_involved_cells(data, record, size)?;
+            let sample = load_record_sizes(data, record, &[size])?.remove(0);
+            let Some(involved) = sample.involved.clone() else {
+                return Err(pointing::missing_mask(data, record).into());
+            };
             if !involved.any() {
                 scores.not_in_view += 1;
                 continue;
             }
-            let sample = load_record_sizes(data, record, &[size])?.remove(0);
             batch.push((record, sample, involved));
         }
         progress(Phase::Pointing, chunk.len());
@@ -388,8 +390,11 @@ fn write_overlays(data: &Path, kept: &[Kept], out: &Path) -> Result<Vec<PathBuf>
         let size = k.sample.frame.size;
         let roi = k.record.roi;
         let side = (roi.w.max(roi.h) as usize).clamp(size, ponnet_data::preprocess::MAX_INPUT_SIZE);
-        let full = load_record_sizes(data, &k.record, &[side])?.remove(0).frame;
-        let involved = pointing::record_involved_cells(data, &k.record, side)?;
+        let full = load_record_sizes(data, &k.record, &[side])?.remove(0);
+        let Some(involved) = full.involved else {
+            return Err(pointing::missing_mask(data, &k.record).into());
+        };
+        let full = full.frame;
         let whole = ponnet_data::Roi {
             x: 0,
             y: 0,
