@@ -7,7 +7,8 @@ once (`ponnet_ort.py`), interleaved round by round in one session so that drift 
 
 Prints the machine (CPU model and ISA from /proc/cpuinfo) and a Markdown table (medians over
 rounds of each round's median, min–max over rounds, ratio = Burn / PyTorch and Burn / ORT per
-round) and writes the raw JSON lines to --out.
+round), then each case's dense GFLOP and the GFLOP/s every implementation reaches on it,
+and writes the raw JSON lines to --out.
 """
 import argparse
 import json
@@ -78,6 +79,8 @@ def main():
                     log.write(json.dumps(res) + "\n")
                     log.flush()
                     entry.setdefault(name, []).append(res["median_ms"])
+                    if "gflop" in res:
+                        entry["gflop"] = res["gflop"]
                     print(f"round {r} {case} b{b} {s}²: {name} {res['median_ms']:.1f} ms",
                           file=sys.stderr)
     print(f"\nMachine: {cpu()}, {os.cpu_count()} CPUs; "
@@ -98,6 +101,23 @@ def main():
             cells += [fmt(entry[n]), ratio(entry[n], torch_ms),
                       ratio(entry[n], ort_ms) if ort_ms else "–"]
         print("| " + " | ".join(cells) + " |")
+    print_rates(rows, ["pytorch", "ort"] + names)
+
+
+def print_rates(rows, impls):
+    """Each case's dense GFLOP (PyTorch's FlopCounterMode on the reference network: the
+    convolutions and matrix products, backward included for training) and the rate each
+    implementation reaches on it at its median time: the same work for all, so a kernel
+    that skips multiplications (Winograd) shows a rate above what it executes."""
+    print("\n| case | GFLOP | " + " | ".join(f"GFLOP/s {n}" for n in impls) + " |")
+    print("|" + "---|" * (2 + len(impls)))
+    for (case, b, s), entry in rows.items():
+        gflop = entry.get("gflop")
+        if gflop is None:
+            continue
+        rates = [f"{gflop / (statistics.median(entry[n]) / 1e3):.0f}" if n in entry else "–"
+                 for n in impls]
+        print(f"| {case} b{b} {s}² | {gflop:.2f} | " + " | ".join(rates) + " |")
 
 
 def ratio(ours, theirs):

@@ -86,14 +86,27 @@ class PonNet(nn.Module):
         return self.head(torch.cat([m, x_h], 1)), l_r, l_d, a_r, a_d, alpha
 
 
-def report(impl, case, batch, size, times):
-    """The one JSON line `compare.py` reads: median, min and max of `times` (ms)."""
+def report(impl, case, batch, size, times, gflop=None):
+    """The one JSON line `compare.py` reads: median, min and max of `times` (ms), and the
+    case's dense FLOPs where counted."""
     times = sorted(times)
-    print(json.dumps({
+    line = {
         "impl": impl, "case": case, "batch": batch, "size": size,
         "median_ms": round(times[len(times) // 2], 2), "min_ms": round(times[0], 2),
         "max_ms": round(times[-1], 2), "reps": len(times),
-    }))
+    }
+    if gflop is not None:
+        line["gflop"] = round(gflop, 3)
+    print(json.dumps(line))
+
+
+def count_gflop(step):
+    """Dense GFLOP of one call of `step` (convolutions and matrix products, 2 per
+    multiply-add, backward included where `step` runs it), by PyTorch's FlopCounterMode."""
+    from torch.utils.flop_counter import FlopCounterMode
+    with FlopCounterMode(display=False) as counter:
+        step()
+    return counter.get_total_flops() / 1e9
 
 
 def main():
@@ -115,6 +128,7 @@ def main():
     if a.case == "forward":
         model.eval()
         with torch.inference_mode():
+            gflop = count_gflop(lambda: model(x_r, x_d, x_h))
             for i in range(a.reps + 2):
                 t = time.perf_counter()
                 model(x_r, x_d, x_h)
@@ -123,16 +137,21 @@ def main():
     else:
         model.train()
         opt = torch.optim.Adam(model.parameters(), lr=5e-4, betas=(0.99, 0.9))
-        for i in range(a.reps + 2):
-            t = time.perf_counter()
+
+        def step():
             out = model(x_r, x_d, x_h)
             loss = 0.3 * F.cross_entropy(out[0], y) + F.cross_entropy(out[1], y) + F.cross_entropy(out[2], y)
             opt.zero_grad()
             loss.backward()
             opt.step()
+
+        gflop = count_gflop(step)  # also a warm-up step
+        for i in range(a.reps + 2):
+            t = time.perf_counter()
+            step()
             if i >= 2:
                 times.append((time.perf_counter() - t) * 1e3)
-    report(f"pytorch-{torch.__version__}", a.case, b, s, times)
+    report(f"pytorch-{torch.__version__}", a.case, b, s, times, gflop)
 
 
 if __name__ == "__main__":
