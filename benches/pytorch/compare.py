@@ -133,12 +133,18 @@ def cpu():
             info = f.read()
     except OSError:
         return platform.processor() or platform.machine()
-    model = next((l.split(":", 1)[1].strip() for l in info.splitlines()
-                  if l.startswith("model name")), platform.machine())
-    flags = next((l.split(":", 1)[1].split() for l in info.splitlines()
-                  if l.startswith("flags")), [])
+    def field(name):
+        return next((l.split(":", 1)[1].strip() for l in info.splitlines()
+                     if l.split(":", 1)[0].strip() == name), None)
+
+    model = field("model name") or platform.machine()
+    flags = (field("flags") or "").split()
     isa = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2"
-    return f"{model} ({isa})"
+    # A virtual machine may name only the vendor line ("AMD EPYC"): family and model tell
+    # the generation (AMD family 25 model 1 is Zen 3, model 17 Zen 4).
+    family, number = field("cpu family"), field("model")
+    generation = f", family {family} model {number}" if family and number else ""
+    return f"{model}{generation} ({isa})"
 
 
 def fmt(xs):
