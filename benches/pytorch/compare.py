@@ -58,6 +58,7 @@ def main():
     variants = a.variants.split(",")
     train_variants = a.train_variants.split(",")
     rows = {}  # key -> {"torch": [...], variant: [...]}
+    gflops = {}  # key -> the case's dense GFLOP, as PyTorch counts it
     with open(a.out, "w") as log:
         for r in range(a.rounds):
             for case, b, s, reps in cases:
@@ -80,7 +81,7 @@ def main():
                     log.flush()
                     entry.setdefault(name, []).append(res["median_ms"])
                     if "gflop" in res:
-                        entry["gflop"] = res["gflop"]
+                        gflops[key] = res["gflop"]
                     print(f"round {r} {case} b{b} {s}²: {name} {res['median_ms']:.1f} ms",
                           file=sys.stderr)
     print(f"\nMachine: {cpu()}, {os.cpu_count()} CPUs; "
@@ -101,20 +102,18 @@ def main():
             cells += [fmt(entry[n]), ratio(entry[n], torch_ms),
                       ratio(entry[n], ort_ms) if ort_ms else "–"]
         print("| " + " | ".join(cells) + " |")
-    print_rates(rows, ["pytorch", "ort"] + names)
+    print_rates(rows, gflops, ["pytorch", "ort"] + names)
 
 
-def print_rates(rows, impls):
+def print_rates(rows, gflops, impls):
     """Each case's dense GFLOP (PyTorch's FlopCounterMode on the reference network: the
     convolutions and matrix products, backward included for training) and the rate each
     implementation reaches on it at its median time: the same work for all, so a kernel
     that skips multiplications (Winograd) shows a rate above what it executes."""
     print("\n| case | GFLOP | " + " | ".join(f"GFLOP/s {n}" for n in impls) + " |")
     print("|" + "---|" * (2 + len(impls)))
-    for (case, b, s), entry in rows.items():
-        gflop = entry.get("gflop")
-        if gflop is None:
-            continue
+    for (case, b, s), gflop in gflops.items():
+        entry = rows[(case, b, s)]
         rates = [f"{gflop / (statistics.median(entry[n]) / 1e3):.0f}" if n in entry else "–"
                  for n in impls]
         print(f"| {case} b{b} {s}² | {gflop:.2f} | " + " | ".join(rates) + " |")
