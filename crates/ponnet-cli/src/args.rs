@@ -17,6 +17,15 @@ pub struct DeviceArg {
     pub choice: DeviceChoice,
 }
 
+/// `--warmup-steps`, the same for `train` and `ablate`.
+#[derive(clap::Args, Debug)]
+pub struct WarmupArg {
+    /// Optimiser steps of a linear learning-rate warm-up at the start of each run (0: none,
+    /// as in the paper); keeps early Adam steps from switching off the head's ReLU units.
+    #[arg(long = "warmup-steps", value_name = "N", default_value_t = 0)]
+    pub steps: usize,
+}
+
 /// `--data` and `--checkpoint`: a trained model and the dataset it runs on.
 #[derive(clap::Args, Debug)]
 pub struct ModelOnData {
@@ -72,6 +81,8 @@ pub struct TrainArgs {
     /// Train on the first N samples of the train split only (valid and test stay whole).
     #[arg(long, value_name = "N")]
     pub train_samples: Option<usize>,
+    #[command(flatten)]
+    pub warmup: WarmupArg,
 }
 
 /// `ponnet evaluate`.
@@ -213,6 +224,8 @@ pub struct AblateArgs {
     /// point; valid and test stay whole).
     #[arg(long, value_name = "N")]
     pub train_samples: Option<usize>,
+    #[command(flatten)]
+    pub warmup: WarmupArg,
     /// Continue the ablation in --out: finished trials are kept, an interrupted one resumes
     /// from its last epoch. Results files of other machines (other --rows, same plan) can
     /// be appended to OUT/results.jsonl first.

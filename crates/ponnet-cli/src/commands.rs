@@ -63,6 +63,7 @@ pub fn train(a: &TrainArgs) -> Result<(), CliError> {
         force,
         flip,
         train_samples,
+        ref warmup,
     } = a;
     let device_choice = &device_arg.choice;
     let mut model = preset.config();
@@ -77,6 +78,7 @@ pub fn train(a: &TrainArgs) -> Result<(), CliError> {
     cfg.batch_size = batch.unwrap_or(cfg.batch_size);
     cfg.learning_rate = lr.unwrap_or(cfg.learning_rate);
     cfg.train_samples = train_samples;
+    cfg.warmup_steps = warmup.steps;
     let opts = TrainOptions {
         resume,
         force,
@@ -312,6 +314,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), CliError> {
         epochs: a.epochs,
         input_size: a.size,
         train_samples: a.train_samples,
+        warmup_steps: a.warmup.steps,
         resume: a.resume,
         time_limit,
         ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)

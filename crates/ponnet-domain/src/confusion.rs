@@ -41,6 +41,18 @@ impl Confusion {
         dc.max(t - dc) as f64 / t as f64
     }
 
+    /// The class every counted sample was called, when all were called one (0 = NDC, 1 =
+    /// DC): a constant answer, whatever its accuracy. `None` when empty or when both occur.
+    pub fn one_class(&self) -> Option<usize> {
+        let called = |c: usize| self.m[0][c] + self.m[1][c];
+        match (called(0), called(1)) {
+            (0, 0) => None,
+            (_, 0) => Some(0),
+            (0, _) => Some(1),
+            _ => None,
+        }
+    }
+
     /// Adds another matrix.
     pub fn merge(&mut self, other: &Confusion) {
         for i in 0..2 {
@@ -56,5 +68,36 @@ impl Confusion {
             "| {title} | pred. NDC | pred. DC |\n|---|---:|---:|\n| true NDC | {} | {} |\n| true DC | {} | {} |\n",
             self.m[0][0], self.m[0][1], self.m[1][0], self.m[1][1]
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_class_names_a_constant_answer_only() {
+        assert_eq!(Confusion::default().one_class(), None);
+        assert_eq!(
+            Confusion {
+                m: [[0, 962], [0, 1038]]
+            }
+            .one_class(),
+            Some(1)
+        );
+        assert_eq!(
+            Confusion {
+                m: [[5, 0], [7, 0]]
+            }
+            .one_class(),
+            Some(0)
+        );
+        assert_eq!(
+            Confusion {
+                m: [[5, 1], [7, 0]]
+            }
+            .one_class(),
+            None
+        );
     }
 }

@@ -71,14 +71,21 @@ pub struct HeadsOutput {
     pub logits_types: Option<Tensor<3>>,
     /// Auxiliary outputs.
     pub privileged: Option<PrivilegedOutput>,
+    /// The 16-d hidden layer after its ReLU: a unit at 0 on every input of a split is dead
+    /// (no gradient reaches it again), and when all are, the output ignores the input.
+    /// `[B, 16]`
+    pub hidden: Tensor<2>,
 }
+
+/// Width of the head's hidden layer (`head.2`), the paper's 16.
+pub const HEAD_HIDDEN: usize = 16;
 
 /// The three layers of the head over `input` features.
 pub fn head_layers(input: usize, device: &Device) -> Vec<Linear> {
     vec![
         LinearConfig::new(input, 256).init(device),
-        LinearConfig::new(256, 16).init(device),
-        LinearConfig::new(16, 2).init(device),
+        LinearConfig::new(256, HEAD_HIDDEN).init(device),
+        LinearConfig::new(HEAD_HIDDEN, 2).init(device),
     ]
 }
 
@@ -117,9 +124,34 @@ impl Heads {
             }
         };
         HeadsOutput {
-            logits_p: layers[2].forward(hidden),
+            logits_p: layers[2].forward(hidden.clone()),
             logits_types,
             privileged,
+            hidden,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::Distribution;
+
+    use super::*;
+
+    #[test]
+    fn the_hidden_layer_is_the_relu_the_perception_logits_are_read_from() {
+        let device = Device::flex();
+        let heads = Heads::Any(AnyHead {
+            head: head_layers(6, &device),
+        });
+        let m = Tensor::random([5, 2], Distribution::Normal(0.0, 3.0), &device);
+        let x_h = Tensor::random([5, 4], Distribution::Normal(0.0, 3.0), &device);
+        let out = heads.forward(m, x_h);
+        assert_eq!(out.hidden.dims(), [5, HEAD_HIDDEN]);
+        let min: f32 = out.hidden.clone().min().into_scalar();
+        assert!(min >= 0.0, "after the ReLU: {min}");
+        let again = heads.layers()[2].forward(out.hidden);
+        // The same kernel on the same numbers: the same logits.
+        out.logits_p.into_data().assert_eq(&again.into_data(), true);
     }
 }

@@ -49,7 +49,7 @@ pub use config::{
     AttentionKind, CollisionHeads, FusionKind, InvalidConfig, Modality, PonNetConfig,
 };
 pub use heads::{
-    AnyHead, Heads, HeadsOutput, PRIVILEGED_OUTPUTS, PerTypeHeads, PrivilegedHeads,
+    AnyHead, HEAD_HIDDEN, Heads, HeadsOutput, PRIVILEGED_OUTPUTS, PerTypeHeads, PrivilegedHeads,
     PrivilegedOutput,
 };
 pub use inference::InferencePonNet;

@@ -38,6 +38,8 @@ pub struct PonNetOutput {
     pub logits_types: Option<Tensor<3>>,
     /// The auxiliary heads' outputs (`CollisionHeads::Privileged`).
     pub privileged: Option<PrivilegedOutput>,
+    /// The head's hidden layer after its ReLU ([`crate::HeadsOutput::hidden`]). `[B, 16]`
+    pub head_hidden: Tensor<2>,
 }
 
 /// PonNet: shared (or separate) ResNet backbone split after layer3, one attention branch per
@@ -151,6 +153,7 @@ impl<N: Norm> PonNet<N> {
             alpha: out.alpha,
             logits_types: heads.logits_types,
             privileged: heads.privileged,
+            head_hidden: heads.hidden,
         }
     }
 

@@ -35,6 +35,12 @@ pub struct TrainConfig {
     /// `None`: the whole train split. Valid and test are never cut.
     #[serde(default)]
     pub train_samples: Option<usize>,
+    /// Optimiser steps of a linear learning-rate warm-up at the start of the run (0: none,
+    /// the paper's recipe). Adam moves every weight by about the rate each step, and the
+    /// head's 16 ReLU units see only non-negative inputs, so early steps shift a unit's
+    /// input coherently and can switch it off for good ([`crate::HeadUnits`]).
+    #[serde(default)]
+    pub warmup_steps: usize,
 }
 
 /// Training batches of the end-of-epoch BatchNorm re-estimation by default.
@@ -59,6 +65,16 @@ impl TrainConfig {
             cache: true,
             bn_recalibration_batches: BN_RECALIBRATION_BATCHES,
             train_samples: None,
+            warmup_steps: 0,
+        }
+    }
+
+    /// The learning rate of optimiser step `step` (0-based over the run): `(step + 1) /
+    /// warmup_steps` of the rate during the warm-up, the rate after it.
+    pub fn learning_rate_at(&self, step: usize) -> f64 {
+        match step < self.warmup_steps {
+            true => self.learning_rate * (step + 1) as f64 / self.warmup_steps as f64,
+            false => self.learning_rate,
         }
     }
 
@@ -138,5 +154,34 @@ impl TrainConfig {
     /// Burn configs do not implement `PartialEq`).
     pub fn same_as(&self, other: &TrainConfig) -> bool {
         serde_json::to_value(self).ok() == serde_json::to_value(other).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_warm_up_rises_linearly_to_the_rate_then_holds_it() {
+        let mut c = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
+        assert_eq!(
+            c.learning_rate_at(0),
+            c.learning_rate,
+            "no warm-up by default"
+        );
+        c.warmup_steps = 4;
+        let rates: Vec<f64> = (0..6)
+            .map(|s| c.learning_rate_at(s) / c.learning_rate)
+            .collect();
+        assert_eq!(rates, [0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+    }
+
+    #[test]
+    fn a_configuration_saved_before_the_warm_up_existed_reads_as_none() {
+        let c = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
+        let mut json = serde_json::to_value(&c).unwrap();
+        json.as_object_mut().unwrap().remove("warmup_steps");
+        let back: TrainConfig = serde_json::from_value(json).unwrap();
+        assert!(back.same_as(&c) && back.warmup_steps == 0);
     }
 }

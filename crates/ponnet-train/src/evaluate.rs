@@ -48,7 +48,12 @@ fn argmax(logits: &Tensor<2>) -> Vec<usize> {
 }
 
 /// Adds one batch's outputs to `m` (`loss` = the batch's mean `J_total`).
-pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch, loss: f32) {
+pub fn accumulate(
+    m: &mut SplitMetrics,
+    out: &PonNetOutput,
+    batch: &PonNetBatch,
+    loss: f32,
+) -> Result<(), TrainError> {
     let truth = host_i64(batch.targets.any.clone());
     let b = truth.len();
     m.loss = ((m.loss as f64 * m.samples as f64 + loss as f64 * b as f64)
@@ -60,6 +65,15 @@ pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch,
         }
     };
     add(&mut m.perception, argmax(&out.logits_p));
+    let [_, width] = out.head_hidden.dims();
+    let hidden: Vec<f32> = out
+        .head_hidden
+        .clone()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec()
+        .map_err(|e| TrainError::conversion("head activations", &e))?;
+    m.head.add(&hidden, width);
     if let Some(l) = &out.logits_r {
         add(m.rgb.get_or_insert_with(Confusion::default), argmax(l));
     }
@@ -77,6 +91,7 @@ pub fn accumulate(m: &mut SplitMetrics, out: &PonNetOutput, batch: &PonNetBatch,
             }
         }
     }
+    Ok(())
 }
 
 /// Evaluates `model` (in eval mode: call it with `model.valid()` or on a plain device) on
@@ -124,7 +139,7 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError> + Sync>(
                     loss,
                 });
             }
-            accumulate(&mut m, &out, &batch, loss);
+            accumulate(&mut m, &out, &batch, loss)?;
             let truth = host_i64(batch.targets.any.clone());
             for (k, &i) in chunk.iter().enumerate() {
                 preds.push(SamplePrediction {

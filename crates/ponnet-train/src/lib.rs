@@ -40,8 +40,8 @@ pub use bar::{LINE_INTERVAL, LINE_PERCENT_STEP, LineSink, Progress, bar};
 pub use checkpoint::{CheckpointFileError, PartialEpoch, TrainState, read_checkpoint};
 pub use config::{BN_RECALIBRATION_BATCHES, InvalidTrainConfig, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
-pub use metrics::{Confusion, EpochRecord, SplitMetrics};
-pub use progress::{ConsoleProgress, TrainEvent};
+pub use metrics::{Confusion, EpochRecord, HeadUnits, SplitMetrics};
+pub use progress::{ConsoleProgress, TrainEvent, collapse_warning};
 pub use trainer::{
     CHECKPOINT_EVERY, RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome,
     epoch_order, init_model, open_split, train,

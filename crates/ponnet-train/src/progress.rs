@@ -42,6 +42,19 @@ pub enum TrainEvent<'a> {
     },
 }
 
+/// The warning for a pass over `split` on which no hidden unit of the head fired, if it is
+/// one.
+pub fn collapse_warning(pass: &SplitMetrics, split: Split) -> Option<String> {
+    pass.head.collapsed().then(|| {
+        format!(
+            "warning: no hidden unit of the head fired on any of the {} {split} samples: \
+             the output is one constant whatever the input, and no gradient reaches the \
+             network again (a collapsed run; a learning-rate warm-up, --warmup-steps, avoids it)",
+            pass.samples
+        )
+    })
+}
+
 /// Draws [`TrainEvent`]s on stderr: a bar per cache build and per epoch (progress lines
 /// when stderr is not a terminal), a line per epoch.
 #[derive(Debug, Default)]
@@ -91,15 +104,19 @@ impl ConsoleProgress {
             TrainEvent::Epoch { record, best } => {
                 self.finish();
                 eprintln!(
-                    "epoch {}: train loss {:.4} acc {:.3} | valid loss {:.4} acc {:.3} | {:.1} s{}",
+                    "epoch {}: train loss {:.4} acc {:.3} | valid loss {:.4} acc {:.3} | head units live {} | {:.1} s{}",
                     record.epoch,
                     record.train.loss,
                     record.train.accuracy(),
                     record.valid.loss,
                     record.valid.accuracy(),
+                    record.valid.head,
                     record.seconds,
                     if best { " (best)" } else { "" }
                 );
+                if let Some(warning) = collapse_warning(&record.valid, Split::Valid) {
+                    eprintln!("{warning}");
+                }
             }
         }
     }

@@ -187,25 +187,33 @@ pub fn markdown(state: &TrainState, test: &TestReport, extra: &str) -> String {
     let t = &test.test;
     let mut s = format!(
         "# PonNet run report\n\nModel: {}. \
-         Adam lr {} β=({}, {}), batch {}, {} epochs, seed {}.\n\n",
+         Adam lr {} β=({}, {}){}, batch {}, {} epochs, seed {}.\n\n",
         c.model.describe(),
         c.learning_rate,
         c.beta_1,
         c.beta_2,
+        match c.warmup_steps {
+            0 => String::new(),
+            n => format!(" after a linear warm-up over {n} steps"),
+        },
         c.batch_size,
         c.epochs,
         c.seed
     );
+    if let Some(warning) = crate::progress::collapse_warning(t, ponnet_data::Split::Test) {
+        s += &format!("**{warning}**\n\n");
+    }
     s += &format!(
         "## Test (model of the best validation epoch: {} of {}, valid accuracy {:.3})\n\n\
-         | | value |\n|---|---:|\n| test samples | {} |\n| test accuracy (perception) | **{:.3}** |\n| majority-class rate | {:.3} |\n| test loss | {:.4} |\n",
+         | | value |\n|---|---:|\n| test samples | {} |\n| test accuracy (perception) | **{:.3}** |\n| majority-class rate | {:.3} |\n| test loss | {:.4} |\n| head units live (fired on a test sample) | {} |\n",
         test.best_epoch,
         state.epochs_done,
         test.best_valid_accuracy,
         t.samples,
         t.accuracy(),
         test.majority_rate,
-        t.loss
+        t.loss,
+        t.head
     );
     if let Some(r) = t.rgb {
         s += &format!("| RGB branch accuracy | {:.3} |\n", r.accuracy());

@@ -661,7 +661,8 @@ impl EpochRun<'_> {
                 if max_steps.is_some_and(|m| done >= m) {
                     break;
                 }
-                model = self.step(model, optim, &batch?, &mut train_m)?;
+                let global = (epoch - 1) * steps + skip + done;
+                model = self.step(model, optim, &batch?, &mut train_m, global)?;
                 done += 1;
                 let step = skip + done;
                 if step < steps && save_every.is_some_and(|every| saved.elapsed() >= every) {
@@ -687,14 +688,15 @@ impl EpochRun<'_> {
         prefetch(data, rest, cfg.batch_size, make, run)
     }
 
-    /// One optimiser step on `batch`: forward, loss (a non-finite one stops the run),
-    /// metrics, backward, update.
+    /// Optimiser step `global` (0-based over the run) on `batch`: forward, loss (a
+    /// non-finite one stops the run), metrics, backward, update.
     fn step(
         &self,
         model: PonNet,
         optim: &mut ModuleOptimizer,
         batch: &PonNetBatch,
         train_m: &mut SplitMetrics,
+        global: usize,
     ) -> Result<PonNet, TrainError> {
         let out = model.forward(batch.input.clone());
         let loss = model.loss(&out, &batch.targets);
@@ -705,9 +707,9 @@ impl EpochRun<'_> {
                 value,
             });
         }
-        accumulate(train_m, &out, batch, value);
+        accumulate(train_m, &out, batch, value)?;
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        Ok(optim.step(self.cfg.learning_rate, model, grads))
+        Ok(optim.step(self.cfg.learning_rate_at(global), model, grads))
     }
 }
 

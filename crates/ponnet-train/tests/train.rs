@@ -45,6 +45,9 @@ fn tiny_config() -> TrainConfig {
         cache: true,
         bn_recalibration_batches: 2,
         train_samples: None,
+        // Into the second epoch (5 steps each): the kill-and-resume test below checks that
+        // a resumed run continues the warm-up where the killed one stopped.
+        warmup_steps: 9,
     }
 }
 
@@ -237,6 +240,18 @@ fn training_resume_and_determinism() {
     let h = &full.state.history;
     assert_eq!(h.len(), 2);
     assert_eq!(h[0].train.samples, 40);
+    for e in h {
+        let (train, valid) = (&e.train.head, &e.valid.head);
+        assert_eq!(
+            (train.width(), valid.width()),
+            (16, 16),
+            "head units recorded"
+        );
+        assert!(
+            valid.live() > 0,
+            "a learning run keeps live head units: {valid}"
+        );
+    }
     assert!(
         h[1].train.loss < h[0].train.loss,
         "train loss {} → {}",
@@ -268,7 +283,21 @@ fn training_resume_and_determinism() {
         "same seed, different metrics"
     );
 
-    // Killed in epoch 2 (after 5 + 2 steps), then resumed: the same history.
+    // The warm-up is the only difference: without it the same seed trains otherwise.
+    let w = tempfile::tempdir().unwrap();
+    let plain = TrainConfig {
+        warmup_steps: 0,
+        ..cfg.clone()
+    };
+    let no_warmup = train(data.path(), w.path(), &plain, &device, &opts, &mut |_| {}).unwrap();
+    assert_ne!(
+        metrics(&no_warmup.state.history),
+        metrics(h),
+        "the warm-up changed nothing"
+    );
+
+    // Killed in epoch 2 (after 5 + 2 steps, inside the warm-up), then resumed: the same
+    // history.
     let c = tempfile::tempdir().unwrap();
     let killed = train(
         data.path(),

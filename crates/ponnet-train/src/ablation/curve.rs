@@ -299,6 +299,7 @@ mod tests {
                 input_size: 64,
                 epochs: 3,
                 train_samples,
+                warmup_steps: 0,
             },
             row: row.into(),
             trial,
@@ -310,6 +311,7 @@ mod tests {
             types: Default::default(),
             correct: correct.into(),
             seconds: 60.0 * (trial + 1) as f64,
+            head: Default::default(),
         }
     }
 

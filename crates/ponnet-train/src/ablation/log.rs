@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::AblationError;
 
-use crate::metrics::Confusion;
+use crate::metrics::{Confusion, HeadUnits};
 
 /// The results file's name in the ablation folder.
 pub const RESULTS: &str = "results.jsonl";
@@ -37,6 +37,16 @@ pub struct PlanKey {
     /// curve's point. Absent in lines written before learning curves.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub train_samples: Option<usize>,
+    /// Steps of the learning-rate warm-up ([`TrainConfig::warmup_steps`]); absent (0) in
+    /// lines written before it existed.
+    ///
+    /// [`TrainConfig::warmup_steps`]: crate::TrainConfig::warmup_steps
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub warmup_steps: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// One finished (row, trial): its test figures and per-sample correctness.
@@ -66,6 +76,10 @@ pub struct TrialRecord {
     /// Wall time of the trial, seconds: its epochs as the run's history records them (across
     /// resumes) and the test evaluation.
     pub seconds: f64,
+    /// Which hidden units of the head fired on test (absent in older lines and the
+    /// baseline's).
+    #[serde(default, skip_serializing_if = "HeadUnits::is_unknown")]
+    pub head: HeadUnits,
 }
 
 /// The results read from a file, and whether a torn last line was cut off.

@@ -68,6 +68,7 @@ impl AblationScale {
             batch_size: batch,
             seed,
             train_samples: plan.train_samples,
+            warmup_steps: plan.warmup_steps,
             ..cfg
         }
     }
@@ -115,6 +116,8 @@ pub struct Ablation {
     /// Train every row on the first this many training samples only (a learning curve's
     /// point); `None`: the whole train split.
     pub train_samples: Option<usize>,
+    /// Steps of a linear learning-rate warm-up in every trial (0: none).
+    pub warmup_steps: usize,
     /// Continue the results (and the unfinished run) already in the output folder; without
     /// it an output folder holding results is an error.
     pub resume: bool,
@@ -134,6 +137,7 @@ impl Ablation {
             epochs: None,
             input_size: None,
             train_samples: None,
+            warmup_steps: 0,
             resume: false,
             time_limit: None,
             max_steps: None,
@@ -269,6 +273,7 @@ impl Run<'_> {
             types: Default::default(),
             correct: correct_string(self.test_ids, &by_id)?,
             seconds: start.elapsed().as_secs_f64(),
+            head: Default::default(),
         })
     }
 
@@ -365,6 +370,7 @@ impl Run<'_> {
             types: rep.test.types.clone(),
             correct: correct_string(self.test_ids, &by_id)?,
             seconds,
+            head: rep.test.head.clone(),
         }))
     }
 }
@@ -372,7 +378,8 @@ impl Run<'_> {
 /// What the results of `plan` on `splits` are keyed on: the content fingerprint of the data
 /// its runs use (the train split cut to `train_samples`, as the trainer cuts it, so that
 /// records appended to the manifest later do not change it; the files' bytes, not their
-/// times, so that the same data made again matches), scale, input size, epochs and the cut.
+/// times, so that the same data made again matches), scale, input size, epochs, the cut
+/// and the warm-up.
 pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationError> {
     let mut used = splits.clone();
     used.limit_train(plan.train_samples)?;
@@ -384,6 +391,7 @@ pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationErr
         input_size: plan.input_size.unwrap_or(size),
         epochs: plan.epochs.unwrap_or(epochs),
         train_samples: plan.train_samples,
+        warmup_steps: plan.warmup_steps,
     })
 }
 

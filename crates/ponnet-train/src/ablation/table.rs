@@ -41,6 +41,9 @@ pub struct AblationRow {
     pub rgb: Option<Confusion>,
     /// Depth branch (rows with one).
     pub depth: Option<Confusion>,
+    /// Trials whose output called every test sample one class (a collapsed run: their
+    /// figures stay in the row, as the protocol drops no seed after the fact).
+    pub constant_trials: Vec<usize>,
 }
 
 /// The table; also written as `OUT/table.md` and `OUT/table.json`.
@@ -148,6 +151,11 @@ impl AblationTable {
                 perception: summed(trials.iter().map(|t| t.perception)),
                 rgb: optional(&|t| t.rgb),
                 depth: optional(&|t| t.depth),
+                constant_trials: trials
+                    .iter()
+                    .filter(|t| name != BASELINE_ROW && t.perception.one_class().is_some())
+                    .map(|t| t.trial)
+                    .collect(),
             });
         }
         let dc = test.iter().filter(|(_, r)| r.labels.any == 1).count();
@@ -191,6 +199,22 @@ impl AblationTable {
                 "| {} | {} | {acc} | {delta} | {p} |\n",
                 label(&r.row),
                 r.accuracies.len()
+            );
+        }
+        let constant: Vec<String> = self
+            .rows
+            .iter()
+            .flat_map(|r| {
+                r.constant_trials
+                    .iter()
+                    .map(move |t| format!("{} #{t}", r.row))
+            })
+            .collect();
+        if !constant.is_empty() {
+            md += &format!(
+                "\nCollapsed trials, kept in their rows (every test sample called one class: \
+                 an output that ignores the input): {}.\n",
+                constant.join(", ")
             );
         }
         md += "\n## Per collision type\n\nShare of the test samples with each collision called DC \
@@ -243,5 +267,96 @@ impl AblationTable {
             );
         }
         md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ablation::log::PlanKey;
+
+    /// A test split of `labels.len()` samples (only the labels matter to the table).
+    fn split(labels: &[u8]) -> Vec<(usize, SampleRecord)> {
+        labels
+            .iter()
+            .enumerate()
+            .map(|(i, &l)| {
+                let json = serde_json::json!({
+                    "id": format!("s{i}"), "rgb": "r.png", "depth": "d.png",
+                    "depth_encoding": "png16",
+                    "intrinsics": {"fx": 1.0, "fy": 1.0, "cx": 0.0, "cy": 0.0},
+                    "camera_height": 1.0, "target": {"w": 0.1, "h": 0.1, "l": 0.1},
+                    "roi": {"x": 0, "y": 0, "w": 1, "h": 1}, "labels": {"any": l},
+                });
+                (i, serde_json::from_value(json).unwrap())
+            })
+            .collect()
+    }
+
+    fn trial(row: &str, trial: usize, labels: &[u8], called: &[u8]) -> TrialRecord {
+        let mut perception = Confusion::default();
+        for (&t, &c) in labels.iter().zip(called) {
+            perception.add(t as usize, c as usize);
+        }
+        TrialRecord {
+            plan: PlanKey {
+                dataset: "0".into(),
+                scale: "small".into(),
+                input_size: 32,
+                epochs: 1,
+                train_samples: None,
+                warmup_steps: 0,
+            },
+            row: row.into(),
+            trial,
+            best_epoch: (row != BASELINE_ROW).then_some(1),
+            accuracy: perception.accuracy(),
+            perception,
+            rgb: None,
+            depth: None,
+            types: Default::default(),
+            correct: labels
+                .iter()
+                .zip(called)
+                .map(|(t, c)| if t == c { '1' } else { '0' })
+                .collect(),
+            seconds: 1.0,
+            head: Default::default(),
+        }
+    }
+
+    #[test]
+    fn a_trial_that_calls_every_test_sample_one_class_is_named_under_the_table() {
+        let labels = [0, 1, 1, 0, 1, 1];
+        let records: BTreeMap<(String, usize), TrialRecord> = [
+            trial(BASELINE_ROW, 0, &labels, &[1, 1, 1, 1, 1, 1]),
+            trial("ponnet", 0, &labels, &[0, 1, 1, 0, 0, 1]),
+            trial("ponnet", 1, &labels, &[1, 1, 1, 1, 1, 1]),
+            trial("type2-rgb", 0, &labels, &[0, 0, 0, 0, 0, 0]),
+        ]
+        .into_iter()
+        .map(|r| ((r.row.clone(), r.trial), r))
+        .collect();
+        let order = ["type2-rgb".to_string(), "ponnet".to_string()];
+        let table = AblationTable::build(&records, &order, &split(&labels), vec![]);
+        let constant: Vec<(&str, &[usize])> = table
+            .rows
+            .iter()
+            .map(|r| (r.row.as_str(), r.constant_trials.as_slice()))
+            .collect();
+        // The plane rule is a rule, not a trained run: never called collapsed.
+        assert_eq!(
+            constant,
+            [
+                ("plane", &[][..]),
+                ("type2-rgb", &[0][..]),
+                ("ponnet", &[1][..])
+            ]
+        );
+        let md = table.markdown();
+        assert!(
+            md.contains("Collapsed trials") && md.contains("type2-rgb #0, ponnet #1"),
+            "{md}"
+        );
     }
 }
