@@ -40,6 +40,15 @@ fn host_i64(t: Tensor<1, Int>) -> Vec<i64> {
         .expect("int data")
 }
 
+/// The values of `t` on the host; `what` names it in the error.
+fn host_f32(t: &Tensor<2>, what: &'static str) -> Result<Vec<f32>, TrainError> {
+    t.clone()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec()
+        .map_err(|e| TrainError::conversion(what, &e))
+}
+
 fn argmax(logits: &Tensor<2>) -> Vec<usize> {
     host_i64(logits.clone().argmax(1).flatten(0, 1))
         .into_iter()
@@ -66,14 +75,8 @@ pub fn accumulate(
     };
     add(&mut m.perception, argmax(&out.logits_p));
     let [_, width] = out.head_hidden.dims();
-    let hidden: Vec<f32> = out
-        .head_hidden
-        .clone()
-        .into_data()
-        .convert::<f32>()
-        .try_into_vec()
-        .map_err(|e| TrainError::conversion("head activations", &e))?;
-    m.head.add(&hidden, width);
+    m.head
+        .add(&host_f32(&out.head_hidden, "head activations")?, width);
     if let Some(l) = &out.logits_r {
         add(m.rgb.get_or_insert_with(Confusion::default), argmax(l));
     }
@@ -115,13 +118,7 @@ pub fn evaluate<D: Dataset<PonNetSample, DataError> + Sync>(
             let (chunk, batch) = batch?;
             let out = model.forward(batch.input.clone());
             let loss: f32 = model.loss(&out, &batch.targets).total.into_scalar();
-            let logits: Vec<f32> = out
-                .logits_p
-                .clone()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec()
-                .map_err(|e| TrainError::conversion("model output", &e))?;
+            let logits = host_f32(&out.logits_p, "model output")?;
             let margins: Vec<f32> = logits.chunks_exact(2).map(|z| z[1] - z[0]).collect();
             let t = model.config().temperature;
             let p: Vec<f32> = margins
