@@ -253,6 +253,19 @@ pub struct CurveArgs {
     pub title: String,
 }
 
+/// `ponnet compare`.
+#[derive(clap::Args, Debug)]
+pub struct CompareArgs {
+    /// The first row: `LOG:ROW` or `LOG:ROW:TRIALS` (an ablation folder or its
+    /// results.jsonl, a row name, trial indices such as 0,1; every trial by default).
+    pub a: ponnet_train::ablation::RowSelection,
+    /// The second row, the same way; the difference is a − b.
+    pub b: ponnet_train::ablation::RowSelection,
+    /// Print the comparison as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// `ponnet attention-eval`.
 #[derive(clap::Args, Debug)]
 pub struct AttentionEvalArgs {

@@ -14,8 +14,8 @@ use ponnet_train::plots::save_image;
 use ponnet_train::{ConsoleProgress, TrainConfig, TrainOptions, open_split, report};
 
 use crate::args::{
-    AblateArgs, AttentionEvalArgs, BaselineArgs, CalibrateArgs, CurveArgs, EvaluateArgs, LiveFrame,
-    ModelOnData, PredictArgs, RankArgs, TrainArgs, VisualizeArgs,
+    AblateArgs, AttentionEvalArgs, BaselineArgs, CalibrateArgs, CompareArgs, CurveArgs,
+    EvaluateArgs, LiveFrame, ModelOnData, PredictArgs, RankArgs, TrainArgs, VisualizeArgs,
 };
 use crate::error::CliError;
 
@@ -406,6 +406,19 @@ pub fn curve(a: &CurveArgs) -> Result<(), CliError> {
     curve.plot(&a.out.join("curve.png"), &a.title)?;
     print!("{md}");
     eprintln!("wrote {}/curve.{{md,json,png}}", a.out.display());
+    Ok(())
+}
+
+/// `ponnet compare`: a row of one ablation against a row of another, paired over the same
+/// test samples.
+pub fn compare(a: &CompareArgs) -> Result<(), CliError> {
+    let c = ponnet_train::ablation::compare(&a.a, &a.b)?;
+    if a.json {
+        let json = serde_json::to_string_pretty(&c).map_err(CliError::json("comparison"))?;
+        println!("{json}");
+    } else {
+        println!("{c}");
+    }
     Ok(())
 }
 

@@ -42,6 +42,10 @@ enum Command {
     /// A learning curve from ablations that differ in --train-samples: OUT/curve.md,
     /// curve.json and curve.png (test accuracy against training samples, with intervals).
     Curve(CurveArgs),
+    /// A row of one ablation against a row of another (another input size, warm-up or
+    /// training-set size) on the same test samples: both means, the paired bootstrap
+    /// difference a − b with its 95 % interval and p-value.
+    Compare(CompareArgs),
     /// Attention overlays for true/false positives/negatives of the test split.
     Visualize(VisualizeArgs),
     /// Attention measured against the simulator's damaging contacts on DC samples: pointing
@@ -76,6 +80,7 @@ fn main() -> ExitCode {
         Command::Ablate(a) => commands::ablate(a),
         Command::Baseline(a) => commands::baseline(a),
         Command::Curve(a) => commands::curve(a),
+        Command::Compare(a) => commands::compare(a),
         Command::Visualize(a) => commands::visualize(a),
         Command::AttentionEval(a) => commands::attention_eval(a),
         Command::Devices => commands::devices(),

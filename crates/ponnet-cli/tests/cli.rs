@@ -906,3 +906,72 @@ fn calibrate_fits_on_valid_and_predict_uses_the_stored_temperature_and_threshold
     );
     assert!((number(&cal, "threshold") - threshold).abs() < 1e-9);
 }
+
+/// A results line of `row` trial `trial` at input `size` on dataset `dataset`.
+fn result_line(dataset: &str, size: usize, row: &str, trial: usize, correct: &str) -> String {
+    let right = correct.bytes().filter(|&c| c == b'1').count();
+    serde_json::json!({
+        "plan": {"dataset": dataset, "scale": "small", "input_size": size, "epochs": 3},
+        "row": row, "trial": trial, "best_epoch": 1,
+        "accuracy": right as f64 / correct.len() as f64,
+        "perception": {"m": [[0, 0], [0, 0]]}, "rgb": null, "depth": null, "types": {},
+        "correct": correct, "seconds": 1.0,
+    })
+    .to_string()
+}
+
+#[test]
+fn compare_pairs_rows_of_two_logs_and_names_bad_selections() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("s96"), dir.path().join("s64.jsonl"));
+    std::fs::create_dir_all(&a).unwrap();
+    let lines = |lines: [String; 2]| lines.join("\n") + "\n";
+    std::fs::write(
+        a.join("results.jsonl"),
+        lines([
+            result_line("d", 96, "ponnet", 0, "1111100000"),
+            result_line("d", 96, "ponnet", 1, "1111110000"),
+        ]),
+    )
+    .unwrap();
+    std::fs::write(
+        &b,
+        lines([
+            result_line("d", 64, "ponnet", 0, "1111111100"),
+            result_line("d", 64, "plane", 0, "1111111000"),
+        ]),
+    )
+    .unwrap();
+    let sel = |p: &std::path::Path, rest: &str| format!("{}:{rest}", p.display());
+    let out = ponnet()
+        .args([
+            "compare",
+            &sel(&a, "ponnet:0"),
+            &sel(&b, "ponnet"),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&ok(out)).unwrap();
+    assert!(
+        (number(&v["test"], "difference") + 0.3).abs() < 1e-12,
+        "{v}"
+    );
+    assert_eq!(v["test_samples"], 10);
+    assert_eq!(v["a"]["plan"]["input_size"], 96);
+    let text = ok(ponnet()
+        .args(["compare", &sel(&a, "ponnet"), &sel(&b, "plane")])
+        .output()
+        .unwrap());
+    assert!(text.contains("a − b: -15.00"), "{text}");
+    // A spelling that is no selection is a usage error; a row the log lacks names the file.
+    let (code, err) = fails(&["compare", "ponnet", &sel(&b, "plane")]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("LOG:ROW"), "{err}");
+    let (code, err) = fails(&["compare", &sel(&a, "type2-depth"), &sel(&b, "plane")]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("results.jsonl") && err.contains("no trial of row 'type2-depth'"),
+        "{err}"
+    );
+}

@@ -53,6 +53,14 @@ pub enum AblationError {
         /// What is wrong.
         rule: String,
     },
+    /// Two rows that cannot be compared, or a row or trial a log lacks.
+    #[error("{log}: {rule}")]
+    Compare {
+        /// The results file.
+        log: PathBuf,
+        /// What is wrong.
+        rule: String,
+    },
     /// No ablation of a curve has a plane baseline and a finished trial.
     #[error("none of the ablations has a plane baseline and a finished trial")]
     EmptyCurve,

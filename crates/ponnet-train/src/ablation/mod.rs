@@ -5,11 +5,13 @@
 //! - [`log`]: `OUT/results.jsonl`, one synced line per finished (row, trial), so that a
 //!   killed or time-limited run resumes where it stopped (`--resume`) and several machines
 //!   can split the rows (`--rows`) and concatenate their files.
+//! - [`compare`]: a row of one ablation against a row of another, on the same test samples.
 //! - [`curve`]: a learning curve from ablations that differ in `--train-samples`.
 //! - [`table`]: mean ± std per row, a paired bootstrap against PonNet, the majority rate,
 //!   per-collision-type detection, per-type heads, per-branch confusion matrices
 //!   (`OUT/table.md`, `OUT/table.json`).
 
+pub mod compare;
 pub mod curve;
 mod error;
 pub mod log;
@@ -28,6 +30,7 @@ use ponnet_model::Preset;
 use crate::config::TrainConfig;
 use crate::progress::TrainEvent;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
+pub use compare::{Comparison, RowSelection, SelectedRow, compare};
 pub use curve::{Crossing, CurvePoint, LearningCurve};
 pub use error::AblationError;
 pub use log::{BASELINE_ROW, PlanKey, TrialRecord};
