@@ -48,7 +48,7 @@ fn main() {
         .into_iter()
         .flat_map(|(k, v)| [k.to_string(), v])
         .collect();
-    let node = NodeProcess::start(&args, dir.path().join("node.log"));
+    let mut node = NodeProcess::start(&args, dir.path().join("node.log"));
     let (rgb, depth) = frame_data(W, H);
     let files = Images {
         dir: dir.path().to_path_buf(),
@@ -59,7 +59,8 @@ fn main() {
         .map(|i| frame_step(&format!("one {i}"), 100 + i, &rgb8, &mm, true))
         .collect();
     steps.push(stream_step("30 Hz", 1000, &rgb8, &mm, 30, 30, 0));
-    std::thread::sleep(Duration::from_secs(2));
+    node.wait_started(Duration::from_secs(60));
+    std::thread::sleep(Duration::from_secs(1));
     let idle = rss_mib(node.pid()).unwrap_or(f64::NAN);
     let (results, rss) = run_peer_sampling_rss(
         &python,

@@ -314,6 +314,8 @@ fn load_from_a_cyclone_camera() {
         stream_step("burst", 2000, &rgb8, &mm, 0, 0, 500),
         frame_step("after the burst", 3000, &rgb8, &mm, true),
     ];
+    // Idle is the started node's memory: under load, loading the model may take over a second.
+    node.wait_started(Duration::from_secs(60));
     std::thread::sleep(Duration::from_secs(1));
     let idle = rss_mib(node.pid()).expect("the node's /proc status");
     let (results, rss) = run_peer_sampling_rss(

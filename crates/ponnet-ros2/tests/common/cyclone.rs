@@ -77,6 +77,22 @@ impl NodeProcess {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
 
+    /// Waits (up to `limit`) until the node has loaded its model and joined its domain (its
+    /// start line is in the log): what it holds then is its idle memory. Panics with the
+    /// log if it exits or the limit passes first.
+    pub fn wait_started(&mut self, limit: Duration) {
+        let t0 = Instant::now();
+        while !self.log().contains("ponnet-ros2: node /") {
+            self.assert_running();
+            assert!(
+                t0.elapsed() < limit,
+                "the node did not start within {limit:?}:\n{}",
+                self.log()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
     /// The node's process id.
     pub fn pid(&self) -> u32 {
         self.child.id()
