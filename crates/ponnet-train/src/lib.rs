@@ -8,7 +8,8 @@
 //! - [`report`]: curves, overlays, the test figure at the best epoch, a Markdown report.
 //! - [`recalibrate`]: the end-of-epoch re-estimation of BatchNorm running statistics.
 //! - [`ablation`]: the paper's Table "results" as a resumable experiment (baseline, rows ×
-//!   trials, `results.jsonl`, paired tests); [`stats`]: Wilson intervals, paired bootstrap.
+//!   trials, `results.jsonl`, paired tests), learning curves and rows compared across
+//!   logs; [`stats`]: Wilson intervals, paired bootstrap.
 //! - [`attention`]: attention maps measured against the simulator's damaging contacts
 //!   (pointing game, mass share, deletion / insertion curves, marked overlays);
 //!   [`machine`]: the CPU a figure came from.
