@@ -2,7 +2,8 @@
 //! split whose simulator wrote instance masks and contacts (docs/dataset-format.md), the
 //! pointing game and the attention mass on the involved bodies for `att_r` and `att_d`
 //! against a centre prior and a uniform map ([`ponnet_data::pointing`]), deletion and
-//! insertion curves of p(DC) ([`curve_frames`], [`area`]), and overlays marking the involved bodies.
+//! insertion curves of p(DC) ([`curve_frames`], [`area`]), and overlays marking the
+//! involved bodies.
 //!
 //! Maps are scored as [`InferencePonNet::predict`] gives them to a robot: upsampled to the
 //! input's `S × S`, where the involved cells are sampled from the mask.
