@@ -151,13 +151,13 @@ fn select(s: &RowSelection) -> Result<(SelectedRow, Vec<TrialRecord>), AblationE
             "no such results file (an ablation folder holds results.jsonl)".into(),
         ));
     }
-    let records = read_any(&path)?;
-    let mut of_row: Vec<TrialRecord> = records.iter().filter(|r| r.row == s.row).cloned().collect();
+    let (mut of_row, others): (Vec<TrialRecord>, _) =
+        read_any(&path)?.into_iter().partition(|r| r.row == s.row);
     if of_row.is_empty() {
         return Err(rule(format!(
             "no trial of row '{}' (rows: {})",
             s.row,
-            rows(&records)
+            rows(&others)
         )));
     }
     if let Some(wanted) = &s.trials {
@@ -241,31 +241,17 @@ mod tests {
 
     use super::*;
     use crate::ablation::log::append_result;
-    use crate::metrics::Confusion;
 
     fn record(dataset: &str, size: usize, row: &str, trial: usize, correct: &str) -> TrialRecord {
-        let right = correct.bytes().filter(|&c| c == b'1').count();
-        TrialRecord {
-            plan: PlanKey {
-                dataset: dataset.into(),
-                scale: "small".into(),
-                input_size: size,
-                epochs: 3,
-                train_samples: Some(1000),
-                warmup_steps: 0,
-            },
-            row: row.into(),
-            trial,
-            best_epoch: Some(1),
-            accuracy: right as f64 / correct.len() as f64,
-            perception: Confusion::default(),
-            rgb: None,
-            depth: None,
-            types: Default::default(),
-            correct: correct.into(),
-            seconds: 1.0,
-            head: Default::default(),
-        }
+        let plan = PlanKey {
+            dataset: dataset.into(),
+            scale: "small".into(),
+            input_size: size,
+            epochs: 3,
+            train_samples: Some(1000),
+            warmup_steps: 0,
+        };
+        TrialRecord::scored(plan, row, trial, correct)
     }
 
     /// Two ablation folders of one dataset at input 64 and 96, two PonNet trials each.

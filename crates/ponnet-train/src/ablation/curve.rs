@@ -288,30 +288,19 @@ impl Crossing<'_> {
 mod tests {
     use super::*;
     use crate::ablation::log::{PlanKey, append_result};
-    use crate::metrics::Confusion;
 
     fn record(row: &str, trial: usize, train_samples: Option<usize>, correct: &str) -> TrialRecord {
-        let right = correct.bytes().filter(|&c| c == b'1').count();
+        let plan = PlanKey {
+            dataset: format!("{train_samples:?}"),
+            scale: "small".into(),
+            input_size: 64,
+            epochs: 3,
+            train_samples,
+            warmup_steps: 0,
+        };
         TrialRecord {
-            plan: PlanKey {
-                dataset: format!("{train_samples:?}"),
-                scale: "small".into(),
-                input_size: 64,
-                epochs: 3,
-                train_samples,
-                warmup_steps: 0,
-            },
-            row: row.into(),
-            trial,
-            best_epoch: (row != BASELINE_ROW).then_some(1),
-            accuracy: right as f64 / correct.len() as f64,
-            perception: Confusion::default(),
-            rgb: None,
-            depth: None,
-            types: Default::default(),
-            correct: correct.into(),
             seconds: 60.0 * (trial + 1) as f64,
-            head: Default::default(),
+            ..TrialRecord::scored(plan, row, trial, correct)
         }
     }
 

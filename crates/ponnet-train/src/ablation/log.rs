@@ -82,6 +82,30 @@ pub struct TrialRecord {
     pub head: HeadUnits,
 }
 
+#[cfg(test)]
+impl TrialRecord {
+    /// A record of `row`'s `trial` under `plan` whose test outcomes are `correct`: its
+    /// accuracy read from them, best epoch 1 (none for the baseline), one second, no
+    /// confusion matrices. For the ablation modules' tests.
+    pub(crate) fn scored(plan: PlanKey, row: &str, trial: usize, correct: &str) -> Self {
+        let right = correct.bytes().filter(|&c| c == b'1').count();
+        Self {
+            plan,
+            row: row.into(),
+            trial,
+            best_epoch: (row != BASELINE_ROW).then_some(1),
+            accuracy: right as f64 / correct.len() as f64,
+            perception: Confusion::default(),
+            rgb: None,
+            depth: None,
+            types: Default::default(),
+            correct: correct.into(),
+            seconds: 1.0,
+            head: Default::default(),
+        }
+    }
+}
+
 /// The results read from a file, and whether a torn last line was cut off.
 #[derive(Debug, Default)]
 pub struct ResultsLog {

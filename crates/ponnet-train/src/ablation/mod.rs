@@ -5,7 +5,8 @@
 //! - [`log`]: `OUT/results.jsonl`, one synced line per finished (row, trial), so that a
 //!   killed or time-limited run resumes where it stopped (`--resume`) and several machines
 //!   can split the rows (`--rows`) and concatenate their files.
-//! - [`compare`](mod@compare): a row of one ablation against a row of another, on the same test samples.
+//! - [`compare`](mod@compare): a row of one ablation against a row of another, on the same
+//!   test samples.
 //! - [`curve`]: a learning curve from ablations that differ in `--train-samples`.
 //! - [`table`]: mean ± std per row, a paired bootstrap against PonNet, the majority rate,
 //!   per-collision-type detection, per-type heads, per-branch confusion matrices

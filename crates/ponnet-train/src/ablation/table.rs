@@ -298,30 +298,22 @@ mod tests {
         for (&t, &c) in labels.iter().zip(called) {
             perception.add(t as usize, c as usize);
         }
+        let plan = PlanKey {
+            dataset: "0".into(),
+            scale: "small".into(),
+            input_size: 32,
+            epochs: 1,
+            train_samples: None,
+            warmup_steps: 0,
+        };
+        let correct: String = labels
+            .iter()
+            .zip(called)
+            .map(|(t, c)| if t == c { '1' } else { '0' })
+            .collect();
         TrialRecord {
-            plan: PlanKey {
-                dataset: "0".into(),
-                scale: "small".into(),
-                input_size: 32,
-                epochs: 1,
-                train_samples: None,
-                warmup_steps: 0,
-            },
-            row: row.into(),
-            trial,
-            best_epoch: (row != BASELINE_ROW).then_some(1),
-            accuracy: perception.accuracy(),
             perception,
-            rgb: None,
-            depth: None,
-            types: Default::default(),
-            correct: labels
-                .iter()
-                .zip(called)
-                .map(|(t, c)| if t == c { '1' } else { '0' })
-                .collect(),
-            seconds: 1.0,
-            head: Default::default(),
+            ..TrialRecord::scored(plan, row, trial, &correct)
         }
     }
 
