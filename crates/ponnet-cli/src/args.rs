@@ -314,6 +314,54 @@ pub struct VisualizeArgs {
     pub device: DeviceArg,
 }
 
+/// The simulator's flags that decide a scene and its label (`simulate` and `ceiling`).
+#[derive(clap::Args, Debug)]
+pub struct SceneArgs {
+    /// Frame width.
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Frame height.
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Damaging-collision speed threshold, m/s (> 0 and ≤ 10).
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub v_dc: f32,
+}
+
+/// `ponnet ceiling`.
+#[derive(clap::Args, Debug)]
+pub struct CeilingArgs {
+    /// A dataset made by `ponnet simulate`.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The seed it was made with (`simulate --seed`).
+    #[arg(long)]
+    pub seed: u64,
+    /// The flags it was made with.
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// The split whose samples are placed again.
+    #[arg(long, default_value = "test")]
+    pub split: Split,
+    /// Hand speeds per sample (midpoints of equal strata of 0.05–0.10 m/s; 2..=64).
+    #[arg(long, default_value_t = 8)]
+    pub speeds: usize,
+    /// Only the split's first N samples (default: all).
+    #[arg(long)]
+    pub samples: Option<usize>,
+    /// Output folder: relabel.jsonl (one line per sample, kept as it goes: a stopped run
+    /// continues), ceiling.md, ceiling.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A row of a finished ablation on this dataset (`LOG:ROW[:TRIALS]`, repeatable), split by
+    /// whether the speed can change the label; needs the whole test split.
+    #[arg(long)]
+    pub against: Vec<ponnet_train::ablation::RowSelection>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
 /// `ponnet simulate`.
 #[derive(clap::Args, Debug)]
 pub struct SimulateArgs {
@@ -333,15 +381,8 @@ pub struct SimulateArgs {
     /// folder with --resume.
     #[arg(long, default_value = "0/1", value_parser = ponnet_sim::parse_shard)]
     pub shard: (u64, u64),
-    /// Frame width.
-    #[arg(long, default_value_t = 640)]
-    pub width: u32,
-    /// Frame height.
-    #[arg(long, default_value_t = 480)]
-    pub height: u32,
-    /// Damaging-collision speed threshold, m/s (> 0 and ≤ 10).
-    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
-    pub v_dc: f32,
+    #[command(flatten)]
+    pub scene: SceneArgs,
     /// Write the exact z-depth instead of a structured-light sensor's (noise,
     /// quantisation, holes on glass, shadows and edges).
     #[arg(long)]

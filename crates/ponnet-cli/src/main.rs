@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use ponnet_data::Split;
 
 mod args;
+mod ceiling;
 mod commands;
 mod error;
 
@@ -56,6 +57,11 @@ enum Command {
     Devices,
     /// Generate a BILA-12K-like dataset with the physics simulator.
     Simulate(SimulateArgs),
+    /// The label's spread over what no pixel shows: each sample of a simulated split placed
+    /// again at a grid of hand speeds; the share whose label the speed changes, the Bayes
+    /// accuracy given the settled scene (a ceiling for any model of the frame), and rows of
+    /// finished ablations split by it.
+    Ceiling(CeilingArgs),
     /// Write a dataset's difficulty report (`DATA/difficulty.json`): label rates, dropped
     /// scenes, the peak-speed histogram and the test accuracy of reference rules.
     Difficulty(DifficultyArgs),
@@ -85,6 +91,7 @@ fn main() -> ExitCode {
         Command::AttentionEval(a) => commands::attention_eval(a),
         Command::Devices => commands::devices(),
         Command::Simulate(a) => simulate(a),
+        Command::Ceiling(a) => ceiling::ceiling(a),
     })
 }
 
@@ -112,13 +119,6 @@ fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
         (_, true) => ponnet_sim::WriteMode::Overwrite,
         _ => ponnet_sim::WriteMode::New,
     };
-    if let Some(t) = a.threads.filter(|t| !(1..=1024).contains(t)) {
-        return Err(CliError::Flag {
-            flag: "--threads",
-            value: t.to_string(),
-            rule: "must be within 1..=1024",
-        });
-    }
     let cfg = sim_config(a);
     let range = ponnet_sim::shard_range(a.samples, a.shard);
     let bar = ponnet_train::bar(true, range.end - range.start, "simulate");
@@ -133,24 +133,38 @@ fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
             ));
         })
     };
-    let result = match a.threads {
-        Some(t) => match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
-            Ok(pool) => pool.install(run),
-            Err(e) => return Err(CliError::flag("--threads")(e)),
-        },
-        None => run(),
-    };
+    let result = with_threads(a.threads, run);
     bar.finish_and_clear();
+    let result = result?;
     // generate checks the settings first: a bad flag is a usage error (CliError::exit_code).
     println!("{}", result?.report());
     finish_dataset(&a.out, a.samples)
 }
 
+/// Runs `run` on `threads` worker threads (`--threads`, 1..=1024), or rayon's default pool.
+fn with_threads<T: Send>(
+    threads: Option<usize>,
+    run: impl FnOnce() -> T + Send,
+) -> Result<T, CliError> {
+    match threads {
+        Some(t) if !(1..=1024).contains(&t) => Err(CliError::Flag {
+            flag: "--threads",
+            value: t.to_string(),
+            rule: "must be within 1..=1024",
+        }),
+        Some(t) => match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
+            Ok(pool) => Ok(pool.install(run)),
+            Err(e) => Err(CliError::flag("--threads")(e)),
+        },
+        None => Ok(run()),
+    }
+}
+
 /// The simulator's settings from the flags.
 fn sim_config(a: &SimulateArgs) -> ponnet_sim::SimConfig {
     let mut cfg = ponnet_sim::SimConfig {
-        width: a.width,
-        height: a.height,
+        width: a.scene.width,
+        height: a.scene.height,
         sensor: if a.exact_depth {
             ponnet_sim::SensorModel::Exact
         } else {
@@ -159,7 +173,7 @@ fn sim_config(a: &SimulateArgs) -> ponnet_sim::SimConfig {
         split: a.split,
         ..Default::default()
     };
-    cfg.physics.v_dc = a.v_dc;
+    cfg.physics.v_dc = a.scene.v_dc;
     cfg
 }
 

@@ -12,6 +12,7 @@ fn help_works_for_every_command() {
         vec!["--help"],
         vec!["validate", "--help"],
         vec!["simulate", "--help"],
+        vec!["ceiling", "--help"],
         vec!["devices", "--help"],
     ] {
         let out = ponnet().args(&args).output().unwrap();
@@ -972,6 +973,107 @@ fn compare_pairs_rows_of_two_logs_and_names_bad_selections() {
     assert_eq!(code, Some(1), "{err}");
     assert!(
         err.contains("results.jsonl") && err.contains("no trial of row 'type2-depth'"),
+        "{err}"
+    );
+}
+
+#[test]
+fn ceiling_places_samples_again_resumes_and_scores_a_row_against_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (data, out) = (dir.path().join("data"), dir.path().join("ceiling"));
+    simulate_small(&data);
+    let run = |extra: &[&str]| {
+        let mut c = ponnet();
+        c.args(["ceiling", "--seed", "4", "--width", "96", "--height", "72"])
+            .args(["--speeds", "2", "--data"])
+            .arg(&data)
+            .arg("--out")
+            .arg(&out)
+            .args(extra);
+        c.output().unwrap()
+    };
+    let md = ok(run(&["--samples", "2"]));
+    assert!(
+        md.contains("2 samples, each placed again at 2 hand speeds"),
+        "{md}"
+    );
+    let log = || std::fs::read_to_string(out.join("relabel.jsonl")).unwrap();
+    let first = log();
+    assert_eq!(first.lines().count(), 2);
+    // A longer run keeps the lines it finds and adds the rest of the test split.
+    let splits = ponnet_data::Splits::open(&data, ponnet_train::SPLIT_SEED).unwrap();
+    let test = splits.records(ponnet_data::Split::Test);
+    let key = ponnet_data::dataset_content_fingerprint(&splits).unwrap();
+    let rows = dir.path().join("rows.jsonl");
+    let correct: String = (0..test.len())
+        .map(|i| if i == 0 { '0' } else { '1' })
+        .collect();
+    let line = result_line(&format!("{key:016x}"), 64, "ponnet", 0, &correct);
+    std::fs::write(&rows, line + "\n").unwrap();
+    let against = format!("{}:ponnet", rows.display());
+    let md = ok(run(&["--against", &against]));
+    assert!(log().starts_with(&first), "{}", log());
+    assert_eq!(log().lines().count(), test.len());
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("ceiling.json")).unwrap()).unwrap();
+    assert_eq!(report["ceiling"]["samples"], test.len());
+    let all = number(&report["against"][0]["all"], "mean");
+    assert!(
+        (all - (test.len() - 1) as f64 / test.len() as f64).abs() < 1e-12,
+        "{report}"
+    );
+    assert!(md.contains(&format!("| {against} |")), "{md}");
+    // Another seed is named a mismatch; a bad grid and a row on part of the split are usage errors.
+    let other = dir.path().join("other");
+    let (code, err) = fails(&[
+        "ceiling",
+        "--seed",
+        "5",
+        "--width",
+        "96",
+        "--height",
+        "72",
+        "--samples",
+        "1",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("seed 5") && err.contains("pass the dataset's own"),
+        "{err}"
+    );
+    let (code, err) = fails(&[
+        "ceiling",
+        "--seed",
+        "4",
+        "--speeds",
+        "1",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--speeds 1"), "{err}");
+    let (code, err) = fails(&[
+        "ceiling",
+        "--seed",
+        "4",
+        "--samples",
+        "1",
+        "--against",
+        &against,
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("--against") && err.contains("whole test split"),
         "{err}"
     );
 }

@@ -73,23 +73,7 @@ pub const MAX_ATTEMPTS: u32 = 40;
 /// is valid (see [`Invalid`]); the dropped ones are counted in [`SimSample::rejected`].
 pub fn make_sample(seed: u64, index: u64, cfg: &SimConfig) -> SimSample {
     let mut rng = SplitMix64(sample_seed(seed, index));
-    let mut rejected = BTreeMap::new();
-    let (scene, outcome) = (0..=MAX_ATTEMPTS)
-        .find_map(|attempt| {
-            let mut scene = Scene::random(&mut rng, cfg.width, cfg.height);
-            if attempt == MAX_ATTEMPTS {
-                scene.obstacles.clear();
-            }
-            scene.roi()?;
-            match simulate(&scene, &cfg.physics) {
-                Ok(outcome) => Some((scene, outcome)),
-                Err(why) => {
-                    *rejected.entry(why).or_insert(0) += 1;
-                    None
-                }
-            }
-        })
-        .expect("an obstacle-free scene in view is always valid");
+    let (scene, outcome, rejected) = valid_scene(&mut rng, cfg);
     let visible = solids(&scene, &outcome.settled);
     let frame = render(&scene, &visible, &scene.camera, cfg.sensor, &mut rng);
     let record = record_of(index, &scene, &outcome, &rejected, cfg);
@@ -103,7 +87,33 @@ pub fn make_sample(seed: u64, index: u64, cfg: &SimConfig) -> SimSample {
     }
 }
 
-fn record_of(
+/// The first valid scene drawn from `rng` (the obstacle-free last try is always valid), its
+/// outcome, and the draws dropped before it, per reason.
+pub(crate) fn valid_scene(
+    rng: &mut SplitMix64,
+    cfg: &SimConfig,
+) -> (Scene, Outcome, BTreeMap<Invalid, u32>) {
+    let mut rejected = BTreeMap::new();
+    let (scene, outcome) = (0..=MAX_ATTEMPTS)
+        .find_map(|attempt| {
+            let mut scene = Scene::random(rng, cfg.width, cfg.height);
+            if attempt == MAX_ATTEMPTS {
+                scene.obstacles.clear();
+            }
+            scene.roi()?;
+            match simulate(&scene, &cfg.physics) {
+                Ok(outcome) => Some((scene, outcome)),
+                Err(why) => {
+                    *rejected.entry(why).or_insert(0) += 1;
+                    None
+                }
+            }
+        })
+        .expect("an obstacle-free scene in view is always valid");
+    (scene, outcome, rejected)
+}
+
+pub(crate) fn record_of(
     index: u64,
     scene: &Scene,
     outcome: &Outcome,
@@ -270,6 +280,14 @@ pub enum SimError {
     /// The output folder: already a dataset, another writer, an unreadable manifest.
     #[error(transparent)]
     Data(#[from] ponnet_domain::DataError),
+    /// A recorded sample the simulator does not make again (see [`crate::relabel()`]).
+    #[error("sample {id}: {rule}")]
+    Mismatch {
+        /// The record's id.
+        id: String,
+        /// What differs, and what to do.
+        rule: String,
+    },
 }
 
 /// The most samples one dataset may have.

@@ -12,19 +12,26 @@
 //! - [`render`]: ray casting to RGB (glass, highlights, supersampled edges) and the depth of
 //!   a structured-light sensor.
 //! - [`generate`](mod@generate): deterministic, parallel, sharded dataset writing in the native format.
+//! - [`relabel`](mod@relabel): a recorded sample placed again at a grid of hand speeds (which
+//!   no pixel shows).
+//! - [`ceiling`]: from those, how often the label is fixed by the scene, and the accuracy no
+//!   predictor of the picture can beat.
 
 #![warn(missing_docs)]
 
 pub mod bodies;
 pub mod catalog;
+pub mod ceiling;
 pub mod generate;
 pub mod geometry;
 pub mod motion;
 pub mod physics;
+pub mod relabel;
 pub mod render;
 pub mod scene;
 
 pub use bodies::{Body, DamagingContact};
+pub use ceiling::{AgainstCeiling, LabelCeiling, Share};
 pub use generate::{
     MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, generate, make_sample,
     parse_shard, sample_id, shard_range,
@@ -33,5 +40,6 @@ pub use motion::{ArmResult, Phase};
 pub use physics::{Invalid, Outcome, PhysicsConfig, simulate};
 pub use ponnet_domain::CollisionType;
 pub use ponnet_domain::WriteMode;
+pub use relabel::{Relabelled, relabel, relabel_into, speed_grid};
 pub use render::SensorModel;
 pub use scene::Scene;

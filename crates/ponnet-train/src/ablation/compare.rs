@@ -7,12 +7,12 @@ use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
 
-use ponnet_data::ParseError;
+use ponnet_data::{ParseError, Split, Splits};
 use serde::Serialize;
 
-use super::AblationError;
 use super::log::{PlanKey, TrialRecord, read_any, results_path};
 use super::table::{mean_std, per_sample};
+use super::{AblationError, data_key};
 use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
 
 /// Which trials of which row of which results log: `LOG:ROW` (every trial) or
@@ -137,6 +137,43 @@ pub fn compare(a: &RowSelection, b: &RowSelection) -> Result<Comparison, Ablatio
         test_samples: n,
         test,
     })
+}
+
+/// The per-sample test accuracy of the trials `s` names (averaged over them) in the order of
+/// `splits`' test records, once the log is checked to be of `splits` (its plan's data key
+/// made on them again).
+pub fn per_sample_on(
+    s: &RowSelection,
+    splits: &Splits,
+) -> Result<(SelectedRow, Vec<f64>), AblationError> {
+    let (row, trials) = select(s)?;
+    let train = splits.records(Split::Train).len();
+    if let Some(cut) = row.plan.train_samples.filter(|c| *c > train) {
+        return Err(AblationError::Compare {
+            log: s.results_file(),
+            rule: format!(
+                "its {} trials trained on the first {cut} training samples; {} has {train}",
+                s.row,
+                splits.root().display()
+            ),
+        });
+    }
+    let key = data_key(splits, row.plan.train_samples)?;
+    let n = splits.records(Split::Test).len();
+    if key != row.plan.dataset || trials[0].correct.len() != n {
+        return Err(AblationError::Compare {
+            log: s.results_file(),
+            rule: format!(
+                "its {} trials were scored on another dataset or test split than {} (data key {} vs {key}, {} test samples vs {n})",
+                s.row,
+                splits.root().display(),
+                row.plan.dataset,
+                trials[0].correct.len()
+            ),
+        });
+    }
+    let accuracy = per_sample(&trials.iter().collect::<Vec<_>>(), n);
+    Ok((row, accuracy))
 }
 
 /// The trials `s` names, and their records.
@@ -362,6 +399,61 @@ mod tests {
                 &sel(&s64, "ponnet", None)
             )
             .is_ok()
+        );
+    }
+
+    #[test]
+    fn per_sample_accuracy_is_read_only_for_the_data_the_log_was_scored_on() {
+        let root = tempfile::tempdir().unwrap();
+        let data = |name: &str, seed: u64| {
+            let dir = root.path().join(name);
+            let cfg = ponnet_sim::SimConfig {
+                width: 96,
+                height: 72,
+                ..Default::default()
+            };
+            ponnet_sim::generate(
+                &dir,
+                12,
+                seed,
+                (0, 1),
+                &cfg,
+                ponnet_sim::WriteMode::New,
+                |_| {},
+            )
+            .unwrap();
+            Splits::open(&dir, crate::SPLIT_SEED).unwrap()
+        };
+        let (ours, other) = (data("ours", 9), data("other", 8));
+        let n = ours.records(Split::Test).len();
+        assert!(n >= 1);
+        // Trials on the first 8 training samples.
+        let key = data_key(&ours, Some(8)).unwrap();
+        let log = root.path().join("log.jsonl");
+        for (trial, correct) in [(0, "1".repeat(n)), (1, format!("0{}", "1".repeat(n - 1)))] {
+            let mut r = record(&key, 64, "ponnet", trial, &correct);
+            r.plan.train_samples = Some(8);
+            append_result(&log, &r).unwrap();
+        }
+        let (row, acc) = per_sample_on(&sel(&log, "ponnet", None), &ours).unwrap();
+        assert_eq!(row.trials, [0, 1]);
+        assert_eq!(acc.len(), n);
+        assert_eq!(acc[0], 0.5);
+        assert!(acc[1..].iter().all(|a| *a == 1.0));
+        let mut more = record(&key, 64, "ponnet", 0, &"1".repeat(n));
+        more.plan.train_samples = Some(11);
+        let big = root.path().join("big.jsonl");
+        append_result(&big, &more).unwrap();
+        let err = per_sample_on(&sel(&big, "ponnet", None), &ours).unwrap_err();
+        assert!(
+            err.to_string().contains("first 11 training samples"),
+            "{err}"
+        );
+        let err = per_sample_on(&sel(&log, "ponnet", None), &other).unwrap_err();
+        let err = err.to_string();
+        assert!(
+            err.contains("log.jsonl") && err.contains("another dataset") && err.contains("other"),
+            "{err}"
         );
     }
 }

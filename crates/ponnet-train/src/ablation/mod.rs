@@ -31,7 +31,7 @@ use ponnet_model::Preset;
 use crate::config::TrainConfig;
 use crate::progress::TrainEvent;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
-pub use compare::{Comparison, RowSelection, SelectedRow, compare};
+pub use compare::{Comparison, RowSelection, SelectedRow, compare, per_sample_on};
 pub use curve::{Crossing, CurvePoint, LearningCurve};
 pub use error::AblationError;
 pub use log::{BASELINE_ROW, PlanKey, TrialRecord};
@@ -379,18 +379,26 @@ impl Run<'_> {
     }
 }
 
+/// [`PlanKey::dataset`] of runs on `splits` whose train split is cut to `train_samples`.
+pub(crate) fn data_key(
+    splits: &Splits,
+    train_samples: Option<usize>,
+) -> Result<String, AblationError> {
+    let mut used = splits.clone();
+    used.limit_train(train_samples)?;
+    let fingerprint = ponnet_data::dataset_content_fingerprint(&used)?;
+    Ok(format!("{fingerprint:016x}"))
+}
+
 /// What the results of `plan` on `splits` are keyed on: the content fingerprint of the data
 /// its runs use (the train split cut to `train_samples`, as the trainer cuts it, so that
 /// records appended to the manifest later do not change it; the files' bytes, not their
 /// times, so that the same data made again matches), scale, input size, epochs, the cut
 /// and the warm-up.
 pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationError> {
-    let mut used = splits.clone();
-    used.limit_train(plan.train_samples)?;
-    let fingerprint = ponnet_data::dataset_content_fingerprint(&used)?;
     let (size, epochs, _) = plan.scale.defaults();
     Ok(PlanKey {
-        dataset: format!("{fingerprint:016x}"),
+        dataset: data_key(splits, plan.train_samples)?,
         scale: plan.scale.to_string(),
         input_size: plan.input_size.unwrap_or(size),
         epochs: plan.epochs.unwrap_or(epochs),
