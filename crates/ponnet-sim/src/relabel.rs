@@ -93,11 +93,16 @@ pub fn relabel(
         .map(|&speed| {
             let mut at = scene.clone();
             at.arm_speed = speed;
-            // Settling does not read the speed: the scene stays valid.
-            let o = simulate(&at, &cfg.physics).expect("the recorded scene settled validly");
-            o.any(cfg.physics.v_dc)
+            // Settling does not read the speed, so the recorded scene stays valid.
+            match simulate(&at, &cfg.physics) {
+                Ok(o) => Ok(o.any(cfg.physics.v_dc)),
+                Err(why) => Err(mismatch(format!(
+                    "the recorded scene was invalid ({}) at hand speed {speed} m/s",
+                    why.name()
+                ))),
+            }
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     Ok(Relabelled {
         id: record.id.clone(),
         recorded_speed,
@@ -140,7 +145,7 @@ pub fn relabel_into(
             .map(|r| relabel(seed, r, cfg, speeds))
             .collect::<Result<_, _>>()?;
         for r in made {
-            let line = serde_json::to_vec(&r).expect("a relabelled sample serialises");
+            let line = serde_json::to_vec(&r).map_err(|e| io(e.into()))?;
             ponnet_fs::append_line(log, &line).map_err(io)?;
             done.insert(r.id.clone(), r);
         }
