@@ -18,8 +18,15 @@ pub fn ceiling(a: &CeilingArgs) -> Result<(), CliError> {
             rule: "must be within 2..=64",
         });
     }
+    if a.samples == Some(0) {
+        return Err(CliError::Flag {
+            flag: "--samples",
+            value: "0".into(),
+            rule: "must be at least 1",
+        });
+    }
     let splits = Splits::open(&a.data, ponnet_train::SPLIT_SEED)?;
-    let all = splits.records(a.split);
+    let all = splits.require(a.split, "the ceiling places its samples again")?;
     let n = a.samples.map_or(all.len(), |k| k.min(all.len()));
     if !a.against.is_empty() && (a.split != Split::Test || n != all.len()) {
         return Err(CliError::Flag {

@@ -1063,6 +1063,19 @@ fn ceiling_places_samples_again_resumes_and_scores_a_row_against_it() {
         "--seed",
         "4",
         "--samples",
+        "0",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--samples 0: must be at least 1"), "{err}");
+    let (code, err) = fails(&[
+        "ceiling",
+        "--seed",
+        "4",
+        "--samples",
         "1",
         "--against",
         &against,
