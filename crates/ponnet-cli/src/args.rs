@@ -328,6 +328,19 @@ pub struct SceneArgs {
     pub v_dc: f32,
 }
 
+impl SceneArgs {
+    /// The simulator's settings for these flags (the sensor and the split at their defaults).
+    pub fn config(&self) -> ponnet_sim::SimConfig {
+        let mut cfg = ponnet_sim::SimConfig {
+            width: self.width,
+            height: self.height,
+            ..Default::default()
+        };
+        cfg.physics.v_dc = self.v_dc;
+        cfg
+    }
+}
+
 /// `ponnet ceiling`.
 #[derive(clap::Args, Debug)]
 pub struct CeilingArgs {

@@ -2,7 +2,7 @@
 //! spread over what no pixel shows, and finished ablation rows split by it.
 
 use ponnet_data::{SampleRecord, Split, Splits};
-use ponnet_sim::{AgainstCeiling, LabelCeiling, SimConfig};
+use ponnet_sim::{AgainstCeiling, LabelCeiling};
 
 use crate::args::CeilingArgs;
 use crate::error::CliError;
@@ -40,12 +40,7 @@ pub fn ceiling(a: &CeilingArgs) -> Result<(), CliError> {
         .iter()
         .map(|s| Ok((s, ponnet_train::ablation::per_sample_on(s, &splits)?.1)))
         .collect::<Result<Vec<_>, CliError>>()?;
-    let mut cfg = SimConfig {
-        width: a.scene.width,
-        height: a.scene.height,
-        ..Default::default()
-    };
-    cfg.physics.v_dc = a.scene.v_dc;
+    let cfg = a.scene.config();
     cfg.check()?;
     ponnet_fs::create_dir_all(&a.out)?;
     let records: Vec<&SampleRecord> = all[..n].iter().map(|(_, r)| r).collect();

@@ -162,19 +162,15 @@ fn with_threads<T: Send>(
 
 /// The simulator's settings from the flags.
 fn sim_config(a: &SimulateArgs) -> ponnet_sim::SimConfig {
-    let mut cfg = ponnet_sim::SimConfig {
-        width: a.scene.width,
-        height: a.scene.height,
+    ponnet_sim::SimConfig {
         sensor: if a.exact_depth {
             ponnet_sim::SensorModel::Exact
         } else {
             ponnet_sim::SensorModel::StructuredLight
         },
         split: a.split,
-        ..Default::default()
-    };
-    cfg.physics.v_dc = a.scene.v_dc;
-    cfg
+        ..a.scene.config()
+    }
 }
 
 /// After a shard: the difficulty report once all `samples` are in, else how many are.

@@ -163,7 +163,10 @@ fn read_log(log: &Path, speeds: &[f32]) -> Result<BTreeMap<String, Relabelled>, 
     if !log.exists() {
         return Ok(BTreeMap::new());
     }
-    let io = |e: std::io::Error| bad(0, e.to_string());
+    let io = |e: std::io::Error| SimError::Io {
+        path: log.to_path_buf(),
+        message: e.to_string(),
+    };
     ponnet_fs::cut_torn_tail(log).map_err(io)?;
     let text = std::fs::read_to_string(log).map_err(io)?;
     let mut done = BTreeMap::new();
