@@ -226,6 +226,10 @@ pub struct AblateArgs {
     pub train_samples: Option<usize>,
     #[command(flatten)]
     pub warmup: WarmupArg,
+    /// Random horizontal flips in every trial's training (normals mirrored with them; off
+    /// in the paper's recipe; part of the results' plan).
+    #[arg(long)]
+    pub flip: bool,
     /// Continue the ablation in --out: finished trials are kept, an interrupted one resumes
     /// from its last epoch. Results files of other machines (other --rows, same plan) can
     /// be appended to OUT/results.jsonl first.

@@ -35,11 +35,12 @@ pub fn ceiling(a: &CeilingArgs) -> Result<(), CliError> {
             rule: "a row is scored on the whole test split: leave out --samples and --split",
         });
     }
-    let rows = a
+    let rows: Vec<_> = a
         .against
         .iter()
-        .map(|s| Ok((s, ponnet_train::ablation::per_sample_on(s, &splits)?.1)))
-        .collect::<Result<Vec<_>, CliError>>()?;
+        .zip(ponnet_train::ablation::per_sample_on(&a.against, &splits)?)
+        .map(|(s, (_, accuracy))| (s, accuracy))
+        .collect();
     let cfg = a.scene.config();
     cfg.check()?;
     ponnet_fs::create_dir_all(&a.out)?;

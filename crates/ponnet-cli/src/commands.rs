@@ -315,6 +315,7 @@ pub fn ablate(a: &AblateArgs) -> Result<(), CliError> {
         input_size: a.size,
         train_samples: a.train_samples,
         warmup_steps: a.warmup.steps,
+        flip: a.flip,
         resume: a.resume,
         time_limit,
         ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)

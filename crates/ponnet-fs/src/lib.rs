@@ -2,7 +2,8 @@
 //! metrics, caches, reports): [`write_atomic`] writes a temporary sibling
 //! (`.NAME.tmp-PID`), syncs it and renames it over the target, so a crash leaves the old
 //! file or the new one, never half of one; [`remove_stale_temps`] clears what a killed
-//! process left.
+//! process left; [`append_line`] and [`read_record_lines`] keep a record log whose
+//! complete lines survive a crash.
 
 #![warn(missing_docs)]
 
@@ -107,6 +108,50 @@ pub fn cut_torn_tail(path: &Path) -> std::io::Result<bool> {
     Ok(true)
 }
 
+/// What [`read_record_lines`] does with a torn last line (a writer killed in the middle of it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TornTail {
+    /// Cut it off the file: for the log's own writer, which appends next.
+    Cut,
+    /// Skip it and leave the file alone: for a reader of a log another process may be
+    /// writing.
+    Skip,
+}
+
+/// The complete lines of a record log, as [`append_line`] writes them.
+#[derive(Debug, Default, PartialEq, Eq)]
+pub struct RecordLines {
+    /// Each non-blank complete line with its 1-based line number in the file, in order.
+    pub lines: Vec<(usize, String)>,
+    /// Whether the file ended in a torn line (cut off or skipped, as asked).
+    pub torn: bool,
+}
+
+/// Reads the record log `path` (missing: no lines), handling a torn last line as `torn`
+/// says; the error names the file.
+pub fn read_record_lines(path: &Path, torn: TornTail) -> Result<RecordLines, FileError> {
+    if !path.exists() {
+        return Ok(RecordLines::default());
+    }
+    let err = |e| FileError::new(path, e);
+    let cut = match torn {
+        TornTail::Cut => cut_torn_tail(path).map_err(err)?,
+        TornTail::Skip => false,
+    };
+    let text = std::fs::read_to_string(path).map_err(err)?;
+    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
+    let lines = complete
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| (i + 1, l.to_string()))
+        .collect();
+    Ok(RecordLines {
+        lines,
+        torn: cut || !(text.is_empty() || text.ends_with('\n')),
+    })
+}
+
 /// Removes the temporary files [`write_atomic`] leaves when its process is killed
 /// (`.NAME.tmp-PID`) from `dir`. Only for a folder the caller holds the lock of: another
 /// live writer's temporary file would go too.
@@ -137,6 +182,27 @@ mod tests {
         std::fs::write(&path, b"one\ntwo\nthr").unwrap();
         assert!(cut_torn_tail(&path).unwrap());
         assert_eq!(std::fs::read(&path).unwrap(), b"one\ntwo\n");
+    }
+
+    #[test]
+    fn record_lines_are_numbered_and_a_torn_tail_is_cut_or_skipped_as_asked() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        let none = read_record_lines(&path, TornTail::Cut).unwrap();
+        assert_eq!(none, RecordLines::default());
+        std::fs::write(&path, b"one\n\nthree\nfou").unwrap();
+        let want = vec![(1, "one".to_string()), (3, "three".to_string())];
+        let skipped = read_record_lines(&path, TornTail::Skip).unwrap();
+        assert_eq!((&skipped.lines, skipped.torn), (&want, true));
+        assert_eq!(std::fs::read(&path).unwrap(), b"one\n\nthree\nfou");
+        let cut = read_record_lines(&path, TornTail::Cut).unwrap();
+        assert_eq!((&cut.lines, cut.torn), (&want, true));
+        assert_eq!(std::fs::read(&path).unwrap(), b"one\n\nthree\n");
+        let whole = read_record_lines(&path, TornTail::Skip).unwrap();
+        assert_eq!((&whole.lines, whole.torn), (&want, false));
+        std::fs::write(&path, b"torn").unwrap();
+        let only = read_record_lines(&path, TornTail::Skip).unwrap();
+        assert!(only.lines.is_empty() && only.torn);
     }
 
     #[test]

@@ -160,26 +160,19 @@ fn read_log(log: &Path, speeds: &[f32]) -> Result<BTreeMap<String, Relabelled>, 
         path: log.to_path_buf(),
         message: format!("line {line}: {message}"),
     };
-    if !log.exists() {
-        return Ok(BTreeMap::new());
-    }
-    let io = |e: std::io::Error| SimError::Io {
-        path: log.to_path_buf(),
-        message: e.to_string(),
-    };
-    ponnet_fs::cut_torn_tail(log).map_err(io)?;
-    let text = std::fs::read_to_string(log).map_err(io)?;
+    let lines = ponnet_fs::read_record_lines(log, ponnet_fs::TornTail::Cut).map_err(|e| {
+        SimError::Io {
+            path: e.path,
+            message: e.source.to_string(),
+        }
+    })?;
     let mut done = BTreeMap::new();
-    for (i, line) in text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-    {
+    for (n, line) in &lines.lines {
         let r: Relabelled = serde_json::from_str(line)
-            .map_err(|e| bad(i + 1, format!("not a relabelled sample: {e}")))?;
+            .map_err(|e| bad(*n, format!("not a relabelled sample: {e}")))?;
         if r.speeds != speeds {
             return Err(bad(
-                i + 1,
+                *n,
                 format!(
                     "sample {} was placed at {} speeds {:?}, this run asks for {}: use another output folder",
                     r.id,

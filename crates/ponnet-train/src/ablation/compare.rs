@@ -3,6 +3,8 @@
 //! with and without a warm-up) — the paired bootstrap the ablation table uses within one
 //! log, over the trials chosen.
 
+use std::collections::BTreeMap;
+use std::collections::btree_map::Entry;
 use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
@@ -139,41 +141,56 @@ pub fn compare(a: &RowSelection, b: &RowSelection) -> Result<Comparison, Ablatio
     })
 }
 
-/// The per-sample test accuracy of the trials `s` names (averaged over them) in the order of
-/// `splits`' test records, once the log is checked to be of `splits` (its plan's data key
-/// made on them again).
+/// The per-sample test accuracy of the trials each selection names (averaged over them) in
+/// the order of `splits`' test records, once each log is checked to be of `splits` (its
+/// plan's data key made on them again, once per training cut).
 pub fn per_sample_on(
-    s: &RowSelection,
+    selections: &[RowSelection],
     splits: &Splits,
-) -> Result<(SelectedRow, Vec<f64>), AblationError> {
-    let (row, trials) = select(s)?;
+) -> Result<Vec<(SelectedRow, Vec<f64>)>, AblationError> {
+    let mut keys: BTreeMap<Option<usize>, String> = BTreeMap::new();
+    let mut rows = Vec::with_capacity(selections.len());
+    for s in selections {
+        let (row, trials) = select(s)?;
+        let cut = row.plan.train_samples;
+        check_cut(s, cut, splits)?;
+        let key = match keys.entry(cut) {
+            Entry::Occupied(known) => known.get().clone(),
+            Entry::Vacant(new) => new.insert(data_key(splits, cut)?).clone(),
+        };
+        let n = splits.records(Split::Test).len();
+        if key != row.plan.dataset || trials[0].correct.len() != n {
+            return Err(AblationError::Compare {
+                log: s.results_file(),
+                rule: format!(
+                    "its {} trials were scored on another dataset or test split than {} (data key {} vs {key}, {} test samples vs {n})",
+                    s.row,
+                    splits.root().display(),
+                    row.plan.dataset,
+                    trials[0].correct.len()
+                ),
+            });
+        }
+        let accuracy = per_sample(&trials.iter().collect::<Vec<_>>(), n);
+        rows.push((row, accuracy));
+    }
+    Ok(rows)
+}
+
+/// A log trained on more samples than `splits`' train split holds is not of `splits`.
+fn check_cut(s: &RowSelection, cut: Option<usize>, splits: &Splits) -> Result<(), AblationError> {
     let train = splits.records(Split::Train).len();
-    if let Some(cut) = row.plan.train_samples.filter(|c| *c > train) {
-        return Err(AblationError::Compare {
+    match cut.filter(|c| *c > train) {
+        Some(cut) => Err(AblationError::Compare {
             log: s.results_file(),
             rule: format!(
                 "its {} trials trained on the first {cut} training samples; {} has {train}",
                 s.row,
                 splits.root().display()
             ),
-        });
+        }),
+        None => Ok(()),
     }
-    let key = data_key(splits, row.plan.train_samples)?;
-    let n = splits.records(Split::Test).len();
-    if key != row.plan.dataset || trials[0].correct.len() != n {
-        return Err(AblationError::Compare {
-            log: s.results_file(),
-            rule: format!(
-                "its {} trials were scored on another dataset or test split than {} (data key {} vs {key}, {} test samples vs {n})",
-                s.row,
-                splits.root().display(),
-                row.plan.dataset,
-                trials[0].correct.len()
-            ),
-        });
-    }
-    let accuracy = per_sample(&trials.iter().collect::<Vec<_>>(), n);
-    Ok((row, accuracy))
 }
 
 /// The trials `s` names, and their records.
@@ -253,6 +270,9 @@ impl fmt::Display for SelectedRow {
         if p.warmup_steps > 0 {
             write!(f, ", warm-up {} steps", p.warmup_steps)?;
         }
+        if p.flip {
+            f.write_str(", flips")?;
+        }
         write!(f, "): {:.2} %", 100.0 * self.mean)
     }
 }
@@ -287,6 +307,7 @@ mod tests {
             epochs: 3,
             train_samples: Some(1000),
             warmup_steps: 0,
+            flip: false,
         };
         TrialRecord::scored(plan, row, trial, correct)
     }
@@ -435,7 +456,12 @@ mod tests {
             r.plan.train_samples = Some(8);
             append_result(&log, &r).unwrap();
         }
-        let (row, acc) = per_sample_on(&sel(&log, "ponnet", None), &ours).unwrap();
+        let both = [sel(&log, "ponnet", None), sel(&log, "ponnet", Some(vec![1]))];
+        let mut rows = per_sample_on(&both, &ours).unwrap();
+        assert_eq!(rows.len(), 2);
+        let (one, acc1) = rows.pop().unwrap();
+        assert_eq!((one.trials, acc1[0]), (vec![1], 0.0));
+        let (row, acc) = rows.pop().unwrap();
         assert_eq!(row.trials, [0, 1]);
         assert_eq!(acc.len(), n);
         assert_eq!(acc[0], 0.5);
@@ -444,12 +470,12 @@ mod tests {
         more.plan.train_samples = Some(11);
         let big = root.path().join("big.jsonl");
         append_result(&big, &more).unwrap();
-        let err = per_sample_on(&sel(&big, "ponnet", None), &ours).unwrap_err();
+        let err = per_sample_on(&[sel(&big, "ponnet", None)], &ours).unwrap_err();
         assert!(
             err.to_string().contains("first 11 training samples"),
             "{err}"
         );
-        let err = per_sample_on(&sel(&log, "ponnet", None), &other).unwrap_err();
+        let err = per_sample_on(&[sel(&log, "ponnet", None)], &other).unwrap_err();
         let err = err.to_string();
         assert!(
             err.contains("log.jsonl") && err.contains("another dataset") && err.contains("other"),

@@ -297,6 +297,7 @@ mod tests {
             epochs: 3,
             train_samples,
             warmup_steps: 0,
+            flip: false,
         };
         TrialRecord {
             seconds: 60.0 * (trial + 1) as f64,

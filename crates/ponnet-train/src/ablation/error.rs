@@ -75,3 +75,9 @@ impl AblationError {
         }
     }
 }
+
+impl From<ponnet_fs::FileError> for AblationError {
+    fn from(e: ponnet_fs::FileError) -> Self {
+        Self::file(e.path, e.source)
+    }
+}

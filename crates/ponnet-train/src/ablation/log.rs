@@ -21,8 +21,8 @@ pub const RESULTS: &str = "results.jsonl";
 /// The row name of the plane-detection baseline.
 pub const BASELINE_ROW: &str = "plane";
 
-/// What makes two results comparable: the same dataset, scale, input size, epochs and
-/// training samples.
+/// What makes two results comparable: the same dataset, scale, input size, epochs,
+/// training samples, warm-up and flips.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlanKey {
     /// The dataset's fingerprint (files, labels, preprocessing), hex.
@@ -43,10 +43,20 @@ pub struct PlanKey {
     /// [`TrainConfig::warmup_steps`]: crate::TrainConfig::warmup_steps
     #[serde(default, skip_serializing_if = "is_zero")]
     pub warmup_steps: usize,
+    /// Random horizontal flips in training ([`TrainConfig::flip`]); absent (off) in lines
+    /// written before it was an ablation setting.
+    ///
+    /// [`TrainConfig::flip`]: crate::TrainConfig::flip
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub flip: bool,
 }
 
 fn is_zero(v: &usize) -> bool {
     *v == 0
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 /// One finished (row, trial): its test figures and per-sample correctness.
@@ -119,32 +129,27 @@ pub struct ResultsLog {
 /// of finished ablations (a learning curve). A torn last line is skipped, not cut off; the
 /// other rules are [`read_results`]'s.
 pub fn read_any(path: &Path) -> Result<Vec<TrialRecord>, AblationError> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let text = std::fs::read_to_string(path).map_err(|e| AblationError::file(path, e))?;
-    let complete = text.rfind('\n').map_or("", |end| &text[..end]);
-    Ok(parse(path, complete, None)?.into_values().collect())
+    let log = ponnet_fs::read_record_lines(path, ponnet_fs::TornTail::Skip)?;
+    Ok(parse(path, &log.lines, None)?.into_values().collect())
 }
 
 /// Reads `path` (missing = empty), cutting a torn last line off the file. Every line must
 /// belong to `plan`; the same (row, trial) twice must be the same record (concatenated
 /// files may repeat one). Errors name the file, the line and the rule.
 pub fn read_results(path: &Path, plan: &PlanKey) -> Result<ResultsLog, AblationError> {
-    if !path.exists() {
-        return Ok(ResultsLog::default());
-    }
-    let repaired = ponnet_fs::cut_torn_tail(path).map_err(|e| AblationError::file(path, e))?;
-    let text = std::fs::read_to_string(path).map_err(|e| AblationError::file(path, e))?;
-    let records = parse(path, &text, Some(plan))?;
-    Ok(ResultsLog { records, repaired })
+    let log = ponnet_fs::read_record_lines(path, ponnet_fs::TornTail::Cut)?;
+    let records = parse(path, &log.lines, Some(plan))?;
+    Ok(ResultsLog {
+        records,
+        repaired: log.torn,
+    })
 }
 
-/// The records of `text` (the lines of `path`) by (row, trial), each line of `plan` when one
-/// is given; a (row, trial) repeated must repeat the same record.
+/// The records of `lines` (numbered lines of `path`) by (row, trial), each line of `plan`
+/// when one is given; a (row, trial) repeated must repeat the same record.
 fn parse(
     path: &Path,
-    text: &str,
+    lines: &[(usize, String)],
     plan: Option<&PlanKey>,
 ) -> Result<BTreeMap<(String, usize), TrialRecord>, AblationError> {
     let record = |line: usize, rule: String| AblationError::Record {
@@ -153,16 +158,13 @@ fn parse(
         rule,
     };
     let mut records = BTreeMap::new();
-    for (i, line) in text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-    {
+    for (n, line) in lines {
+        let n = *n;
         let r: TrialRecord = serde_json::from_str(line)
-            .map_err(|e| record(i + 1, format!("not a trial record: {e}")))?;
+            .map_err(|e| record(n, format!("not a trial record: {e}")))?;
         if let Some(plan) = plan.filter(|p| **p != r.plan) {
             return Err(record(
-                i + 1,
+                n,
                 format!(
                     "made under another plan ({:?}) than this run's ({plan:?}): use another --out, or the same dataset, scale, size and epochs",
                     r.plan
@@ -173,7 +175,7 @@ fn parse(
         match records.get(&key) {
             Some(seen) if seen != &r => {
                 return Err(record(
-                    i + 1,
+                    n,
                     format!(
                         "{} trial {} appears twice with different results",
                         r.row, r.trial
@@ -198,4 +200,32 @@ pub fn append_result(path: &Path, record: &TrialRecord) -> Result<(), AblationEr
 /// `OUT/results.jsonl`.
 pub fn results_path(out: &Path) -> PathBuf {
     out.join(RESULTS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(flip: bool) -> PlanKey {
+        PlanKey {
+            dataset: "00ff".into(),
+            scale: "small".into(),
+            input_size: 64,
+            epochs: 3,
+            train_samples: Some(10),
+            warmup_steps: 0,
+            flip,
+        }
+    }
+
+    #[test]
+    fn a_line_written_before_flips_reads_as_flips_off_and_a_flipped_plan_is_another() {
+        let old = r#"{"dataset":"00ff","scale":"small","input_size":64,"epochs":3,"train_samples":10}"#;
+        let read: PlanKey = serde_json::from_str(old).unwrap();
+        assert_eq!(read, key(false));
+        assert_eq!(serde_json::to_string(&key(false)).unwrap(), old);
+        let flipped = serde_json::to_string(&key(true)).unwrap();
+        assert!(flipped.ends_with(r#","flip":true}"#), "{flipped}");
+        assert_ne!(serde_json::from_str::<PlanKey>(&flipped).unwrap(), read);
+    }
 }

@@ -73,6 +73,7 @@ impl AblationScale {
             seed,
             train_samples: plan.train_samples,
             warmup_steps: plan.warmup_steps,
+            flip: plan.flip,
             ..cfg
         }
     }
@@ -122,6 +123,8 @@ pub struct Ablation {
     pub train_samples: Option<usize>,
     /// Steps of a linear learning-rate warm-up in every trial (0: none).
     pub warmup_steps: usize,
+    /// Random horizontal flips in every trial's training (off in the paper's recipe).
+    pub flip: bool,
     /// Continue the results (and the unfinished run) already in the output folder; without
     /// it an output folder holding results is an error.
     pub resume: bool,
@@ -142,6 +145,7 @@ impl Ablation {
             input_size: None,
             train_samples: None,
             warmup_steps: 0,
+            flip: false,
             resume: false,
             time_limit: None,
             max_steps: None,
@@ -394,7 +398,7 @@ pub(crate) fn data_key(
 /// its runs use (the train split cut to `train_samples`, as the trainer cuts it, so that
 /// records appended to the manifest later do not change it; the files' bytes, not their
 /// times, so that the same data made again matches), scale, input size, epochs, the cut
-/// and the warm-up.
+/// the warm-up and the flips.
 pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationError> {
     let (size, epochs, _) = plan.scale.defaults();
     Ok(PlanKey {
@@ -404,6 +408,7 @@ pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationErr
         epochs: plan.epochs.unwrap_or(epochs),
         train_samples: plan.train_samples,
         warmup_steps: plan.warmup_steps,
+        flip: plan.flip,
     })
 }
 
@@ -417,4 +422,20 @@ fn correct_string(ids: &[&str], correct: &HashMap<&str, bool>) -> Result<String,
             None => Err(AblationError::NotEvaluated(id.to_string())),
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plan_s_flips_reach_every_trial_s_training() {
+        let row: Preset = "ponnet".parse().unwrap();
+        let mut plan = Ablation::new(vec![row], 1, AblationScale::Small);
+        assert!(!AblationScale::Small.config(row, &plan, 0).flip);
+        plan.flip = true;
+        for scale in [AblationScale::Small, AblationScale::Paper] {
+            assert!(scale.config(row, &plan, 1).flip, "{scale}");
+        }
+    }
 }

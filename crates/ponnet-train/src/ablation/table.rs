@@ -305,6 +305,7 @@ mod tests {
             epochs: 1,
             train_samples: None,
             warmup_steps: 0,
+            flip: false,
         };
         let correct: String = labels
             .iter()
