@@ -6,6 +6,7 @@ use std::str::FromStr;
 use ponnet_data::{Intrinsics, Roi, Split, TargetSize};
 use ponnet_device::DeviceChoice;
 use ponnet_model::Preset;
+use ponnet_train::LrSchedule;
 use ponnet_train::ablation::AblationScale;
 
 /// `--device`, the same for every command that runs the model.
@@ -17,13 +18,17 @@ pub struct DeviceArg {
     pub choice: DeviceChoice,
 }
 
-/// `--warmup-steps`, the same for `train` and `ablate`.
+/// `--warmup-steps` and `--lr-schedule`, the same for `train` and `ablate`.
 #[derive(clap::Args, Debug)]
-pub struct WarmupArg {
+pub struct ScheduleArgs {
     /// Optimiser steps of a linear learning-rate warm-up at the start of each run (0: none,
     /// as in the paper); keeps early Adam steps from switching off the head's ReLU units.
     #[arg(long = "warmup-steps", value_name = "N", default_value_t = 0)]
-    pub steps: usize,
+    pub warmup_steps: usize,
+    /// The learning rate after the warm-up: constant (the paper's) or cosine (down to 0 at
+    /// the run's last step; --resume then keeps the run's --epochs).
+    #[arg(long = "lr-schedule", value_name = "SCHEDULE", default_value = "constant")]
+    pub lr_schedule: LrSchedule,
 }
 
 /// `--data` and `--checkpoint`: a trained model and the dataset it runs on.
@@ -82,7 +87,7 @@ pub struct TrainArgs {
     #[arg(long, value_name = "N")]
     pub train_samples: Option<usize>,
     #[command(flatten)]
-    pub warmup: WarmupArg,
+    pub schedule: ScheduleArgs,
 }
 
 /// `ponnet evaluate`.
@@ -225,7 +230,7 @@ pub struct AblateArgs {
     #[arg(long, value_name = "N")]
     pub train_samples: Option<usize>,
     #[command(flatten)]
-    pub warmup: WarmupArg,
+    pub schedule: ScheduleArgs,
     /// Random horizontal flips in every trial's training (normals mirrored with them; off
     /// in the paper's recipe; part of the results' plan).
     #[arg(long)]

@@ -63,7 +63,7 @@ pub fn train(a: &TrainArgs) -> Result<(), CliError> {
         force,
         flip,
         train_samples,
-        ref warmup,
+        ref schedule,
     } = a;
     let device_choice = &device_arg.choice;
     let mut model = preset.config();
@@ -78,7 +78,8 @@ pub fn train(a: &TrainArgs) -> Result<(), CliError> {
     cfg.batch_size = batch.unwrap_or(cfg.batch_size);
     cfg.learning_rate = lr.unwrap_or(cfg.learning_rate);
     cfg.train_samples = train_samples;
-    cfg.warmup_steps = warmup.steps;
+    cfg.warmup_steps = schedule.warmup_steps;
+    cfg.lr_schedule = schedule.lr_schedule;
     let opts = TrainOptions {
         resume,
         force,
@@ -314,8 +315,9 @@ pub fn ablate(a: &AblateArgs) -> Result<(), CliError> {
         epochs: a.epochs,
         input_size: a.size,
         train_samples: a.train_samples,
-        warmup_steps: a.warmup.steps,
+        warmup_steps: a.schedule.warmup_steps,
         flip: a.flip,
+        lr_schedule: a.schedule.lr_schedule,
         resume: a.resume,
         time_limit,
         ..Ablation::new(a.rows.clone(), a.trials, a.preset_scale)

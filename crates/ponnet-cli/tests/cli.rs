@@ -607,6 +607,7 @@ fn hostile_flags_are_errors_naming_the_flag_and_the_rule() {
         (vec!["--lr", "-1"], 2, "--lr"),
         (vec!["--lr", "NaN"], 2, "--lr"),
         (vec!["--epochs", "0"], 2, "--epochs"),
+        (vec!["--lr-schedule", "linear"], 2, "constant, cosine"),
         (vec![], 1, "already holds a run"),
     ] {
         let mut all = vec![

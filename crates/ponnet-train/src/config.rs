@@ -4,6 +4,8 @@ use serde::{Deserialize, Serialize};
 
 use ponnet_model::PonNetConfig;
 
+use crate::schedule::LrSchedule;
+
 /// How to train; defaults are the paper's recipe (Adam, lr 5e-4, β1 0.99, β2 0.9 as printed,
 /// batch 48, 150 epochs).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -41,6 +43,9 @@ pub struct TrainConfig {
     /// input coherently and can switch it off for good ([`crate::HeadUnits`]).
     #[serde(default)]
     pub warmup_steps: usize,
+    /// What the learning rate does after the warm-up (held, as in the paper, by default).
+    #[serde(default, skip_serializing_if = "LrSchedule::is_constant")]
+    pub lr_schedule: LrSchedule,
 }
 
 /// Training batches of the end-of-epoch BatchNorm re-estimation by default.
@@ -66,16 +71,16 @@ impl TrainConfig {
             bn_recalibration_batches: BN_RECALIBRATION_BATCHES,
             train_samples: None,
             warmup_steps: 0,
+            lr_schedule: LrSchedule::Constant,
         }
     }
 
-    /// The learning rate of optimiser step `step` (0-based over the run): `(step + 1) /
-    /// warmup_steps` of the rate during the warm-up, the rate after it.
-    pub fn learning_rate_at(&self, step: usize) -> f64 {
-        match step < self.warmup_steps {
-            true => self.learning_rate * (step + 1) as f64 / self.warmup_steps as f64,
-            false => self.learning_rate,
-        }
+    /// The learning rate of optimiser step `step` (0-based over a run of `total` steps):
+    /// `(step + 1) / warmup_steps` of the rate during the warm-up, then as
+    /// [`Self::lr_schedule`] says.
+    pub fn learning_rate_at(&self, step: usize, total: usize) -> f64 {
+        self.lr_schedule
+            .rate_at(self.learning_rate, self.warmup_steps, step, total)
     }
 
     /// A short run from random weights (the quickstart, `ablate --scale small`): the
@@ -165,23 +170,27 @@ mod tests {
     fn the_warm_up_rises_linearly_to_the_rate_then_holds_it() {
         let mut c = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
         assert_eq!(
-            c.learning_rate_at(0),
+            c.learning_rate_at(0, 6),
             c.learning_rate,
             "no warm-up by default"
         );
         c.warmup_steps = 4;
         let rates: Vec<f64> = (0..6)
-            .map(|s| c.learning_rate_at(s) / c.learning_rate)
+            .map(|s| c.learning_rate_at(s, 6) / c.learning_rate)
             .collect();
         assert_eq!(rates, [0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+        c.lr_schedule = LrSchedule::Cosine;
+        assert!(c.learning_rate_at(5, 6) < c.learning_rate_at(4, 6));
     }
 
     #[test]
     fn a_configuration_saved_before_the_warm_up_existed_reads_as_none() {
         let c = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
         let mut json = serde_json::to_value(&c).unwrap();
+        assert!(json.get("lr_schedule").is_none(), "the paper's schedule is not written");
         json.as_object_mut().unwrap().remove("warmup_steps");
         let back: TrainConfig = serde_json::from_value(json).unwrap();
         assert!(back.same_as(&c) && back.warmup_steps == 0);
+        assert_eq!(back.lr_schedule, LrSchedule::Constant);
     }
 }

@@ -1,6 +1,7 @@
 //! Training and evaluation of PonNet.
 //!
-//! - [`TrainConfig`]: the paper's recipe by default.
+//! - [`TrainConfig`]: the paper's recipe by default; [`LrSchedule`]: the rate held or
+//!   brought down along a cosine.
 //! - [`train`]: the training loop with atomic checkpoints, `--resume` and the best-validation
 //!   model, reporting [`TrainEvent`]s to a callback ([`ConsoleProgress`] draws them);
 //!   [`bar()`]: the one progress display (a bar on a terminal, ETA lines in a log);
@@ -33,6 +34,7 @@ pub mod plots;
 mod progress;
 pub mod recalibrate;
 pub mod report;
+mod schedule;
 pub mod stats;
 mod trainer;
 
@@ -43,6 +45,7 @@ pub use config::{BN_RECALIBRATION_BATCHES, InvalidTrainConfig, TrainConfig};
 pub use evaluate::{SamplePrediction, evaluate};
 pub use metrics::{Confusion, EpochRecord, HeadUnits, SplitMetrics};
 pub use progress::{ConsoleProgress, TrainEvent, collapse_warning};
+pub use schedule::LrSchedule;
 pub use trainer::{
     CHECKPOINT_EVERY, RunPaths, SPLIT_SEED, SplitData, TrainError, TrainOptions, TrainOutcome,
     epoch_order, init_model, open_split, train,

@@ -187,9 +187,13 @@ pub fn markdown(state: &TrainState, test: &TestReport, extra: &str) -> String {
     let t = &test.test;
     let mut s = format!(
         "# PonNet run report\n\nModel: {}. \
-         Adam lr {} β=({}, {}){}, batch {}, {} epochs, seed {}.\n\n",
+         Adam lr {}{} β=({}, {}){}, batch {}, {} epochs, seed {}.\n\n",
         c.model.describe(),
         c.learning_rate,
+        match c.lr_schedule {
+            crate::LrSchedule::Constant => "",
+            crate::LrSchedule::Cosine => " (cosine decay to 0)",
+        },
         c.beta_1,
         c.beta_2,
         match c.warmup_steps {

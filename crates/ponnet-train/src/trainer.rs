@@ -90,6 +90,20 @@ pub enum TrainError {
         /// The checkpoint.
         checkpoint: PathBuf,
     },
+    /// `--resume` with another epoch count on a cosine schedule, whose rates follow the
+    /// run's length.
+    #[error(
+        "{}: the run was started for {was} epochs on a cosine learning rate, whose every step follows the run's length; resume with --epochs {was}, or start another run for {asked}",
+        checkpoint.display()
+    )]
+    CosineLength {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+        /// The run's epochs.
+        was: usize,
+        /// The epochs asked for.
+        asked: usize,
+    },
     /// `lambda_attention` > 0 on a dataset whose train split has a sample without an
     /// instance mask: its maps could not be supervised.
     #[error(
@@ -576,6 +590,14 @@ fn resume(
             checkpoint: checkpoint.clone(),
         });
     }
+    let was = state.config.epochs;
+    if !cfg.lr_schedule.is_constant() && was != cfg.epochs {
+        return Err(TrainError::CosineLength {
+            checkpoint: checkpoint.clone(),
+            was,
+            asked: cfg.epochs,
+        });
+    }
     let fresh = state.config.model.init(ad);
     // A run started by an older ponnet names its tensors by the flat module tree.
     let model_bytes = match crate::legacy::upgrade_record(&model_bytes, &fresh) {
@@ -709,7 +731,8 @@ impl EpochRun<'_> {
         }
         accumulate(train_m, &out, batch, value)?;
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        Ok(optim.step(self.cfg.learning_rate_at(global), model, grads))
+        let total = self.cfg.epochs * self.data.len().div_ceil(self.cfg.batch_size);
+        Ok(optim.step(self.cfg.learning_rate_at(global, total), model, grads))
     }
 }
 

@@ -45,9 +45,11 @@ fn tiny_config() -> TrainConfig {
         cache: true,
         bn_recalibration_batches: 2,
         train_samples: None,
-        // Into the second epoch (5 steps each): the kill-and-resume test below checks that
-        // a resumed run continues the warm-up where the killed one stopped.
-        warmup_steps: 9,
+        // Into the second epoch (5 steps each), then the cosine: the kill-and-resume test
+        // below checks that a resumed run continues the schedule where the killed one
+        // stopped.
+        warmup_steps: 6,
+        lr_schedule: LrSchedule::Cosine,
     }
 }
 
@@ -295,9 +297,21 @@ fn training_resume_and_determinism() {
         metrics(h),
         "the warm-up changed nothing"
     );
+    // Nor with the rate held after it.
+    let k = tempfile::tempdir().unwrap();
+    let held = TrainConfig {
+        lr_schedule: LrSchedule::Constant,
+        ..cfg.clone()
+    };
+    let constant = train(data.path(), k.path(), &held, &device, &opts, &mut |_| {}).unwrap();
+    assert_ne!(
+        metrics(&constant.state.history),
+        metrics(h),
+        "the cosine changed nothing"
+    );
 
-    // Killed in epoch 2 (after 5 + 2 steps, inside the warm-up), then resumed: the same
-    // history.
+    // Killed in epoch 2 (after 5 + 2 steps, past the warm-up, on the cosine), then
+    // resumed: the same history.
     let c = tempfile::tempdir().unwrap();
     let killed = train(
         data.path(),
@@ -403,6 +417,22 @@ fn training_resume_and_determinism() {
     assert_eq!(rep.test.perception.total(), 4);
     assert_eq!(rep.predictions.len(), 4);
     assert!(report::markdown(&full.state, &rep, "").contains("Confusion matrices"));
+
+    // More epochs on a cosine run would change the rate of every later step: refused.
+    let resume = TrainOptions {
+        resume: true,
+        ..Default::default()
+    };
+    let longer = TrainConfig {
+        epochs: 3,
+        ..cfg.clone()
+    };
+    let err = train(data.path(), a.path(), &longer, &device, &resume, &mut |_| {}).unwrap_err();
+    let err = err.to_string();
+    assert!(
+        err.contains("checkpoint.ponnet") && err.contains("cosine") && err.contains("--epochs 2"),
+        "{err}"
+    );
 
     // A corrupt checkpoint is a clear error naming the file.
     let ck = paths.checkpoint();

@@ -273,6 +273,9 @@ impl fmt::Display for SelectedRow {
         if p.flip {
             f.write_str(", flips")?;
         }
+        if !p.lr_schedule.is_constant() {
+            write!(f, ", {} learning rate", p.lr_schedule)?;
+        }
         write!(f, "): {:.2} %", 100.0 * self.mean)
     }
 }
@@ -308,6 +311,7 @@ mod tests {
             train_samples: Some(1000),
             warmup_steps: 0,
             flip: false,
+            lr_schedule: Default::default(),
         };
         TrialRecord::scored(plan, row, trial, correct)
     }

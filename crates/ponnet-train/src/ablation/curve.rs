@@ -298,6 +298,7 @@ mod tests {
             train_samples,
             warmup_steps: 0,
             flip: false,
+            lr_schedule: Default::default(),
         };
         TrialRecord {
             seconds: 60.0 * (trial + 1) as f64,

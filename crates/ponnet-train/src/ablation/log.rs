@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::AblationError;
 
 use crate::metrics::{Confusion, HeadUnits};
+use crate::schedule::LrSchedule;
 
 /// The results file's name in the ablation folder.
 pub const RESULTS: &str = "results.jsonl";
@@ -22,7 +23,7 @@ pub const RESULTS: &str = "results.jsonl";
 pub const BASELINE_ROW: &str = "plane";
 
 /// What makes two results comparable: the same dataset, scale, input size, epochs,
-/// training samples, warm-up and flips.
+/// training samples, warm-up, flips and learning-rate schedule.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PlanKey {
     /// The dataset's fingerprint (files, labels, preprocessing), hex.
@@ -49,6 +50,10 @@ pub struct PlanKey {
     /// [`TrainConfig::flip`]: crate::TrainConfig::flip
     #[serde(default, skip_serializing_if = "is_false")]
     pub flip: bool,
+    /// The learning rate after the warm-up; absent (constant) in lines written before it
+    /// was an ablation setting.
+    #[serde(default, skip_serializing_if = "LrSchedule::is_constant")]
+    pub lr_schedule: LrSchedule,
 }
 
 fn is_zero(v: &usize) -> bool {
@@ -215,11 +220,12 @@ mod tests {
             train_samples: Some(10),
             warmup_steps: 0,
             flip,
+            lr_schedule: LrSchedule::Constant,
         }
     }
 
     #[test]
-    fn a_line_written_before_flips_reads_as_flips_off_and_a_flipped_plan_is_another() {
+    fn a_line_written_before_flips_and_schedules_reads_as_neither_and_either_is_another_plan() {
         let old = r#"{"dataset":"00ff","scale":"small","input_size":64,"epochs":3,"train_samples":10}"#;
         let read: PlanKey = serde_json::from_str(old).unwrap();
         assert_eq!(read, key(false));
@@ -227,5 +233,11 @@ mod tests {
         let flipped = serde_json::to_string(&key(true)).unwrap();
         assert!(flipped.ends_with(r#","flip":true}"#), "{flipped}");
         assert_ne!(serde_json::from_str::<PlanKey>(&flipped).unwrap(), read);
+        let cosine = PlanKey {
+            lr_schedule: LrSchedule::Cosine,
+            ..key(false)
+        };
+        let line = serde_json::to_string(&cosine).unwrap();
+        assert!(line.ends_with(r#","lr_schedule":"cosine"}"#), "{line}");
     }
 }

@@ -29,6 +29,7 @@ use ponnet_data::{Split, Splits};
 use ponnet_model::Preset;
 
 use crate::config::TrainConfig;
+use crate::schedule::LrSchedule;
 use crate::progress::TrainEvent;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
 pub use compare::{Comparison, RowSelection, SelectedRow, compare, per_sample_on};
@@ -74,6 +75,7 @@ impl AblationScale {
             train_samples: plan.train_samples,
             warmup_steps: plan.warmup_steps,
             flip: plan.flip,
+            lr_schedule: plan.lr_schedule,
             ..cfg
         }
     }
@@ -125,6 +127,8 @@ pub struct Ablation {
     pub warmup_steps: usize,
     /// Random horizontal flips in every trial's training (off in the paper's recipe).
     pub flip: bool,
+    /// The learning rate after the warm-up in every trial (held in the paper's recipe).
+    pub lr_schedule: LrSchedule,
     /// Continue the results (and the unfinished run) already in the output folder; without
     /// it an output folder holding results is an error.
     pub resume: bool,
@@ -146,6 +150,7 @@ impl Ablation {
             train_samples: None,
             warmup_steps: 0,
             flip: false,
+            lr_schedule: LrSchedule::Constant,
             resume: false,
             time_limit: None,
             max_steps: None,
@@ -398,7 +403,7 @@ pub(crate) fn data_key(
 /// its runs use (the train split cut to `train_samples`, as the trainer cuts it, so that
 /// records appended to the manifest later do not change it; the files' bytes, not their
 /// times, so that the same data made again matches), scale, input size, epochs, the cut
-/// the warm-up and the flips.
+/// the warm-up, the flips and the schedule.
 pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationError> {
     let (size, epochs, _) = plan.scale.defaults();
     Ok(PlanKey {
@@ -409,6 +414,7 @@ pub fn plan_key(splits: &Splits, plan: &Ablation) -> Result<PlanKey, AblationErr
         train_samples: plan.train_samples,
         warmup_steps: plan.warmup_steps,
         flip: plan.flip,
+        lr_schedule: plan.lr_schedule,
     })
 }
 
@@ -429,13 +435,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_plan_s_flips_reach_every_trial_s_training() {
+    fn the_plan_s_flips_and_schedule_reach_every_trial_s_training() {
         let row: Preset = "ponnet".parse().unwrap();
         let mut plan = Ablation::new(vec![row], 1, AblationScale::Small);
         assert!(!AblationScale::Small.config(row, &plan, 0).flip);
         plan.flip = true;
+        plan.lr_schedule = LrSchedule::Cosine;
         for scale in [AblationScale::Small, AblationScale::Paper] {
-            assert!(scale.config(row, &plan, 1).flip, "{scale}");
+            let cfg = scale.config(row, &plan, 1);
+            assert!(cfg.flip, "{scale}");
+            assert_eq!(cfg.lr_schedule, LrSchedule::Cosine, "{scale}");
         }
     }
 }

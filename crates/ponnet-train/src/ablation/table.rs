@@ -306,6 +306,7 @@ mod tests {
             train_samples: None,
             warmup_steps: 0,
             flip: false,
+            lr_schedule: Default::default(),
         };
         let correct: String = labels
             .iter()
