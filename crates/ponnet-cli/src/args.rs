@@ -27,7 +27,11 @@ pub struct ScheduleArgs {
     pub warmup_steps: usize,
     /// The learning rate after the warm-up: constant (the paper's) or cosine (down to 0 at
     /// the run's last step; --resume then keeps the run's --epochs).
-    #[arg(long = "lr-schedule", value_name = "SCHEDULE", default_value = "constant")]
+    #[arg(
+        long = "lr-schedule",
+        value_name = "SCHEDULE",
+        default_value = "constant"
+    )]
     pub lr_schedule: LrSchedule,
 }
 

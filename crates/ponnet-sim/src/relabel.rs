@@ -160,12 +160,11 @@ fn read_log(log: &Path, speeds: &[f32]) -> Result<BTreeMap<String, Relabelled>, 
         path: log.to_path_buf(),
         message: format!("line {line}: {message}"),
     };
-    let lines = ponnet_fs::read_record_lines(log, ponnet_fs::TornTail::Cut).map_err(|e| {
-        SimError::Io {
+    let lines =
+        ponnet_fs::read_record_lines(log, ponnet_fs::TornTail::Cut).map_err(|e| SimError::Io {
             path: e.path,
             message: e.source.to_string(),
-        }
-    })?;
+        })?;
     let mut done = BTreeMap::new();
     for (n, line) in &lines.lines {
         let r: Relabelled = serde_json::from_str(line)

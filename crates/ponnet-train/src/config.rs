@@ -187,7 +187,10 @@ mod tests {
     fn a_configuration_saved_before_the_warm_up_existed_reads_as_none() {
         let c = TrainConfig::short_run(ponnet_model::Preset::Tiny.config(), 2);
         let mut json = serde_json::to_value(&c).unwrap();
-        assert!(json.get("lr_schedule").is_none(), "the paper's schedule is not written");
+        assert!(
+            json.get("lr_schedule").is_none(),
+            "the paper's schedule is not written"
+        );
         json.as_object_mut().unwrap().remove("warmup_steps");
         let back: TrainConfig = serde_json::from_value(json).unwrap();
         assert!(back.same_as(&c) && back.warmup_steps == 0);

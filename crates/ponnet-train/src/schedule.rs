@@ -78,13 +78,23 @@ mod tests {
             (0..10).map(|k| s.rate_at(2.0, warmup, k, 10)).collect()
         };
         assert_eq!(rates(LrSchedule::Constant, 0), [2.0; 10]);
-        assert_eq!(rates(LrSchedule::Constant, 4)[..5], [0.5, 1.0, 1.5, 2.0, 2.0]);
+        assert_eq!(
+            rates(LrSchedule::Constant, 4)[..5],
+            [0.5, 1.0, 1.5, 2.0, 2.0]
+        );
         let cos = rates(LrSchedule::Cosine, 2);
         assert_eq!(cos[..3], [1.0, 2.0, 2.0]);
-        assert!((cos[6] - 1.0).abs() < 1e-12, "half way down after 4 of 8 steps");
+        assert!(
+            (cos[6] - 1.0).abs() < 1e-12,
+            "half way down after 4 of 8 steps"
+        );
         assert!(cos[2..].windows(2).all(|w| w[1] < w[0]), "{cos:?}");
         assert!(cos[9] > 0.0 && cos[9] < 0.1, "{cos:?}");
-        assert_eq!(LrSchedule::Cosine.rate_at(2.0, 0, 12, 10), 0.0, "past the end");
+        assert_eq!(
+            LrSchedule::Cosine.rate_at(2.0, 0, 12, 10),
+            0.0,
+            "past the end"
+        );
     }
 
     #[test]
@@ -94,6 +104,9 @@ mod tests {
             assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{s}\""));
         }
         let err = "linear".parse::<LrSchedule>().unwrap_err().to_string();
-        assert!(err.contains("linear") && err.contains("constant, cosine"), "{err}");
+        assert!(
+            err.contains("linear") && err.contains("constant, cosine"),
+            "{err}"
+        );
     }
 }

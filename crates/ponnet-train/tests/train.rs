@@ -427,7 +427,15 @@ fn training_resume_and_determinism() {
         epochs: 3,
         ..cfg.clone()
     };
-    let err = train(data.path(), a.path(), &longer, &device, &resume, &mut |_| {}).unwrap_err();
+    let err = train(
+        data.path(),
+        a.path(),
+        &longer,
+        &device,
+        &resume,
+        &mut |_| {},
+    )
+    .unwrap_err();
     let err = err.to_string();
     assert!(
         err.contains("checkpoint.ponnet") && err.contains("cosine") && err.contains("--epochs 2"),

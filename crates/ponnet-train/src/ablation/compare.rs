@@ -460,7 +460,10 @@ mod tests {
             r.plan.train_samples = Some(8);
             append_result(&log, &r).unwrap();
         }
-        let both = [sel(&log, "ponnet", None), sel(&log, "ponnet", Some(vec![1]))];
+        let both = [
+            sel(&log, "ponnet", None),
+            sel(&log, "ponnet", Some(vec![1])),
+        ];
         let mut rows = per_sample_on(&both, &ours).unwrap();
         assert_eq!(rows.len(), 2);
         let (one, acc1) = rows.pop().unwrap();

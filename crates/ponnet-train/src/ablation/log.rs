@@ -226,7 +226,8 @@ mod tests {
 
     #[test]
     fn a_line_written_before_flips_and_schedules_reads_as_neither_and_either_is_another_plan() {
-        let old = r#"{"dataset":"00ff","scale":"small","input_size":64,"epochs":3,"train_samples":10}"#;
+        let old =
+            r#"{"dataset":"00ff","scale":"small","input_size":64,"epochs":3,"train_samples":10}"#;
         let read: PlanKey = serde_json::from_str(old).unwrap();
         assert_eq!(read, key(false));
         assert_eq!(serde_json::to_string(&key(false)).unwrap(), old);

@@ -29,8 +29,8 @@ use ponnet_data::{Split, Splits};
 use ponnet_model::Preset;
 
 use crate::config::TrainConfig;
-use crate::schedule::LrSchedule;
 use crate::progress::TrainEvent;
+use crate::schedule::LrSchedule;
 use crate::trainer::{SPLIT_SEED, TrainOptions, train};
 pub use compare::{Comparison, RowSelection, SelectedRow, compare, per_sample_on};
 pub use curve::{Crossing, CurvePoint, LearningCurve};
