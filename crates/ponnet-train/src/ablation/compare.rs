@@ -12,7 +12,7 @@ use std::str::FromStr;
 use ponnet_data::{ParseError, Split, Splits};
 use serde::Serialize;
 
-use super::log::{PlanKey, TrialRecord, read_any, results_path};
+use super::log::{BASELINE_ROW, PlanKey, TrialRecord, read_any, results_path};
 use super::table::{mean_std, per_sample};
 use super::{AblationError, data_key};
 use crate::stats::{PairedTest, RESAMPLES, paired_bootstrap};
@@ -108,15 +108,21 @@ pub struct Comparison {
 }
 
 /// Compares `a` with `b`. Errors name the log and the rule: a row or trial the log lacks,
-/// trials of one row under two plans, logs of two datasets or test splits.
+/// trials of one row under two plans, logs of two datasets or test splits. Logs of one
+/// dataset cut to two training sizes (two points of a learning curve, whose data keys differ
+/// by the cut) compare when both hold the plane baseline with the same outcome on every test
+/// sample, the rule `ponnet curve` holds its points to.
 pub fn compare(a: &RowSelection, b: &RowSelection) -> Result<Comparison, AblationError> {
     let (ra, ta) = select(a)?;
     let (rb, tb) = select(b)?;
-    if ra.plan.dataset != rb.plan.dataset || ta[0].correct.len() != tb[0].correct.len() {
+    let same_count = ta[0].correct.len() == tb[0].correct.len();
+    let same_data = ra.plan.dataset == rb.plan.dataset
+        || (ra.plan.train_samples != rb.plan.train_samples && same_plane(a, b)?);
+    if !(same_count && same_data) {
         return Err(AblationError::Compare {
             log: b.results_file(),
             rule: format!(
-                "its {} trials were scored on another dataset or test split than {a}'s ({} test samples of dataset {} vs {} of {})",
+                "its {} trials were scored on another dataset or test split than {a}'s ({} test samples of dataset {} vs {} of {}; two training cuts of one dataset compare when both logs hold the plane baseline with the same test outcomes)",
                 b.row,
                 tb[0].correct.len(),
                 rb.plan.dataset,
@@ -191,6 +197,22 @@ fn check_cut(s: &RowSelection, cut: Option<usize>, splits: &Splits) -> Result<()
         }),
         None => Ok(()),
     }
+}
+
+/// Whether the logs of `a` and `b` both hold a plane baseline, with the same outcome on
+/// every test sample: the same test split, as far as the logs can tell.
+fn same_plane(a: &RowSelection, b: &RowSelection) -> Result<bool, AblationError> {
+    let plane = |s: &RowSelection| -> Result<Option<String>, AblationError> {
+        let records = read_any(&s.results_file())?;
+        Ok(records
+            .into_iter()
+            .find(|r| r.row == BASELINE_ROW)
+            .map(|r| r.correct))
+    };
+    Ok(match (plane(a)?, plane(b)?) {
+        (Some(pa), Some(pb)) => pa == pb,
+        _ => false,
+    })
 }
 
 /// The trials `s` names, and their records.
@@ -425,6 +447,39 @@ mod tests {
             )
             .is_ok()
         );
+    }
+
+    #[test]
+    fn two_training_cuts_of_one_dataset_compare_only_on_the_same_plane_outcomes() {
+        let root = tempfile::tempdir().unwrap();
+        let write = |name: &str, key: &str, cut: usize, plane: Option<&str>| {
+            let path = root.path().join(name);
+            let mut r = record(key, 64, "ponnet", 0, "1111100000");
+            r.plan.train_samples = Some(cut);
+            append_result(&path, &r).unwrap();
+            if let Some(plane) = plane {
+                let b = TrialRecord::scored(r.plan.clone(), BASELINE_ROW, 0, plane);
+                append_result(&path, &b).unwrap();
+            }
+            sel(&path, "ponnet", None)
+        };
+        let small = write("n1000.jsonl", "k1", 1000, Some("1010101010"));
+        let big = write("n3000.jsonl", "k3", 3000, Some("1010101010"));
+        let c = compare(&big, &small).unwrap();
+        assert_eq!(c.test_samples, 10);
+        assert_eq!(c.b.plan.train_samples, Some(1000));
+        let other_split = write("other.jsonl", "k4", 3000, Some("0101010101"));
+        let no_plane = write("bare.jsonl", "k5", 3000, None);
+        let same_cut = write("same.jsonl", "k6", 1000, Some("1010101010"));
+        for b in [other_split, no_plane, same_cut] {
+            let err = compare(&small, &b).unwrap_err().to_string();
+            assert!(
+                err.contains(b.log.file_name().unwrap().to_str().unwrap())
+                    && err.contains("another dataset or test split")
+                    && err.contains("same test outcomes"),
+                "{err}"
+            );
+        }
     }
 
     #[test]
