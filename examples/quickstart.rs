@@ -24,7 +24,7 @@ use ponnet::Preset;
 use ponnet::data::SplitCounts;
 use ponnet::sim::{SimConfig, WriteMode, generate};
 use ponnet::train::stats::{RESAMPLES, paired_bootstrap, wilson_interval};
-use ponnet::train::{ConsoleProgress, TrainConfig, TrainOptions, report, train};
+use ponnet::train::{ConsoleProgress, LrSchedule, TrainConfig, TrainOptions, report, train};
 
 /// Train / valid / test samples: 400 test samples give an accuracy interval of about ±4
 /// points and a paired comparison with the baseline.
@@ -35,6 +35,8 @@ const SPLIT: SplitCounts = SplitCounts {
 };
 /// Epochs over the training split (the best validation epoch came early in longer runs).
 const EPOCHS: usize = 2;
+/// The learning rate over the run.
+const SCHEDULE: LrSchedule = LrSchedule::Constant;
 /// Rendered frame size (width, height).
 const FRAME: Frame = Frame {
     width: 128,
@@ -81,6 +83,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let split: SplitCounts = env_or("PONNET_QUICKSTART_SPLIT", SPLIT)?;
     let epochs: usize = env_or("PONNET_QUICKSTART_EPOCHS", EPOCHS)?;
     let frame: Frame = env_or("PONNET_QUICKSTART_FRAME", FRAME)?;
+    let schedule: LrSchedule = env_or("PONNET_QUICKSTART_LR_SCHEDULE", SCHEDULE)?;
     let samples = split.total();
     let data = out.join("data");
     let run = out.join("run");
@@ -115,9 +118,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{}", summary.report());
     }
 
-    println!("[2/3] training the `small` preset (64x64) for {epochs} epochs on Flex …");
+    println!(
+        "[2/3] training the `small` preset (64x64) for {epochs} epochs on Flex ({schedule} learning rate) …"
+    );
     let mut cfg = TrainConfig::short_run(Preset::Small.config(), epochs);
     cfg.batch_size = 16;
+    cfg.lr_schedule = schedule;
     let device = Device::flex();
     let mut console = ConsoleProgress::new();
     let outcome = train(
