@@ -272,8 +272,18 @@ fn rows(records: &[TrialRecord]) -> String {
 }
 
 impl fmt::Display for SelectedRow {
-    /// `LOG:ROW trials 0,1 (64², 3 epochs, 10000 train samples): 84.53 %`.
+    /// `LOG:ROW trials 0,1 (64², 3 epochs, 10000 train samples): 84.53 %`; the plane baseline
+    /// as `LOG:plane (the rule): 83.10 %`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.selection.row == BASELINE_ROW {
+            // A rule tuned on valid: the plan's training settings do not apply to it.
+            let log = self.selection.log.display();
+            return write!(
+                f,
+                "{log}:{BASELINE_ROW} (the rule): {:.2} %",
+                100.0 * self.mean
+            );
+        }
         let trials: Vec<String> = self.trials.iter().map(usize::to_string).collect();
         let p = &self.plan;
         write!(
@@ -467,6 +477,12 @@ mod tests {
         let big = write("n3000.jsonl", "k3", 3000, Some("1010101010"));
         let c = compare(&big, &small).unwrap();
         assert_eq!(c.test_samples, 10);
+        let plane = compare(&big, &sel(&big.log, BASELINE_ROW, None)).unwrap();
+        let text = plane.to_string();
+        assert!(
+            text.contains("n3000.jsonl:plane (the rule): 50.00 %"),
+            "{text}"
+        );
         assert_eq!(c.b.plan.train_samples, Some(1000));
         let other_split = write("other.jsonl", "k4", 3000, Some("0101010101"));
         let no_plane = write("bare.jsonl", "k5", 3000, None);
