@@ -285,30 +285,24 @@ fn training_resume_and_determinism() {
         "same seed, different metrics"
     );
 
-    // The warm-up is the only difference: without it the same seed trains otherwise.
-    let w = tempfile::tempdir().unwrap();
-    let plain = TrainConfig {
+    // Without the warm-up, or with the rate held after it, the same seed trains otherwise.
+    let no_warmup = TrainConfig {
         warmup_steps: 0,
         ..cfg.clone()
     };
-    let no_warmup = train(data.path(), w.path(), &plain, &device, &opts, &mut |_| {}).unwrap();
-    assert_ne!(
-        metrics(&no_warmup.state.history),
-        metrics(h),
-        "the warm-up changed nothing"
-    );
-    // Nor with the rate held after it.
-    let k = tempfile::tempdir().unwrap();
     let held = TrainConfig {
         lr_schedule: LrSchedule::Constant,
         ..cfg.clone()
     };
-    let constant = train(data.path(), k.path(), &held, &device, &opts, &mut |_| {}).unwrap();
-    assert_ne!(
-        metrics(&constant.state.history),
-        metrics(h),
-        "the cosine changed nothing"
-    );
+    for (other, what) in [(no_warmup, "the warm-up"), (held, "the cosine")] {
+        let dir = tempfile::tempdir().unwrap();
+        let run = train(data.path(), dir.path(), &other, &device, &opts, &mut |_| {}).unwrap();
+        assert_ne!(
+            metrics(&run.state.history),
+            metrics(h),
+            "{what} changed nothing"
+        );
+    }
 
     // Killed in epoch 2 (after 5 + 2 steps, past the warm-up, on the cosine), then
     // resumed: the same history.

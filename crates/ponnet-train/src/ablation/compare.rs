@@ -113,11 +113,14 @@ pub struct Comparison {
 /// by the cut) compare when both hold the plane baseline with the same outcome on every test
 /// sample, the rule `ponnet curve` holds its points to.
 pub fn compare(a: &RowSelection, b: &RowSelection) -> Result<Comparison, AblationError> {
-    let (ra, ta) = select(a)?;
-    let (rb, tb) = select(b)?;
+    let (ra, ta, plane_a) = select(a)?;
+    let (rb, tb, plane_b) = select(b)?;
     let same_count = ta[0].correct.len() == tb[0].correct.len();
+    // Both logs' plane baselines, with the same outcome on every test sample: the same test
+    // split, as far as the logs can tell.
+    let same_plane = plane_a.is_some() && plane_a == plane_b;
     let same_data = ra.plan.dataset == rb.plan.dataset
-        || (ra.plan.train_samples != rb.plan.train_samples && same_plane(a, b)?);
+        || (ra.plan.train_samples != rb.plan.train_samples && same_plane);
     if !(same_count && same_data) {
         return Err(AblationError::Compare {
             log: b.results_file(),
@@ -156,15 +159,15 @@ pub fn per_sample_on(
 ) -> Result<Vec<(SelectedRow, Vec<f64>)>, AblationError> {
     let mut keys: BTreeMap<Option<usize>, String> = BTreeMap::new();
     let mut rows = Vec::with_capacity(selections.len());
+    let n = splits.records(Split::Test).len();
     for s in selections {
-        let (row, trials) = select(s)?;
+        let (row, trials, _) = select(s)?;
         let cut = row.plan.train_samples;
         check_cut(s, cut, splits)?;
         let key = match keys.entry(cut) {
             Entry::Occupied(known) => known.get().clone(),
             Entry::Vacant(new) => new.insert(data_key(splits, cut)?).clone(),
         };
-        let n = splits.records(Split::Test).len();
         if key != row.plan.dataset || trials[0].correct.len() != n {
             return Err(AblationError::Compare {
                 log: s.results_file(),
@@ -199,24 +202,12 @@ fn check_cut(s: &RowSelection, cut: Option<usize>, splits: &Splits) -> Result<()
     }
 }
 
-/// Whether the logs of `a` and `b` both hold a plane baseline, with the same outcome on
-/// every test sample: the same test split, as far as the logs can tell.
-fn same_plane(a: &RowSelection, b: &RowSelection) -> Result<bool, AblationError> {
-    let plane = |s: &RowSelection| -> Result<Option<String>, AblationError> {
-        let records = read_any(&s.results_file())?;
-        Ok(records
-            .into_iter()
-            .find(|r| r.row == BASELINE_ROW)
-            .map(|r| r.correct))
-    };
-    Ok(match (plane(a)?, plane(b)?) {
-        (Some(pa), Some(pb)) => pa == pb,
-        _ => false,
-    })
-}
+/// The trials `s` names, their records, and the per-sample outcomes of the log's plane
+/// baseline when it holds one.
+type Selected = (SelectedRow, Vec<TrialRecord>, Option<String>);
 
-/// The trials `s` names, and their records.
-fn select(s: &RowSelection) -> Result<(SelectedRow, Vec<TrialRecord>), AblationError> {
+/// The trials `s` names, their records and the log's plane outcomes ([`Selected`]).
+fn select(s: &RowSelection) -> Result<Selected, AblationError> {
     let path = s.results_file();
     let rule = |rule: String| AblationError::Compare {
         log: path.clone(),
@@ -227,8 +218,13 @@ fn select(s: &RowSelection) -> Result<(SelectedRow, Vec<TrialRecord>), AblationE
             "no such results file (an ablation folder holds results.jsonl)".into(),
         ));
     }
+    let records = read_any(&path)?;
+    let plane = records
+        .iter()
+        .find(|r| r.row == BASELINE_ROW)
+        .map(|r| r.correct.clone());
     let (mut of_row, others): (Vec<TrialRecord>, _) =
-        read_any(&path)?.into_iter().partition(|r| r.row == s.row);
+        records.into_iter().partition(|r| r.row == s.row);
     if of_row.is_empty() {
         return Err(rule(format!(
             "no trial of row '{}' (rows: {})",
@@ -260,7 +256,7 @@ fn select(s: &RowSelection) -> Result<(SelectedRow, Vec<TrialRecord>), AblationE
         mean: mean_std(&accuracies).0,
         accuracies,
     };
-    Ok((row, of_row))
+    Ok((row, of_row, plane))
 }
 
 /// The distinct row names of `records`, comma-separated.
