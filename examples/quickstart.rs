@@ -232,11 +232,18 @@ const CURVE: &str = include_str!("../docs/results/v5-34k/curve.json");
 /// against this run's training-set size: the quickstart's budget is below it.
 fn print_learning_curve(train: u64) {
     match serde_json::from_str::<ponnet::train::ablation::LearningCurve>(CURVE) {
-        Ok(curve) => println!(
-            "learning curve (benchmark v5, {} test samples, docs/results.md): PonNet `small` {}; this run trained on {train}",
-            curve.test_samples,
-            curve.crossing("ponnet").describe()
-        ),
+        Ok(curve) => {
+            println!(
+                "learning curve (benchmark v5, {} test samples, docs/results.md); this run trained on {train}:",
+                curve.test_samples
+            );
+            for (row, recipe) in curve.lines().into_iter().filter(|l| l.0 == "ponnet") {
+                println!(
+                    "  PonNet ({recipe}): {}",
+                    curve.crossing(row, recipe).describe()
+                );
+            }
+        }
         Err(e) => println!("learning curve: docs/results/v5-34k/curve.json does not parse ({e})"),
     }
 }

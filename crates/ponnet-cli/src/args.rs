@@ -255,12 +255,16 @@ pub struct AblateArgs {
 /// `ponnet curve`.
 #[derive(clap::Args, Debug)]
 pub struct CurveArgs {
-    /// Ablation folders (comma-separated), one per --train-samples, of one dataset.
+    /// Ablation folders (comma-separated) of one dataset, one per --train-samples and recipe
+    /// (input size, epochs, warm-up, flips, learning-rate schedule); each recipe is a line.
     #[arg(long, value_delimiter = ',', required = true)]
     pub ablations: Vec<PathBuf>,
     /// Output folder (curve.md, curve.json, curve.png; created).
     #[arg(long)]
     pub out: PathBuf,
+    /// Rows to draw (comma-separated presets); default: every row the ablations hold.
+    #[arg(long, value_delimiter = ',')]
+    pub rows: Vec<Preset>,
     /// Title of the plot (say which data and which machine).
     #[arg(long, default_value = "learning curve")]
     pub title: String,

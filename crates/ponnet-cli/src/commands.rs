@@ -400,7 +400,10 @@ pub fn attention_eval(a: &AttentionEvalArgs) -> Result<(), CliError> {
 
 /// `ponnet curve`: the learning curve of finished ablations.
 pub fn curve(a: &CurveArgs) -> Result<(), CliError> {
-    let curve = ponnet_train::ablation::LearningCurve::read(&a.ablations)?;
+    let mut curve = ponnet_train::ablation::LearningCurve::read(&a.ablations)?;
+    if !a.rows.is_empty() {
+        curve.keep_rows(&a.rows)?;
+    }
     ponnet_fs::create_dir_all(&a.out)?;
     let md = curve.markdown();
     ponnet_fs::write_bytes_atomic(&a.out.join("curve.md"), &md)?;

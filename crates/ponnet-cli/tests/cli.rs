@@ -979,6 +979,98 @@ fn compare_pairs_rows_of_two_logs_and_names_bad_selections() {
 }
 
 #[test]
+fn curve_draws_a_line_per_recipe_and_names_a_folder_without_a_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let point = |name: &str, schedule: Option<&str>, correct: [&str; 2]| {
+        let folder = dir.path().join(name);
+        std::fs::create_dir_all(&folder).unwrap();
+        let line = |row: &str, correct: &str| {
+            let mut v: serde_json::Value =
+                serde_json::from_str(&result_line("d", 64, row, 0, correct)).unwrap();
+            v["plan"]["train_samples"] = 1000.into();
+            if let Some(s) = schedule {
+                v["plan"]["lr_schedule"] = s.into();
+            }
+            v.to_string()
+        };
+        let text = line("plane", correct[0]) + "\n" + &line("ponnet", correct[1]) + "\n";
+        std::fs::write(folder.join("results.jsonl"), text).unwrap();
+        folder
+    };
+    let held = point("n1000", None, ["1111100000", "1111110000"]);
+    let cosine = point("n1000-cosine", Some("cosine"), ["1111100000", "1111111100"]);
+    let out = dir.path().join("summary");
+    let list = format!("{},{}", held.display(), cosine.display());
+    let text = ok(ponnet()
+        .args(["curve", "--ablations", &list, "--out"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    assert!(
+        text.contains("| ponnet (small, 64², 3 epochs) | 1000 | 1 | 60.00")
+            && text.contains(
+                "| ponnet (small, 64², 3 epochs, cosine learning rate) | 1000 | 1 | 80.00"
+            ),
+        "{text}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("curve.json")).unwrap()).unwrap();
+    assert_eq!(
+        json["points"][1]["recipe"]["lr_schedule"], "cosine",
+        "{json}"
+    );
+    assert!(out.join("curve.png").is_file() && out.join("curve.md").is_file());
+    let only = ok(ponnet()
+        .args([
+            "curve",
+            "--ablations",
+            &list,
+            "--rows",
+            "ponnet,type4",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap());
+    assert!(
+        only.contains("| ponnet (") && !only.contains("type4"),
+        "{only}"
+    );
+    let out_s = out.display().to_string();
+    let (code, err) = fails(&[
+        "curve",
+        "--ablations",
+        &list,
+        "--rows",
+        "type4",
+        "--out",
+        &out_s,
+    ]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("none of the rows type4"), "{err}");
+
+    let uncut = dir.path().join("whole");
+    std::fs::create_dir_all(&uncut).unwrap();
+    std::fs::write(
+        uncut.join("results.jsonl"),
+        result_line("d", 64, "ponnet", 0, "1111100000") + "\n",
+    )
+    .unwrap();
+    let list = format!("{},{}", held.display(), uncut.display());
+    let unused = dir.path().join("unused").display().to_string();
+    let (code, err) = fails(&["curve", "--ablations", &list, "--out", &unused]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("whole") && err.contains("without --train-samples"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("unused").exists(),
+        "nothing written on an error"
+    );
+}
+
+#[test]
 fn ceiling_places_samples_again_resumes_and_scores_a_row_against_it() {
     let dir = tempfile::tempdir().unwrap();
     let (data, out) = (dir.path().join("data"), dir.path().join("ceiling"));

@@ -79,6 +79,12 @@ fn glyph(c: char) -> [u8; 5] {
         ':' => [0, 2, 0, 2, 0],
         '%' => [5, 1, 2, 4, 5],
         ',' => [0, 0, 0, 2, 4],
+        '+' => [0, 2, 7, 2, 0],
+        '²' => [6, 2, 4, 6, 0],
+        '×' => [0, 5, 2, 5, 0],
+        '<' => [1, 2, 4, 2, 1],
+        '>' => [4, 2, 1, 2, 4],
+        '\'' => [2, 2, 0, 0, 0],
         _ => [0; 5],
     }
 }
@@ -288,4 +294,25 @@ pub fn xy_plot(
         text(&mut img, lx as i64 + 24, ly as i64 - 5, s.name, black);
     }
     save_image(&img, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_character_of_the_labels_the_project_writes_has_a_glyph() {
+        let labels = [
+            "ponnet (small, 64², 3 epochs, warm-up 625 steps, flips, cosine learning rate)",
+            "log10 training samples",
+            "test accuracy: +2.50 % (p < 0.01), 8×8 maps, type2-depth's",
+            "0123456789 ABCDEFGHIJKLMNOPQRSTUVWXYZ = / : > ",
+        ];
+        for label in labels {
+            for c in label.chars().filter(|c| *c != ' ') {
+                assert_ne!(glyph(c), [0; 5], "{c:?} of {label:?} draws nothing");
+            }
+        }
+        assert_eq!(glyph(' '), [0; 5]);
+    }
 }

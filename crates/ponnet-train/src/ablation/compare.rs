@@ -281,29 +281,14 @@ impl fmt::Display for SelectedRow {
             );
         }
         let trials: Vec<String> = self.trials.iter().map(usize::to_string).collect();
-        let p = &self.plan;
         write!(
             f,
-            "{}:{} trials {} ({}, {}², {} epochs",
+            "{}:{} trials {} ({}",
             self.selection.log.display(),
             self.selection.row,
             trials.join(","),
-            p.scale,
-            p.input_size,
-            p.epochs
+            self.plan
         )?;
-        if let Some(n) = p.train_samples {
-            write!(f, ", {n} training samples")?;
-        }
-        if p.warmup_steps > 0 {
-            write!(f, ", warm-up {} steps", p.warmup_steps)?;
-        }
-        if p.flip {
-            f.write_str(", flips")?;
-        }
-        if !p.lr_schedule.is_constant() {
-            write!(f, ", {} learning rate", p.lr_schedule)?;
-        }
         write!(f, "): {:.2} %", 100.0 * self.mean)
     }
 }

@@ -1,26 +1,33 @@
 //! A learning curve: several ablations of one dataset that differ in `--train-samples`,
-//! read from their `results.jsonl` and summarised per row and training-set size — the mean
-//! test accuracy, its 95 % interval, the paired difference to the plane baseline (the same
-//! test samples) and the CPU time of a trial — as Markdown and as a plot.
+//! read from their `results.jsonl` and summarised per line (a row trained by one
+//! [`Recipe`]) and training-set size — the mean test accuracy, its 95 % interval, the
+//! paired difference to the plane baseline (the same test samples) and the CPU time of a
+//! trial — as Markdown and as a plot.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use ponnet_model::Preset;
 use serde::{Deserialize, Serialize};
 
 use super::AblationError;
-use super::log::{BASELINE_ROW, TrialRecord, read_any, results_path};
+use super::log::{BASELINE_ROW, Recipe, TrialRecord, read_any, results_path};
 use super::table::{mean_std, per_sample};
 use crate::plots::{Series, xy_plot};
 use crate::stats::{PairedTest, RESAMPLES, bootstrap_interval, paired_bootstrap};
 
 /// (x, y) points of one plotted line.
 type Points = Vec<(f64, f64)>;
-/// One row at one training-set size.
+/// (recipe, training samples) → the trials of that ablation.
+type BySize = BTreeMap<(Recipe, usize), Vec<TrialRecord>>;
+
+/// One row of one recipe at one training-set size.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CurvePoint {
     /// A preset's name.
     pub row: String,
+    /// How its runs were trained (input size, epochs, schedule, ...).
+    pub recipe: Recipe,
     /// Training samples of its runs.
     pub train_samples: usize,
     /// Test accuracy of each trial.
@@ -42,35 +49,35 @@ pub struct LearningCurve {
     pub test_samples: usize,
     /// Test accuracy of the plane baseline.
     pub plane: f64,
-    /// By row, then training samples.
+    /// By row, then recipe, then training samples.
     pub points: Vec<CurvePoint>,
 }
 
 impl LearningCurve {
-    /// The curve of the ablations in `dirs`, each cut to its own `--train-samples`. Errors
-    /// name the folder and the rule: a folder without a cut, two of one size, ablations
-    /// whose plane baselines disagree (so not the same test split).
+    /// The curve of the ablations in `dirs`, each cut to its own `--train-samples`; the
+    /// ablations of one recipe make one line per row. Errors name the folder and the rule:
+    /// a folder without a cut, two of one recipe and size, ablations whose plane baselines
+    /// disagree (so not the same test split).
     pub fn read(dirs: &[PathBuf]) -> Result<Self, AblationError> {
-        let mut by_size: BTreeMap<usize, Vec<TrialRecord>> = BTreeMap::new();
+        let mut by_size = BySize::new();
         let mut plane: Option<(PathBuf, TrialRecord)> = None;
         for dir in dirs {
             let records = read_any(&results_path(dir))?;
-            let size = records
-                .iter()
-                .find(|r| r.row != BASELINE_ROW)
-                .map(|r| r.plan.train_samples);
-            let Some(size) = size else { continue };
-            let Some(size) = size else {
+            let Some(first) = records.iter().find(|r| r.row != BASELINE_ROW) else {
+                continue;
+            };
+            let recipe = first.plan.recipe();
+            let Some(size) = first.plan.train_samples else {
                 return Err(AblationError::Curve {
                     dir: dir.clone(),
                     rule: "an ablation without --train-samples is not a learning curve's point"
                         .into(),
                 });
             };
-            if by_size.contains_key(&size) {
+            if by_size.contains_key(&(recipe.clone(), size)) {
                 return Err(AblationError::Curve {
                     dir: dir.clone(),
-                    rule: format!("a second ablation at {size} training samples"),
+                    rule: format!("a second ablation at {size} training samples ({recipe})"),
                 });
             }
             let (base, rows): (Vec<_>, Vec<_>) =
@@ -90,7 +97,7 @@ impl LearningCurve {
                     None => plane = Some((dir.clone(), b)),
                 }
             }
-            by_size.insert(size, rows);
+            by_size.insert((recipe, size), rows);
         }
         let Some((_, plane)) = plane else {
             return Err(AblationError::EmptyCurve);
@@ -99,10 +106,10 @@ impl LearningCurve {
     }
 
     /// The points of `by_size`'s records against `plane`.
-    fn build(plane: &TrialRecord, by_size: &BTreeMap<usize, Vec<TrialRecord>>) -> Self {
+    fn build(plane: &TrialRecord, by_size: &BySize) -> Self {
         let reference = per_sample(&[plane], plane.correct.len());
         let mut points = Vec::new();
-        for (&size, records) in by_size {
+        for ((recipe, size), records) in by_size {
             let mut rows: Vec<&str> = records.iter().map(|r| r.row.as_str()).collect();
             rows.dedup();
             for row in rows {
@@ -111,7 +118,8 @@ impl LearningCurve {
                 let accuracies: Vec<f64> = trials.iter().map(|t| t.accuracy).collect();
                 points.push(CurvePoint {
                     row: row.to_string(),
-                    train_samples: size,
+                    recipe: recipe.clone(),
+                    train_samples: *size,
                     mean: mean_std(&accuracies).0,
                     interval: bootstrap_interval(&acc, RESAMPLES, 0).unwrap_or((0.0, 1.0)),
                     vs_plane: paired_bootstrap(&acc, &reference, RESAMPLES, 0),
@@ -120,7 +128,9 @@ impl LearningCurve {
                 });
             }
         }
-        points.sort_by(|a, b| (&a.row, a.train_samples).cmp(&(&b.row, b.train_samples)));
+        points.sort_by(|a, b| {
+            (&a.row, &a.recipe, a.train_samples).cmp(&(&b.row, &b.recipe, b.train_samples))
+        });
         Self {
             test_samples: reference.len(),
             plane: plane.accuracy,
@@ -128,10 +138,51 @@ impl LearningCurve {
         }
     }
 
-    /// Where `row` passes the plane baseline: the smallest size with a higher mean, and the
-    /// smallest whose paired 95 % interval lies above 0 (a resolved lead).
-    pub fn crossing(&self, row: &str) -> Crossing<'_> {
-        let of_row = || self.points.iter().filter(move |p| p.row == row);
+    /// Only the points of `rows` (the plane baseline stays the reference); an error when
+    /// none of them is on the curve.
+    pub fn keep_rows(&mut self, rows: &[Preset]) -> Result<(), AblationError> {
+        self.points
+            .retain(|p| rows.iter().any(|r| r.name() == p.row));
+        if self.points.is_empty() {
+            let names: Vec<&str> = rows.iter().map(|r| r.name()).collect();
+            return Err(AblationError::NoRowsOnCurve {
+                rows: names.join(", "),
+            });
+        }
+        Ok(())
+    }
+
+    /// The curve's lines, (row, recipe), in the order of [`points`](Self::points).
+    pub fn lines(&self) -> Vec<(&str, &Recipe)> {
+        let mut lines: Vec<(&str, &Recipe)> = self
+            .points
+            .iter()
+            .map(|p| (p.row.as_str(), &p.recipe))
+            .collect();
+        lines.dedup();
+        lines
+    }
+
+    /// A line's name in tables and legends: the row, and its recipe where the curve has
+    /// more than one.
+    pub fn line_name(&self, row: &str, recipe: &Recipe) -> String {
+        let first = self.points.first().map(|p| &p.recipe);
+        if self.points.iter().all(|p| Some(&p.recipe) == first) {
+            row.to_string()
+        } else {
+            format!("{row} ({recipe})")
+        }
+    }
+
+    /// Where `row` trained by `recipe` passes the plane baseline: the smallest size with a
+    /// higher mean, and the smallest whose paired 95 % interval lies above 0 (a resolved
+    /// lead).
+    pub fn crossing(&self, row: &str, recipe: &Recipe) -> Crossing<'_> {
+        let of_row = || {
+            self.points
+                .iter()
+                .filter(move |p| p.row == row && &p.recipe == recipe)
+        };
         let ahead = |p: &&CurvePoint| p.vs_plane.is_some_and(|t| t.difference > 0.0);
         let resolved = |p: &&CurvePoint| p.vs_plane.is_some_and(|t| t.ci_low > 0.0);
         Crossing {
@@ -145,10 +196,14 @@ impl LearningCurve {
     pub fn markdown(&self) -> String {
         let pct = |v: f64| format!("{:.2}", 100.0 * v);
         let mut s = format!(
-            "Test split: {} samples; plane baseline {} %. Interval: 95 % bootstrap over test samples; Δ: row − plane, paired.\n\n",
+            "Test split: {} samples; plane baseline {} %. Interval: 95 % bootstrap over test samples; Δ: row − plane, paired.",
             self.test_samples,
             pct(self.plane)
         );
+        if let [(_, recipe)] = self.lines().as_slice() {
+            s += &format!(" Recipe: {recipe}.");
+        }
+        s += "\n\n";
         s += "| row | training samples | trials | test accuracy % (95 % CI) | Δ vs plane (95 % CI) | p | minutes per trial |\n";
         s += "|---|---:|---:|---:|---:|---:|---:|\n";
         for p in &self.points {
@@ -157,7 +212,7 @@ impl LearningCurve {
                 .map_or(("–".into(), "–".into()), |t| t.markdown());
             s += &format!(
                 "| {} | {} | {} | {} ({}–{}) | {} | {} | {:.1} |\n",
-                p.row,
+                self.line_name(&p.row, &p.recipe),
                 p.train_samples,
                 p.accuracies.len(),
                 pct(p.mean),
@@ -168,32 +223,35 @@ impl LearningCurve {
                 p.seconds / 60.0
             );
         }
-        let mut rows: Vec<&str> = self.points.iter().map(|p| p.row.as_str()).collect();
-        rows.dedup();
         s += "\n";
-        for row in rows {
-            s += &format!("- {row}: {}.\n", self.crossing(row).describe());
+        for (row, recipe) in self.lines() {
+            let name = self.line_name(row, recipe);
+            s += &format!("- {name}: {}.\n", self.crossing(row, recipe).describe());
         }
         s
     }
 
-    /// Test accuracy against log10(training samples), one line per row with its
+    /// Test accuracy against log10(training samples), one line per row and recipe with its
     /// intervals, and the plane baseline as a flat line; a PNG at `path`.
     pub fn plot(&self, path: &Path, title: &str) -> Result<(), crate::plots::PlotError> {
-        let mut rows: Vec<&str> = self.points.iter().map(|p| p.row.as_str()).collect();
-        rows.dedup();
-        // Rows side by side at each size (a small dodge), so that their intervals show.
-        let dodge = |k: usize| 0.015 * (k as f64 - (rows.len() as f64 - 1.0) / 2.0);
-        let lines: Vec<(String, Points, Points)> = rows
+        let names = self.lines();
+        // Lines side by side at each size (a small dodge), so that their intervals show.
+        let dodge = |k: usize| 0.015 * (k as f64 - (names.len() as f64 - 1.0) / 2.0);
+        let lines: Vec<(String, Points, Points)> = names
             .iter()
             .enumerate()
-            .map(|(k, row)| {
-                let of: Vec<&CurvePoint> = self.points.iter().filter(|p| p.row == *row).collect();
+            .map(|(k, &(row, recipe))| {
+                let of: Vec<&CurvePoint> = self
+                    .points
+                    .iter()
+                    .filter(|p| p.row == row && &p.recipe == recipe)
+                    .collect();
                 let xy = of
                     .iter()
                     .map(|p| ((p.train_samples as f64).log10() + dodge(k), p.mean))
                     .collect();
-                (row.to_string(), xy, of.iter().map(|p| p.interval).collect())
+                let iv = of.iter().map(|p| p.interval).collect();
+                (self.line_name(row, recipe), xy, iv)
             })
             .collect();
         // Axes on round values: x in halves of a decade, y in steps of 0.05 (ticks at 0.01).
@@ -288,8 +346,19 @@ impl Crossing<'_> {
 mod tests {
     use super::*;
     use crate::ablation::log::{PlanKey, append_result};
+    use crate::schedule::LrSchedule;
 
     fn record(row: &str, trial: usize, train_samples: Option<usize>, correct: &str) -> TrialRecord {
+        recorded(row, trial, train_samples, LrSchedule::Constant, correct)
+    }
+
+    fn recorded(
+        row: &str,
+        trial: usize,
+        train_samples: Option<usize>,
+        lr_schedule: LrSchedule,
+        correct: &str,
+    ) -> TrialRecord {
         let plan = PlanKey {
             dataset: format!("{train_samples:?}"),
             scale: "small".into(),
@@ -298,7 +367,7 @@ mod tests {
             train_samples,
             warmup_steps: 0,
             flip: false,
-            lr_schedule: Default::default(),
+            lr_schedule,
         };
         TrialRecord {
             seconds: 60.0 * (trial + 1) as f64,
@@ -345,7 +414,9 @@ mod tests {
         let d = large.vs_plane.unwrap();
         assert!((d.difference - 0.25).abs() < 1e-12, "{d:?}");
         assert!(large.interval.0 <= large.mean && large.mean <= large.interval.1);
-        assert!(curve.markdown().contains("| ponnet | 3000 | 2 | 85.00"));
+        let md = curve.markdown();
+        assert!(md.contains("| ponnet | 3000 | 2 | 85.00"), "{md}");
+        assert!(md.contains("Recipe: small, 64², 3 epochs."), "{md}");
         let png = _root.path().join("curve.png");
         curve.plot(&png, "test curve").unwrap();
         assert!(png.is_file());
@@ -355,7 +426,8 @@ mod tests {
     fn the_crossing_names_the_first_lead_and_whether_it_is_resolved() {
         let (_root, dirs) = folders("1100110011");
         let curve = LearningCurve::read(&dirs).unwrap();
-        let c = curve.crossing("ponnet");
+        let recipe = curve.points[0].recipe.clone();
+        let c = curve.crossing("ponnet", &recipe);
         assert_eq!(c.largest, Some(3000));
         assert_eq!(
             c.ahead.map(|p| p.train_samples),
@@ -369,7 +441,7 @@ mod tests {
             "{}",
             c.describe()
         );
-        let absent = curve.crossing("type4");
+        let absent = curve.crossing("type4", &recipe);
         assert_eq!((absent.largest, absent.ahead), (None, None));
         let json = serde_json::to_string(&curve).unwrap();
         let back: LearningCurve = serde_json::from_str(&json).unwrap();
@@ -401,5 +473,67 @@ mod tests {
             err.contains("without --train-samples") && err.contains("whole"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn each_recipe_is_a_line_of_its_own_and_a_second_ablation_of_one_recipe_and_size_is_an_error() {
+        let (root, mut dirs) = folders("1100110011");
+        let cosine = root.path().join("n3000-cosine");
+        std::fs::create_dir_all(&cosine).unwrap();
+        let path = results_path(&cosine);
+        let line =
+            |row, trial, correct| recorded(row, trial, Some(3000), LrSchedule::Cosine, correct);
+        append_result(&path, &line(BASELINE_ROW, 0, "1100110011")).unwrap();
+        append_result(&path, &line("ponnet", 0, "1111111111")).unwrap();
+        dirs.push(cosine);
+        let curve = LearningCurve::read(&dirs).unwrap();
+        let lines = curve.lines();
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        assert_eq!(lines[1].1.lr_schedule, LrSchedule::Cosine);
+        let c = curve.crossing("ponnet", lines[1].1);
+        assert_eq!(c.largest, Some(3000));
+        assert!((c.ahead.unwrap().mean - 1.0).abs() < 1e-12);
+        let name = curve.line_name("ponnet", lines[1].1);
+        assert_eq!(name, "ponnet (small, 64², 3 epochs, cosine learning rate)");
+        let md = curve.markdown();
+        assert!(
+            md.contains(&format!("| {name} | 3000 | 1 | 100.00")),
+            "{md}"
+        );
+        assert!(!md.contains("Recipe:"), "two recipes: {md}");
+        let png = root.path().join("curve.png");
+        curve.plot(&png, "two recipes").unwrap();
+        assert!(png.is_file());
+
+        let again = root.path().join("n3000-again");
+        std::fs::create_dir_all(&again).unwrap();
+        let path = results_path(&again);
+        append_result(&path, &record("ponnet", 0, Some(3000), "1111111111")).unwrap();
+        dirs.push(again);
+        let err = LearningCurve::read(&dirs).unwrap_err().to_string();
+        assert!(
+            err.contains("n3000-again")
+                && err
+                    .contains("a second ablation at 3000 training samples (small, 64², 3 epochs)"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn the_benchmark_curve_the_quickstart_embeds_reads_and_has_ponnet_lines() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/results/v5-34k/curve.json");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let curve: LearningCurve = serde_json::from_str(&text).unwrap();
+        let ponnet: Vec<_> = curve
+            .lines()
+            .into_iter()
+            .filter(|l| l.0 == "ponnet")
+            .collect();
+        assert!(!ponnet.is_empty(), "{}", path.display());
+        for (row, recipe) in ponnet {
+            let c = curve.crossing(row, recipe);
+            assert!(c.largest.is_some() && !c.describe().is_empty());
+        }
     }
 }

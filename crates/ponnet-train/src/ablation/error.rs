@@ -64,6 +64,12 @@ pub enum AblationError {
     /// No ablation of a curve has a plane baseline and a finished trial.
     #[error("none of the ablations has a plane baseline and a finished trial")]
     EmptyCurve,
+    /// None of the rows asked for is on the curve.
+    #[error("none of the rows {rows} has a trial in the ablations")]
+    NoRowsOnCurve {
+        /// The rows asked for, comma-separated.
+        rows: String,
+    },
 }
 
 impl AblationError {

@@ -6,6 +6,7 @@
 //! file, and a line of another plan is an error instead of a silently mixed table.
 
 use std::collections::BTreeMap;
+use std::fmt;
 use std::path::{Path, PathBuf};
 
 use ponnet_data::CollisionType;
@@ -54,6 +55,82 @@ pub struct PlanKey {
     /// was an ablation setting.
     #[serde(default, skip_serializing_if = "LrSchedule::is_constant")]
     pub lr_schedule: LrSchedule,
+}
+
+impl PlanKey {
+    /// How the rows were trained, apart from the data and its cut: the line of a learning
+    /// curve this plan's trials belong to.
+    pub fn recipe(&self) -> Recipe {
+        Recipe {
+            scale: self.scale.clone(),
+            input_size: self.input_size,
+            epochs: self.epochs,
+            warmup_steps: self.warmup_steps,
+            flip: self.flip,
+            lr_schedule: self.lr_schedule,
+        }
+    }
+}
+
+impl fmt::Display for PlanKey {
+    /// The recipe with the cut: `small, 64², 3 epochs, 10000 training samples, cosine
+    /// learning rate` (the dataset's key left out).
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.recipe().write(f, self.train_samples)
+    }
+}
+
+/// The training settings of a [`PlanKey`] without the dataset and the training cut: runs of
+/// one recipe on growing cuts make one line of a learning curve.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct Recipe {
+    /// `small` or `paper`.
+    pub scale: String,
+    /// Input size of the models.
+    pub input_size: usize,
+    /// Epochs per run.
+    pub epochs: usize,
+    /// Steps of the learning-rate warm-up.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub warmup_steps: usize,
+    /// Random horizontal flips in training.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub flip: bool,
+    /// The learning rate after the warm-up.
+    #[serde(default, skip_serializing_if = "LrSchedule::is_constant")]
+    pub lr_schedule: LrSchedule,
+}
+
+impl Recipe {
+    /// `small, 64², 3 epochs`, then `cut` as `, N training samples` and the settings that
+    /// are not the paper's (warm-up, flips, a decaying rate).
+    fn write(&self, f: &mut fmt::Formatter<'_>, cut: Option<usize>) -> fmt::Result {
+        write!(
+            f,
+            "{}, {}², {} epochs",
+            self.scale, self.input_size, self.epochs
+        )?;
+        if let Some(n) = cut {
+            write!(f, ", {n} training samples")?;
+        }
+        if self.warmup_steps > 0 {
+            write!(f, ", warm-up {} steps", self.warmup_steps)?;
+        }
+        if self.flip {
+            f.write_str(", flips")?;
+        }
+        if !self.lr_schedule.is_constant() {
+            write!(f, ", {} learning rate", self.lr_schedule)?;
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Display for Recipe {
+    /// `small, 64², 3 epochs, cosine learning rate`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.write(f, None)
+    }
 }
 
 fn is_zero(v: &usize) -> bool {
@@ -240,5 +317,29 @@ mod tests {
         };
         let line = serde_json::to_string(&cosine).unwrap();
         assert!(line.ends_with(r#","lr_schedule":"cosine"}"#), "{line}");
+    }
+
+    #[test]
+    fn a_plan_prints_its_recipe_and_cut_and_the_recipe_leaves_out_data_and_cut() {
+        let plan = PlanKey {
+            warmup_steps: 625,
+            lr_schedule: LrSchedule::Cosine,
+            ..key(true)
+        };
+        assert_eq!(
+            plan.to_string(),
+            "small, 64², 3 epochs, 10 training samples, warm-up 625 steps, flips, cosine learning rate"
+        );
+        let other_data = PlanKey {
+            dataset: "0a0a".into(),
+            train_samples: None,
+            ..plan.clone()
+        };
+        assert_eq!(other_data.recipe(), plan.recipe());
+        assert_eq!(key(false).recipe().to_string(), "small, 64², 3 epochs");
+        assert!(
+            key(false).recipe() < plan.recipe(),
+            "the paper's recipe sorts first"
+        );
     }
 }
