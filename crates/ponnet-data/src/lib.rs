@@ -32,7 +32,7 @@ pub mod rank;
 mod validate;
 
 // The Burn-free domain this crate builds on, under the paths the data path has always had.
-pub use ponnet_domain::{decode, format};
+pub use ponnet_domain::{closed_names, decode, format};
 
 pub use cache::{CachedDataset, build_cache};
 pub use dataset::{

@@ -232,31 +232,7 @@ pub enum Split {
     Test,
 }
 
-impl std::str::FromStr for Split {
-    type Err = crate::parse::ParseError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "train" => Ok(Self::Train),
-            "valid" | "val" | "validation" => Ok(Self::Valid),
-            "test" => Ok(Self::Test),
-            other => Err(crate::parse::ParseError::Unknown {
-                what: "split",
-                value: other.to_string(),
-                choices: "train, valid, test",
-            }),
-        }
-    }
-}
-
-impl std::fmt::Display for Split {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Train => "train",
-            Self::Valid => "valid",
-            Self::Test => "test",
-        })
-    }
-}
+crate::closed_names!(Split, "split", Train => "train", Valid => "valid" | "val" | "validation", Test => "test");
 
 /// One line of `manifest.jsonl`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

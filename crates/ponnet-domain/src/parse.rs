@@ -65,6 +65,52 @@ impl ParseError {
     }
 }
 
+/// `FromStr` and `Display` for an enum of fieldless variants named from a closed list: each
+/// variant prints as its first name and parses from any of its names; any other text is a
+/// [`ParseError::Unknown`] naming `what` and the choices. A variant left out of the list
+/// does not compile (`Display` matches every variant).
+///
+/// ```
+/// #[derive(Debug, PartialEq)]
+/// enum Side { Left, Right }
+/// ponnet_domain::closed_names!(Side, "side", Left => "left" | "l", Right => "right");
+/// assert_eq!("l".parse::<Side>(), Ok(Side::Left));
+/// assert_eq!(Side::Right.to_string(), "right");
+/// let err = "up".parse::<Side>().unwrap_err().to_string();
+/// assert_eq!(err, "side 'up' is not one of left, right");
+/// ```
+#[macro_export]
+macro_rules! closed_names {
+    ($ty:ty, $what:literal, $($variant:ident => $name:literal $(| $alias:literal)*),+ $(,)?) => {
+        impl ::std::str::FromStr for $ty {
+            type Err = $crate::ParseError;
+
+            #[doc = concat!("One of: ", $("`", $name, "` ",)+ "(", $what, ").")]
+            fn from_str(s: &str) -> ::std::result::Result<Self, Self::Err> {
+                match s {
+                    $($name $(| $alias)* => Ok(Self::$variant),)+
+                    other => Err($crate::ParseError::Unknown {
+                        what: $what,
+                        value: other.to_string(),
+                        choices: $crate::closed_names!(@choices $($name),+),
+                    }),
+                }
+            }
+        }
+
+        impl ::std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut ::std::fmt::Formatter<'_>) -> ::std::fmt::Result {
+                f.write_str(match self {
+                    $(Self::$variant => $name,)+
+                })
+            }
+        }
+    };
+    (@choices $first:literal $(, $rest:literal)*) => {
+        concat!($first $(, ", ", $rest)*)
+    };
+}
+
 /// `N` comma-separated finite numbers.
 fn floats<const N: usize>(s: &str, expected: &'static str) -> Result<[f32; N], ParseError> {
     let v: Vec<f32> = s
@@ -178,5 +224,28 @@ mod tests {
             "0.07,-1,0.07".parse::<TargetSize>(),
             Err(ParseError::Invalid { .. })
         ));
+    }
+
+    #[test]
+    fn a_split_parses_from_each_of_its_names_and_prints_its_first() {
+        use crate::format::Split;
+        for (text, split) in [
+            ("train", Split::Train),
+            ("valid", Split::Valid),
+            ("val", Split::Valid),
+            ("validation", Split::Valid),
+            ("test", Split::Test),
+        ] {
+            assert_eq!(text.parse::<Split>(), Ok(split));
+        }
+        let printed: Vec<String> = [Split::Train, Split::Valid, Split::Test]
+            .iter()
+            .map(Split::to_string)
+            .collect();
+        assert_eq!(printed, ["train", "valid", "test"]);
+        assert_eq!(
+            "Test".parse::<Split>().unwrap_err().to_string(),
+            "split 'Test' is not one of train, valid, test"
+        );
     }
 }

@@ -1,9 +1,6 @@
 //! The learning rate over a run: an optional linear warm-up, then the rate held (the
 //! paper's recipe) or brought down along a half cosine to zero at the run's last step.
 
-use std::fmt;
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
 
 /// What the learning rate does after the warm-up.
@@ -44,31 +41,7 @@ impl LrSchedule {
     }
 }
 
-impl FromStr for LrSchedule {
-    type Err = ponnet_data::ParseError;
-
-    /// `constant` or `cosine`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "constant" => Ok(Self::Constant),
-            "cosine" => Ok(Self::Cosine),
-            other => Err(ponnet_data::ParseError::Unknown {
-                what: "learning-rate schedule",
-                value: other.to_string(),
-                choices: "constant, cosine",
-            }),
-        }
-    }
-}
-
-impl fmt::Display for LrSchedule {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::Constant => "constant",
-            Self::Cosine => "cosine",
-        })
-    }
-}
+ponnet_data::closed_names!(LrSchedule, "learning-rate schedule", Constant => "constant", Cosine => "cosine");
 
 #[cfg(test)]
 mod tests {

@@ -19,9 +19,7 @@ pub mod log;
 pub mod table;
 
 use std::collections::{BTreeMap, HashMap};
-use std::fmt;
 use std::path::Path;
-use std::str::FromStr;
 use std::time::{Duration, Instant};
 
 use burn::tensor::Device;
@@ -81,31 +79,7 @@ impl AblationScale {
     }
 }
 
-impl FromStr for AblationScale {
-    type Err = ponnet_data::ParseError;
-
-    /// `small` or `paper`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "small" => Ok(Self::Small),
-            "paper" => Ok(Self::Paper),
-            other => Err(ponnet_data::ParseError::Unknown {
-                what: "scale",
-                value: other.to_string(),
-                choices: "small, paper",
-            }),
-        }
-    }
-}
-
-impl fmt::Display for AblationScale {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::Small => "small",
-            Self::Paper => "paper",
-        })
-    }
-}
+ponnet_data::closed_names!(AblationScale, "scale", Small => "small", Paper => "paper");
 
 /// What to run.
 #[derive(Debug, Clone)]
