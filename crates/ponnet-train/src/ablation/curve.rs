@@ -74,6 +74,19 @@ impl LearningCurve {
                         .into(),
                 });
             };
+            let other = records
+                .iter()
+                .find(|r| r.row != BASELINE_ROW && r.plan.recipe() != recipe)
+                .or_else(|| records.iter().find(|r| r.plan.train_samples != Some(size)));
+            if let Some(r) = other {
+                return Err(AblationError::Curve {
+                    dir: dir.clone(),
+                    rule: format!(
+                        "its trials ran under two plans ({} and {}): one folder is one point",
+                        first.plan, r.plan
+                    ),
+                });
+            }
             if by_size.contains_key(&(recipe.clone(), size)) {
                 return Err(AblationError::Curve {
                     dir: dir.clone(),
@@ -504,6 +517,17 @@ mod tests {
         let png = root.path().join("curve.png");
         curve.plot(&png, "two recipes").unwrap();
         assert!(png.is_file());
+
+        let mixed = root.path().join("n3000-mixed");
+        std::fs::create_dir_all(&mixed).unwrap();
+        let path = results_path(&mixed);
+        append_result(&path, &line("ponnet", 0, "1111111111")).unwrap();
+        append_result(&path, &record("ponnet", 1, Some(3000), "1111111111")).unwrap();
+        let err = LearningCurve::read(&[mixed]).unwrap_err().to_string();
+        assert!(
+            err.contains("n3000-mixed") && err.contains("two plans"),
+            "{err}"
+        );
 
         let again = root.path().join("n3000-again");
         std::fs::create_dir_all(&again).unwrap();
