@@ -77,6 +77,7 @@ fn glyph(c: char) -> [u8; 5] {
         '=' => [0, 7, 0, 7, 0],
         '/' => [1, 1, 2, 4, 4],
         ':' => [0, 2, 0, 2, 0],
+        ';' => [0, 2, 0, 2, 4],
         '%' => [5, 1, 2, 4, 5],
         ',' => [0, 0, 0, 2, 4],
         '+' => [0, 2, 7, 2, 0],
@@ -219,10 +220,13 @@ pub fn xy_plot(
     series: &[Series<'_>],
     (x_range, y_range): ((f64, f64), (f64, f64)),
 ) -> Result<(), PlotError> {
-    // The legend gets a row each below the axes, so it never hides a curve.
+    // The legend gets a row each below the axes, so it never hides a curve; a title wider
+    // than the image a row each above them.
     let legend = 16 * series.len() as u32;
-    let (w, h) = (640u32, 480u32 + legend);
-    let (l, r, t, b) = (64.0, 20.0, 40.0, 56.0 + legend as f64);
+    let title = wrap_words(title, TEXT_COLUMNS);
+    let title_rows = 12 * (title.len().max(1) as u32 - 1);
+    let (w, h) = (640u32, 480u32 + legend + title_rows);
+    let (l, r, t, b) = (64.0, 20.0, 40.0 + title_rows as f64, 56.0 + legend as f64);
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
     let axis_bottom = h as i64 - b as i64;
     let (grey, black) = (Rgb([220, 220, 220]), Rgb([0, 0, 0]));
@@ -257,7 +261,9 @@ pub fn xy_plot(
         black,
         1,
     );
-    text(&mut img, 4, 4, title, black);
+    for (k, row) in title.iter().enumerate() {
+        text(&mut img, 4, 4 + 12 * k as i64, row, black);
+    }
     text(
         &mut img,
         (w as i64 - 8 * x_label.len() as i64) / 2,
@@ -296,9 +302,50 @@ pub fn xy_plot(
     save_image(&img, path)
 }
 
+/// Characters of 3×5 text (8 pixels each at scale 2) that fit across a 640-pixel plot.
+const TEXT_COLUMNS: usize = 78;
+
+/// `text` in rows of at most `columns` characters, broken at spaces (a longer word is a row
+/// of its own, cut at the image's edge).
+fn wrap_words(text: &str, columns: usize) -> Vec<String> {
+    let mut rows: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match rows.last_mut() {
+            Some(row) if row.chars().count() + 1 + word.chars().count() <= columns => {
+                row.push(' ');
+                row.push_str(word);
+            }
+            _ => rows.push(word.to_string()),
+        }
+    }
+    rows
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_title_wider_than_the_plot_wraps_at_spaces_and_the_plot_grows_by_its_rows() {
+        let rows = wrap_words("aa bb cc  dd", 5);
+        assert_eq!(rows, ["aa bb", "cc dd"]);
+        assert_eq!(wrap_words("", 5), Vec::<String>::new());
+        let dir = tempfile::tempdir().unwrap();
+        let points = [(0.0, 0.0), (1.0, 1.0)];
+        let series = [Series {
+            name: "line",
+            points: &points,
+            dots: false,
+            intervals: None,
+        }];
+        let height = |title: &str| {
+            let path = dir.path().join("p.png");
+            xy_plot(&path, title, ("x", "y"), &series, ((0.0, 1.0), (0.0, 1.0))).unwrap();
+            image::open(&path).unwrap().height()
+        };
+        let long = "word ".repeat(30);
+        assert_eq!(height(&long), height("short") + 12, "two title rows");
+    }
 
     #[test]
     fn every_character_of_the_labels_the_project_writes_has_a_glyph() {
@@ -306,7 +353,7 @@ mod tests {
             "ponnet (small, 64², 3 epochs, warm-up 625 steps, flips, cosine learning rate)",
             "log10 training samples",
             "test accuracy: +2.50 % (p < 0.01), 8×8 maps, type2-depth's",
-            "0123456789 ABCDEFGHIJKLMNOPQRSTUVWXYZ = / : > ",
+            "0123456789 ABCDEFGHIJKLMNOPQRSTUVWXYZ = / : ; > ",
         ];
         for label in labels {
             for c in label.chars().filter(|c| *c != ' ') {
