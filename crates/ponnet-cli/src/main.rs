@@ -40,8 +40,9 @@ enum Command {
     Baseline(BaselineArgs),
     /// The paper's Table "results": plane baseline, type1–type4 and PonNet, mean ± std over trials.
     Ablate(AblateArgs),
-    /// A learning curve from ablations that differ in --train-samples: OUT/curve.md,
-    /// curve.json and curve.png (test accuracy against training samples, with intervals).
+    /// A learning curve from ablations that differ in --train-samples, a line per row and
+    /// recipe: OUT/curve.md, curve.json and curve.png (test accuracy against training
+    /// samples, with intervals).
     Curve(CurveArgs),
     /// A row of one ablation against a row of another (another input size, warm-up or
     /// training-set size) on the same test samples: both means, the paired bootstrap
