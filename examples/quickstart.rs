@@ -237,7 +237,8 @@ fn print_learning_curve(train: u64) {
                 "learning curve (benchmark v5, {} test samples, docs/results.md); this run trained on {train}:",
                 curve.test_samples
             );
-            for (row, recipe) in curve.lines().into_iter().filter(|l| l.0 == "ponnet") {
+            let ponnet = Preset::PonNet.name();
+            for (row, recipe) in curve.lines().into_iter().filter(|l| l.0 == ponnet) {
                 println!(
                     "  PonNet ({recipe}): {}",
                     curve.crossing(row, recipe).describe()

@@ -276,11 +276,15 @@ fn training_resume_and_determinism() {
     let curves = report::write_curves(a.path(), &full.state).unwrap();
     assert!(curves.iter().all(|p| p.is_file()));
 
+    // The history of a fresh run of `cfg` into a folder of its own.
+    let fresh = |cfg: &TrainConfig| {
+        let dir = tempfile::tempdir().unwrap();
+        let run = train(data.path(), dir.path(), cfg, &device, &opts, &mut |_| {}).unwrap();
+        run.state.history
+    };
     // Same seed, second run: identical metrics.
-    let b = tempfile::tempdir().unwrap();
-    let again = train(data.path(), b.path(), &cfg, &device, &opts, &mut |_| {}).unwrap();
     assert_eq!(
-        metrics(&again.state.history),
+        metrics(&fresh(&cfg)),
         metrics(h),
         "same seed, different metrics"
     );
@@ -295,10 +299,8 @@ fn training_resume_and_determinism() {
         ..cfg.clone()
     };
     for (other, what) in [(no_warmup, "the warm-up"), (held, "the cosine")] {
-        let dir = tempfile::tempdir().unwrap();
-        let run = train(data.path(), dir.path(), &other, &device, &opts, &mut |_| {}).unwrap();
         assert_ne!(
-            metrics(&run.state.history),
+            metrics(&fresh(&other)),
             metrics(h),
             "{what} changed nothing"
         );

@@ -176,32 +176,44 @@ impl LearningCurve {
         lines
     }
 
+    /// The recipe every point shares, when the curve has one only.
+    pub fn one_recipe(&self) -> Option<&Recipe> {
+        let first = &self.points.first()?.recipe;
+        self.points
+            .iter()
+            .all(|p| &p.recipe == first)
+            .then_some(first)
+    }
+
     /// A line's name in tables and legends: the row, and its recipe where the curve has
-    /// more than one.
+    /// more than one (else the table's header states it).
     pub fn line_name(&self, row: &str, recipe: &Recipe) -> String {
-        let first = self.points.first().map(|p| &p.recipe);
-        if self.points.iter().all(|p| Some(&p.recipe) == first) {
+        if self.one_recipe().is_some() {
             row.to_string()
         } else {
             format!("{row} ({recipe})")
         }
     }
 
+    /// The points of `row` trained by `recipe`, by training samples.
+    fn of_line(&self, row: &str, recipe: &Recipe) -> Vec<&CurvePoint> {
+        self.points
+            .iter()
+            .filter(|p| p.row == row && &p.recipe == recipe)
+            .collect()
+    }
+
     /// Where `row` trained by `recipe` passes the plane baseline: the smallest size with a
     /// higher mean, and the smallest whose paired 95 % interval lies above 0 (a resolved
     /// lead).
     pub fn crossing(&self, row: &str, recipe: &Recipe) -> Crossing<'_> {
-        let of_row = || {
-            self.points
-                .iter()
-                .filter(move |p| p.row == row && &p.recipe == recipe)
-        };
+        let of_row = self.of_line(row, recipe);
         let ahead = |p: &&CurvePoint| p.vs_plane.is_some_and(|t| t.difference > 0.0);
         let resolved = |p: &&CurvePoint| p.vs_plane.is_some_and(|t| t.ci_low > 0.0);
         Crossing {
-            largest: of_row().map(|p| p.train_samples).max(),
-            ahead: of_row().find(ahead),
-            resolved: of_row().find(resolved),
+            largest: of_row.iter().map(|p| p.train_samples).max(),
+            ahead: of_row.iter().copied().find(ahead),
+            resolved: of_row.iter().copied().find(resolved),
         }
     }
 
@@ -213,7 +225,7 @@ impl LearningCurve {
             self.test_samples,
             pct(self.plane)
         );
-        if let [(_, recipe)] = self.lines().as_slice() {
+        if let Some(recipe) = self.one_recipe() {
             s += &format!(" Recipe: {recipe}.");
         }
         s += "\n\n";
@@ -254,11 +266,7 @@ impl LearningCurve {
             .iter()
             .enumerate()
             .map(|(k, &(row, recipe))| {
-                let of: Vec<&CurvePoint> = self
-                    .points
-                    .iter()
-                    .filter(|p| p.row == row && &p.recipe == recipe)
-                    .collect();
+                let of = self.of_line(row, recipe);
                 let xy = of
                     .iter()
                     .map(|p| ((p.train_samples as f64).log10() + dodge(k), p.mean))
@@ -433,6 +441,19 @@ mod tests {
         let png = _root.path().join("curve.png");
         curve.plot(&png, "test curve").unwrap();
         assert!(png.is_file());
+    }
+
+    #[test]
+    fn rows_of_one_recipe_are_named_by_row_and_the_header_states_the_recipe() {
+        let (_root, dirs) = folders("1100110011");
+        let path = results_path(&dirs[1]);
+        append_result(&path, &record("type2-depth", 0, Some(3000), "1111111111")).unwrap();
+        let curve = LearningCurve::read(&dirs).unwrap();
+        assert_eq!(curve.lines().len(), 2);
+        assert_eq!(curve.one_recipe(), Some(&curve.points[0].recipe));
+        let md = curve.markdown();
+        assert!(md.contains("Recipe: small, 64², 3 epochs."), "{md}");
+        assert!(md.contains("| type2-depth | 3000 | 1 | 100.00"), "{md}");
     }
 
     #[test]
