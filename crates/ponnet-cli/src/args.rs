@@ -418,13 +418,20 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub exact_depth: bool,
     /// Fixed split sizes TRAIN,VALID,TEST written into the records (adding up to
-    /// --samples), e.g. 3000,1000,2000; default: the seeded 10:1:1 split at read time.
+    /// --samples), e.g. 3000,1000,2000, or TRAIN,VALID,TEST,MORE_TRAIN with training samples
+    /// after the test block (see --grow); default: the seeded 10:1:1 split at read time.
     #[arg(long)]
     pub split: Option<ponnet_data::SplitCounts>,
     /// Continue the dataset in OUT (same options): an interrupted run, or the next
     /// `--shard`; samples already there are skipped, a torn last line is repaired.
     #[arg(long, conflicts_with = "force")]
     pub resume: bool,
+    /// Grow the finished dataset in OUT to --samples, keeping every sample and its split:
+    /// same seed and options, and a --split with the same first three counts and the new
+    /// training samples after the test block (e.g. 30000,2000,2000 grown by
+    /// 30000,2000,2000,100000); an interrupted growth continues with --grow or --resume.
+    #[arg(long, conflicts_with_all = ["force", "resume"])]
+    pub grow: bool,
     /// Replace the dataset in OUT.
     #[arg(long)]
     pub force: bool,

@@ -125,14 +125,19 @@ fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
     let bar = ponnet_train::bar(true, range.end - range.start, "simulate");
     let run = || {
         let mut dc = 0u64;
-        ponnet_sim::generate(&a.out, a.samples, a.seed, a.shard, &cfg, mode, |s| {
+        let progress = |s: &ponnet_sim::SimSample| {
             dc += s.record.labels.any as u64;
             bar.inc(1);
             bar.set_message(format!(
                 "DC {:.0} %",
                 100.0 * dc as f64 / bar.position().max(1) as f64
             ));
-        })
+        };
+        if a.grow {
+            ponnet_sim::grow(&a.out, a.samples, a.seed, a.shard, &cfg, progress)
+        } else {
+            ponnet_sim::generate(&a.out, a.samples, a.seed, a.shard, &cfg, mode, progress)
+        }
     };
     let result = with_threads(a.threads, run);
     bar.finish_and_clear();

@@ -124,6 +124,21 @@ fn simulate_then_validate_a_small_dataset() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
+    // A dataset split at read time cannot grow: more samples would move its test samples.
+    let grow = |extra: &[&str]| {
+        let mut c = ponnet();
+        c.args(["simulate", "--samples", "6", "--seed", "1", "--width", "96"]);
+        c.args(["--height", "72", "--grow"]).args(extra);
+        c.arg("--out").arg(dir.path()).output().unwrap()
+    };
+    let out = grow(&[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--split"), "{err}");
+    assert_eq!(
+        grow(&["--resume"]).status.code(),
+        Some(2),
+        "--grow is not --resume"
+    );
 }
 
 /// The stdout of a run that must succeed (both streams shown when it did not).

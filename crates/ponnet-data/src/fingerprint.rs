@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use ponnet_domain::format::{DATASET_JSON, MANIFEST};
+use ponnet_domain::format::MANIFEST;
 use ponnet_domain::{DataError, Split, Splits};
 
 /// Bumped whenever preprocessing changes what a sample turns into.
@@ -28,11 +28,12 @@ impl Fnv {
     }
 }
 
-/// The fingerprint of what `splits` holds: `dataset.json`, then per split (train, valid,
-/// test) each record and the length and modification time of its files, with
-/// [`PREPROCESS_VERSION`]. Only the records in the splits count: a train split cut to its
-/// first N (`--train-samples`) keeps its fingerprint while records are appended to the
-/// manifest. Cheap (no image is read): what the training cache is keyed on.
+/// The fingerprint of what `splits` holds: the format and version of `dataset.json`, then
+/// per split (train, valid, test) each record and the length and modification time of its
+/// files, with [`PREPROCESS_VERSION`]. Only the records in the splits count: a train split
+/// cut to its first N (`--train-samples`) keeps its fingerprint while records are appended
+/// to the manifest, or the dataset is grown (which rewrites `dataset.json`'s description).
+/// Cheap (no image is read): what the training cache is keyed on.
 pub fn dataset_fingerprint(splits: &Splits) -> Result<u64, DataError> {
     fingerprint(splits, |h, _path, meta| {
         let mtime = meta
@@ -57,8 +58,10 @@ pub fn dataset_content_fingerprint(splits: &Splits) -> Result<u64, DataError> {
     })
 }
 
-/// The walk of both fingerprints: `dataset.json`, each split's records and, per file of a
-/// record, its name, length and what `file` adds (given the path and its metadata).
+/// The walk of both fingerprints: the dataset's format and version, each split's records
+/// and, per file of a record, its name, length and what `file` adds (given the path and its
+/// metadata). The free description of `dataset.json` is left out: the records and files are
+/// the data, and growing a dataset rewrites the description.
 fn fingerprint(
     splits: &Splits,
     mut file: impl FnMut(&mut Fnv, &Path, &std::fs::Metadata) -> Result<(), DataError>,
@@ -66,7 +69,9 @@ fn fingerprint(
     let root = splits.root();
     let mut h = Fnv::new();
     h.u64(PREPROCESS_VERSION);
-    h.bytes(&crate::decode::read_file_bounded(&root.join(DATASET_JSON))?);
+    let info = &splits.manifest().info;
+    h.bytes(info.format.as_bytes());
+    h.u64(info.version.into());
     for (tag, split) in [Split::Train, Split::Valid, Split::Test]
         .into_iter()
         .enumerate()

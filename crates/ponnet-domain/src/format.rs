@@ -551,6 +551,37 @@ impl DatasetWriter {
         ))
     }
 
+    /// Rewrites the `dataset.json` of the dataset at `root` from `old` to `new` (atomically,
+    /// under the folder's lock), for a dataset grown in place by the writer that made it;
+    /// an error naming the file when it holds anything but `old`.
+    pub fn replace_info(
+        root: &Path,
+        old: &DatasetInfo,
+        new: &DatasetInfo,
+    ) -> Result<(), DataError> {
+        let _lock = FolderLock::acquire(root)?;
+        let path = root.join(DATASET_JSON);
+        let stored = read_info(&path)?;
+        if &stored != old {
+            return Err(DataError::Invalid {
+                path,
+                reason: InvalidReason::Value(format!(
+                    "made as '{}', not '{}': only the dataset it describes can be grown",
+                    stored.description, old.description
+                )),
+            });
+        }
+        let text = serde_json::to_string_pretty(new).map_err(|e| DataError::Malformed {
+            path: path.clone(),
+            line: 0,
+            message: e.to_string(),
+        })? + "\n";
+        ponnet_fs::write_bytes_atomic(&path, text).map_err(|e| DataError::Missing {
+            path: path.clone(),
+            message: e.to_string(),
+        })
+    }
+
     /// Creates the dataset folder `root`, refusing one that already holds samples
     /// ([`WriteMode::New`]).
     pub fn create(root: &Path, info: &DatasetInfo) -> Result<Self, DataError> {

@@ -65,23 +65,27 @@ pub fn split_records(
 }
 
 /// Fixed split sizes for a generated dataset: sample `i` (its global index) goes to train
-/// below `train`, to valid below `train + valid`, else to test, and its record carries that
-/// split (samples are drawn independently per index, so blocks are as random as a shuffle).
-/// `3000,1000,2000` on the command line.
+/// below `train`, to valid below `train + valid`, to test below `train + valid + test`, and
+/// to train again after that (`more_train`, for a dataset grown without moving its valid
+/// and test samples); its record carries that split (samples are drawn independently per
+/// index, so blocks are as random as a shuffle). `3000,1000,2000` on the command line, or
+/// `3000,1000,2000,9000` with training samples after the test block.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SplitCounts {
-    /// Training samples.
+    /// Training samples before the valid block.
     pub train: u64,
     /// Validation samples.
     pub valid: u64,
     /// Test samples.
     pub test: u64,
+    /// Training samples after the test block (0: none).
+    pub more_train: u64,
 }
 
 impl SplitCounts {
     /// All samples.
     pub fn total(&self) -> u64 {
-        self.train + self.valid + self.test
+        self.train + self.valid + self.test + self.more_train
     }
 
     /// The split of the sample with global index `index`.
@@ -90,45 +94,81 @@ impl SplitCounts {
             Split::Train
         } else if index < self.train + self.valid {
             Split::Valid
-        } else {
+        } else if index < self.train + self.valid + self.test {
             Split::Test
+        } else {
+            Split::Train
         }
+    }
+
+    /// The counts whose [`split_of`](Self::split_of) gives `splits` for indices `0, 1, …`
+    /// (train, valid, test, then train again; none of the first three empty), or `None`
+    /// when the sequence has another shape.
+    pub fn from_sequence(splits: impl IntoIterator<Item = Split>) -> Option<Self> {
+        let mut runs: Vec<(Split, u64)> = Vec::new();
+        for split in splits {
+            match runs.last_mut() {
+                Some((last, n)) if *last == split => *n += 1,
+                _ => runs.push((split, 1)),
+            }
+        }
+        let (train, valid, test, more_train) = match runs.as_slice() {
+            [(Split::Train, a), (Split::Valid, b), (Split::Test, c)] => (*a, *b, *c, 0),
+            [
+                (Split::Train, a),
+                (Split::Valid, b),
+                (Split::Test, c),
+                (Split::Train, d),
+            ] => (*a, *b, *c, *d),
+            _ => return None,
+        };
+        Some(Self {
+            train,
+            valid,
+            test,
+            more_train,
+        })
     }
 }
 
 impl std::str::FromStr for SplitCounts {
     type Err = crate::parse::ParseError;
 
-    /// `TRAIN,VALID,TEST`, each at least 1.
+    /// `TRAIN,VALID,TEST[,MORE_TRAIN]`, each at least 1.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let parts: Vec<&str> = s.split(',').map(str::trim).collect();
         let bad = || {
             crate::parse::ParseError::layout(
                 s,
-                "TRAIN,VALID,TEST (three counts ≥ 1 whose sum fits, e.g. 3000,1000,2000)",
+                "TRAIN,VALID,TEST[,MORE_TRAIN] (three or four counts ≥ 1 whose sum fits, e.g. 3000,1000,2000)",
             )
         };
-        let [train, valid, test] = parts.as_slice() else {
-            return Err(bad());
-        };
         let n = |v: &str| v.parse::<u64>().ok().filter(|n| *n >= 1).ok_or_else(bad);
-        let counts = Self {
-            train: n(train)?,
-            valid: n(valid)?,
-            test: n(test)?,
+        let (train, valid, test, more_train) = match parts.as_slice() {
+            [a, b, c] => (n(a)?, n(b)?, n(c)?, 0),
+            [a, b, c, d] => (n(a)?, n(b)?, n(c)?, n(d)?),
+            _ => return Err(bad()),
         };
-        counts
-            .train
-            .checked_add(counts.valid)
-            .and_then(|v| v.checked_add(counts.test))
+        [valid, test, more_train]
+            .into_iter()
+            .try_fold(train, u64::checked_add)
             .ok_or_else(bad)?;
-        Ok(counts)
+        Ok(Self {
+            train,
+            valid,
+            test,
+            more_train,
+        })
     }
 }
 
 impl std::fmt::Display for SplitCounts {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{},{},{}", self.train, self.valid, self.test)
+        write!(f, "{},{},{}", self.train, self.valid, self.test)?;
+        if self.more_train > 0 {
+            write!(f, ",{}", self.more_train)?;
+        }
+        Ok(())
     }
 }
 

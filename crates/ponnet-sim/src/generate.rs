@@ -409,6 +409,19 @@ pub fn parse_shard(s: &str) -> Result<(u64, u64), SimError> {
     Ok((i, n))
 }
 
+/// The `dataset.json` of a `total`-sample dataset seeded `seed` made with `cfg`: resuming
+/// compares it, so it names every setting that changes the bytes.
+pub fn dataset_info(total: u64, seed: u64, cfg: &SimConfig) -> DatasetInfo {
+    let split = cfg.split.map_or(String::new(), |c| format!(", split {c}"));
+    DatasetInfo {
+        description: format!(
+            "ponnet-sim v5 (slow follow-through placing, hollow vessels): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
+            cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
+        ),
+        ..DatasetInfo::default()
+    }
+}
+
 /// Generates samples `[i·N/n, (i+1)·N/n)` of an `N`-sample dataset into `out`, in
 /// parallel chunks; `progress` is called after each sample. `mode` says what to do with a
 /// folder that already holds samples: [`WriteMode::New`] refuses, [`WriteMode::Resume`]
@@ -440,14 +453,7 @@ pub fn generate(
             c.total()
         )));
     }
-    let split = cfg.split.map_or(String::new(), |c| format!(", split {c}"));
-    let info = DatasetInfo {
-        description: format!(
-            "ponnet-sim v5 (slow follow-through placing, hollow vessels): {total} samples, seed {seed}, {}x{}, v_dc {} m/s, depth {:?}{split}",
-            cfg.width, cfg.height, cfg.physics.v_dc, cfg.sensor
-        ),
-        ..DatasetInfo::default()
-    };
+    let info = dataset_info(total, seed, cfg);
     let (mut writer, existing) = DatasetWriter::open(out, &info, mode)?;
     let indices: Vec<u64> = shard_range(total, shard)
         .filter(|&i| !existing.contains(&sample_id(i)))

@@ -12,6 +12,8 @@
 //! - [`render`]: ray casting to RGB (glass, highlights, supersampled edges) and the depth of
 //!   a structured-light sensor.
 //! - [`generate`](mod@generate): deterministic, parallel, sharded dataset writing in the native format.
+//! - [`grow`](mod@grow): a finished dataset grown in place by training samples after its
+//!   test block (its valid and test samples stay where they are).
 //! - [`relabel`](mod@relabel): a recorded sample placed again at a grid of hand speeds (which
 //!   no pixel shows).
 //! - [`ceiling`]: from those, how often the label is fixed by the scene, and the accuracy no
@@ -24,6 +26,7 @@ pub mod catalog;
 pub mod ceiling;
 pub mod generate;
 pub mod geometry;
+pub mod grow;
 pub mod motion;
 pub mod physics;
 pub mod relabel;
@@ -33,9 +36,10 @@ pub mod scene;
 pub use bodies::{Body, DamagingContact};
 pub use ceiling::{AgainstCeiling, LabelCeiling, Share};
 pub use generate::{
-    MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, generate, make_sample,
-    parse_shard, sample_id, shard_range,
+    MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, dataset_info, generate,
+    make_sample, parse_shard, sample_id, shard_range,
 };
+pub use grow::grow;
 pub use motion::{ArmResult, Phase};
 pub use physics::{Invalid, Outcome, PhysicsConfig, simulate};
 pub use ponnet_domain::CollisionType;

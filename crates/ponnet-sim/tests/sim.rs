@@ -442,7 +442,7 @@ fn fixed_split_sizes_are_written_into_the_records_and_must_add_up() {
         (n(Split::Train), n(Split::Valid), n(Split::Test)),
         (6, 3, 3)
     );
-    for bad in ["6,3", "0,3,3", "a,b,c", "1,2,3,4"] {
+    for bad in ["6,3", "0,3,3", "a,b,c", "1,2,3,4,5"] {
         let e = bad.parse::<ponnet_data::SplitCounts>().unwrap_err();
         assert!(e.to_string().contains("TRAIN,VALID,TEST"), "{bad}: {e}");
     }
