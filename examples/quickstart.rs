@@ -32,6 +32,7 @@ const SPLIT: SplitCounts = SplitCounts {
     train: 1500,
     valid: 400,
     test: 400,
+    more_train: 0,
 };
 /// Epochs over the training split (the best validation epoch came early in longer runs).
 const EPOCHS: usize = 2;
