@@ -25,8 +25,12 @@ pub fn grow(
 ) -> Result<Summary, SimError> {
     cfg.check()?;
     let new = dataset_info(total, seed, cfg);
-    let manifest = Manifest::read_strict(out)?;
+    // Not strict: a growth killed mid-line leaves a torn last line, which the resume repairs.
+    let manifest = Manifest::read(out)?;
     if manifest.info != new {
+        if let Some(e) = manifest.errors.first() {
+            return Err(e.clone().into());
+        }
         let old = grown_from(&manifest, total, seed, cfg)?;
         DatasetWriter::replace_info(out, &old, &new)?;
     }

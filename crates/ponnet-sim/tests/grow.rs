@@ -63,11 +63,18 @@ fn a_grown_dataset_is_the_larger_one_made_at_once() {
         ids(grown.path(), Split::Test),
     );
     let keys_before = cut_keys(grown.path());
-    // In two parts, the first of which only rewrites dataset.json (its samples are all in):
-    // an interrupted growth goes on with the same command.
+    // In two parts, the first of which only rewrites dataset.json (its samples are all in),
+    // each killed while writing a line: an interrupted growth goes on with the same command.
     for part in [(0, 2), (1, 2)] {
         grow(grown.path(), 12, SEED, part, &cfg("4,2,2,4"), |_| {}).unwrap();
+        // A kill in the middle of a manifest line: the next growth repairs it.
+        let mut manifest = std::fs::OpenOptions::new()
+            .append(true)
+            .open(grown.path().join("manifest.jsonl"))
+            .unwrap();
+        std::io::Write::write_all(&mut manifest, b"{\"id\":\"0000").unwrap();
     }
+    grow(grown.path(), 12, SEED, (1, 2), &cfg("4,2,2,4"), |_| {}).unwrap();
     made(whole.path(), 12, "4,2,2,4");
     for rel in [
         "dataset.json",
