@@ -529,12 +529,7 @@ impl DatasetWriter {
             _ => {}
         }
         if !(mode == WriteMode::Resume && has_samples) {
-            let text = serde_json::to_string_pretty(info).map_err(|e| DataError::Malformed {
-                path: info_path.clone(),
-                line: 0,
-                message: e.to_string(),
-            })? + "\n";
-            std::fs::write(&info_path, text).map_err(|e| io(&info_path, e))?;
+            write_info(&info_path, info)?;
         }
         let manifest = std::fs::OpenOptions::new()
             .create(true)
@@ -571,15 +566,7 @@ impl DatasetWriter {
                 )),
             });
         }
-        let text = serde_json::to_string_pretty(new).map_err(|e| DataError::Malformed {
-            path: path.clone(),
-            line: 0,
-            message: e.to_string(),
-        })? + "\n";
-        ponnet_fs::write_bytes_atomic(&path, text).map_err(|e| DataError::Missing {
-            path: path.clone(),
-            message: e.to_string(),
-        })
+        write_info(&path, new)
     }
 
     /// Creates the dataset folder `root`, refusing one that already holds samples
@@ -616,6 +603,20 @@ fn repair_torn_tail(path: &Path) -> Result<(), DataError> {
     };
     ponnet_fs::cut_torn_tail(path).map_err(io)?;
     Ok(())
+}
+
+/// Writes `info` to the `dataset.json` at `path` (pretty JSON and a newline), atomically: a
+/// crash leaves the old file or the new one.
+fn write_info(path: &Path, info: &DatasetInfo) -> Result<(), DataError> {
+    let text = serde_json::to_string_pretty(info).map_err(|e| DataError::Malformed {
+        path: path.to_path_buf(),
+        line: 0,
+        message: e.to_string(),
+    })? + "\n";
+    ponnet_fs::write_bytes_atomic(path, text).map_err(|e| DataError::Missing {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 /// An advisory lock on a folder (`FOLDER/.lock`), released when dropped: two processes

@@ -101,32 +101,13 @@ impl SplitCounts {
         }
     }
 
-    /// The counts whose [`split_of`](Self::split_of) gives `splits` for indices `0, 1, …`
-    /// (train, valid, test, then train again; none of the first three empty), or `None`
-    /// when the sequence has another shape.
-    pub fn from_sequence(splits: impl IntoIterator<Item = Split>) -> Option<Self> {
-        let mut runs: Vec<(Split, u64)> = Vec::new();
-        for split in splits {
-            match runs.last_mut() {
-                Some((last, n)) if *last == split => *n += 1,
-                _ => runs.push((split, 1)),
-            }
-        }
-        let (train, valid, test, more_train) = match runs.as_slice() {
-            [(Split::Train, a), (Split::Valid, b), (Split::Test, c)] => (*a, *b, *c, 0),
-            [
-                (Split::Train, a),
-                (Split::Valid, b),
-                (Split::Test, c),
-                (Split::Train, d),
-            ] => (*a, *b, *c, *d),
-            _ => return None,
-        };
-        Some(Self {
-            train,
-            valid,
-            test,
-            more_train,
+    /// The counts of the first `n` samples under these counts (what a dataset of `n` samples
+    /// made with them holds), or `None` when `n` ends before the test block does.
+    pub fn first(&self, n: u64) -> Option<Self> {
+        let blocks = self.train + self.valid + self.test;
+        (blocks..=self.total()).contains(&n).then_some(Self {
+            more_train: n - blocks,
+            ..*self
         })
     }
 }

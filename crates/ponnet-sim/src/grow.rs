@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use ponnet_domain::{DatasetInfo, DatasetWriter, Manifest, Split, SplitCounts, WriteMode};
+use ponnet_domain::{DatasetInfo, DatasetWriter, Manifest, Split, WriteMode};
 
 use crate::generate::{SimConfig, SimError, SimSample, Summary, dataset_info, generate, sample_id};
 
@@ -69,7 +69,8 @@ fn grown_from(
             });
         }
     }
-    let own = SplitCounts::from_sequence(splits.iter().flatten().copied());
+    // Every sample has the split `counts` gives it: it was made under their first n.
+    let own = counts.first(n);
     Ok(dataset_info(n, seed, &SimConfig { split: own, ..*cfg }))
 }
 

@@ -164,17 +164,16 @@ fn split_counts_read_a_training_block_after_the_test_block() {
             Train, Train, Train, Valid, Test, Test, Train, Train, Train, Train
         ]
     );
-    assert_eq!(SplitCounts::from_sequence(seq), Some(c));
     let three: SplitCounts = "3,1,2".parse().unwrap();
     assert_eq!(
         (three.more_train, three.to_string()),
         (0, "3,1,2".to_string())
     );
-    assert_eq!(
-        SplitCounts::from_sequence([Train, Valid, Test, Valid]),
-        None
-    );
-    assert_eq!(SplitCounts::from_sequence([Train, Test]), None);
+    // The counts of a dataset's first samples: what a smaller dataset made with them holds.
+    assert_eq!(c.first(10), Some(c));
+    assert_eq!(c.first(8).map(|f| f.to_string()), Some("3,1,2,2".into()));
+    assert_eq!(c.first(6), Some(three));
+    assert_eq!((c.first(5), c.first(11)), (None, None));
     for bad in ["3,1,2,0", "3,1,2,4,5", "3,1"] {
         let e = bad.parse::<SplitCounts>().unwrap_err().to_string();
         assert!(e.contains("MORE_TRAIN"), "{bad}: {e}");
