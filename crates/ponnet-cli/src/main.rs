@@ -124,14 +124,13 @@ fn simulate(a: &SimulateArgs) -> Result<(), CliError> {
     let range = ponnet_sim::shard_range(a.samples, a.shard);
     let bar = ponnet_train::bar(true, range.end - range.start, "simulate");
     let run = || {
-        let mut dc = 0u64;
-        let progress = |s: &ponnet_sim::SimSample| {
-            dc += s.record.labels.any as u64;
-            bar.inc(1);
-            bar.set_message(format!(
-                "DC {:.0} %",
-                100.0 * dc as f64 / bar.position().max(1) as f64
-            ));
+        // The DC share of the samples made by this run; the bar counts the resumed ones too.
+        let (mut made, mut dc) = (0u64, 0u64);
+        let progress = |p: ponnet_sim::SimProgress| {
+            made += 1;
+            dc += p.sample.record.labels.any as u64;
+            bar.set_message(format!("DC {:.0} %", 100.0 * dc as f64 / made as f64));
+            bar.set_position(p.done);
         };
         if a.grow {
             ponnet_sim::grow(&a.out, a.samples, a.seed, a.shard, &cfg, progress)

@@ -108,6 +108,26 @@ fn simulate_then_validate_a_small_dataset() {
         text.contains("4 samples") && text.contains("samples/s"),
         "{text}"
     );
+    // A run killed after two samples: the resume's progress counts the two it finds.
+    let manifest = dir.path().join("manifest.jsonl");
+    let kept: String = std::fs::read_to_string(&manifest)
+        .unwrap()
+        .lines()
+        .take(2)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&manifest, kept).unwrap();
+    let out = ponnet()
+        .args(["simulate", "--samples", "4", "--seed", "1", "--width", "96"])
+        .args(["--height", "72", "--resume", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && err.contains("simulate: 4/4 (100 %)"),
+        "{err}"
+    );
     let out = ponnet()
         .args(["validate", "--data"])
         .arg(dir.path())

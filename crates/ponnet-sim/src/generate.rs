@@ -44,6 +44,18 @@ impl Default for SimConfig {
     }
 }
 
+/// What [`generate`] reports after each sample: the sample, and where its shard stands
+/// counting the samples a resumed run found already written.
+#[derive(Debug, Clone, Copy)]
+pub struct SimProgress<'a> {
+    /// The sample just written.
+    pub sample: &'a SimSample,
+    /// Samples of the shard in the folder now, those found on resuming included.
+    pub done: u64,
+    /// Samples of the shard in all.
+    pub of: u64,
+}
+
 /// One generated sample, in memory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimSample {
@@ -423,7 +435,7 @@ pub fn dataset_info(total: u64, seed: u64, cfg: &SimConfig) -> DatasetInfo {
 }
 
 /// Generates samples `[i·N/n, (i+1)·N/n)` of an `N`-sample dataset into `out`, in
-/// parallel chunks; `progress` is called after each sample. `mode` says what to do with a
+/// parallel chunks; `progress` is called after each sample written. `mode` says what to do with a
 /// folder that already holds samples: [`WriteMode::New`] refuses, [`WriteMode::Resume`]
 /// continues the same dataset (same seed and options: an interrupted run, or the next
 /// shard), skipping the samples it already has, [`WriteMode::Overwrite`] starts afresh.
@@ -435,7 +447,7 @@ pub fn generate(
     shard: (u64, u64),
     cfg: &SimConfig,
     mode: WriteMode,
-    mut progress: impl FnMut(&SimSample),
+    mut progress: impl FnMut(SimProgress<'_>),
 ) -> Result<Summary, SimError> {
     let start = Instant::now();
     cfg.check()?;
@@ -455,9 +467,12 @@ pub fn generate(
     }
     let info = dataset_info(total, seed, cfg);
     let (mut writer, existing) = DatasetWriter::open(out, &info, mode)?;
-    let indices: Vec<u64> = shard_range(total, shard)
+    let range = shard_range(total, shard);
+    let of = range.end - range.start;
+    let indices: Vec<u64> = range
         .filter(|&i| !existing.contains(&sample_id(i)))
         .collect();
+    let mut done = of - indices.len() as u64;
     let mut summary = Summary::default();
     let chunk = (rayon::current_num_threads() * 4).max(4);
     for block in indices.chunks(chunk) {
@@ -474,7 +489,12 @@ pub fn generate(
                 message: e.to_string(),
             })?;
             summary.add(s);
-            progress(s);
+            done += 1;
+            progress(SimProgress {
+                sample: s,
+                done,
+                of,
+            });
         }
     }
     writer.finish().map_err(|e| SimError::Io {

@@ -7,7 +7,9 @@ use std::path::Path;
 
 use ponnet_domain::{DatasetInfo, DatasetWriter, Manifest, Split, WriteMode};
 
-use crate::generate::{SimConfig, SimError, SimSample, Summary, dataset_info, generate, sample_id};
+use crate::generate::{
+    SimConfig, SimError, SimProgress, Summary, dataset_info, generate, sample_id,
+};
 
 /// Grows the dataset in `out` to `total` samples and writes shard `shard` of them (the
 /// samples it already has are skipped): the dataset must be finished (samples `0..n`, every
@@ -21,7 +23,7 @@ pub fn grow(
     seed: u64,
     shard: (u64, u64),
     cfg: &SimConfig,
-    progress: impl FnMut(&SimSample),
+    progress: impl FnMut(SimProgress<'_>),
 ) -> Result<Summary, SimError> {
     cfg.check()?;
     let new = dataset_info(total, seed, cfg);

@@ -36,8 +36,8 @@ pub mod scene;
 pub use bodies::{Body, DamagingContact};
 pub use ceiling::{AgainstCeiling, LabelCeiling, Share};
 pub use generate::{
-    MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimSample, Summary, dataset_info, generate,
-    make_sample, parse_shard, sample_id, shard_range,
+    MAX_ATTEMPTS, MAX_SAMPLES, SimConfig, SimError, SimProgress, SimSample, Summary, dataset_info,
+    generate, make_sample, parse_shard, sample_id, shard_range,
 };
 pub use grow::grow;
 pub use motion::{ArmResult, Phase};

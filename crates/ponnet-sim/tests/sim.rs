@@ -395,6 +395,33 @@ fn same_seed_gives_the_same_bytes_across_thread_counts_and_shards() {
 }
 
 #[test]
+fn progress_counts_the_samples_a_resumed_run_finds() {
+    let cfg = SimConfig {
+        width: 48,
+        height: 36,
+        ..SimConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut first = Vec::new();
+    generate(dir.path(), 6, 5, (0, 2), &cfg, WriteMode::New, |p| {
+        first.push((p.sample.index, p.done, p.of))
+    })
+    .unwrap();
+    assert_eq!(first, [(0, 1, 3), (1, 2, 3), (2, 3, 3)]);
+    // A run killed after two manifest lines: its resume counts from them, over the shard only.
+    let manifest = dir.path().join("manifest.jsonl");
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let kept: String = text.lines().take(2).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&manifest, kept).unwrap();
+    let mut resumed = Vec::new();
+    generate(dir.path(), 6, 5, (0, 1), &cfg, WriteMode::Resume, |p| {
+        resumed.push((p.sample.index, p.done, p.of))
+    })
+    .unwrap();
+    assert_eq!(resumed, [(2, 3, 6), (3, 4, 6), (4, 5, 6), (5, 6, 6)]);
+}
+
+#[test]
 fn the_data_pipeline_reads_and_batches_a_generated_set() {
     use burn::data::dataloader::batcher::Batcher;
     use burn::data::dataset::Dataset;
