@@ -4,6 +4,7 @@
 //! ```text
 //! cargo run --release --example speed -- forward 1 224 [--reps 10] [--variant folded]
 //! cargo run --release --example speed -- train 8 64 [--reps 10]
+//! cargo run --release --example speed -- matmul 1 2048
 //! ```
 //!
 //! `forward`: eval-mode PonNet (paper configuration) on a batch of B images of S²; variants
@@ -15,6 +16,7 @@
 //! kept as the trainer keeps them (`ponnet::ops::keep_freed_buffers`). Variant `burn-ops`
 //! (both cases) runs every convolution and BatchNorm on Burn's own ops instead of the
 //! project's (`ponnet::ops`), and Burn's own Adam.
+//! `matmul`: B products of two S×S matrices (the GEMM rate the convolutions stand on).
 //! `--isa avx2|baseline` runs the project's own loops at that instruction set or narrower
 //! (`ponnet::ops::limit_isa`; gemm picks its kernels itself). Two warm-up repetitions are
 //! not timed.
@@ -30,7 +32,7 @@ use ponnet_model::PonNetTargets;
 
 fn usage() -> ! {
     eprintln!(
-        "usage: speed forward|train BATCH SIZE [--reps N] [--variant plain|folded|two-calls|burn-ops] [--device flex|ndarray|wgpu[:N]] [--isa avx512|avx2|baseline]"
+        "usage: speed forward|train|matmul BATCH SIZE [--reps N] [--variant plain|folded|two-calls|burn-ops] [--device flex|ndarray|wgpu[:N]] [--isa avx512|avx2|baseline]"
     );
     std::process::exit(2)
 }
@@ -141,6 +143,19 @@ fn main() {
                     model = optim.step(5e-4, model, grads);
                     // Force the update to finish before the clock stops.
                     let _ = model.heads.layers()[2].weight.val().inner().into_data();
+                    if i >= 2 {
+                        times.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
+                }
+            }
+            "matmul" => {
+                // The machine's GEMM floor as Flex runs it (gemm's kernels): B products of S×S.
+                let normal = Distribution::Normal(0.0, 1.0);
+                let a = Tensor::<3>::random([b, s, s], normal, &device);
+                let c = Tensor::<3>::random([b, s, s], normal, &device);
+                for i in 0..reps + 2 {
+                    let t = Instant::now();
+                    let _ = a.clone().matmul(c.clone()).into_data();
                     if i >= 2 {
                         times.push(t.elapsed().as_secs_f64() * 1e3);
                     }

@@ -8,7 +8,9 @@ once (`ponnet_ort.py`), interleaved round by round in one session so that drift 
 Prints the machine (CPU model and ISA from /proc/cpuinfo) and a Markdown table (medians over
 rounds of each round's median, min–max over rounds, ratio = Burn / PyTorch and Burn / ORT per
 round), then each case's dense GFLOP and the GFLOP/s every implementation reaches on it,
-and writes the raw JSON lines to --out.
+and writes the raw JSON lines to --out. The first case, `matmul b1 2048²` (one product of two
+2048² matrices: `torch.matmul`, an ONNX MatMul node, Flex's `matmul` on gemm's kernels), is
+the machine's GEMM floor as each side runs it, in the same interleaved rounds.
 """
 import argparse
 import json
@@ -21,6 +23,7 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CASES = [  # (case, batch, size, reps)
+    ("matmul", 1, 2048, 10),  # the machine's GEMM floor, as each implementation runs it
     ("forward", 1, 224, 10),
     ("forward", 8, 224, 5),
     ("train", 8, 64, 5),
@@ -66,10 +69,10 @@ def main():
                 entry = rows.setdefault(key, {})
                 jobs = [("pytorch", [sys.executable, os.path.join(HERE, "ponnet_torch.py"),
                                      case, str(b), str(s), "--reps", str(reps)])]
-                if case == "forward" and not a.no_ort:
+                if case in ("forward", "matmul") and not a.no_ort:
                     jobs.append(("ort", [sys.executable, os.path.join(HERE, "ponnet_ort.py"),
                                          case, str(b), str(s), "--reps", str(reps)]))
-                for v in (variants if case == "forward" else train_variants):
+                for v in {"forward": variants, "train": train_variants}.get(case, ["plain"]):
                     jobs.append((f"burn-{v}", [a.bin, case, str(b), str(s), "--reps", str(reps),
                                                "--variant", v]))
                 if r % 2:  # alternate who goes first
@@ -140,7 +143,7 @@ def cpu():
     flags = (field("flags") or "").split()
     isa = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2"
     # A virtual machine may name only the vendor line ("AMD EPYC"): family and model tell
-    # the generation (AMD family 25 model 1 is Zen 3, model 17 Zen 4).
+    # the generation (AMD family 25 model 1 is Zen 3, model 17 Zen 4; family 26 is Zen 5).
     family, number = field("cpu family"), field("model")
     generation = f", family {family} model {number}" if family and number else ""
     return f"{model}{generation} ({isa})"

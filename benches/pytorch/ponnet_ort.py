@@ -3,6 +3,7 @@
 robotics user deploys it), timed like `ponnet_torch.py forward`.
 
     python benches/pytorch/ponnet_ort.py forward 1 224 [--reps 10] [--threads 2]
+    python benches/pytorch/ponnet_ort.py matmul 1 2048      # the GEMM floor: one MatMul node
 
 Prints one JSON line: impl, case, batch, size, median_ms, min_ms, max_ms, reps. The exported
 model is cached under --cache (one file per batch and size).
@@ -50,9 +51,22 @@ def export(path, batch, size):
             raise SystemExit(f"{path}: ONNX Runtime's {name} differs from PyTorch's by {diff}")
 
 
+def matmul_model(path, batch, size):
+    """A graph of one MatMul node, `batch` products of two `size`² matrices."""
+    from onnx import TensorProto, helper, save
+    shape = [batch, size, size]
+    graph = helper.make_graph(
+        [helper.make_node("MatMul", ["a", "b"], ["c"])], "matmul",
+        [helper.make_tensor_value_info(n, TensorProto.FLOAT, shape) for n in ("a", "b")],
+        [helper.make_tensor_value_info("c", TensorProto.FLOAT, shape)])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    save(model, path)
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("case", choices=["forward"])
+    p.add_argument("case", choices=["forward", "matmul"])
     p.add_argument("batch", type=int)
     p.add_argument("size", type=int)
     p.add_argument("--reps", type=int, default=10)
@@ -60,9 +74,9 @@ def main():
     p.add_argument("--cache", default=os.path.join(os.environ.get("TMPDIR", "/tmp"), "ponnet-onnx"))
     a = p.parse_args()
     os.makedirs(a.cache, exist_ok=True)
-    path = os.path.join(a.cache, f"ponnet-b{a.batch}-{a.size}.onnx")
+    path = os.path.join(a.cache, f"{a.case}-b{a.batch}-{a.size}.onnx")
     if not os.path.exists(path):
-        export(path + ".tmp", a.batch, a.size)
+        (export if a.case == "forward" else matmul_model)(path + ".tmp", a.batch, a.size)
         os.replace(path + ".tmp", path)
     options = ort.SessionOptions()
     options.intra_op_num_threads = a.threads
@@ -71,18 +85,22 @@ def main():
     session = ort.InferenceSession(path, options, providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)
     b, s = a.batch, a.size
-    feed = {
-        "x_r": rng.standard_normal((b, 3, s, s), dtype=np.float32),
-        "x_d": rng.standard_normal((b, 3, s, s), dtype=np.float32),
-        "x_h": rng.random((b, 4), dtype=np.float32),
-    }
+    if a.case == "matmul":
+        feed = {n: rng.standard_normal((b, s, s), dtype=np.float32) for n in ("a", "b")}
+    else:
+        feed = {
+            "x_r": rng.standard_normal((b, 3, s, s), dtype=np.float32),
+            "x_d": rng.standard_normal((b, 3, s, s), dtype=np.float32),
+            "x_h": rng.random((b, 4), dtype=np.float32),
+        }
     times = []
     for i in range(a.reps + 2):
         t = time.perf_counter()
         session.run(None, feed)
         if i >= 2:
             times.append((time.perf_counter() - t) * 1e3)
-    report(f"onnxruntime-{ort.__version__}", a.case, b, s, times)
+    gflop = 2 * b * s ** 3 / 1e9 if a.case == "matmul" else None
+    report(f"onnxruntime-{ort.__version__}", a.case, b, s, times, gflop)
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ def count_gflop(step):
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("case", choices=["forward", "train"])
+    p.add_argument("case", choices=["forward", "train", "matmul"])
     p.add_argument("batch", type=int)
     p.add_argument("size", type=int)
     p.add_argument("--reps", type=int, default=10)
@@ -125,7 +125,16 @@ def main():
     y = torch.arange(b) % 2
     model = PonNet()
     times = []
-    if a.case == "forward":
+    if a.case == "matmul":
+        # The GEMM floor: `batch` products of two size × size matrices (2 FLOP per multiply-add).
+        m, n = torch.randn(b, s, s), torch.randn(b, s, s)
+        gflop = 2 * b * s ** 3 / 1e9
+        for i in range(a.reps + 2):
+            t = time.perf_counter()
+            torch.matmul(m, n)
+            if i >= 2:
+                times.append((time.perf_counter() - t) * 1e3)
+    elif a.case == "forward":
         model.eval()
         with torch.inference_mode():
             gflop = count_gflop(lambda: model(x_r, x_d, x_h))
