@@ -90,7 +90,6 @@ fn main() {
     };
     let config = PonNetConfig::new();
     let run = || {
-        let mut times = Vec::with_capacity(reps);
         match case {
             "forward" => {
                 let model = config.init(&device);
@@ -104,20 +103,16 @@ fn main() {
                     _ => usage(),
                 };
                 let x = input(b, s, &device);
-                for i in 0..reps + 2 {
-                    let t = Instant::now();
-                    let logits = forward(x.clone());
-                    let _ = logits.into_data();
-                    if i >= 2 {
-                        times.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
-                }
+                timed(reps, || {
+                    let _ = forward(x.clone()).into_data();
+                })
             }
             "train" => {
                 // What the trainer does before its first step.
                 ponnet::ops::keep_freed_buffers();
                 let ad = device.clone().autodiff();
-                let mut model = config.init(&ad);
+                // Taken out for each step (the optimiser consumes it) and put back updated.
+                let mut slot = Some(config.init(&ad));
                 // The paper's β as `TrainConfig` sets them, with the trainer's optimiser;
                 // `burn-ops` takes Burn's own Adam.
                 let mut optim = if variant == "burn-ops" {
@@ -135,35 +130,27 @@ fn main() {
                     privileged: None,
                     involved: None,
                 };
-                for i in 0..reps + 2 {
-                    let t = Instant::now();
+                timed(reps, || {
+                    let model = slot.take().expect("put back by the step before");
                     let out = model.forward(x.clone());
                     let loss = model.loss(&out, &y);
                     let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-                    model = optim.step(5e-4, model, grads);
+                    let model = slot.insert(optim.step(5e-4, model, grads));
                     // Force the update to finish before the clock stops.
                     let _ = model.heads.layers()[2].weight.val().inner().into_data();
-                    if i >= 2 {
-                        times.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
-                }
+                })
             }
             "matmul" => {
                 // The machine's GEMM floor as Flex runs it (gemm's kernels): B products of S×S.
                 let normal = Distribution::Normal(0.0, 1.0);
                 let a = Tensor::<3>::random([b, s, s], normal, &device);
                 let c = Tensor::<3>::random([b, s, s], normal, &device);
-                for i in 0..reps + 2 {
-                    let t = Instant::now();
+                timed(reps, || {
                     let _ = a.clone().matmul(c.clone()).into_data();
-                    if i >= 2 {
-                        times.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
-                }
+                })
             }
             _ => usage(),
         }
-        times
     };
     // `burn-ops`: every convolution and BatchNorm on Burn's own ops (what the project's ops buy).
     let times = match variant.as_str() {
@@ -178,6 +165,17 @@ fn main() {
         sorted[0],
         sorted[sorted.len() - 1]
     );
+}
+
+/// Milliseconds of each of `reps` calls of `call`, after two untimed warm-up calls.
+fn timed(reps: usize, mut call: impl FnMut()) -> Vec<f64> {
+    (0..reps + 2)
+        .filter_map(|i| {
+            let t = Instant::now();
+            call();
+            (i >= 2).then(|| t.elapsed().as_secs_f64() * 1e3)
+        })
+        .collect()
 }
 
 /// The eval forward with one backbone call per stream (the path before the 2B batching).

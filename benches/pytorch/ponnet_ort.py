@@ -10,13 +10,12 @@ model is cached under --cache (one file per batch and size).
 """
 import argparse
 import os
-import time
 
 import numpy as np
 import onnxruntime as ort
 import torch
 
-from ponnet_torch import PonNet, report
+from ponnet_torch import PonNet, matmul_gflop, report, timed
 
 
 def export(path, batch, size):
@@ -93,13 +92,8 @@ def main():
             "x_d": rng.standard_normal((b, 3, s, s), dtype=np.float32),
             "x_h": rng.random((b, 4), dtype=np.float32),
         }
-    times = []
-    for i in range(a.reps + 2):
-        t = time.perf_counter()
-        session.run(None, feed)
-        if i >= 2:
-            times.append((time.perf_counter() - t) * 1e3)
-    gflop = 2 * b * s ** 3 / 1e9 if a.case == "matmul" else None
+    times = timed(lambda: session.run(None, feed), a.reps)
+    gflop = matmul_gflop(b, s) if a.case == "matmul" else None
     report(f"onnxruntime-{ort.__version__}", a.case, b, s, times, gflop)
 
 

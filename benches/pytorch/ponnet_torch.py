@@ -100,6 +100,22 @@ def report(impl, case, batch, size, times, gflop=None):
     print(json.dumps(line))
 
 
+def timed(call, reps):
+    """Milliseconds of each of `reps` calls of `call`, after two untimed warm-up calls."""
+    times = []
+    for i in range(reps + 2):
+        t = time.perf_counter()
+        call()
+        if i >= 2:
+            times.append((time.perf_counter() - t) * 1e3)
+    return times
+
+
+def matmul_gflop(batch, size):
+    """GFLOP of `batch` products of two `size`² matrices (2 per multiply-add)."""
+    return 2 * batch * size ** 3 / 1e9
+
+
 def count_gflop(step):
     """Dense GFLOP of one call of `step` (convolutions and matrix products, 2 per
     multiply-add, backward included where `step` runs it), by PyTorch's FlopCounterMode."""
@@ -124,25 +140,16 @@ def main():
     x_h = torch.rand(b, 4)
     y = torch.arange(b) % 2
     model = PonNet()
-    times = []
     if a.case == "matmul":
-        # The GEMM floor: `batch` products of two size × size matrices (2 FLOP per multiply-add).
+        # The GEMM floor: `batch` products of two size × size matrices.
         m, n = torch.randn(b, s, s), torch.randn(b, s, s)
-        gflop = 2 * b * s ** 3 / 1e9
-        for i in range(a.reps + 2):
-            t = time.perf_counter()
-            torch.matmul(m, n)
-            if i >= 2:
-                times.append((time.perf_counter() - t) * 1e3)
+        gflop = matmul_gflop(b, s)
+        times = timed(lambda: torch.matmul(m, n), a.reps)
     elif a.case == "forward":
         model.eval()
         with torch.inference_mode():
             gflop = count_gflop(lambda: model(x_r, x_d, x_h))
-            for i in range(a.reps + 2):
-                t = time.perf_counter()
-                model(x_r, x_d, x_h)
-                if i >= 2:
-                    times.append((time.perf_counter() - t) * 1e3)
+            times = timed(lambda: model(x_r, x_d, x_h), a.reps)
     else:
         model.train()
         opt = torch.optim.Adam(model.parameters(), lr=5e-4, betas=(0.99, 0.9))
@@ -155,11 +162,7 @@ def main():
             opt.step()
 
         gflop = count_gflop(step)  # also a warm-up step
-        for i in range(a.reps + 2):
-            t = time.perf_counter()
-            step()
-            if i >= 2:
-                times.append((time.perf_counter() - t) * 1e3)
+        times = timed(step, a.reps)
     report(f"pytorch-{torch.__version__}", a.case, b, s, times, gflop)
 
 
