@@ -16,12 +16,14 @@
 //! Per-image passes spread the images over the threads when there are at least as many
 //! as threads (single-threaded GEMMs); with fewer, each GEMM uses all threads.
 
+use std::ops::Range;
+
 use gemm::Parallelism;
 use rayon::prelude::*;
 
 use crate::isa::multiversion;
 
-use crate::winograd;
+use crate::{strided, winograd};
 
 /// The shape of one convolution: input and output maps, kernel, stride and padding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,7 +130,7 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
     if g.batch > 1 && g.p() < FORWARD_BATCHED_BELOW {
         return forward_batched(g, x, w, epilogue);
     }
-    let (p, k, c_out, hw) = (g.p(), g.k(), g.c_out, g.hw());
+    let (p, c_out, hw) = (g.p(), g.c_out, g.hw());
     let mut out = vec![0f32; g.batch * c_out * p];
     let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
         // dst starts as bias (+ residual); the GEMM accumulates onto it.
@@ -146,44 +148,125 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
             }
         }
         let src = &x[i * g.c_in * hw..(i + 1) * g.c_in * hw];
-        with_col(g, src, par, |col| {
-            // dst[C_out, P] += W[C_out, K] · col[K, P]
-            let rows = |n: usize, dst: &mut [f32], w: &[f32]| {
-                // SAFETY: dst is n×p, w n×k and col k×p, all row-major and in bounds.
-                unsafe {
-                    matmul(
-                        n,
-                        p,
-                        k,
-                        dst,
-                        (1, p),
-                        true,
-                        w,
-                        (1, k),
-                        col,
-                        (1, p),
-                        Parallelism::None,
-                    )
-                }
-            };
-            match par {
-                // Output-channel parallelism: each thread one block of rows of W (and dst);
-                // better than gemm's own split on the small maps of layer3/4 and the branches.
-                Parallelism::Rayon(n) => {
-                    let block = c_out.div_ceil(n);
-                    dst.par_chunks_mut(block * p)
-                        .zip(w.par_chunks(block * k))
-                        .for_each(|(d, wt)| rows(d.len() / p, d, wt));
-                }
-                _ => rows(c_out, dst, w),
-            }
-        });
+        if let Some(rows) = col_block_rows(g, par) {
+            blocked_gemm(g, src, w, dst, rows, par);
+        } else {
+            full_gemm(g, src, w, dst, par);
+        }
         if epilogue.relu {
             dst.iter_mut().for_each(|v| *v = v.max(0.0));
         }
     };
     over_images(out.chunks_mut(c_out * p), g.batch, per_image);
     out
+}
+
+/// Where one image's im2col buffer would be larger than this many floats (the stem's
+/// 147 × 112² at 224²: 7.4 MB, written and then read back from memory), it is built and
+/// multiplied in blocks of whole output rows of about this size, each block in the
+/// thread's L2 cache.
+const COL_BLOCK: usize = 64 * 1024;
+
+/// Output columns of a block at least: thinner GEMMs leave the microkernel's 6 columns
+/// half empty (layer4's 7-pixel rows stay one block).
+const MIN_BLOCK_COLUMNS: usize = 128;
+
+/// The output rows per block of [`blocked_gemm`] for `g`, or `None` where one im2col of the
+/// whole image is best: a direct 1×1, a buffer under [`COL_BLOCK`], a stride-1 "same"
+/// convolution (whose rows [`fill_row`] copies whole), or fewer blocks than `par` has
+/// threads.
+fn col_block_rows(g: &ConvGeometry, par: Parallelism) -> Option<usize> {
+    let [oh, ow] = g.out();
+    let same = g.stride == [1, 1] && g.out() == g.input;
+    if g.direct() || same || g.k() * g.p() <= COL_BLOCK {
+        return None;
+    }
+    let rows = (COL_BLOCK / (g.k() * ow)).max(MIN_BLOCK_COLUMNS.div_ceil(ow));
+    let blocks = oh.div_ceil(rows);
+    let threads = match par {
+        Parallelism::Rayon(n) => n,
+        _ => 1,
+    };
+    (blocks >= threads.max(2)).then(|| oh.div_ceil(blocks))
+}
+
+/// `dst[C_out, P] += W · im2col(src)`, blocks of `rows` output rows at a time (over the
+/// threads when `par`): each block's im2col rows, then its GEMM on all output channels.
+fn blocked_gemm(
+    g: &ConvGeometry,
+    src: &[f32],
+    w: &[f32],
+    dst: &mut [f32],
+    rows: usize,
+    par: Parallelism,
+) {
+    let ([oh, ow], k, c_out, p) = (g.out(), g.k(), g.c_out, g.p());
+    assert_eq!(dst.len(), c_out * p, "one image's output");
+    let out = SharedOutput(dst.as_mut_ptr());
+    let block = |b: usize| {
+        let oy = b * rows..((b + 1) * rows).min(oh);
+        let n = oy.len() * ow;
+        with_buffer(&SCRATCH, k * n, |col| {
+            for (r, row) in col.chunks_mut(n).enumerate() {
+                fill_row(g, r, src, oy.clone(), row);
+            }
+            // SAFETY: the block's columns oy.start·OW .. + n of the c_out rows (stride P)
+            // lie inside dst, and no other block writes them; w is c_out×k and col k×n.
+            unsafe {
+                gemm_raw(
+                    [c_out, n, k],
+                    out.at(oy.start * ow),
+                    (1, p),
+                    true,
+                    (w, (1, k)),
+                    (col, (1, n)),
+                    Parallelism::None,
+                )
+            }
+        })
+    };
+    match par {
+        Parallelism::Rayon(_) => (0..oh.div_ceil(rows)).into_par_iter().for_each(block),
+        _ => (0..oh.div_ceil(rows)).for_each(block),
+    }
+}
+
+/// `dst[C_out, P] += W · im2col(src)` on one im2col of the whole image (threaded over
+/// blocks of output channels when `par`).
+fn full_gemm(g: &ConvGeometry, src: &[f32], w: &[f32], dst: &mut [f32], par: Parallelism) {
+    let (p, k, c_out) = (g.p(), g.k(), g.c_out);
+    with_col(g, src, par, |col| {
+        // dst[C_out, P] += W[C_out, K] · col[K, P]
+        let rows = |n: usize, dst: &mut [f32], w: &[f32]| {
+            // SAFETY: dst is n×p, w n×k and col k×p, all row-major and in bounds.
+            unsafe {
+                matmul(
+                    n,
+                    p,
+                    k,
+                    dst,
+                    (1, p),
+                    true,
+                    w,
+                    (1, k),
+                    col,
+                    (1, p),
+                    Parallelism::None,
+                )
+            }
+        };
+        match par {
+            // Output-channel parallelism: each thread one block of rows of W (and dst);
+            // better than gemm's own split on the small maps of layer3/4 and the branches.
+            Parallelism::Rayon(n) => {
+                let block = c_out.div_ceil(n);
+                dst.par_chunks_mut(block * p)
+                    .zip(w.par_chunks(block * k))
+                    .for_each(|(d, wt)| rows(d.len() / p, d, wt));
+            }
+            _ => rows(c_out, dst, w),
+        }
+    });
 }
 
 /// Whether [`forward_transformed`] reads the transformed kernels for `g` (where the map is
@@ -759,11 +842,11 @@ fn im2col(g: &ConvGeometry, x: &[f32], col: &mut [f32], par: bool) {
     if par {
         col.par_chunks_mut(p)
             .enumerate()
-            .for_each(|(r, row)| fill_row(g, r, x, row));
+            .for_each(|(r, row)| fill_row(g, r, x, 0..g.out()[0], row));
     } else {
         col.chunks_mut(p)
             .enumerate()
-            .for_each(|(r, row)| fill_row(g, r, x, row));
+            .for_each(|(r, row)| fill_row(g, r, x, 0..g.out()[0], row));
     }
 }
 
@@ -773,19 +856,20 @@ fn im2col_batch(g: &ConvGeometry, x: &[f32], col: &mut [f32]) {
     let (p, n, img) = (g.p(), g.batch * g.p(), g.c_in * g.hw());
     col.par_chunks_mut(n).enumerate().for_each(|(r, row)| {
         for (i, seg) in row.chunks_mut(p).enumerate() {
-            fill_row(g, r, &x[i * img..(i + 1) * img], seg);
+            fill_row(g, r, &x[i * img..(i + 1) * img], 0..g.out()[0], seg);
         }
     });
 }
 
 multiversion! {
-    /// Row `r = (c, ki, kj)` of one image's `im2col`: `P` values, every one written.
-    fn fill_row(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) => fill_row_body
+    /// Row `r = (c, ki, kj)` of one image's `im2col`, output rows `oy` of it: `oy.len() · OW`
+    /// values, every one written.
+    fn fill_row(g: &ConvGeometry, r: usize, x: &[f32], oy: Range<usize>, row: &mut [f32]) => fill_row_body
 }
 
 /// [`fill_row`]'s body (inlined into each instruction set's copy).
 #[inline(always)]
-fn fill_row_body(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
+fn fill_row_body(g: &ConvGeometry, r: usize, x: &[f32], rows: Range<usize>, row: &mut [f32]) {
     let [kh, kw] = g.kernel;
     let [sh, sw] = g.stride;
     let [pt, pl, ..] = g.padding;
@@ -797,7 +881,7 @@ fn fill_row_body(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
     let plane = &x[c * h * w..(c + 1) * h * w];
     // Stride 1 with "same" output size: the row is the input plane shifted by one offset, so
     // one contiguous copy plus zeroed border columns builds it.
-    if [sh, sw] == [1, 1] && [oh, ow] == [h, w] {
+    if [sh, sw] == [1, 1] && [oh, ow] == [h, w] && rows == (0..oh) {
         let d = (ki as isize - pt as isize) * w as isize + kj as isize - pl as isize;
         let lo = (-d).clamp(0, p as isize) as usize;
         let hi = (p as isize - d).clamp(lo as isize, p as isize) as usize;
@@ -815,7 +899,7 @@ fn fill_row_body(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
         }
         return;
     }
-    for (oy, dst) in row.chunks_mut(ow).enumerate() {
+    for (oy, dst) in rows.zip(row.chunks_mut(ow)) {
         let iy = oy * sh + ki;
         if iy < pt || iy - pt >= h || ox_lo == ox_hi {
             dst.fill(0.0);
@@ -828,11 +912,7 @@ fn fill_row_body(g: &ConvGeometry, r: usize, x: &[f32], row: &mut [f32]) {
         if sw == 1 {
             dst[ox_lo..ox_hi].copy_from_slice(&src[ix0..ix0 + (ox_hi - ox_lo)]);
         } else {
-            let taps = src[ix0..].iter().step_by(sw);
-            dst[ox_lo..ox_hi]
-                .iter_mut()
-                .zip(taps)
-                .for_each(|(d, s)| *d = *s);
+            strided::gather(&src[ix0..], sw, &mut dst[ox_lo..ox_hi]);
         }
     }
 }
@@ -939,6 +1019,36 @@ pub(crate) unsafe fn matmul(
     (rhs_cs, rhs_rs): (usize, usize),
     par: Parallelism,
 ) {
+    // SAFETY: forwarded to the caller.
+    unsafe {
+        gemm_raw(
+            [m, n, k],
+            dst.as_mut_ptr(),
+            (dst_cs, dst_rs),
+            accumulate,
+            (lhs, (lhs_cs, lhs_rs)),
+            (rhs, (rhs_cs, rhs_rs)),
+            par,
+        )
+    }
+}
+
+/// [`matmul`] into a destination given by its pointer (for blocks of columns of one
+/// output that threads write side by side).
+///
+/// # Safety
+/// Every element the strides reach must lie inside its slice or, for `dst`, inside memory
+/// that no one else reads or writes meanwhile.
+#[allow(clippy::type_complexity)]
+unsafe fn gemm_raw(
+    [m, n, k]: [usize; 3],
+    dst: *mut f32,
+    (dst_cs, dst_rs): (usize, usize),
+    accumulate: bool,
+    (lhs, (lhs_cs, lhs_rs)): (&[f32], (usize, usize)),
+    (rhs, (rhs_cs, rhs_rs)): (&[f32], (usize, usize)),
+    par: Parallelism,
+) {
     if m == 0 || n == 0 {
         return;
     }
@@ -948,7 +1058,7 @@ pub(crate) unsafe fn matmul(
             m,
             n,
             k,
-            dst.as_mut_ptr(),
+            dst,
             dst_cs as isize,
             dst_rs as isize,
             accumulate,
@@ -965,6 +1075,20 @@ pub(crate) unsafe fn matmul(
             false,
             par,
         )
+    }
+}
+
+/// An output buffer that threads write disjoint parts of, through [`gemm_raw`].
+struct SharedOutput(*mut f32);
+
+// SAFETY: the writers' parts are disjoint (each user says why).
+unsafe impl Sync for SharedOutput {}
+
+impl SharedOutput {
+    /// The pointer `offset` floats in (a method, so that closures capture the `Sync`
+    /// wrapper and not its field).
+    fn at(&self, offset: usize) -> *mut f32 {
+        self.0.wrapping_add(offset)
     }
 }
 
@@ -1184,6 +1308,50 @@ pub(crate) mod tests {
                         "{rows}×{cols} at ({r}, {c})"
                     );
                 }
+            }
+        }
+    }
+
+    /// Convolutions whose im2col is built and multiplied in blocks of output rows (the stem
+    /// at 66×64, a strided 3×3 with 32 channels in), per image over the threads (batch 1) and
+    /// each image's blocks on one thread (batch 3), with bias, residual and ReLU: the
+    /// definition's values, with blocks of uneven height.
+    #[test]
+    fn blocked_im2col_forwards_match_the_definition_with_every_epilogue_part() {
+        let g = |c_in, kernel: usize, input| ConvGeometry {
+            batch: 1,
+            c_in,
+            c_out: 20,
+            input,
+            kernel: [kernel; 2],
+            stride: [2, 2],
+            padding: [kernel / 2; 4],
+        };
+        for base in [g(3, 7, [66, 64]), g(32, 3, [41, 40])] {
+            for batch in [1, 3] {
+                let g = ConvGeometry { batch, ..base };
+                for par in [Parallelism::None, Parallelism::Rayon(2)] {
+                    let rows = col_block_rows(&g, par).expect("blocked");
+                    assert!(g.out()[0].div_ceil(rows) >= 2, "{g:?}: one block");
+                }
+                let ([x, w, _], [y, ..]) = drawn(&g, 11);
+                let (bias, residual) = (values(g.c_out, 12), values(y.len(), 13));
+                let e = Epilogue {
+                    bias: Some(&bias),
+                    residual: Some(&residual),
+                    relu: true,
+                };
+                let p = g.p();
+                let want: Vec<f64> = y
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| {
+                        let c = (i / p) % g.c_out;
+                        (v + bias[c] as f64 + residual[i] as f64).max(0.0)
+                    })
+                    .collect();
+                let err = relative(&forward(&g, &x, &w, e), &want);
+                assert!(err < 1e-5, "{g:?}: off by {err:e} of its largest value");
             }
         }
     }

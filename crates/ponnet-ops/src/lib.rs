@@ -28,6 +28,8 @@ mod backend;
 pub mod conv;
 pub mod isa;
 pub mod norm;
+pub mod pool;
+mod strided;
 mod tensor;
 mod winograd;
 

@@ -13,7 +13,10 @@ use gemm::Parallelism;
 use rayon::prelude::*;
 
 use crate::conv::{ConvGeometry, Epilogue, finish_row, matmul, with_buffer};
-use crate::isa::multiversion;
+use crate::isa::{Isa, isa, multiversion};
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 /// Convolutions with fewer input or output channels than this keep im2col (the attention
 /// map's 2 → 1 convolution: its transforms would cost more than its GEMM).
@@ -171,11 +174,18 @@ fn block_body(
     let n = count * tw;
     let floor = epilogue.floor();
     let mut s = vec![0f32; 4 * (2 * tw + 2)];
+    let wide = isa() == Isa::Avx512;
     for c in 0..c_in {
         for k in 0..count {
             let (b, ty) = ((first + k) / th, (first + k) % th);
             let plane = &x[(b * c_in + c) * p..(b * c_in + c + 1) * p];
             let dst = |xi: usize| (xi * c_in + c) * n + k * tw;
+            #[cfg(target_arch = "x86_64")]
+            if wide {
+                // SAFETY: `isa` found AVX-512 on this CPU.
+                unsafe { avx512::input_row(plane, [h, wd], ty, v, dst) };
+                continue;
+            }
             input_row(plane, [h, wd], ty, &mut s, v, dst);
         }
     }
@@ -219,10 +229,8 @@ fn block_body(
                 &r2[tiles.clone()],
                 &r3[tiles],
             ];
-            let rows = top.chunks_exact_mut(2).zip(bottom.chunks_exact_mut(2));
-            for (tx, (t, bt)) in rows.enumerate() {
-                (t[0], t[1], bt[0], bt[1]) = (r[0][tx], r[1][tx], r[2][tx], r[3][tx]);
-            }
+            interleave(r[0], r[1], top, wide);
+            interleave(r[2], r[3], bottom, wide);
             let oy = 2 * ty;
             let height = 2.min(h - oy);
             let offset = (b * c_out + co) * p + oy * wd;
@@ -236,6 +244,20 @@ fn block_body(
                 finish_row(row, src, bias, r, floor);
             }
         }
+    }
+}
+
+/// `out[2i] = a[i]`, `out[2i + 1] = b[i]`: a tile row's two output rows from its tiles'
+/// columns (with AVX-512 registers where `wide`).
+#[inline(always)]
+fn interleave(a: &[f32], b: &[f32], out: &mut [f32], wide: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        // SAFETY: `wide` says `isa` found AVX-512 on this CPU.
+        return unsafe { avx512::interleave(a, b, out) };
+    }
+    for ((pair, a), b) in out.chunks_exact_mut(2).zip(a).zip(b) {
+        (pair[0], pair[1]) = (*a, *b);
     }
 }
 
@@ -524,6 +546,58 @@ mod tests {
                      max error {worst} at scale {scale}"
                 );
             }
+        }
+    }
+
+    /// The AVX-512 input transform gives the portable one's bits on every width from 1 to
+    /// 70 (1 to 35 tiles: one, two and three registers a row, every tail) and on the first,
+    /// inner and last tile rows of odd and even heights (missing rows above and below), with
+    /// signed zeros in the plane (where `d1 + 0` and `d1` differ).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx512_input_transform_gives_the_portable_bits_on_every_width() {
+        if crate::isa::detected() < Isa::Avx512 {
+            println!("no AVX-512 on this CPU: nothing to compare");
+            return;
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for w in 1..=70 {
+            for h in [1, 2, 5, 6] {
+                let mut plane = values(h * w, w as u64);
+                for (i, x) in plane.iter_mut().enumerate().filter(|(i, _)| i % 5 == 0) {
+                    *x = if i % 2 == 0 { -0.0 } else { 0.0 };
+                }
+                let tw = w.div_ceil(2);
+                let dst = |xi: usize| xi * (tw + 3) + 1;
+                for ty in 0..h.div_ceil(2) {
+                    let mut want = vec![f32::NAN; 16 * (tw + 3)];
+                    let mut got = want.clone();
+                    let mut s = vec![0f32; 4 * (2 * tw + 2)];
+                    input_row(&plane, [h, w], ty, &mut s, &mut want, dst);
+                    // SAFETY: checked above that this CPU has AVX-512.
+                    unsafe { avx512::input_row(&plane, [h, w], ty, &mut got, dst) };
+                    assert_eq!(bits(&got), bits(&want), "{h}×{w}, tile row {ty}");
+                }
+            }
+        }
+    }
+
+    /// The AVX-512 interleave of a tile row's output columns gives the portable one's values
+    /// for every length from 0 to 40 tiles.
+    #[test]
+    fn the_interleave_of_output_columns_is_the_same_on_every_instruction_set() {
+        let wide = crate::isa::detected() == Isa::Avx512;
+        for n in 0..=40 {
+            let (a, b) = (values(n, 1), values(n, 2));
+            let (mut got, mut want) = (vec![f32::NAN; 2 * n], vec![f32::NAN; 2 * n]);
+            interleave(&a, &b, &mut got, wide);
+            interleave(&a, &b, &mut want, false);
+            assert_eq!(got, want, "{n} tiles");
+            assert!(want.iter().step_by(2).eq(a.iter()), "{n}: left columns");
+            assert!(
+                want.iter().skip(1).step_by(2).eq(b.iter()),
+                "{n}: right columns"
+            );
         }
     }
 

@@ -1,4 +1,5 @@
-//! The stem's `maxpool(relu(·))` on the CPU inference path: one pass, vectorisable rows.
+//! The stem's `maxpool(relu(·))` on the CPU inference path: one pass of the host kernel
+//! [`ponnet_ops::pool::max_pool_relu`] (at this CPU's vector width).
 //!
 //! Flex's max-pool is scalar with NaN checks on every comparison; after BN folding the stem
 //! is `maxpool(relu(conv1 x))`, and since `relu(max(window)) = max(0, window)` the ReLU
@@ -7,7 +8,7 @@
 use burn::nn::PaddingConfig2d;
 use burn::nn::pool::MaxPool2d;
 use burn::tensor::{Tensor, TensorData};
-use rayon::prelude::*;
+use ponnet_ops::pool::{self, PoolGeometry};
 
 use burn::backend::DispatchDevice;
 
@@ -47,40 +48,18 @@ pub fn max_pool_relu(pool: &MaxPool2d, x: Tensor<4>) -> Result<Tensor<4>, Tensor
     let [b, c, h, w] = x.dims();
     let [kh, kw] = pool.kernel_size;
     let [sh, sw] = pool.stride;
-    if h + 2 * pad[0] < kh || w + 2 * pad[1] < kw {
+    let geometry = PoolGeometry {
+        planes: b * c,
+        input: [h, w],
+        kernel: [kh, kw],
+        stride: [sh, sw],
+        padding: pad,
+    };
+    let Some([oh, ow]) = geometry.output() else {
         return Err(x);
-    }
-    let oh = (h + 2 * pad[0] - kh) / sh + 1;
-    let ow = (w + 2 * pad[1] - kw) / sw + 1;
+    };
     let device = x.device();
-    let data = host(x);
-    let mut out = vec![0f32; b * c * oh * ow];
-    out.par_chunks_mut(oh * ow)
-        .zip(data.par_chunks(h * w))
-        .for_each_init(
-            || vec![0f32; w],
-            |rowmax, (dst, src)| {
-                for (oy, drow) in dst.chunks_mut(ow).enumerate() {
-                    // Vertical maximum of the window's rows (with 0 = the ReLU) …
-                    rowmax.fill(0.0);
-                    let y0 = (oy * sh) as isize - pad[0] as isize;
-                    for y in y0.max(0)..(y0 + kh as isize).min(h as isize) {
-                        let srow = &src[y as usize * w..(y as usize + 1) * w];
-                        rowmax
-                            .iter_mut()
-                            .zip(srow)
-                            .for_each(|(m, v)| *m = m.max(*v));
-                    }
-                    // … then the horizontal maximum of each window.
-                    for (ox, d) in drow.iter_mut().enumerate() {
-                        let x0 = (ox * sw) as isize - pad[1] as isize;
-                        let lo = x0.max(0) as usize;
-                        let hi = ((x0 + kw as isize).min(w as isize)) as usize;
-                        *d = rowmax[lo..hi].iter().fold(0f32, |m, v| m.max(*v));
-                    }
-                }
-            },
-        );
+    let out = pool::max_pool_relu(&geometry, &host(x));
     Ok(Tensor::from_data(
         TensorData::new(out, [b, c, oh, ow]),
         &device,
