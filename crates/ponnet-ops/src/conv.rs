@@ -133,11 +133,13 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
     let (p, c_out, hw) = (g.p(), g.c_out, g.hw());
     let mut out = vec![0f32; g.batch * c_out * p];
     let per_image = |(i, dst): (usize, &mut [f32]), par: Parallelism| {
-        // dst starts as bias (+ residual); the GEMM accumulates onto it.
+        // dst starts as bias (+ residual) and the GEMM accumulates onto it; without either
+        // (the convolutions before a BatchNorm in training) the GEMM writes it.
+        let accumulate = epilogue.bias.is_some() || epilogue.residual.is_some();
         let res = epilogue
             .residual
             .map(|r| &r[i * c_out * p..(i + 1) * c_out * p]);
-        for (c, plane) in dst.chunks_mut(p).enumerate() {
+        for (c, plane) in dst.chunks_mut(p).enumerate().filter(|_| accumulate) {
             let b = epilogue.bias.map_or(0.0, |b| b[c]);
             match res {
                 Some(r) => plane
@@ -149,9 +151,9 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
         }
         let src = &x[i * g.c_in * hw..(i + 1) * g.c_in * hw];
         if let Some(rows) = col_block_rows(g, par) {
-            blocked_gemm(g, src, w, dst, rows, par);
+            blocked_gemm(g, src, w, (dst, accumulate), rows, par);
         } else {
-            full_gemm(g, src, w, dst, par);
+            full_gemm(g, src, w, (dst, accumulate), par);
         }
         if epilogue.relu {
             dst.iter_mut().for_each(|v| *v = v.max(0.0));
@@ -190,13 +192,14 @@ fn col_block_rows(g: &ConvGeometry, par: Parallelism) -> Option<usize> {
     (blocks >= threads.max(2)).then(|| oh.div_ceil(blocks))
 }
 
-/// `dst[C_out, P] += W · im2col(src)`, blocks of `rows` output rows at a time (over the
-/// threads when `par`): each block's im2col rows, then its GEMM on all output channels.
+/// `dst[C_out, P] (+)= W · im2col(src)` (`+=` when `accumulate`), blocks of `rows` output
+/// rows at a time (over the threads when `par`): each block's im2col rows, then its GEMM
+/// on all output channels.
 fn blocked_gemm(
     g: &ConvGeometry,
     src: &[f32],
     w: &[f32],
-    dst: &mut [f32],
+    (dst, accumulate): (&mut [f32], bool),
     rows: usize,
     par: Parallelism,
 ) {
@@ -217,7 +220,7 @@ fn blocked_gemm(
                     [c_out, n, k],
                     out.at(oy.start * ow),
                     (1, p),
-                    true,
+                    accumulate,
                     (w, (1, k)),
                     (col, (1, n)),
                     Parallelism::None,
@@ -231,9 +234,15 @@ fn blocked_gemm(
     }
 }
 
-/// `dst[C_out, P] += W · im2col(src)` on one im2col of the whole image (threaded over
-/// blocks of output channels when `par`).
-fn full_gemm(g: &ConvGeometry, src: &[f32], w: &[f32], dst: &mut [f32], par: Parallelism) {
+/// `dst[C_out, P] (+)= W · im2col(src)` (`+=` when `accumulate`) on one im2col of the
+/// whole image (threaded over blocks of output channels when `par`).
+fn full_gemm(
+    g: &ConvGeometry,
+    src: &[f32],
+    w: &[f32],
+    (dst, accumulate): (&mut [f32], bool),
+    par: Parallelism,
+) {
     let (p, k, c_out) = (g.p(), g.k(), g.c_out);
     with_col(g, src, par, |col| {
         // dst[C_out, P] += W[C_out, K] · col[K, P]
@@ -246,7 +255,7 @@ fn full_gemm(g: &ConvGeometry, src: &[f32], w: &[f32], dst: &mut [f32], par: Par
                     k,
                     dst,
                     (1, p),
-                    true,
+                    accumulate,
                     w,
                     (1, k),
                     col,
