@@ -245,7 +245,7 @@ fn full_gemm(
 ) {
     let (p, k, c_out) = (g.p(), g.k(), g.c_out);
     with_col(g, src, par, |col| {
-        // dst[C_out, P] += W[C_out, K] · col[K, P]
+        // dst[C_out, P] (+)= W[C_out, K] · col[K, P]
         let rows = |n: usize, dst: &mut [f32], w: &[f32]| {
             // SAFETY: dst is n×p, w n×k and col k×p, all row-major and in bounds.
             unsafe {
@@ -1087,8 +1087,9 @@ unsafe fn gemm_raw(
     }
 }
 
-/// An output buffer that threads write disjoint parts of, through [`gemm_raw`].
-struct SharedOutput(*mut f32);
+/// An output buffer that threads write disjoint parts of: blocks of columns through
+/// [`gemm_raw`], Winograd's blocks of rows through [`SharedOutput::slice`].
+pub(crate) struct SharedOutput(pub(crate) *mut f32);
 
 // SAFETY: the writers' parts are disjoint (each user says why).
 unsafe impl Sync for SharedOutput {}
@@ -1098,6 +1099,16 @@ impl SharedOutput {
     /// wrapper and not its field).
     fn at(&self, offset: usize) -> *mut f32 {
         self.0.wrapping_add(offset)
+    }
+
+    /// `len` floats from `offset`.
+    ///
+    /// # Safety
+    /// The range lies inside the buffer and no other live slice overlaps it.
+    #[allow(clippy::mut_from_ref)]
+    pub(crate) unsafe fn slice(&self, offset: usize, len: usize) -> &mut [f32] {
+        // SAFETY: forwarded to the caller.
+        unsafe { std::slice::from_raw_parts_mut(self.0.add(offset), len) }
     }
 }
 

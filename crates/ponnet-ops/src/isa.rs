@@ -65,6 +65,14 @@ fn detect() -> Isa {
     Isa::Baseline
 }
 
+/// The AVX-512 mask with lanes `from..to` (of 16) set: the masked loads and stores of the
+/// hand-written AVX-512 kernels (`strided`, `winograd::avx512`).
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn lanes(from: usize, to: usize) -> u16 {
+    let upto = |n: usize| if n >= 16 { u16::MAX } else { (1u16 << n) - 1 };
+    upto(to) & !upto(from)
+}
+
 /// `fn $name(args) -> ret` running `$inner(args)` compiled for this CPU's [`isa`]:
 /// `$inner` is `#[inline(always)]`, so its loops are inlined into a copy per instruction set
 /// and vectorised at that width. Floating-point results are the same on every copy (no

@@ -50,14 +50,15 @@ pub fn max_pool_relu(g: &PoolGeometry, x: &[f32]) -> Vec<f32> {
     out.par_chunks_mut(oh * ow)
         .zip(x.par_chunks(h * w))
         .for_each_init(
-            || vec![0f32; padded + (g.kernel[1] + 1) * ow],
+            || vec![0f32; padded + ow],
             |scratch, (dst, src)| plane(g, src, dst, scratch),
         );
     out
 }
 
 multiversion! {
-    /// One plane of [`max_pool_relu`]; `scratch` holds a padded row and the window columns.
+    /// One plane of [`max_pool_relu`]; `scratch` holds a padded row and one window column
+    /// (`OW` floats).
     fn plane(g: &PoolGeometry, src: &[f32], dst: &mut [f32], scratch: &mut [f32]) => plane_body
 }
 
@@ -68,7 +69,7 @@ multiversion! {
 fn plane_body(g: &PoolGeometry, src: &[f32], dst: &mut [f32], scratch: &mut [f32]) {
     let ([h, w], [kh, kw], [sh, sw], [ph, pw]) = (g.input, g.kernel, g.stride, g.padding);
     let [_, ow] = g.output().expect("checked by max_pool_relu");
-    let (row, taps) = scratch.split_at_mut(w + 2 * pw + kw);
+    let (row, column) = scratch.split_at_mut(w + 2 * pw + kw);
     for (oy, drow) in dst.chunks_mut(ow).enumerate() {
         row.fill(0.0);
         let y0 = (oy * sh) as isize - ph as isize;
@@ -81,7 +82,6 @@ fn plane_body(g: &PoolGeometry, src: &[f32], dst: &mut [f32], scratch: &mut [f32
         }
         drow.fill(0.0);
         for j in 0..kw {
-            let column = &mut taps[..ow];
             strided::gather(&row[j..], sw, column);
             drow.iter_mut()
                 .zip(column.iter())

@@ -20,15 +20,11 @@ pub(crate) fn gather(src: &[f32], stride: usize, dst: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
+    use crate::isa::lanes;
     use std::arch::x86_64::{
-        __mmask16, _mm512_loadu_ps, _mm512_mask_storeu_ps, _mm512_maskz_loadu_ps,
-        _mm512_permutex2var_ps, _mm512_setr_epi32, _mm512_storeu_ps,
+        _mm512_loadu_ps, _mm512_mask_storeu_ps, _mm512_maskz_loadu_ps, _mm512_permutex2var_ps,
+        _mm512_setr_epi32, _mm512_storeu_ps,
     };
-
-    /// The lanes `0..n` (of 16) set.
-    fn first(n: usize) -> __mmask16 {
-        if n >= 16 { u16::MAX } else { (1u16 << n) - 1 }
-    }
 
     /// `dst[i] = src[2i]`, 16 at a time.
     #[target_feature(enable = "avx512f")]
@@ -51,18 +47,18 @@ mod avx512 {
                         _mm512_loadu_ps(rest[16..].as_ptr()),
                     ),
                     0 => {
-                        let a = _mm512_maskz_loadu_ps(first(lo), rest.as_ptr());
+                        let a = _mm512_maskz_loadu_ps(lanes(0, lo), rest.as_ptr());
                         (a, a)
                     }
                     _ => (
                         _mm512_loadu_ps(rest.as_ptr()),
-                        _mm512_maskz_loadu_ps(first(hi), rest[16..].as_ptr()),
+                        _mm512_maskz_loadu_ps(lanes(0, hi), rest[16..].as_ptr()),
                     ),
                 };
                 let value = _mm512_permutex2var_ps(a, even, b);
                 match out.len() {
                     16 => _mm512_storeu_ps(out.as_mut_ptr(), value),
-                    n => _mm512_mask_storeu_ps(out.as_mut_ptr(), first(n), value),
+                    n => _mm512_mask_storeu_ps(out.as_mut_ptr(), lanes(0, n), value),
                 }
             }
         }

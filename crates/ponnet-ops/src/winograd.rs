@@ -12,7 +12,7 @@
 use gemm::Parallelism;
 use rayon::prelude::*;
 
-use crate::conv::{ConvGeometry, Epilogue, finish_row, matmul, with_buffer};
+use crate::conv::{ConvGeometry, Epilogue, SharedOutput, finish_row, matmul, with_buffer};
 use crate::isa::{Isa, isa, multiversion};
 
 #[cfg(target_arch = "x86_64")]
@@ -64,24 +64,6 @@ fn block_rows(g: &ConvGeometry) -> usize {
         .clamp(1, (MAX_TILES / tw).max(1))
 }
 
-/// A shared output buffer that blocks write disjoint rows of.
-struct Output(*mut f32);
-
-// SAFETY: every block writes only the output rows of its own tile rows (see `forward`).
-unsafe impl Sync for Output {}
-
-impl Output {
-    /// `len` floats from `offset` (a method, so that closures capture the `Sync` wrapper).
-    ///
-    /// # Safety
-    /// The range lies inside the buffer and no other live slice overlaps it.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn slice(&self, offset: usize, len: usize) -> &mut [f32] {
-        // SAFETY: forwarded to the caller.
-        unsafe { std::slice::from_raw_parts_mut(self.0.add(offset), len) }
-    }
-}
-
 /// `act(conv(x, w) + bias + residual)` for a geometry that [`applies`]: `x`
 /// `[B, C_in, H, W]`, `w` `[C_out, C_in·9]`, the result `[B, C_out, H, W]`.
 ///
@@ -121,7 +103,7 @@ pub(crate) fn transformed_forward(
     let thin = rows * tw < MIN_TILES;
     let rows = if thin { units } else { rows };
     let mut out = vec![0f32; g.batch * c_out * p];
-    let shared = Output(out.as_mut_ptr());
+    let shared = SharedOutput(out.as_mut_ptr());
     (0..units.div_ceil(rows)).into_par_iter().for_each(|blk| {
         let first = blk * rows;
         let count = rows.min(units - first);
@@ -145,7 +127,7 @@ multiversion! {
         x: &[f32],
         u: &[f32],
         epilogue: Epilogue<'_>,
-        out: &Output,
+        out: &SharedOutput,
         rows: (usize, usize),
         thin: bool,
         v: &mut [f32],
@@ -161,7 +143,7 @@ fn block_body(
     x: &[f32],
     u: &[f32],
     epilogue: Epilogue<'_>,
-    out: &Output,
+    out: &SharedOutput,
     (first, count): (usize, usize),
     thin: bool,
     v: &mut [f32],

@@ -7,25 +7,14 @@
 //! store. The operations and their order are the portable ones, so the values are the
 //! same to the bit.
 
+use crate::isa::lanes;
 use std::arch::x86_64::{
-    __m512, __m512i, __mmask16, _mm512_add_ps, _mm512_mask_storeu_ps, _mm512_maskz_loadu_ps,
+    __m512, __m512i, _mm512_add_ps, _mm512_mask_storeu_ps, _mm512_maskz_loadu_ps,
     _mm512_permutex2var_ps, _mm512_set1_ps, _mm512_setr_epi32, _mm512_setzero_ps, _mm512_sub_ps,
 };
 
 /// Tiles per step: the lanes of one register.
 const LANES: usize = 16;
-
-/// The lanes `from..to` (of 16) set.
-fn lanes(from: usize, to: usize) -> __mmask16 {
-    let upto = |n: usize| {
-        if n >= LANES {
-            u16::MAX
-        } else {
-            (1u16 << n) - 1
-        }
-    };
-    upto(to) & !upto(from)
-}
 
 /// Padded columns `q .. q + 16` of one input row (padded column `p` is the row's column
 /// `p − 1`; outside the row, and for a row outside the map (`None`), zeros).
