@@ -627,7 +627,13 @@ pub struct FolderLock {
 }
 
 impl FolderLock {
-    /// Takes the lock without waiting; an error names the folder when another process holds it.
+    /// How long [`FolderLock::acquire`] waits for a held lock before it gives up: a lock
+    /// just released can stay held for a moment in a child process that was being forked
+    /// (it shares the open file until its `exec` closes it).
+    pub const PATIENCE: std::time::Duration = std::time::Duration::from_millis(500);
+
+    /// Takes the lock, waiting at most [`FolderLock::PATIENCE`]; an error names the folder
+    /// when another process still holds it.
     pub fn acquire(folder: &Path) -> Result<Self, DataError> {
         let path = folder.join(".lock");
         let file = std::fs::OpenOptions::new()
@@ -639,7 +645,24 @@ impl FolderLock {
                 path: path.clone(),
                 message: e.to_string(),
             })?;
-        match file.try_lock() {
+        let start = std::time::Instant::now();
+        loop {
+            match file.try_lock() {
+                Err(std::fs::TryLockError::WouldBlock) if start.elapsed() < Self::PATIENCE => {
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+                other => return Self::held_or_error(file, other, folder, path),
+            }
+        }
+    }
+
+    fn held_or_error(
+        file: std::fs::File,
+        tried: Result<(), std::fs::TryLockError>,
+        folder: &Path,
+        path: std::path::PathBuf,
+    ) -> Result<Self, DataError> {
+        match tried {
             Ok(()) => Ok(Self { _file: file }),
             Err(std::fs::TryLockError::WouldBlock) => Err(DataError::Invalid {
                 path: folder.to_path_buf(),

@@ -284,3 +284,31 @@ fn depth_files_of_the_wrong_size_or_with_bad_values_are_refused_naming_the_file(
         }
     }
 }
+
+#[test]
+fn a_folder_lock_released_within_its_patience_is_taken_and_one_held_longer_is_refused() {
+    use ponnet_domain::FolderLock;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    // Released a moment after the second writer asks (as a forking child's copy would be).
+    let held = FolderLock::acquire(dir.path()).unwrap();
+    let release = std::thread::spawn(move || {
+        std::thread::sleep(FolderLock::PATIENCE / 10);
+        drop(held);
+    });
+    let taken = FolderLock::acquire(dir.path());
+    release.join().unwrap();
+    assert!(taken.is_ok(), "{:?}", taken.err());
+    // Held throughout: refused after the patience, with the folder and the rule in the error.
+    let start = Instant::now();
+    let err = FolderLock::acquire(dir.path()).unwrap_err();
+    assert!(start.elapsed() >= FolderLock::PATIENCE);
+    assert!(start.elapsed() < FolderLock::PATIENCE + Duration::from_secs(5));
+    let text = err.to_string();
+    assert!(
+        text.contains("in use by another ponnet process")
+            && text.contains(&dir.path().display().to_string()),
+        "{text}"
+    );
+    drop(taken);
+}
