@@ -4,7 +4,8 @@
 //!
 //! The convolution's residual and ReLU are Burn's differentiable ops after the tracked
 //! convolution (the inner backend's fused epilogue is for inference); BatchNorm's residual
-//! and ReLU are part of its tracked op (a ResNet block ends in `relu(bn(·) + identity)`).
+//! and ReLU are part of its tracked op (a ResNet block ends in `relu(bn(·) + identity)`), as
+//! the ReLU is of the stem's max pool.
 
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -15,7 +16,7 @@ use burn::backend::ops::ConvOptions;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, AutodiffBackend};
 
-use crate::backend::{OptionalTensor, PonNetOps};
+use crate::backend::{OptionalTensor, PonNetOps, PoolWindow};
 
 /// Backward of a convolution with a bias: parents `x`, `weight`, `bias`.
 #[derive(Debug)]
@@ -151,6 +152,24 @@ impl<B: PonNetOps> Backward<B, 4> for NormTrainResidual {
     }
 }
 
+/// Backward of `maxpool(relu(x))`: parent `x`.
+#[derive(Debug)]
+struct MaxPoolRelu;
+
+impl<B: PonNetOps> Backward<B, 1> for MaxPoolRelu {
+    /// The pool's input and windows.
+    type State = (FloatTensor<B>, PoolWindow);
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        if let Some(node) = node {
+            let (x, window) = ops.state;
+            grads.register::<B>(node.id, B::max_pool_relu_backward(x, grad, window));
+        }
+    }
+}
+
 /// `output` as the result of `op` on `nodes`: with `state` kept for the backward pass when
 /// a parent is tracked, as an untracked result otherwise.
 fn record<B: PonNetOps, C: CheckpointStrategy, O: Backward<B, N>, const N: usize>(
@@ -234,5 +253,12 @@ impl<B: PonNetOps, C: CheckpointStrategy> PonNetOps for Autodiff<B, C> {
             None => record::<B, C, _, 3>(NormTrain, nodes, state, y),
         };
         (output, Self::from_inner(mean), Self::from_inner(variance))
+    }
+
+    fn max_pool_relu(x: FloatTensor<Self>, window: PoolWindow) -> FloatTensor<Self> {
+        let nodes = [x.node()];
+        let x = x.into_primitive();
+        let y = B::max_pool_relu(x.clone(), window);
+        record::<B, C, _, 1>(MaxPoolRelu, nodes, (x, window), y)
     }
 }

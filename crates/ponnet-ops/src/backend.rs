@@ -2,19 +2,23 @@
 //! and, for training, on Burn's autodiff decorator with hand-written backward passes.
 //!
 //! Each method's default body is Burn's own op, so the trait also states what the op
-//! computes; Flex overrides every method with the host kernels of [`crate::conv`] and
-//! [`crate::norm`] (falling back to the default for what they do not cover: other dtypes,
+//! computes; Flex overrides every method with the host kernels of [`crate::conv`],
+//! [`crate::norm`], [`crate::adam`] and [`crate::pool`] (falling back to the default for what they do not cover: other dtypes,
 //! groups, dilation).
 
 use burn::backend::flex::FlexTensor;
 use burn::backend::ops::{ConvOptions, ModuleOps};
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Backend, DType, ExtensionType, Flex, TensorMetadata, backend_extension};
+use burn::backend::{
+    Backend, DType, ExtensionType, Flex, TensorMetadata, backend_extension,
+    get_or_init_device_settings,
+};
 use burn::tensor::{Shape, TensorData};
 
 use crate::adam::{self, AdamStep};
 use crate::conv::{self, ConvGeometry, Epilogue};
 use crate::norm::{self, NormGeometry};
+use crate::pool::{self, PoolGeometry};
 
 /// A tensor argument that may be absent (the extension macro takes no `Option` of a tensor).
 #[derive(ExtensionType, Debug)]
@@ -49,7 +53,8 @@ impl<B: Backend> From<Option<FloatTensor<B>>> for OptionalTensor<B> {
     }
 }
 
-/// Convolution and BatchNorm with their backward passes, per backend.
+/// Convolution, BatchNorm, the Adam step and the stem's `maxpool(relu(·))`, with their
+/// backward passes, per backend.
 #[backend_extension(Flex, Autodiff: cfg(feature = "autodiff"))]
 pub trait PonNetOps: Backend {
     /// `act(conv2d(x, weight) + bias + residual)`, `act` = ReLU when `relu`.
@@ -159,6 +164,90 @@ pub trait PonNetOps: Backend {
         let relu_output = relu_output.into_option();
         burn_norm_train_backward::<Self>(x, gamma, mean, variance, relu_output, epsilon, grad)
     }
+
+    /// `maxpool(relu(x))`, `x` `[B, C, H, W]`, over the windows of `pool` (no dilation,
+    /// floor mode).
+    fn max_pool_relu(x: FloatTensor<Self>, pool: PoolWindow) -> FloatTensor<Self> {
+        burn_max_pool_relu::<Self>(x, pool)
+    }
+
+    /// The gradient of [`PonNetOps::max_pool_relu`] with respect to `x` given its output's
+    /// `grad`: each output's gradient at its window's first maximum (row-major), where that
+    /// maximum is positive.
+    fn max_pool_relu_backward(
+        x: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        pool: PoolWindow,
+    ) -> FloatTensor<Self> {
+        burn_max_pool_relu_backward::<Self>(x, grad, pool)
+    }
+}
+
+/// A max pool's windows: `kernel` rows and columns every `stride`, `padding` on each side
+/// (rows, columns); no dilation, floor mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PoolWindow {
+    /// Window rows and columns.
+    pub kernel: [usize; 2],
+    /// Stride along rows and columns.
+    pub stride: [usize; 2],
+    /// Padding on each side, rows and columns.
+    pub padding: [usize; 2],
+}
+
+impl PoolWindow {
+    /// The host kernels' geometry for `x` `[B, C, H, W]`; `None` where they do not cover it:
+    /// not 4-D, no output, or a padding over half the window (a window of padding alone,
+    /// whose maximum is −∞ in Burn's pool).
+    pub fn geometry(&self, shape: &Shape) -> Option<PoolGeometry> {
+        let half = (0..2).all(|i| 2 * self.padding[i] <= self.kernel[i]);
+        let g = (shape.num_dims() == 4 && half).then(|| PoolGeometry {
+            planes: shape[0] * shape[1],
+            input: [shape[2], shape[3]],
+            kernel: self.kernel,
+            stride: self.stride,
+            padding: self.padding,
+        })?;
+        g.output().map(|_| g)
+    }
+}
+
+/// [`PonNetOps::max_pool_relu`] on Burn's ops of `B` (its default and Flex's fallback).
+fn burn_max_pool_relu<B: Backend>(x: FloatTensor<B>, pool: PoolWindow) -> FloatTensor<B> {
+    let PoolWindow {
+        kernel,
+        stride,
+        padding,
+    } = pool;
+    B::max_pool2d(B::relu(x), kernel, stride, padding, [1, 1], false)
+}
+
+/// [`PonNetOps::max_pool_relu_backward`] on Burn's ops of `B` (its default and Flex's
+/// fallback): Burn's pool with indices on `relu(x)`, its backward, masked by the ReLU.
+fn burn_max_pool_relu_backward<B: Backend>(
+    x: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    pool: PoolWindow,
+) -> FloatTensor<B> {
+    let PoolWindow {
+        kernel,
+        stride,
+        padding,
+    } = pool;
+    let y = B::relu(x);
+    let int = get_or_init_device_settings::<B>(&y.device()).int_dtype;
+    let r = B::max_pool2d_with_indices(y.clone(), kernel, stride, padding, [1, 1], false, int);
+    let d = B::max_pool2d_with_indices_backward(
+        y.clone(),
+        kernel,
+        stride,
+        padding,
+        [1, 1],
+        false,
+        grad,
+        r.indices,
+    );
+    B::relu_backward(y, d.x_grad)
 }
 
 /// `act(y + residual)`, `act` = ReLU when `relu`, on Burn's ops of `B`.
@@ -543,5 +632,23 @@ impl PonNetOps for Flex {
             tensor(r.beta, [g.channels]),
             dz,
         )
+    }
+
+    fn max_pool_relu(x: FlexTensor, window: PoolWindow) -> FlexTensor {
+        let Some(g) = window.geometry(&x.shape()).filter(|_| all_f32(&[Some(&x)])) else {
+            return burn_max_pool_relu::<Self>(x, window);
+        };
+        let s = x.shape();
+        let [oh, ow] = g.output().expect("checked by geometry");
+        tensor(pool::max_pool_relu(&g, &values(&x)), [s[0], s[1], oh, ow])
+    }
+
+    fn max_pool_relu_backward(x: FlexTensor, grad: FlexTensor, window: PoolWindow) -> FlexTensor {
+        let g = window.geometry(&x.shape());
+        let Some(g) = g.filter(|_| all_f32(&[Some(&x), Some(&grad)])) else {
+            return burn_max_pool_relu_backward::<Self>(x, grad, window);
+        };
+        let dx = pool::max_pool_relu_backward(&g, &values(&x), &values(&grad));
+        tensor(dx, x.shape())
     }
 }

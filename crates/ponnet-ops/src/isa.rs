@@ -115,8 +115,8 @@ pub(crate) use multiversion;
 mod tests {
     //! The kernels' instruction-set copies give the same bits: every convolution path (Winograd,
     //! im2col per image and batched, the col2im input gradient, the weight gradient),
-    //! BatchNorm's forward and backward and the Adam step, run under [`limit_isa`] at each
-    //! instruction set this CPU has, against the widest. The other tests check the widest
+    //! BatchNorm's forward and backward, the Adam step and the stem's pool, run under
+    //! [`limit_isa`] at each instruction set this CPU has, against the widest. The other tests check the widest
     //! against the definition (`f64` references, Burn's own ops), so this covers the narrower
     //! ones too (the AVX2 and baseline copies on an AVX-512 machine). One test changes the limit
     //! (it is global; the unit tests running beside it meanwhile give the same bits).
@@ -126,6 +126,7 @@ mod tests {
     use crate::conv::tests::values;
     use crate::conv::{self, ConvGeometry, Epilogue};
     use crate::norm::{self, NormGeometry};
+    use crate::pool::{self, PoolGeometry};
 
     /// `(name, geometry)`: the stem, a Winograd 3×3, a strided 3×3, at odd and even sizes.
     fn geometries() -> Vec<(&'static str, ConvGeometry)> {
@@ -168,8 +169,9 @@ mod tests {
     }
 
     /// BatchNorm with residual and ReLU, forward and backward, and two Adam steps, on `[3, 5, 37]`
-    /// (a plane that is no multiple of any vector width).
-    fn run_norm_and_adam() -> Vec<Vec<f32>> {
+    /// (a plane that is no multiple of any vector width); the stem's pool forward and backward
+    /// on an odd map.
+    fn run_norm_adam_and_pool() -> Vec<Vec<f32>> {
         let g = NormGeometry {
             batch: 3,
             channels: 5,
@@ -193,8 +195,20 @@ mod tests {
             adam::step(&s, &mut p, &dy, &mut m, &mut v);
         }
         let masked = b.masked.unwrap_or_default();
+        let pool = PoolGeometry {
+            planes: 4,
+            input: [37, 35],
+            kernel: [3, 3],
+            stride: [2, 2],
+            padding: [1, 1],
+        };
+        let (px, pdy) = (values(4 * 37 * 35, 12), values(4 * 19 * 18, 13));
+        let (py, pdx) = (
+            pool::max_pool_relu(&pool, &px),
+            pool::max_pool_relu_backward(&pool, &px, &pdy),
+        );
         vec![
-            f.output, f.mean, f.variance, b.x, b.gamma, b.beta, masked, p, m, v,
+            f.output, f.mean, f.variance, b.x, b.gamma, b.beta, masked, p, m, v, py, pdx,
         ]
     }
 
@@ -212,7 +226,7 @@ mod tests {
         assert_eq!(isa(), widest, "no limit before the first call");
         let cases = geometries();
         let expected: Vec<_> = cases.iter().map(|(_, g)| run(g)).collect();
-        let expected_norm = run_norm_and_adam();
+        let expected_norm = run_norm_adam_and_pool();
         let narrower: Vec<Isa> = Isa::ALL.into_iter().filter(|&i| i < widest).collect();
         for &set in &narrower {
             assert_eq!(
@@ -243,8 +257,14 @@ mod tests {
                 "p",
                 "m",
                 "v",
+                "pool",
+                "pool dx",
             ];
-            for ((what, got), want) in names.iter().zip(run_norm_and_adam()).zip(&expected_norm) {
+            for ((what, got), want) in names
+                .iter()
+                .zip(run_norm_adam_and_pool())
+                .zip(&expected_norm)
+            {
                 let first = first_difference(&got, want);
                 assert!(
                     first.is_none(),

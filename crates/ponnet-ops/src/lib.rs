@@ -1,10 +1,10 @@
-//! PonNet's convolution and BatchNorm as Burn backend-extension ops.
+//! PonNet's convolution, BatchNorm and stem pool as Burn backend-extension ops.
 //!
-//! [`conv2d`] and [`batch_norm_train`] are the calls the layers make on every device (and
-//! [`adam_step`] the optimiser's): on
-//! Flex (with or without autodiff) they run the host kernels of [`conv`] and [`norm`] through
-//! the [`PonNetOps`] extension, with their own backward passes in training; on every other
-//! device (NdArray, wgpu) they are Burn's own ops.
+//! [`conv2d`], [`batch_norm_train`] and [`max_pool_relu`] are the calls the layers make on
+//! every device (and [`adam_step`] the optimiser's): on Flex (with or without autodiff) they
+//! run the host kernels of [`conv`], [`norm`] and [`pool`] through the [`PonNetOps`]
+//! extension, with their own backward passes in training; on every other device (NdArray,
+//! wgpu) they are Burn's own ops.
 //!
 //! ```
 //! use burn::backend::ops::ConvOptions;
@@ -35,9 +35,9 @@ mod winograd;
 
 pub use adam::AdamStep;
 pub use allocator::{Allocator, keep_freed_buffers};
-pub use backend::{OptionalTensor, PonNetOps};
+pub use backend::{OptionalTensor, PonNetOps, PoolWindow};
 pub use isa::{Isa, limit_isa};
 pub use tensor::{
-    BatchNormTrain, Fused, adam_step, batch_norm_train, conv2d, conv2d_transformed, runs_extension,
-    transform_kernels, with_burn_ops,
+    BatchNormTrain, Fused, adam_step, batch_norm_train, conv2d, conv2d_transformed, max_pool_relu,
+    runs_extension, transform_kernels, with_burn_ops,
 };

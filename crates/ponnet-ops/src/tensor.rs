@@ -6,10 +6,11 @@ use std::cell::Cell;
 use burn::backend::ops::ConvOptions;
 use burn::backend::{Dispatch, DispatchDevice};
 use burn::tensor::activation::relu;
+use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
 
 use crate::adam::AdamStep;
-use crate::backend::{PonNetOps, burn_adam_step};
+use crate::backend::{PonNetOps, PoolWindow, burn_adam_step};
 use crate::conv::{ConvGeometry, takes_transformed_kernels};
 
 thread_local! {
@@ -17,9 +18,9 @@ thread_local! {
     static BURN_OPS: Cell<bool> = const { Cell::new(false) };
 }
 
-/// Runs `f` with this thread's calls of [`conv2d`], [`batch_norm_train`] and [`adam_step`] on
-/// Burn's own ops whatever the device: the reference the ops are tested and benchmarked against. (A
-/// backward pass follows the path its forward took.)
+/// Runs `f` with this thread's calls of [`conv2d`], [`batch_norm_train`], [`max_pool_relu`] and
+/// [`adam_step`] on Burn's own ops whatever the device: the reference the ops are tested and
+/// benchmarked against. (A backward pass follows the path its forward took.)
 pub fn with_burn_ops<R>(f: impl FnOnce() -> R) -> R {
     struct Restore(bool);
     impl Drop for Restore {
@@ -231,6 +232,22 @@ pub fn batch_norm_train<const D: usize>(
         mean: r.mean,
         variance: r.variance,
     }
+}
+
+/// `maxpool(relu(x))`, `x` `[B, C, H, W]` → `[B, C, OH, OW]`, over the windows of `window`:
+/// on Flex (with or without autodiff) one pass of [`crate::pool`]'s kernels forward and one
+/// backward (each output's gradient at its window's first maximum, where that is positive);
+/// Burn's ReLU and max pool elsewhere.
+pub fn max_pool_relu(x: Tensor<4>, window: PoolWindow) -> Tensor<4> {
+    if runs_extension(&x.device()) {
+        let y = <Dispatch as PonNetOps>::max_pool_relu(x.into_dispatch(), window);
+        return Tensor::from_dispatch(y);
+    }
+    let [p0, p1] = window.padding;
+    let options = MaxPoolOptions::new(window.kernel)
+        .with_stride(window.stride)
+        .with_padding_pairs([(p0, p0), (p1, p1)]);
+    burn::tensor::module::max_pool2d(relu(x), options)
 }
 
 /// One Adam step (see [`crate::adam`]): `(param, first moment, second moment)` after it, all

@@ -284,3 +284,40 @@ fn with_burn_ops_routes_flex_to_burns_ops_and_restores() {
         "restored after the closure"
     );
 }
+
+#[test]
+fn max_pool_relu_forward_and_backward_match_burns_pool_of_relu() {
+    use ponnet_ops::PoolWindow;
+    let device = Device::flex();
+    device.seed(7);
+    let windows = [
+        ([3, 3], [2, 2], [1, 1], [20, 18]), // the stem's pool, even and odd maps
+        ([3, 3], [2, 2], [1, 1], [9, 11]),
+        ([2, 2], [2, 2], [0, 0], [7, 8]),
+        ([3, 2], [1, 2], [1, 1], [6, 9]),
+    ];
+    for (kernel, stride, padding, [h, w]) in windows {
+        let window = PoolWindow {
+            kernel,
+            stride,
+            padding,
+        };
+        let x = random([3, 4, h, w], &device);
+        let grads_of = |burn: bool| {
+            let x = x.clone().autodiff().require_grad();
+            let run = || ponnet_ops::max_pool_relu(x.clone(), window);
+            let y = if burn {
+                ponnet_ops::with_burn_ops(run)
+            } else {
+                run()
+            };
+            let r = Tensor::<4>::ones(y.dims(), &y.device()) + y.clone().inner().autodiff();
+            let grads = (y.clone() * r).sum().backward();
+            (y.inner(), x.grad(&grads).expect("x is tracked"))
+        };
+        let ((y, dx), (want_y, want_dx)) = (grads_of(false), grads_of(true));
+        assert_eq!(rel_diff(y, want_y), 0.0, "{window:?} forward");
+        let d = rel_diff(dx, want_dx);
+        assert!(d <= 1e-6, "{window:?} backward off by {d}");
+    }
+}

@@ -11,8 +11,8 @@ use burn::tensor::{Device, Tensor};
 use crate::batch_norm::BatchNorm;
 use crate::block::{BasicBlock, Bottleneck, ResidualBlock, bn, conv};
 use crate::conv_bn::conv_bn;
-use crate::cpu_pool::max_pool_relu;
 use crate::norm::Norm;
+use crate::stem_pool::max_pool_relu;
 use ponnet_ops::Fused;
 
 /// Which torchvision ResNet.
@@ -161,15 +161,9 @@ fn run<N: Norm>(blocks: &[ResidualBlock<N>], mut x: Tensor<4>) -> Tensor<4> {
 impl<N: Norm> ResNet<N> {
     /// `pre`: conv1 … layer3. `[B, C_in, H, W]` → `[B, 256, H/16, W/16]` (ResNet-18).
     pub fn forward_pre(&self, x: Tensor<4>) -> Tensor<4> {
-        // The ReLU ends BatchNorm's pass in training and joins the max-pool's in inference.
-        let in_bn = self.bn1.uses_batch_statistics(&x.device());
-        let x = conv_bn(&self.conv1, &self.bn1, x, Fused::relu_if(in_bn)); // [B, 64, H/2, W/2]
-        let x = if in_bn {
-            self.maxpool.forward(x)
-        } else {
-            max_pool_relu(&self.maxpool, x)
-                .unwrap_or_else(|x| self.maxpool.forward(burn::tensor::activation::relu(x)))
-        }; // [B, 64, H/4, W/4]
+        // The stem's ReLU is part of the max pool's pass (forward and backward).
+        let x = conv_bn(&self.conv1, &self.bn1, x, Fused::none()); // [B, 64, H/2, W/2]
+        let x = max_pool_relu(&self.maxpool, x); // [B, 64, H/4, W/4]
         let x = run(&self.layer1, x);
         let x = run(&self.layer2, x); // [B, 128, H/8, W/8]
         run(&self.layer3, x) // [B, 256, H/16, W/16]
