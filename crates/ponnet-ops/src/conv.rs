@@ -394,11 +394,12 @@ fn flipped_transposed(g: &ConvGeometry, w: &[f32]) -> Vec<f32> {
     out
 }
 
-/// Forward passes on maps of fewer pixels than this (layer4's 2×2 and 3×3 at 64² and 96²
-/// input) are one GEMM over the batch: per image they are too thin for the vector units
-/// (b8, 3×3 512→512: 2.6–3.0 vs 4.8–5.7 ms at 2², 4.6–4.7 vs 6.6–6.7 ms at 3²; at 4² the
-/// two are even).
-const FORWARD_BATCHED_BELOW: usize = 16;
+/// Forward passes on maps of fewer pixels than this (layer4's 2×2, 3×3 and 4×4 at 64², 96²
+/// and 128² input) are one GEMM over the batch: per image they are too thin for the vector
+/// units (b8, 3×3 512→512: 2.6–3.0 vs 4.8–5.7 ms at 2², 4.6–4.7 vs 6.6–6.7 ms at 3²; at 4²
+/// on Zen 5, where gemm turns a 16-pixel image into 16-row products, 2.6–3.8 vs 4.2–4.8 ms;
+/// at 7² and 8² one GEMM per image is faster).
+const FORWARD_BATCHED_BELOW: usize = 17;
 
 /// [`forward`] as one GEMM over the batch, `y[C_out, B·P] = W · col[K, B·P]` threaded by gemm,
 /// then the epilogue on the way back to `[B, C_out, P]`.
@@ -1418,3 +1419,4 @@ pub(crate) mod tests {
         assert_eq!(checked, 16);
     }
 }
+

@@ -23,7 +23,7 @@ fn random<const D: usize>(shape: [usize; D], device: &Device) -> Tensor<D> {
 type Geometry = (&'static str, [usize; 2], usize, usize, usize, [usize; 2]);
 
 #[rustfmt::skip]
-const GEOMETRIES: [Geometry; 10] = [
+const GEOMETRIES: [Geometry; 11] = [
     ("stem 7x7/2", [3, 8], 7, 2, 3, [20, 18]),
     ("3x3", [8, 8], 3, 1, 1, [9, 11]),
     ("strided 3x3", [8, 16], 3, 2, 1, [9, 10]),
@@ -32,6 +32,7 @@ const GEOMETRIES: [Geometry; 10] = [
     ("3x3 on 1x1 map", [2, 1], 3, 1, 1, [1, 1]),
     ("3x3 on 2x2 map", [4, 3], 3, 1, 1, [2, 2]),
     ("strided 3x3 on 4x4 map", [4, 6], 3, 2, 1, [4, 4]), // layer4 at 64²
+    ("3x3 on 4x4 map", [8, 16], 3, 1, 1, [4, 4]), // layer4 at 128²: one GEMM over the batch
     // Maps of at least 1024 pixels take the per-image GEMMs (images over the threads).
     ("3x3 on a 34x32 map", [2, 3], 3, 1, 1, [34, 32]),
     // 16+ channels on a 12²+ map: Winograd forward, and the input gradient as a Winograd
