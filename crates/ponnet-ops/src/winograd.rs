@@ -163,6 +163,11 @@ fn block_body(
             let plane = &x[(b * c_in + c) * p..(b * c_in + c + 1) * p];
             let dst = |xi: usize| (xi * c_in + c) * n + k * tw;
             #[cfg(target_arch = "x86_64")]
+            if c + 1 < c_in {
+                let next = &x[(b * c_in + c + 1) * p..(b * c_in + c + 2) * p];
+                prefetch_rows(next, [h, wd], ty);
+            }
+            #[cfg(target_arch = "x86_64")]
             if wide {
                 // SAFETY: `isa` found AVX-512 on this CPU.
                 unsafe { avx512::input_row(plane, [h, wd], ty, v, dst) };
@@ -225,6 +230,23 @@ fn block_body(
                 let r = residual.map(|r| &r[i * wd..(i + 1) * wd]);
                 finish_row(row, src, bias, r, floor);
             }
+        }
+    }
+}
+
+/// Asks the caches for the input rows of tile row `ty` of `plane` (`[h, w]`), the next
+/// channel's, read one pass over the block's tile rows later: a jump of a whole plane that
+/// the hardware prefetcher does not foresee (b8 at 56², 64 channels, on Zen 5: 4.1–4.4
+/// against 4.8–5.7 ms a convolution; at b1 the rows are in cache and it changes nothing).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn prefetch_rows(plane: &[f32], [h, w]: [usize; 2], ty: usize) {
+    use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+    let rows = (2 * ty).saturating_sub(1)..(2 * ty + 3).min(h);
+    for y in rows {
+        for at in (y * w..(y + 1) * w).step_by(16) {
+            // SAFETY: a prefetch of an address inside `plane` (it never faults anyway).
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(plane.as_ptr().add(at).cast()) };
         }
     }
 }
@@ -615,3 +637,4 @@ mod tests {
         }));
     }
 }
+
