@@ -102,8 +102,20 @@ fn kinds_of(r: &SampleRecord) -> Option<(String, Vec<String>)> {
     Some((target, obstacles))
 }
 
-/// Computes the report of the dataset in `root`; `progress` is called once per frame the
-/// depth rules read (the validation and test splits).
+/// How many depth frames [`difficulty`] reads (and calls its `progress` for): the first
+/// [`DEPTH_FIT_SAMPLES`] training samples, the validation and the test split; none where a
+/// split is empty (the depth rules are then not computed).
+pub fn frames_read(splits: &Splits) -> usize {
+    let [train, valid, test] =
+        [Split::Train, Split::Valid, Split::Test].map(|s| splits.records(s).len());
+    match [train, valid, test].contains(&0) {
+        true => 0,
+        false => train.min(DEPTH_FIT_SAMPLES) + valid + test,
+    }
+}
+
+/// Computes the report of the dataset in `root`; `progress` is called once per depth frame
+/// the rules read ([`frames_read`] of them).
 pub fn difficulty(
     splits: &Splits,
     progress: impl Fn() + Send + Sync,

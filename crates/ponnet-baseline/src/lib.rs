@@ -15,7 +15,7 @@ pub mod rules;
 pub mod run;
 
 pub use depth_stats::DepthStats;
-pub use difficulty::{DifficultyReport, RuleResult, difficulty};
+pub use difficulty::{DifficultyReport, RuleResult, difficulty, frames_read};
 pub use free_area::{
     FootprintFrame, FootprintScore, FreeAreaRule, MARGINS, Placement, footprint_frame,
     score_footprint, support_plane,

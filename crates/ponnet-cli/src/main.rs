@@ -3,7 +3,6 @@
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use ponnet_data::Split;
 
 mod args;
 mod ceiling;
@@ -100,8 +99,8 @@ fn main() -> ExitCode {
 /// prints its summary.
 fn write_difficulty(splits: &ponnet_data::Splits) -> Result<(), CliError> {
     let data = splits.root();
-    let scored = splits.records(Split::Valid).len() + splits.records(Split::Test).len();
-    let bar = ponnet_train::bar(true, scored as u64, "difficulty");
+    let frames = ponnet_baseline::frames_read(splits);
+    let bar = ponnet_train::bar(true, frames as u64, "difficulty");
     let report = ponnet_baseline::difficulty(splits, || bar.inc(1));
     bar.finish_and_clear();
     let report = report?;

@@ -206,12 +206,27 @@ fn simulate_writes_a_difficulty_report_that_matches_its_manifest() {
         if resume {
             c.arg("--resume");
         }
-        ok(c.arg("--out").arg(&data).output().unwrap())
+        let out = c.arg("--out").arg(&data).output().unwrap();
+        let log = String::from_utf8_lossy(&out.stderr).into_owned();
+        (ok(out), log)
     };
-    let text = shard("0/2", false);
+    let (text, _) = shard("0/2", false);
     assert!(!data.join("difficulty.json").exists(), "{text}");
-    let text = shard("1/2", true);
+    let (text, log) = shard("1/2", true);
     assert!(text.contains("test accuracy of reference rules"), "{text}");
+    // The report's progress counts every frame it reads, and no more than its total.
+    let counts: Vec<(u64, u64)> = log
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("difficulty: ")?
+                .split_once(' ')?
+                .0
+                .split_once('/')
+        })
+        .map(|(a, b)| (a.parse().unwrap(), b.parse().unwrap()))
+        .collect();
+    assert!(counts.last().is_some_and(|(a, b)| a == b), "{log}");
+    assert!(counts.iter().all(|(a, b)| a <= b), "{log}");
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(data.join("difficulty.json")).unwrap())
             .unwrap();

@@ -1419,4 +1419,3 @@ pub(crate) mod tests {
         assert_eq!(checked, 16);
     }
 }
-
