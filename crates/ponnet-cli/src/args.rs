@@ -240,8 +240,9 @@ pub struct AblateArgs {
     #[arg(long)]
     pub flip: bool,
     /// Continue the ablation in --out: finished trials are kept, an interrupted one resumes
-    /// from its last epoch. Results files of other machines (other --rows, same plan) can
-    /// be appended to OUT/results.jsonl first.
+    /// from its last save (each finished epoch, and inside an epoch every 10 minutes).
+    /// Results files of other machines (other --rows, same plan) can be appended to
+    /// OUT/results.jsonl first.
     #[arg(long)]
     pub resume: bool,
     /// Start no new trial after this many minutes (the running one finishes); --resume
