@@ -3,8 +3,8 @@
 //!
 //! Each method's default body is Burn's own op, so the trait also states what the op
 //! computes; Flex overrides every method with the host kernels of [`crate::conv`],
-//! [`crate::norm`], [`crate::adam`] and [`crate::pool`] (falling back to the default for what they do not cover: other dtypes,
-//! groups, dilation).
+//! [`crate::norm`], [`crate::adam`] and [`crate::pool`] (falling back to the default for
+//! what they do not cover: other dtypes, groups, dilation).
 
 use burn::backend::flex::FlexTensor;
 use burn::backend::ops::{ConvOptions, ModuleOps};

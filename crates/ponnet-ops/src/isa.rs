@@ -116,9 +116,9 @@ mod tests {
     //! The kernels' instruction-set copies give the same bits: every convolution path (Winograd,
     //! im2col per image and batched, the col2im input gradient, the weight gradient),
     //! BatchNorm's forward and backward, the Adam step and the stem's pool, run under
-    //! [`limit_isa`] at each instruction set this CPU has, against the widest. The other tests check the widest
-    //! against the definition (`f64` references, Burn's own ops), so this covers the narrower
-    //! ones too (the AVX2 and baseline copies on an AVX-512 machine). One test changes the limit
+    //! [`limit_isa`] at each instruction set this CPU has, against the widest. The other tests
+    //! check the widest against the definition (`f64` references, Burn's own ops), so this
+    //! covers the narrower ones too (the AVX2 and baseline copies on an AVX-512 machine). One test changes the limit
     //! (it is global; the unit tests running beside it meanwhile give the same bits).
 
     use super::{Isa, detected, isa, limit_isa};

@@ -185,37 +185,51 @@ mod tests {
     use super::*;
     use crate::conv::tests::values;
 
+    /// The indices in `x` of output `(oy, ox)`'s window on plane `p`, row-major, the pixels
+    /// inside the map only.
+    fn window(g: &PoolGeometry, p: usize, (oy, ox): (usize, usize)) -> Vec<usize> {
+        let ([h, w], [kh, kw], [sh, sw], [ph, pw]) = (g.input, g.kernel, g.stride, g.padding);
+        let taps = (0..kh).flat_map(|ky| (0..kw).map(move |kx| (ky, kx)));
+        taps.filter_map(|(ky, kx)| {
+            let y = (oy * sh + ky).checked_sub(ph).filter(|&y| y < h)?;
+            let xx = (ox * sw + kx).checked_sub(pw).filter(|&xx| xx < w)?;
+            Some(p * h * w + y * w + xx)
+        })
+        .collect()
+    }
+
+    /// Every `(plane, (oy, ox))` of `g`'s output, in output order.
+    fn outputs(g: &PoolGeometry) -> impl Iterator<Item = (usize, (usize, usize))> {
+        let [oh, ow] = g.output().expect("output");
+        (0..g.planes)
+            .flat_map(move |p| (0..oh).flat_map(move |y| (0..ow).map(move |x| (p, (y, x)))))
+    }
+
     /// The definition: each window's maximum over the pixels inside the map, and 0.
     fn reference(g: &PoolGeometry, x: &[f32]) -> Vec<f32> {
-        let ([h, w], [kh, kw], [sh, sw], [ph, pw]) = (g.input, g.kernel, g.stride, g.padding);
-        let [oh, ow] = g.output().expect("output");
-        let mut out = Vec::new();
-        for p in 0..g.planes {
-            for oy in 0..oh {
-                for ox in 0..ow {
-                    let mut m = 0f32;
-                    for ky in 0..kh {
-                        for kx in 0..kw {
-                            let (y, xx) = (
-                                (oy * sh + ky) as isize - ph as isize,
-                                (ox * sw + kx) as isize - pw as isize,
-                            );
-                            if (0..h as isize).contains(&y) && (0..w as isize).contains(&xx) {
-                                m = m.max(x[p * h * w + y as usize * w + xx as usize]);
-                            }
-                        }
-                    }
-                    out.push(m);
-                }
+        outputs(g)
+            .map(|(p, o)| window(g, p, o).iter().map(|&i| x[i]).fold(0f32, f32::max))
+            .collect()
+    }
+
+    /// The definition of the gradient: each output's gradient added (in output order) at
+    /// the first pixel of its window, in row-major order, that holds the window's maximum,
+    /// when that maximum is positive.
+    fn reference_backward(g: &PoolGeometry, x: &[f32], grad: &[f32]) -> Vec<f32> {
+        let mut dx = vec![0f32; x.len()];
+        for ((p, o), gv) in outputs(g).zip(grad) {
+            let pixels = window(g, p, o);
+            let max = pixels.iter().map(|&i| x[i]).fold(0f32, f32::max);
+            if let Some(&at) = pixels.iter().find(|&&i| max > 0.0 && x[i] == max) {
+                dx[at] += gv;
             }
         }
-        out
+        dx
     }
 
     /// The stem's 3×3/2 pool padded by one at odd, even and tiny maps, and other windows,
-    /// strides and paddings: the definition's values.
-    #[test]
-    fn max_pool_relu_matches_the_definition() {
+    /// strides and paddings.
+    fn geometries() -> [PoolGeometry; 7] {
         let g = |input, kernel, stride, padding| PoolGeometry {
             planes: 3,
             input,
@@ -223,14 +237,20 @@ mod tests {
             stride,
             padding,
         };
-        for geometry in [
+        [
             g([112, 112], [3, 3], [2, 2], [1, 1]),
+            g([32, 32], [3, 3], [2, 2], [1, 1]),
             g([9, 7], [3, 3], [2, 2], [1, 1]),
             g([2, 2], [3, 3], [2, 2], [1, 1]),
             g([33, 40], [3, 3], [2, 2], [1, 1]),
             g([10, 11], [2, 2], [2, 2], [0, 0]),
             g([8, 9], [3, 2], [1, 3], [1, 0]),
-        ] {
+        ]
+    }
+
+    #[test]
+    fn max_pool_relu_matches_the_definition() {
+        for geometry in geometries() {
             let [h, w] = geometry.input;
             let x = values(geometry.planes * h * w, 21);
             assert_eq!(
@@ -241,50 +261,11 @@ mod tests {
         }
     }
 
-    /// The definition of the gradient: each output's gradient added (in output order) at
-    /// the first pixel of its window, in row-major order, that holds the window's maximum,
-    /// when that maximum is positive.
-    fn reference_backward(g: &PoolGeometry, x: &[f32], grad: &[f32]) -> Vec<f32> {
-        let ([h, w], [kh, kw], [sh, sw], [ph, pw]) = (g.input, g.kernel, g.stride, g.padding);
-        let [oh, ow] = g.output().expect("output");
-        let mut dx = vec![0f32; x.len()];
-        for p in 0..g.planes {
-            for (oy, ox) in (0..oh).flat_map(|y| (0..ow).map(move |x| (y, x))) {
-                let window = (0..kh).flat_map(|ky| (0..kw).map(move |kx| (ky, kx)));
-                let inside = window.filter_map(|(ky, kx)| {
-                    let y = (oy * sh + ky).checked_sub(ph).filter(|&y| y < h)?;
-                    let xx = (ox * sw + kx).checked_sub(pw).filter(|&xx| xx < w)?;
-                    Some(p * h * w + y * w + xx)
-                });
-                let pixels: Vec<usize> = inside.collect();
-                let max = pixels.iter().map(|&i| x[i]).fold(0f32, f32::max);
-                if let Some(&at) = pixels.iter().find(|&&i| max > 0.0 && x[i] == max) {
-                    dx[at] += grad[(p * oh + oy) * ow + ox];
-                }
-            }
-        }
-        dx
-    }
-
-    /// Values on a coarse grid (ties within windows, zeros and negative windows) and fine ones,
-    /// on the stem's geometry at odd, even and tiny maps and on other windows.
+    /// Values on a coarse grid (ties within windows, zeros and negative windows) and fine
+    /// ones.
     #[test]
     fn max_pool_relu_backward_matches_the_definition_with_ties() {
-        let g = |input, kernel, stride, padding| PoolGeometry {
-            planes: 3,
-            input,
-            kernel,
-            stride,
-            padding,
-        };
-        for geometry in [
-            g([32, 32], [3, 3], [2, 2], [1, 1]),
-            g([9, 7], [3, 3], [2, 2], [1, 1]),
-            g([2, 2], [3, 3], [2, 2], [1, 1]),
-            g([33, 40], [3, 3], [2, 2], [1, 1]),
-            g([10, 11], [2, 2], [2, 2], [0, 0]),
-            g([8, 9], [3, 2], [1, 3], [1, 0]),
-        ] {
+        for geometry in geometries() {
             let [h, w] = geometry.input;
             let [oh, ow] = geometry.output().expect("output");
             let fine = values(geometry.planes * h * w, 5);
