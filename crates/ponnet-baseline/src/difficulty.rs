@@ -106,12 +106,16 @@ fn kinds_of(r: &SampleRecord) -> Option<(String, Vec<String>)> {
 /// [`DEPTH_FIT_SAMPLES`] training samples, the validation and the test split; none where a
 /// split is empty (the depth rules are then not computed).
 pub fn frames_read(splits: &Splits) -> usize {
-    let [train, valid, test] =
-        [Split::Train, Split::Valid, Split::Test].map(|s| splits.records(s).len());
-    match [train, valid, test].contains(&0) {
-        true => 0,
-        false => train.min(DEPTH_FIT_SAMPLES) + valid + test,
-    }
+    let [train, valid, test] = [Split::Train, Split::Valid, Split::Test].map(|s| splits.records(s));
+    depth_frames([train, valid, test]).map_or(0, |frames| frames.iter().map(|f| f.len()).sum())
+}
+
+/// The frames the depth rules read from the train, valid and test splits: the first
+/// [`DEPTH_FIT_SAMPLES`] of train, the others whole; `None` where a split is empty.
+fn depth_frames<T>([train, valid, test]: [&[T]; 3]) -> Option<[&[T]; 3]> {
+    let fit_on = &train[..train.len().min(DEPTH_FIT_SAMPLES)];
+    let all = [fit_on, valid, test];
+    all.iter().all(|f| !f.is_empty()).then_some(all)
 }
 
 /// Computes the report of the dataset in `root`; `progress` is called once per depth frame
@@ -307,7 +311,7 @@ fn depth_rules(
     (train, valid, test): (&[&SampleRecord], &[&SampleRecord], &[&SampleRecord]),
     progress: &(impl Fn() + Send + Sync),
 ) -> Result<Vec<RuleResult>, DataError> {
-    if train.is_empty() || valid.is_empty() || test.is_empty() {
+    let Some([fit_on, valid, test]) = depth_frames([train, valid, test]) else {
         return Ok(DEPTH_RULES
             .map(|rule| RuleResult {
                 rule,
@@ -315,8 +319,7 @@ fn depth_rules(
                 detail: "needs samples in the train, valid and test splits".into(),
             })
             .into());
-    }
-    let fit_on = &train[..train.len().min(DEPTH_FIT_SAMPLES)];
+    };
     let fit = depth_features(root, fit_on, progress)?;
     let fv = depth_features(root, valid, progress)?;
     let rules = DepthRules::fit((&fit, fit_on), (&fv, valid));
