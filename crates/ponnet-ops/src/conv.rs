@@ -11,7 +11,8 @@
 //!   stride-1 "same" convolution's is a convolution of `dy` with the turned, transposed
 //!   kernel instead;
 //! - weight gradient: one GEMM over the batch, `dW = dy[C_out, B·P] · col[K, B·P]ᵀ`, instead
-//!   of Burn's generic fallback (a convolution with the output gradient as kernel).
+//!   of Burn's generic fallback (a convolution with the output gradient as kernel); in
+//!   Winograd's domain where the forward takes Winograd's path (`winograd/gradient.rs`).
 //!
 //! Per-image passes spread the images over the threads when there are at least as many
 //! as threads (single-threaded GEMMs); with fewer, each GEMM uses all threads.
@@ -611,8 +612,15 @@ fn transposed_weight_gemm(
 /// `dW = dy[C_out, B·P] · rows[B·P, K]`, threaded by gemm, on pixel rows ([`pixel_rows`];
 /// tap-major ones give `dW`'s columns in `(ki, kj, c)` order, put back after). gemm reads
 /// this operand along `K` (it computes `dWᵀ`): from im2col's `[K, B·P]` it gathered it at a
-/// stride of `B·P`, in every thread — 11 % of a b16 64² training step.
+/// stride of `B·P`, in every thread — 11 % of a b16 64² training step. Where Winograd's
+/// forward applies (`winograd::applies`), the gradient is taken in Winograd's domain instead:
+/// 16 multiplications per tile and channel pair where these rows take 36 (b8, on Zen 5,
+/// in-process interleaved: 64→64 at 32² and 56² 0.60–0.65× the time, 128→128 at 16² and 28²
+/// 0.63–0.72×, 256→256 at 14² and 16² 0.70–0.73×).
 pub fn weight_grad(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f32> {
+    if winograd::applies(g) {
+        return winograd::weight_grad(g, x, dy);
+    }
     let (k, c_out) = (g.k(), g.c_out);
     let n = g.batch * g.p();
     let order = TapOrder::for_rows(g, n);
@@ -991,7 +999,7 @@ fn add_row_body(g: &ConvGeometry, t: usize, src_row: &[f32], plane: &mut [f32]) 
 }
 
 /// `v` `[B, C, P]` → `[B·P, C]`: each image's planes turned channels-last.
-fn channels_last(v: &[f32], [_, c, p]: [usize; 3]) -> Vec<f32> {
+pub(crate) fn channels_last(v: &[f32], [_, c, p]: [usize; 3]) -> Vec<f32> {
     let mut out = vec![0f32; v.len()];
     out.par_chunks_mut(p * c)
         .zip(v.par_chunks(c * p))

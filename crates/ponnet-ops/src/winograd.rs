@@ -1,6 +1,6 @@
 //! Winograd's minimal filtering F(2×2, 3×3) (Lavin & Gray 2016) for the forward pass of a
-//! 3×3 stride-1 convolution padded by one on every side: ResNet's and the attention
-//! branches' main convolutions.
+//! 3×3 stride-1 convolution padded by one on every side — ResNet's and the attention
+//! branches' main convolutions — and for its weight gradient ([`weight_grad`]).
 //!
 //! Each 2×2 output tile is `Aᵀ [(G g Gᵀ) ⊙ (Bᵀ d B)] A` of the 4×4 input tile `d` around
 //! it: over channels the element-wise product is 16 GEMMs
@@ -17,6 +17,9 @@ use crate::isa::{Isa, isa, multiversion};
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+mod gradient;
+
+pub(crate) use gradient::weight_grad;
 
 /// Convolutions with fewer input or output channels than this keep im2col (the attention
 /// map's 2 → 1 convolution: its transforms would cost more than its GEMM).

@@ -157,3 +157,83 @@ pub(super) fn interleave(a: &[f32], b: &[f32], out: &mut [f32]) {
         }
     }
 }
+
+/// Lanes `c0 ..` of `src` under `mask` (zeros where `src` is `None`, the padding).
+#[target_feature(enable = "avx512f")]
+#[inline]
+fn run(src: Option<&[f32]>, c0: usize, mask: u16) -> __m512 {
+    match src {
+        Some(src) => {
+            let src = &src[c0..c0 + mask.count_ones() as usize];
+            // SAFETY: the mask's lanes are `src`'s elements.
+            unsafe { _mm512_maskz_loadu_ps(mask, src.as_ptr()) }
+        }
+        None => _mm512_setzero_ps(),
+    }
+}
+
+/// `value`'s lanes under `mask` to `dst[at..]`.
+#[target_feature(enable = "avx512f")]
+#[inline]
+fn put(dst: &mut [f32], at: usize, mask: u16, value: __m512) {
+    let dst = &mut dst[at..at + mask.count_ones() as usize];
+    // SAFETY: the mask's lanes are `dst`'s elements.
+    unsafe { _mm512_mask_storeu_ps(dst.as_mut_ptr(), mask, value) }
+}
+
+/// [`super::gradient`]'s input transform of one tile for channels `c0 .. c0 + len` (one
+/// register): the portable `input_tile`'s arguments, operations and bits.
+#[target_feature(enable = "avx512f")]
+#[inline]
+pub(super) fn input_tile(
+    d: &[Option<&[f32]>; 16],
+    (c0, len): (usize, usize),
+    v: &mut [f32],
+    at: impl Fn(usize) -> usize,
+) {
+    let mask = lanes(0, len);
+    let mut s = [[_mm512_setzero_ps(); 4]; 4];
+    for j in 0..4 {
+        let (d0, d1) = (run(d[j], c0, mask), run(d[4 + j], c0, mask));
+        let (d2, d3) = (run(d[8 + j], c0, mask), run(d[12 + j], c0, mask));
+        s[0][j] = _mm512_sub_ps(d0, d2);
+        s[1][j] = _mm512_add_ps(d1, d2);
+        s[2][j] = _mm512_sub_ps(d2, d1);
+        s[3][j] = _mm512_sub_ps(d1, d3);
+    }
+    for (i, [a, b, c, d]) in s.into_iter().enumerate() {
+        put(v, at(4 * i), mask, _mm512_sub_ps(a, c));
+        put(v, at(4 * i + 1), mask, _mm512_add_ps(b, c));
+        put(v, at(4 * i + 2), mask, _mm512_sub_ps(c, b));
+        put(v, at(4 * i + 3), mask, _mm512_sub_ps(b, d));
+    }
+}
+
+/// [`super::gradient`]'s output-gradient transform of one tile for channels
+/// `c0 .. c0 + len` (one register): the portable `output_grad_tile`'s arguments,
+/// operations and bits.
+#[target_feature(enable = "avx512f")]
+#[inline]
+pub(super) fn output_grad_tile(
+    e: &[Option<&[f32]>; 4],
+    (c0, len): (usize, usize),
+    m: &mut [f32],
+    at: impl Fn(usize) -> usize,
+) {
+    let mask = lanes(0, len);
+    let (a, b) = (run(e[0], c0, mask), run(e[1], c0, mask));
+    let (c, d) = (run(e[2], c0, mask), run(e[3], c0, mask));
+    let zero = _mm512_setzero_ps();
+    let rows = [
+        (a, b),
+        (_mm512_add_ps(a, c), _mm512_add_ps(b, d)),
+        (_mm512_sub_ps(a, c), _mm512_sub_ps(b, d)),
+        (_mm512_sub_ps(zero, c), _mm512_sub_ps(zero, d)),
+    ];
+    for (r, (left, right)) in rows.into_iter().enumerate() {
+        put(m, at(4 * r), mask, left);
+        put(m, at(4 * r + 1), mask, _mm512_add_ps(left, right));
+        put(m, at(4 * r + 2), mask, _mm512_sub_ps(left, right));
+        put(m, at(4 * r + 3), mask, _mm512_sub_ps(zero, right));
+    }
+}
