@@ -740,25 +740,63 @@ fn tap_source(g: &ConvGeometry, j: usize, t: usize) -> Option<usize> {
 /// [`pixel_rows`] of one image from its channels-last map `last` `[H·W, C_in]`.
 fn gather_taps(g: &ConvGeometry, last: &[f32], dst: &mut [f32], order: TapOrder) {
     let (c_in, taps) = (g.c_in, g.kernel[0] * g.kernel[1]);
+    let run = g.kernel[1] * c_in; // one kernel row's taps, tap-major
     for (j, row) in dst.chunks_exact_mut(g.k()).enumerate() {
         if order == TapOrder::ChannelMajor {
             row.fill(0.0);
         }
+        if order == TapOrder::TapMajor {
+            // A kernel row's taps read adjacent pixels: inside the map, one run of channels.
+            for (ki, dst) in row.chunks_exact_mut(run).enumerate() {
+                match kernel_row_source(g, j, ki) {
+                    Some(q) => copy_run(dst, &last[q * c_in..q * c_in + run]),
+                    None => gather_kernel_row(g, last, j, ki, dst),
+                }
+            }
+            continue;
+        }
         for t in 0..taps {
-            let src = tap_source(g, j, t).map(|q| &last[q * c_in..(q + 1) * c_in]);
-            match (order, src) {
-                (TapOrder::TapMajor, Some(src)) => {
-                    row[t * c_in..(t + 1) * c_in].copy_from_slice(src)
+            if let Some(q) = tap_source(g, j, t) {
+                let src = &last[q * c_in..(q + 1) * c_in];
+                for (d, v) in row[t..].iter_mut().step_by(taps).zip(src) {
+                    *d = *v;
                 }
-                (TapOrder::TapMajor, None) => row[t * c_in..(t + 1) * c_in].fill(0.0),
-                (TapOrder::ChannelMajor, Some(src)) => {
-                    for (d, v) in row[t..].iter_mut().step_by(taps).zip(src) {
-                        *d = *v;
-                    }
-                }
-                (TapOrder::ChannelMajor, None) => {}
             }
         }
+    }
+}
+
+/// The first input pixel of kernel row `ki` of output pixel `j` where that row's taps all
+/// lie inside the map (then they read `kw` adjacent pixels); `None` where one is in the
+/// padding.
+#[inline(always)]
+fn kernel_row_source(g: &ConvGeometry, j: usize, ki: usize) -> Option<usize> {
+    let ([h, w], ow, kw) = (g.input, g.out()[1], g.kernel[1]);
+    let ([sh, sw], [pt, pl, _, _]) = (g.stride, g.padding);
+    let (oy, ox) = (j / ow, j % ow);
+    let iy = (oy * sh + ki).checked_sub(pt).filter(|&y| y < h)?;
+    let ix = (ox * sw).checked_sub(pl).filter(|&x| x + kw <= w)?;
+    Some(iy * w + ix)
+}
+
+/// Kernel row `ki` of output pixel `j`, tap by tap (zeros in the padding), tap-major.
+fn gather_kernel_row(g: &ConvGeometry, last: &[f32], j: usize, ki: usize, dst: &mut [f32]) {
+    let (c_in, kw) = (g.c_in, g.kernel[1]);
+    for (kj, dst) in dst.chunks_exact_mut(c_in).enumerate() {
+        match tap_source(g, j, ki * kw + kj) {
+            Some(q) => copy_run(dst, &last[q * c_in..(q + 1) * c_in]),
+            None => dst.fill(0.0),
+        }
+    }
+}
+
+/// `dst = src`; short runs (the stem's 3 channels) in a loop, not a call to `memcpy`.
+#[inline(always)]
+fn copy_run(dst: &mut [f32], src: &[f32]) {
+    if src.len() < 32 {
+        dst.iter_mut().zip(src).for_each(|(d, s)| *d = *s);
+    } else {
+        dst.copy_from_slice(src);
     }
 }
 
