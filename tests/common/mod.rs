@@ -45,9 +45,12 @@ pub fn notice(line: &str) {
     ponnet::device::testing::notice(line);
 }
 
+/// One fixture tensor: its shape, and its values as f32 or as i64 (the other one empty).
+type HostTensor = (Vec<usize>, Vec<f32>, Vec<i64>);
+
 /// The tensors of one fixture file, as f32 / i64 host data.
 pub struct Fixture {
-    tensors: HashMap<String, (Vec<usize>, Vec<f32>, Vec<i64>)>,
+    tensors: HashMap<String, HostTensor>,
 }
 
 impl Fixture {

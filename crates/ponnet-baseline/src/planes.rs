@@ -521,14 +521,14 @@ fn assign_pixels(
 
 fn stats_of_root(blocks: &[Option<Stats>], parent: &mut [usize], root: usize) -> Stats {
     let mut s = Stats::default();
-    for b in 0..blocks.len() {
-        if let Some(bs) = blocks[b] {
+    for (b, block) in blocks.iter().enumerate() {
+        if let Some(bs) = block {
             let mut i = b;
             while parent[i] != i {
                 i = parent[i];
             }
             if i == root {
-                s = s.merged(&bs);
+                s = s.merged(bs);
             }
         }
     }

@@ -25,9 +25,11 @@ pub fn frame_scores(
             reason,
         })?;
     let (w, h) = (depth.width as usize, depth.height as usize);
-    let mut params = PlaneParams::default();
     // minSupport is 3000 points at 640×480; keep the same fraction of the frame.
-    params.min_support = ((3000.0 * (w * h) as f64 / (640.0 * 480.0)) as usize).max(50);
+    let params = PlaneParams {
+        min_support: ((3000.0 * (w * h) as f64 / (640.0 * 480.0)) as usize).max(50),
+        ..PlaneParams::default()
+    };
     let t = Instant::now();
     let seg = extract_planes(&depth.data, w, h, r.intrinsics, &params);
     let ms = t.elapsed().as_secs_f64() * 1e3;

@@ -251,7 +251,9 @@ pub fn write_plots(
     use crate::plots::{Series, xy_plot};
     ponnet_fs::create_dir_all(dir)?;
     let unit = ((0.0, 1.0), (0.0, 1.0));
-    let curves: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<(f64, f64)>)> = temperatures
+    // Per temperature: its label, then the reliability, ROC and precision-recall points.
+    type Points = Vec<(f64, f64)>;
+    let curves: Vec<(String, Points, Points, Points)> = temperatures
         .iter()
         .map(|(name, t)| {
             let s = scored(preds, *t);

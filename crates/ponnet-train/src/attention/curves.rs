@@ -177,9 +177,9 @@ mod tests {
         assert_eq!(del.len(), 3);
         assert_eq!(del[0], f, "step 0 is the input");
         // Step 1: pixels 3 and 0 take the mean colour in every channel.
-        for c in 0..3 {
+        for (c, mean) in IMAGENET_MEAN.iter().enumerate() {
             let ch = &del[1].rgb[4 * c..4 * c + 4];
-            assert_eq!(ch, [IMAGENET_MEAN[c], 1.0, 1.0, IMAGENET_MEAN[c]]);
+            assert_eq!(ch, [*mean, 1.0, 1.0, *mean]);
         }
         assert!(all_removed(&del[2].rgb));
         assert!(del.iter().all(|d| d.normals == f.normals && d.x_h == f.x_h));
