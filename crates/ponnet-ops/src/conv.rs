@@ -5,7 +5,8 @@
 //!
 //! - forward: `y = W · col (+ bias, + residual, ReLU)` per image, written in NCHW in place
 //!   (over the whole batch on the tiniest maps); 3×3 stride-1 "same" convolutions on maps of
-//!   at least 12×12 take Winograd's F(2×2, 3×3) instead (`winograd.rs`);
+//!   at least 12×12 take Winograd's F(2×2, 3×3) instead (`winograd.rs`), and stride-2
+//!   convolutions of at most 4 input channels (the stem) a direct kernel (`direct.rs`);
 //! - input gradient: `dcol = Wᵀ · dy`, then `col2im` (the adjoint of `im2col`) adds it into
 //!   `dx`; per image on large maps, over the whole batch on small ones; on mid-sized maps a
 //!   stride-1 "same" convolution's is a convolution of `dy` with the turned, transposed
@@ -24,7 +25,7 @@ use rayon::prelude::*;
 
 use crate::isa::multiversion;
 
-use crate::{strided, winograd};
+use crate::{direct, strided, winograd};
 
 /// The shape of one convolution: input and output maps, kernel, stride and padding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -128,6 +129,9 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
     if winograd::applies(g) {
         return winograd::forward(g, x, w, epilogue);
     }
+    if direct::applies(g) {
+        return direct::forward(g, x, w, epilogue);
+    }
     if g.batch > 1 && g.p() < FORWARD_BATCHED_BELOW {
         return forward_batched(g, x, w, epilogue);
     }
@@ -164,8 +168,9 @@ pub fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -
     out
 }
 
-/// Where one image's im2col buffer would be larger than this many floats (the stem's
-/// 147 × 112² at 224²: 7.4 MB, written and then read back from memory), it is built and
+/// Where one image's im2col buffer would be larger than this many floats (layer2's strided
+/// 3×3 at 224²: 576 × 28², 1.8 MB; a stem that the direct kernel does not take: 147 × 112²,
+/// 7.4 MB, written and then read back from memory), it is built and
 /// multiplied in blocks of whole output rows of about this size, each block in the
 /// thread's L2 cache.
 const COL_BLOCK: usize = 64 * 1024;

@@ -26,6 +26,7 @@ pub mod allocator;
 mod autodiff;
 mod backend;
 pub mod conv;
+mod direct;
 pub mod isa;
 pub mod norm;
 pub mod pool;
