@@ -1272,7 +1272,7 @@ pub(crate) mod tests {
     }
 
     /// Largest |got − want| over the largest |want|.
-    fn relative(got: &[f32], want: &[f64]) -> f64 {
+    pub(crate) fn relative(got: &[f32], want: &[f64]) -> f64 {
         assert_eq!(got.len(), want.len());
         let scale = want.iter().fold(0f64, |m, v| m.max(v.abs()));
         let diff = got

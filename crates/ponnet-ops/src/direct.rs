@@ -292,7 +292,7 @@ mod avx512 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::values;
+    use crate::conv::tests::{relative, values};
 
     /// `max(conv(x, w) + bias + residual, floor)` by its definition, in `f64`.
     fn definition(g: &ConvGeometry, x: &[f32], w: &[f32], e: Epilogue<'_>) -> Vec<f64> {
@@ -363,15 +363,10 @@ mod tests {
                 };
                 let got = crate::conv::forward(&g, &x, &w, e);
                 let want = definition(&g, &x, &w, e);
-                let scale = want.iter().fold(1f64, |a, v| a.max(v.abs()));
-                let worst = got
-                    .iter()
-                    .zip(&want)
-                    .map(|(a, b)| (*a as f64 - b).abs())
-                    .fold(0f64, f64::max);
+                let err = relative(&got, &want);
                 assert!(
-                    worst <= 1e-5 * scale,
-                    "{g:?} {with_bias} {with_residual} {relu}: {worst} at {scale}"
+                    err <= 1e-5,
+                    "{g:?} {with_bias} {with_residual} {relu}: off by {err:e}"
                 );
             }
         }

@@ -308,7 +308,7 @@ fn output_grad_tile(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::values;
+    use crate::conv::tests::{relative, values};
 
     /// `∂L/∂w` of a 3×3 stride-1 convolution padded by one, by its definition in `f64`.
     fn definition(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f64> {
@@ -366,17 +366,8 @@ mod tests {
             let dy = values(batch * c_out * h * w, 22);
             let want = definition(&g, &x, &dy);
             let got = weight_grad(&g, &x, &dy);
-            assert_eq!(got.len(), want.len());
-            let scale = want.iter().fold(1f64, |a, v| a.max(v.abs()));
-            let worst = got
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a as f64 - b).abs())
-                .fold(0f64, f64::max);
-            assert!(
-                worst <= 1e-5 * scale,
-                "{g:?}: max error {worst} at scale {scale}"
-            );
+            let err = relative(&got, &want);
+            assert!(err <= 1e-5, "{g:?}: off by {err:e}");
         }
     }
 
