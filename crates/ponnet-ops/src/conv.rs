@@ -1248,7 +1248,7 @@ pub(crate) mod tests {
     }
 
     /// `(y, dx, dW)` of the definition in `f64`.
-    fn definition(g: &ConvGeometry, x: &[f32], w: &[f32], dy: &[f32]) -> [Vec<f64>; 3] {
+    pub(crate) fn definition(g: &ConvGeometry, x: &[f32], w: &[f32], dy: &[f32]) -> [Vec<f64>; 3] {
         let [oh, ow] = g.out();
         let mut y = vec![0f64; g.batch * g.c_out * oh * ow];
         let mut dx = vec![0f64; x.len()];

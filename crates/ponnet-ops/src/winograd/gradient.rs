@@ -308,39 +308,7 @@ fn output_grad_tile(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::{relative, values};
-
-    /// `∂L/∂w` of a 3×3 stride-1 convolution padded by one, by its definition in `f64`.
-    fn definition(g: &ConvGeometry, x: &[f32], dy: &[f32]) -> Vec<f64> {
-        let [h, w] = g.input;
-        let mut dw = vec![0f64; g.c_out * g.c_in * 9];
-        for b in 0..g.batch {
-            for co in 0..g.c_out {
-                for ci in 0..g.c_in {
-                    for tap in 0..9 {
-                        let (ky, kx) = (tap / 3, tap % 3);
-                        let mut acc = 0f64;
-                        for oy in 0..h {
-                            for ox in 0..w {
-                                let (Some(y), Some(xx)) =
-                                    ((oy + ky).checked_sub(1), (ox + kx).checked_sub(1))
-                                else {
-                                    continue;
-                                };
-                                if y >= h || xx >= w {
-                                    continue;
-                                }
-                                let xv = x[((b * g.c_in + ci) * h + y) * w + xx] as f64;
-                                acc += xv * dy[((b * g.c_out + co) * h + oy) * w + ox] as f64;
-                            }
-                        }
-                        dw[(co * g.c_in + ci) * 9 + tap] += acc;
-                    }
-                }
-            }
-        }
-        dw
-    }
+    use crate::conv::tests::{definition, relative, values};
 
     #[test]
     fn the_winograd_weight_gradient_matches_the_definition_on_odd_and_even_maps() {
@@ -364,7 +332,8 @@ mod tests {
             assert!(super::super::applies(&g), "{g:?}");
             let x = values(batch * c_in * h * w, 21);
             let dy = values(batch * c_out * h * w, 22);
-            let want = definition(&g, &x, &dy);
+            let w = values(c_out * c_in * 9, 23); // the definition's y and dx read it
+            let [_, _, want] = definition(&g, &x, &w, &dy);
             let got = weight_grad(&g, &x, &dy);
             let err = relative(&got, &want);
             assert!(err <= 1e-5, "{g:?}: off by {err:e}");
