@@ -1261,6 +1261,29 @@ pub(crate) mod tests {
         [y, dx, dw]
     }
 
+    /// `act(conv(x, w) + bias + residual)` by the definition, in `f64`: what each forward
+    /// kernel (im2col, Winograd, direct) is compared with.
+    pub(crate) fn forward_definition(
+        g: &ConvGeometry,
+        x: &[f32],
+        w: &[f32],
+        e: Epilogue<'_>,
+    ) -> Vec<f64> {
+        let [oh, ow] = g.out();
+        let mut y = vec![0f64; g.batch * g.c_out * oh * ow];
+        taps(g, |xi, wi, yi| y[yi] += x[xi] as f64 * w[wi] as f64);
+        for (o, v) in y.iter_mut().enumerate() {
+            *v += e
+                .bias
+                .map_or(0.0, |bias| bias[o / (oh * ow) % g.c_out] as f64);
+            *v += e.residual.map_or(0.0, |r| r[o] as f64);
+            if e.relu {
+                *v = v.max(0.0);
+            }
+        }
+        y
+    }
+
     /// `x`, `w` and `dy` of `g`'s sizes, drawn with salts `salt`, `salt + 1` and `salt + 2`,
     /// and the definition's `[y, dx, dW]` of them.
     fn drawn(g: &ConvGeometry, salt: u64) -> ([Vec<f32>; 3], [Vec<f64>; 3]) {

@@ -292,39 +292,7 @@ mod avx512 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::{relative, values};
-
-    /// `max(conv(x, w) + bias + residual, floor)` by its definition, in `f64`.
-    fn definition(g: &ConvGeometry, x: &[f32], w: &[f32], e: Epilogue<'_>) -> Vec<f64> {
-        let ([h, wd], [kh, kw], [oh, ow]) = (g.input, g.kernel, out(g));
-        let (pt, pl) = (g.padding[0], g.padding[1]);
-        let mut y = vec![0f64; g.batch * g.c_out * oh * ow];
-        for (o, y) in y.iter_mut().enumerate() {
-            let (b, co, oy, ox) = (
-                o / (g.c_out * oh * ow),
-                o / (oh * ow) % g.c_out,
-                o / ow % oh,
-                o % ow,
-            );
-            let mut acc = e.bias.map_or(0.0, |bias| bias[co] as f64);
-            acc += e.residual.map_or(0.0, |r| r[o] as f64);
-            for c in 0..g.c_in {
-                for (ki, kj) in (0..kh).flat_map(|i| (0..kw).map(move |j| (i, j))) {
-                    let (Some(iy), Some(ix)) =
-                        ((2 * oy + ki).checked_sub(pt), (2 * ox + kj).checked_sub(pl))
-                    else {
-                        continue;
-                    };
-                    if iy < h && ix < wd {
-                        let xv = x[((b * g.c_in + c) * h + iy) * wd + ix] as f64;
-                        acc += xv * w[((co * g.c_in + c) * kh + ki) * kw + kj] as f64;
-                    }
-                }
-            }
-            *y = if e.relu { acc.max(0.0) } else { acc };
-        }
-        y
-    }
+    use crate::conv::tests::{forward_definition, relative, values};
 
     #[test]
     fn the_direct_kernel_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
@@ -362,7 +330,7 @@ mod tests {
                     relu,
                 };
                 let got = crate::conv::forward(&g, &x, &w, e);
-                let want = definition(&g, &x, &w, e);
+                let want = forward_definition(&g, &x, &w, e);
                 let err = relative(&got, &want);
                 assert!(
                     err <= 1e-5,

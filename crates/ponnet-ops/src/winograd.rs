@@ -459,53 +459,7 @@ fn weight_transform(w: &[f32], u: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A deterministic pseudo-random sequence in [−1, 1).
-    fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 40) as f32 / (1u64 << 23) as f32) - 1.0
-            })
-            .collect()
-    }
-
-    /// The convolution by its definition, in f64.
-    fn reference(g: &ConvGeometry, x: &[f32], w: &[f32], e: Epilogue<'_>) -> Vec<f64> {
-        let [h, wd] = g.input;
-        let mut out = vec![0f64; g.batch * g.c_out * h * wd];
-        for b in 0..g.batch {
-            for co in 0..g.c_out {
-                for oy in 0..h {
-                    for ox in 0..wd {
-                        let mut acc = e.bias.map_or(0.0, |bias| bias[co] as f64);
-                        for ci in 0..g.c_in {
-                            for ki in 0..3 {
-                                for kj in 0..3 {
-                                    let (y, xx) = (oy + ki, ox + kj);
-                                    if y == 0 || xx == 0 || y > h || xx > wd {
-                                        continue;
-                                    }
-                                    let xv = x[((b * g.c_in + ci) * h + y - 1) * wd + xx - 1];
-                                    let wv = w[(co * g.c_in + ci) * 9 + ki * 3 + kj];
-                                    acc += xv as f64 * wv as f64;
-                                }
-                            }
-                        }
-                        let o = ((b * g.c_out + co) * h + oy) * wd + ox;
-                        acc += e.residual.map_or(0.0, |r| r[o] as f64);
-                        out[o] = if e.relu { acc.max(0.0) } else { acc };
-                    }
-                }
-            }
-        }
-        out
-    }
+    use crate::conv::tests::{forward_definition, relative, values};
 
     #[test]
     fn winograd_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
@@ -540,17 +494,11 @@ mod tests {
                     relu,
                 };
                 let got = forward(&g, &x, &wt, e);
-                let want = reference(&g, &x, &wt, e);
-                let scale = want.iter().fold(1f64, |a, v| a.max(v.abs()));
-                let worst = got
-                    .iter()
-                    .zip(&want)
-                    .map(|(a, b)| (*a as f64 - b).abs())
-                    .fold(0f64, f64::max);
+                let err = relative(&got, &forward_definition(&g, &x, &wt, e));
                 assert!(
-                    worst <= 1e-5 * scale,
+                    err <= 1e-5,
                     "{g:?} bias {with_bias} residual {with_residual} relu {relu}: \
-                     max error {worst} at scale {scale}"
+                     relative error {err}"
                 );
             }
         }
