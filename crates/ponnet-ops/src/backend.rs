@@ -71,7 +71,9 @@ pub trait PonNetOps: Backend {
     }
 
     /// A 3×3 convolution's `weight` `[C_out, C_in, 3, 3]` in the domain of Winograd's
-    /// F(2×2, 3×3), `[16, C_out, C_in]`: `(G ⊗ G) · w` per kernel (see [`crate::conv`]).
+    /// F(2×2, 3×3), `[16, C_out, C_in]`, and for kernels of at most 128² channel pairs also of
+    /// F(4×4, 3×3) after them (`[52, C_out, C_in]`): `(G ⊗ G) · w` per kernel (see
+    /// [`crate::conv::transform_kernels`]).
     fn transform_kernels(weight: FloatTensor<Self>) -> FloatTensor<Self> {
         burn_transform_kernels::<Self>(weight)
     }
@@ -329,11 +331,13 @@ pub(crate) fn burn_adam_step<B: Backend>(
 fn burn_transform_kernels<B: Backend>(weight: FloatTensor<B>) -> FloatTensor<B> {
     let s = weight.shape();
     let (c_out, c_in) = (s[0], s[1]);
-    let g = TensorData::new(crate::winograd::kron_g().to_vec(), [16, 9]);
+    let entries = crate::winograd::entries(c_out * c_in);
+    let coefficients = crate::winograd::transform_coefficients(c_out * c_in);
+    let g = TensorData::new(coefficients, [entries, 9]);
     let g = B::float_from_data(g, &weight.device());
     let w = B::float_reshape(weight, Shape::new([c_out * c_in, 9]));
-    let u = B::float_matmul(g, B::float_transpose(w)); // [16, C_out·C_in]
-    B::float_reshape(u, Shape::new([16, c_out, c_in]))
+    let u = B::float_matmul(g, B::float_transpose(w)); // [entries, C_out·C_in]
+    B::float_reshape(u, Shape::new([entries, c_out, c_in]))
 }
 
 /// `grad` `[B, C, …]` summed over every dimension but 1, on Burn's ops of `B`: `[C]`.
@@ -477,7 +481,8 @@ impl PonNetOps for Flex {
             return burn_transform_kernels::<Self>(weight);
         }
         let u = conv::transform_kernels(&values(&weight));
-        tensor(u, [16, s[0], s[1]])
+        let entries = u.len() / (s[0] * s[1]);
+        tensor(u, [entries, s[0], s[1]])
     }
 
     fn conv_forward_transformed(

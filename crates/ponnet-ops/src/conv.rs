@@ -292,8 +292,9 @@ pub fn takes_transformed_kernels(g: &ConvGeometry) -> bool {
 }
 
 /// 3×3 kernels `w` `[C_out, C_in·9]` in the domain of Winograd's F(2×2, 3×3),
-/// `[16, C_out, C_in]`: what [`forward`] computes from `w` on every call that takes
-/// Winograd's path, once for [`forward_transformed`].
+/// `[16, C_out, C_in]`, followed, for kernels of at most 128² channel pairs, by their 36
+/// entries of F(4×4, 3×3) (`[52, C_out, C_in]` in all): what [`forward`] computes from `w`
+/// on every call that takes a Winograd path, once for [`forward_transformed`].
 pub fn transform_kernels(w: &[f32]) -> Vec<f32> {
     winograd::transform_weights(w)
 }
@@ -303,7 +304,7 @@ pub fn transform_kernels(w: &[f32]) -> Vec<f32> {
 /// elsewhere).
 ///
 /// # Panics
-/// If `kernels` is not `16 · C_out · C_in` long.
+/// If `kernels` is not as long as [`transform_kernels`] makes it.
 pub fn forward_transformed(
     g: &ConvGeometry,
     x: &[f32],
@@ -311,9 +312,10 @@ pub fn forward_transformed(
     kernels: &[f32],
     epilogue: Epilogue<'_>,
 ) -> Vec<f32> {
+    let pairs = g.c_out * g.c_in;
     assert_eq!(
         kernels.len(),
-        16 * g.c_out * g.c_in,
+        winograd::entries(pairs) * pairs,
         "transformed kernels' length"
     );
     if winograd::applies(g) {
@@ -1282,6 +1284,37 @@ pub(crate) mod tests {
             }
         }
         y
+    }
+
+    /// Asserts that `forward` of `g` is within `bound` ([`relative`]) of
+    /// [`forward_definition`] with each epilogue a kernel serves (none; bias and ReLU; bias,
+    /// residual and ReLU), on `x`, `w`, bias and residual drawn with salts `salt`…`salt + 3`.
+    pub(crate) fn assert_every_epilogue(
+        g: &ConvGeometry,
+        salt: u64,
+        bound: f64,
+        forward: impl Fn(&ConvGeometry, &[f32], &[f32], Epilogue<'_>) -> Vec<f32>,
+    ) {
+        let x = values(g.batch * g.c_in * g.hw(), salt);
+        let w = values(g.c_out * g.k(), salt + 1);
+        let bias = values(g.c_out, salt + 2);
+        let residual = values(g.batch * g.c_out * g.p(), salt + 3);
+        for (with_bias, with_residual, relu) in [
+            (false, false, false),
+            (true, false, true),
+            (true, true, true),
+        ] {
+            let e = Epilogue {
+                bias: with_bias.then_some(&bias[..]),
+                residual: with_residual.then_some(&residual[..]),
+                relu,
+            };
+            let err = relative(&forward(g, &x, &w, e), &forward_definition(g, &x, &w, e));
+            assert!(
+                err <= bound,
+                "{g:?} bias {with_bias} residual {with_residual} relu {relu}: relative error {err:e}"
+            );
+        }
     }
 
     /// `x`, `w` and `dy` of `g`'s sizes, drawn with salts `salt`, `salt + 1` and `salt + 2`,

@@ -292,7 +292,7 @@ mod avx512 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::{forward_definition, relative, values};
+    use crate::conv::tests::assert_every_epilogue;
 
     #[test]
     fn the_direct_kernel_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
@@ -314,29 +314,7 @@ mod tests {
                 padding: [pad; 4],
             };
             assert!(applies(&g), "{g:?}");
-            let [oh, ow] = out(&g);
-            let x = values(batch * c_in * input[0] * input[1], 31);
-            let w = values(c_out * c_in * k * k, 32);
-            let bias = values(c_out, 33);
-            let residual = values(batch * c_out * oh * ow, 34);
-            for (with_bias, with_residual, relu) in [
-                (false, false, false),
-                (true, false, true),
-                (true, true, true),
-            ] {
-                let e = Epilogue {
-                    bias: with_bias.then_some(&bias[..]),
-                    residual: with_residual.then_some(&residual[..]),
-                    relu,
-                };
-                let got = crate::conv::forward(&g, &x, &w, e);
-                let want = forward_definition(&g, &x, &w, e);
-                let err = relative(&got, &want);
-                assert!(
-                    err <= 1e-5,
-                    "{g:?} {with_bias} {with_residual} {relu}: off by {err:e}"
-                );
-            }
+            assert_every_epilogue(&g, 31, 1e-5, crate::conv::forward);
         }
     }
 

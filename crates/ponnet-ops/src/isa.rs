@@ -128,7 +128,8 @@ mod tests {
     use crate::norm::{self, NormGeometry};
     use crate::pool::{self, PoolGeometry};
 
-    /// `(name, geometry)`: the stem, a Winograd 3×3, a strided 3×3, at odd and even sizes.
+    /// `(name, geometry)`: the stem, Winograd 3×3s (F(2×2) and, on a map of 26 × 70, F(4×4)
+    /// with more than one group of 16 tiles a row), a strided 3×3, at odd and even sizes.
     fn geometries() -> Vec<(&'static str, ConvGeometry)> {
         let g = |batch, [c_in, c_out]: [usize; 2], k, s, p, input| ConvGeometry {
             batch,
@@ -145,6 +146,7 @@ mod tests {
             ("stem 7x7/2 wide b1", g(1, [3, 8], 7, 2, 3, [9, 100])),
             ("winograd 3x3 b1", g(1, [16, 24], 3, 1, 1, [13, 14])),
             ("winograd 3x3 b2", g(2, [24, 16], 3, 1, 1, [16, 15])),
+            ("winograd 4x4 tiles b1", g(1, [16, 17], 3, 1, 1, [26, 70])),
             ("strided 3x3 b2", g(2, [16, 32], 3, 2, 1, [13, 12])),
             ("small 3x3 b1", g(1, [4, 8], 3, 1, 1, [7, 9])),
         ]

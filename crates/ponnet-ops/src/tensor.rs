@@ -119,7 +119,9 @@ pub fn conv2d(
 }
 
 /// `weight` `[C_out, C_in, 3, 3]` transformed once into the domain of Winograd's
-/// F(2×2, 3×3), `[16, C_out, C_in]`, for [`conv2d_transformed`]: for a network whose weights
+/// F(2×2, 3×3), `[16, C_out, C_in]` — with F(4×4, 3×3)'s 36 entries after them for kernels
+/// of at most 128² channel pairs, `[52, C_out, C_in]` (see [`crate::conv::transform_kernels`])
+/// — for [`conv2d_transformed`]: for a network whose weights
 /// no longer change (the folded inference type), this saves every forward's transform of
 /// the kernels. `None` where no forward would read it: a device other than Flex without
 /// autodiff, or a convolution other than 3×3, stride 1, padding 1, no dilation or groups,

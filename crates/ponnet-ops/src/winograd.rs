@@ -17,6 +17,7 @@ use crate::isa::{Isa, isa, multiversion};
 
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+mod f4x4;
 mod gradient;
 
 pub(crate) use gradient::weight_grad;
@@ -74,7 +75,12 @@ fn block_rows(g: &ConvGeometry) -> usize {
 /// spread over the threads; each block's input transform, 16 GEMMs and output transform
 /// run on one thread (where those blocks would be too thin, the batch is one block and its
 /// GEMMs spread over the threads). The transforms run along rows (vectorisable loops).
+///
+/// On maps where [`f4x4::applies`], F(4×4, 3×3) computes it instead.
 pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue<'_>) -> Vec<f32> {
+    if f4x4::applies(g) {
+        return f4x4::forward(g, x, w, epilogue);
+    }
     let (c_in, c_out) = (g.c_in, g.c_out);
     with_buffer(&U, c_out * 16 * c_in, |u| {
         weight_transform(w, u); // [16, C_out, C_in]
@@ -82,11 +88,28 @@ pub(crate) fn forward(g: &ConvGeometry, x: &[f32], w: &[f32], epilogue: Epilogue
     })
 }
 
-/// The kernels `w` `[C_out, C_in·9]` in Winograd's domain, `[16, C_out, C_in]`: what
-/// [`forward`] computes on every call, for [`transformed_forward`] to reuse.
+/// How many transformed kernels [`transform_weights`] keeps per channel pair for kernels
+/// of `pairs = C_out · C_in` channel pairs: F(2×2)'s 16, and F(4×4)'s 36 after them where
+/// its kernels apply.
+pub(crate) fn entries(pairs: usize) -> usize {
+    16 + if f4x4::kernels_apply_to(pairs) {
+        f4x4::ENTRIES
+    } else {
+        0
+    }
+}
+
+/// The kernels `w` `[C_out, C_in·9]` in Winograd's domain, `[entries, C_out, C_in]` (see
+/// [`entries`]): what [`forward`] computes on every call, for [`transformed_forward`] to
+/// reuse.
 pub(crate) fn transform_weights(w: &[f32]) -> Vec<f32> {
-    let mut u = vec![0f32; 16 * (w.len() / 9)];
-    weight_transform(w, &mut u);
+    let pairs = w.len() / 9;
+    let mut u = vec![0f32; entries(pairs) * pairs];
+    let (small, large) = u.split_at_mut(16 * pairs);
+    weight_transform(w, small);
+    if !large.is_empty() {
+        f4x4::weight_transform(w, large);
+    }
     u
 }
 
@@ -97,6 +120,10 @@ pub(crate) fn transformed_forward(
     u: &[f32],
     epilogue: Epilogue<'_>,
 ) -> Vec<f32> {
+    let pairs = g.c_in * g.c_out;
+    if f4x4::applies(g) {
+        return f4x4::transformed_forward(g, x, &u[16 * pairs..], epilogue);
+    }
     let [h, wd] = g.input;
     let (th, tw) = (h.div_ceil(2), wd.div_ceil(2));
     let (c_in, c_out) = (g.c_in, g.c_out);
@@ -419,6 +446,16 @@ const G: [[f32; 3]; 4] = [
     [0.0, 0.0, 1.0],
 ];
 
+/// The coefficients of [`transform_weights`] for kernels of `pairs` channel pairs,
+/// `[entries(pairs), 9]`: F(2×2)'s [`kron_g`], then F(4×4)'s where it keeps kernels.
+pub(crate) fn transform_coefficients(pairs: usize) -> Vec<f32> {
+    let mut all = kron_g().to_vec();
+    if entries(pairs) > 16 {
+        all.extend(f4x4::kron_g());
+    }
+    all
+}
+
 /// `G ⊗ G`, `[16, 9]` row-major: entry ξ = 4r + c of `G g Gᵀ` is row ξ times the kernel's
 /// nine taps.
 pub(crate) fn kron_g() -> [f32; 16 * 9] {
@@ -459,7 +496,7 @@ fn weight_transform(w: &[f32], u: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::{forward_definition, relative, values};
+    use crate::conv::tests::{assert_every_epilogue, values};
 
     #[test]
     fn winograd_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
@@ -479,28 +516,8 @@ mod tests {
                 stride: [1, 1],
                 padding: [1; 4],
             };
-            let x = values(batch * c_in * h * w, 1);
-            let wt = values(c_out * c_in * 9, 2);
-            let bias = values(c_out, 3);
-            let residual = values(batch * c_out * h * w, 4);
-            for (with_bias, with_residual, relu) in [
-                (false, false, false),
-                (true, false, true),
-                (true, true, true),
-            ] {
-                let e = Epilogue {
-                    bias: with_bias.then_some(&bias[..]),
-                    residual: with_residual.then_some(&residual[..]),
-                    relu,
-                };
-                let got = forward(&g, &x, &wt, e);
-                let err = relative(&got, &forward_definition(&g, &x, &wt, e));
-                assert!(
-                    err <= 1e-5,
-                    "{g:?} bias {with_bias} residual {with_residual} relu {relu}: \
-                     relative error {err}"
-                );
-            }
+            assert!(!f4x4::applies(&g), "{g:?} is F(4×4)'s");
+            assert_every_epilogue(&g, 1, 1e-5, forward);
         }
     }
 
