@@ -1286,6 +1286,24 @@ pub(crate) mod tests {
         y
     }
 
+    /// A 3×3 convolution of stride 1 padded by one: the geometry of Winograd's paths.
+    pub(crate) fn same_3x3(
+        batch: usize,
+        c_in: usize,
+        c_out: usize,
+        input: [usize; 2],
+    ) -> ConvGeometry {
+        ConvGeometry {
+            batch,
+            c_in,
+            c_out,
+            input,
+            kernel: [3, 3],
+            stride: [1, 1],
+            padding: [1; 4],
+        }
+    }
+
     /// Asserts that `forward` of `g` is within `bound` ([`relative`]) of
     /// [`forward_definition`] with each epilogue a kernel serves (none; bias and ReLU; bias,
     /// residual and ReLU), on `x`, `w`, bias and residual drawn with salts `salt`…`salt + 3`.
@@ -1379,15 +1397,7 @@ pub(crate) mod tests {
     fn the_input_gradient_of_a_large_map_through_winograd_matches_the_definition() {
         // 33×32 = 1,056 pixels, at or above BATCHED_BELOW: the convolution of dy on
         // Winograd's path (as layer1 at 128² and 224² input), odd height for the edge tiles.
-        let g = ConvGeometry {
-            batch: 2,
-            c_in: 16,
-            c_out: 24,
-            input: [33, 32],
-            kernel: [3, 3],
-            stride: [1, 1],
-            padding: [1; 4],
-        };
+        let g = same_3x3(2, 16, 24, [33, 32]);
         assert!(g.p() >= BATCHED_BELOW);
         assert!(transposed(&g).is_some_and(|gt| winograd::applies(&gt)));
         let ([_, w, dy], [_, dx, _]) = drawn(&g, 7);

@@ -206,29 +206,7 @@ fn block_body(
             input_row(plane, [h, wd], ty, &mut s, v, dst);
         }
     }
-    let gemm = |(xi, dst): (usize, &mut [f32])| {
-        // SAFETY: dst is c_out×n row-major, v's ξ-slice c_in×n and u's c_out×c_in,
-        // both row-major inside their buffers.
-        unsafe {
-            matmul(
-                c_out,
-                n,
-                c_in,
-                dst,
-                (1, n),
-                false,
-                &u[xi * c_out * c_in..],
-                (1, c_in),
-                &v[xi * c_in * n..],
-                (1, n),
-                Parallelism::None,
-            )
-        }
-    };
-    match thin {
-        true => m.par_chunks_mut(c_out * n).enumerate().for_each(gemm),
-        false => m.chunks_mut(c_out * n).enumerate().for_each(gemm),
-    }
+    products(u, v, m, [c_out, c_in, n], thin);
     let mut y = vec![0f32; 2 * 2 * tw];
     let mut scratch = vec![0f32; 12 * n];
     for co in 0..c_out {
@@ -261,6 +239,42 @@ fn block_body(
                 finish_row(row, src, bias, r, floor);
             }
         }
+    }
+}
+
+/// The GEMM of every transformed entry ξ, `m[ξ] = u[ξ] · v[ξ]`: `u` `[entries, C_out, C_in]`,
+/// `v` `[entries, C_in, n]`, `m` `[entries, C_out, n]` (its length gives the entries), the
+/// entries spread over the threads where `threaded`, one after the other on this one
+/// otherwise. Both tile sizes' forward blocks run it.
+pub(super) fn products(
+    u: &[f32],
+    v: &[f32],
+    m: &mut [f32],
+    [c_out, c_in, n]: [usize; 3],
+    threaded: bool,
+) {
+    let gemm = |(xi, dst): (usize, &mut [f32])| {
+        // SAFETY: dst is c_out×n row-major, v's ξ-slice c_in×n and u's c_out×c_in,
+        // both row-major inside their buffers.
+        unsafe {
+            matmul(
+                c_out,
+                n,
+                c_in,
+                dst,
+                (1, n),
+                false,
+                &u[xi * c_out * c_in..],
+                (1, c_in),
+                &v[xi * c_in * n..],
+                (1, n),
+                Parallelism::None,
+            )
+        }
+    };
+    match threaded {
+        true => m.par_chunks_mut(c_out * n).enumerate().for_each(gemm),
+        false => m.chunks_mut(c_out * n).enumerate().for_each(gemm),
     }
 }
 
@@ -496,7 +510,7 @@ fn weight_transform(w: &[f32], u: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::{assert_every_epilogue, values};
+    use crate::conv::tests::{assert_every_epilogue, same_3x3, values};
 
     #[test]
     fn winograd_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
@@ -507,15 +521,7 @@ mod tests {
             (2, 16, 16, 24, 22),
             (1, 16, 16, 6, 134), // 67 tiles a row: more than one chunk of the parity split
         ] {
-            let g = ConvGeometry {
-                batch,
-                c_in,
-                c_out,
-                input: [h, w],
-                kernel: [3, 3],
-                stride: [1, 1],
-                padding: [1; 4],
-            };
+            let g = same_3x3(batch, c_in, c_out, [h, w]);
             assert!(!f4x4::applies(&g), "{g:?} is F(4×4)'s");
             assert_every_epilogue(&g, 1, 1e-5, forward);
         }
@@ -575,15 +581,7 @@ mod tests {
 
     #[test]
     fn only_padded_stride_one_3x3_convolutions_with_enough_channels_apply() {
-        let base = ConvGeometry {
-            batch: 8,
-            c_in: 64,
-            c_out: 64,
-            input: [56, 56],
-            kernel: [3, 3],
-            stride: [1, 1],
-            padding: [1; 4],
-        };
+        let base = same_3x3(8, 64, 64, [56, 56]);
         assert!(applies(&base));
         assert!(!applies(&ConvGeometry {
             stride: [2, 2],

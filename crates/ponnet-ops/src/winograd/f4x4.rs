@@ -7,7 +7,6 @@
 //! bits. The kernels' transform `G` has sixths and twenty-fourths, so results differ from
 //! F(2×2)'s by float rounding (≈ 1e-5 relative instead of ≈ 1e-6).
 
-use gemm::Parallelism;
 use rayon::prelude::*;
 
 use crate::conv::{ConvGeometry, Epilogue, SharedOutput, finish_row, matmul, with_buffer};
@@ -224,35 +223,10 @@ fn block_body(
             let (b, ty) = ((first + k) / th, (first + k) % th);
             let plane = &x[(b * c_in + c) * h * w..][..h * w];
             let live = pad_rows(plane, [h, w], ty, rows, pw);
-            let at = (c * n + k * tw, c_in * n);
-            #[cfg(target_arch = "x86_64")]
-            if wide {
-                // SAFETY: `isa` found AVX-512; `rows` holds six rows of `pw` floats and
-                // `v` every entry's plane of `n` tiles at `at`.
-                unsafe { avx512::input_tiles(rows, pw, live, tw, v, at) };
-                continue;
-            }
-            input_tiles(rows, pw, live, tw, v, at);
+            input_tiles(rows, pw, live, tw, v, (c * n + k * tw, c_in * n), wide);
         }
     }
-    for (xi, dst) in m.chunks_mut(c_out * n).take(ENTRIES).enumerate() {
-        // SAFETY: dst is c_out×n row-major, v's ξ-slice c_in×n and u's c_out×c_in.
-        unsafe {
-            matmul(
-                c_out,
-                n,
-                c_in,
-                dst,
-                (1, n),
-                false,
-                &u[xi * c_out * c_in..],
-                (1, c_in),
-                &v[xi * c_in * n..],
-                (1, n),
-                Parallelism::None,
-            )
-        }
-    }
+    super::products(u, v, m, [c_out, c_in, n], false);
     output_block(g, m, epilogue, out, (first, count), rows, wide);
 }
 
@@ -283,7 +257,8 @@ fn pad_rows(
 }
 
 /// `Bᵀ d B` of each of the `tw` tiles of six padded rows, written to
-/// `v[ξ · stride + offset + tx]` for `(offset, stride) = at`.
+/// `v[ξ · stride + offset + tx]` for `(offset, stride) = at` (16 tiles a step in AVX-512
+/// registers where `wide`).
 #[inline(always)]
 fn input_tiles(
     rows: &[f32],
@@ -292,7 +267,14 @@ fn input_tiles(
     tw: usize,
     v: &mut [f32],
     (offset, stride): (usize, usize),
+    wide: bool,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        // SAFETY: `wide` says `isa` found AVX-512; `rows` holds six rows of `pw` floats
+        // (`padded_width`) and `v` every entry's plane of the block's tiles.
+        return unsafe { avx512::input_tiles(rows, pw, live, tw, v, (offset, stride)) };
+    }
     for tx in 0..tw {
         let mut cols = [[0f32; 6]; 6]; // [q][j]: Bᵀ along each row's six columns
         for (q, col) in cols.iter_mut().enumerate() {
@@ -331,16 +313,7 @@ fn output_block(
         let bias = epilogue.bias.map_or(0.0, |bias| bias[co]);
         for k in 0..count {
             let (b, ty) = ((first + k) / th, (first + k) % th);
-            let at = ((co * n + k * tw), c_out * n);
-            #[cfg(target_arch = "x86_64")]
-            if wide {
-                // SAFETY: `wide` says AVX-512; `m` holds every entry's plane at `at`,
-                // `rows` four rows of `pw` floats.
-                unsafe { avx512::output_tiles(m, at, tw, rows, pw) };
-            }
-            if !wide {
-                output_tiles(m, at, tw, rows, pw);
-            }
+            output_tiles(m, (co * n + k * tw, c_out * n), tw, rows, pw, wide);
             let oy = 4 * ty;
             let height = 4.min(h - oy);
             let offset = (b * c_out + co) * h * w + oy * w;
@@ -357,7 +330,8 @@ fn output_block(
 }
 
 /// The four output rows of `tw` tiles, `rows[p · pw + 4·tx + q] = (Aᵀ M A)[p][q]`, from
-/// `m[ξ · stride + offset + tx]` for `(offset, stride) = at`.
+/// `m[ξ · stride + offset + tx]` for `(offset, stride) = at` (16 tiles a step in AVX-512
+/// registers where `wide`).
 #[inline(always)]
 fn output_tiles(
     m: &[f32],
@@ -365,7 +339,14 @@ fn output_tiles(
     tw: usize,
     rows: &mut [f32],
     pw: usize,
+    wide: bool,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        // SAFETY: `wide` says `isa` found AVX-512; `m` holds every entry's plane of the
+        // block's tiles and `rows` four rows of `pw` floats (`padded_width`).
+        return unsafe { avx512::output_tiles(m, (offset, stride), tw, rows, pw) };
+    }
     for tx in 0..tw {
         let entry = |i: usize, j: usize| m[(i * 6 + j) * stride + offset + tx];
         // [j][p]: Aᵀ down each of the six columns, then along each of the four rows.
@@ -381,19 +362,7 @@ fn output_tiles(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::assert_every_epilogue;
-
-    fn geometry(batch: usize, c_in: usize, c_out: usize, [h, w]: [usize; 2]) -> ConvGeometry {
-        ConvGeometry {
-            batch,
-            c_in,
-            c_out,
-            input: [h, w],
-            kernel: [3, 3],
-            stride: [1, 1],
-            padding: [1; 4],
-        }
-    }
+    use crate::conv::tests::{assert_every_epilogue, same_3x3};
 
     #[test]
     fn f4x4_matches_the_definition_on_odd_and_even_maps_with_every_epilogue() {
@@ -404,7 +373,7 @@ mod tests {
             (1, 16, 16, [30, 26]),
             (1, 16, 17, [28, 70]),
         ] {
-            let g = geometry(batch, c_in, c_out, input);
+            let g = same_3x3(batch, c_in, c_out, input);
             assert!(applies(&g), "{g:?}");
             assert_every_epilogue(&g, 11, 5e-5, forward);
         }
@@ -439,21 +408,21 @@ mod tests {
 
     #[test]
     fn only_large_maps_of_at_most_128_squared_channel_pairs_apply() {
-        assert!(applies(&geometry(1, 64, 64, [56, 56])));
-        assert!(applies(&geometry(1, 128, 128, [28, 28])));
+        assert!(applies(&same_3x3(1, 64, 64, [56, 56])));
+        assert!(applies(&same_3x3(1, 128, 128, [28, 28])));
         assert!(
-            !applies(&geometry(1, 128, 128, [23, 28])),
+            !applies(&same_3x3(1, 128, 128, [23, 28])),
             "a side under 24"
         );
         assert!(
-            !applies(&geometry(1, 256, 256, [28, 28])),
+            !applies(&same_3x3(1, 256, 256, [28, 28])),
             "256 × 256 kernels"
         );
         assert!(
-            kernels_apply(&geometry(1, 128, 128, [1, 1])),
+            kernels_apply(&same_3x3(1, 128, 128, [1, 1])),
             "the map is not read"
         );
-        let mut strided = geometry(1, 64, 64, [56, 56]);
+        let mut strided = same_3x3(1, 64, 64, [56, 56]);
         strided.stride = [2, 2];
         assert!(!applies(&strided));
     }

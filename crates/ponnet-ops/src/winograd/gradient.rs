@@ -308,7 +308,7 @@ fn output_grad_tile(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conv::tests::{definition, relative, values};
+    use crate::conv::tests::{definition, relative, same_3x3, values};
 
     #[test]
     fn the_winograd_weight_gradient_matches_the_definition_on_odd_and_even_maps() {
@@ -320,15 +320,7 @@ mod tests {
             (3, 17, 16, 12, 12),
             (3, 16, 33, 40, 38),
         ] {
-            let g = ConvGeometry {
-                batch,
-                c_in,
-                c_out,
-                input: [h, w],
-                kernel: [3, 3],
-                stride: [1, 1],
-                padding: [1; 4],
-            };
+            let g = same_3x3(batch, c_in, c_out, [h, w]);
             assert!(super::super::applies(&g), "{g:?}");
             let x = values(batch * c_in * h * w, 21);
             let dy = values(batch * c_out * h * w, 22);
