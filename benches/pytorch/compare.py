@@ -7,13 +7,15 @@ once (`ponnet_ort.py`), interleaved round by round in one session so that drift 
 
 Prints the machine (CPU model and ISA from /proc/cpuinfo) and a Markdown table (medians over
 rounds of each round's median, min–max over rounds, ratio = Burn / PyTorch and Burn / ORT per
-round), then each case's dense GFLOP and the GFLOP/s every implementation reaches on it,
-and writes the raw JSON lines to --out. The first case, `matmul b1 2048²` (one product of two
-2048² matrices: `torch.matmul`, an ONNX MatMul node, Flex's `matmul` on gemm's kernels), is
-the machine's GEMM floor as each side runs it, in the same interleaved rounds.
+round, with the rounds in which Burn was faster and their two-sided sign test), then each
+case's dense GFLOP and the GFLOP/s every implementation reaches on it, and writes the raw
+JSON lines to --out. The first case, `matmul b1 2048²` (one product of two 2048² matrices:
+`torch.matmul`, an ONNX MatMul node, Flex's `matmul` on gemm's kernels), is the machine's
+GEMM floor as each side runs it, in the same interleaved rounds.
 """
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -123,9 +125,20 @@ def print_rates(rows, gflops, impls):
 
 
 def ratio(ours, theirs):
-    """Median (min–max) over rounds of each round's ours / theirs."""
+    """Median (min–max) over rounds of each round's ours / theirs, the rounds in which ours
+    was faster, and the two-sided sign test of "as often faster as slower" on them."""
     r = [x / t for x, t in zip(ours, theirs)]
-    return f"{statistics.median(r):.2f}× ({min(r):.2f}–{max(r):.2f})"
+    faster = sum(1 for x in r if x < 1.0)
+    return (f"{statistics.median(r):.2f}× ({min(r):.2f}–{max(r):.2f}; "
+            f"faster {faster}/{len(r)}, p = {sign_test(faster, len(r)):.2g})")
+
+
+def sign_test(k, n):
+    """Two-sided p of k successes in n fair coin flips (the exact binomial sign test)."""
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(k, n - k) + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
 
 
 def cpu():
