@@ -1,7 +1,8 @@
 //! The widest vector instructions of this CPU, found once at run time, for the project's
 //! own loops (gemm picks its kernels itself): without it they compile for the baseline
 //! x86-64 (SSE2, 4 lanes) whatever the machine. [`limit_isa`] narrows the choice (tests and
-//! benchmarks run the AVX2 path on an AVX-512 machine with it).
+//! benchmarks run the AVX2 path on an AVX-512 machine with it; the bit test of every copy
+//! against the widest is `tests/instruction_sets.rs`, a binary of its own).
 
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicU8, Ordering};
