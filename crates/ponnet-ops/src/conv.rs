@@ -1207,18 +1207,7 @@ pub(crate) mod tests {
 
     use super::*;
 
-    /// A deterministic value in [-1, 1) per index (no tie structure, reproducible).
-    pub(crate) fn values(n: usize, salt: u64) -> Vec<f32> {
-        let mut s = salt.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0
-            })
-            .collect()
-    }
+    pub(crate) use crate::test_values::values;
 
     /// `f(x index, weight index, y index)` for every weight tap of every output pixel that
     /// reads an input pixel (padding excluded).

@@ -32,6 +32,8 @@ pub mod norm;
 pub mod pool;
 mod strided;
 mod tensor;
+#[cfg(test)]
+mod test_values;
 mod winograd;
 
 pub use adam::AdamStep;

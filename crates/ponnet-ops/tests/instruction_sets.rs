@@ -14,18 +14,9 @@ use ponnet_ops::isa::{Isa, detected, isa, limit_isa};
 use ponnet_ops::norm::{self, NormGeometry};
 use ponnet_ops::pool::{self, PoolGeometry};
 
-/// `n` values in [−1, 1) from an xorshift stream seeded by `salt` (the unit tests' inputs).
-fn values(n: usize, salt: u64) -> Vec<f32> {
-    let mut s = salt.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0
-        })
-        .collect()
-}
+#[path = "../src/test_values.rs"]
+mod test_values;
+use test_values::values;
 
 /// `(name, geometry)`: the stem, Winograd 3×3s (F(2×2) and, on a map of 26 × 70, F(4×4)
 /// with more than one group of 16 tiles a row), a strided 3×3, at odd and even sizes.
